@@ -288,8 +288,14 @@ def exudyn_ladder(name: str, quick: bool, repeat: int):
 
 
 EXUDYN_FFRF_PEER = "Exudyn FFRF (ObjectFFRFreducedOrder, symflex's 3 modes)"
-# Constant-step ladder of generalised-alpha on the FFRF model (the reduced body has omega_3 = 449 rad/s).
-EXUDYN_FFRF_STEPS = {"double_pendulum": (500, 1000, 2000, 4000, 8000, 16000)}
+# Constant-step ladders of generalised-alpha on the FFRF models (the reduced bodies have omega_3 = 449 rad/s,
+# 7351 rad/s). Slider crank: 400 .. 12800 steps give 2.3e-4 .. 2.6e-7 m (6400: 1.03e-6), multiples of 200 so
+# that the 201 outputs fall on steps.
+EXUDYN_FFRF_STEPS = {"double_pendulum": (500, 1000, 2000, 4000, 8000, 16000),
+                     "slider_crank": (400, 800, 1600, 3200, 6400, 12800)}
+# Model function, flexible body and tracked point (symflex's tracked point: link 1 tip, rod mid-point).
+EXUDYN_FFRF_MODELS = {"double_pendulum": ("double_pendulum", "link1", "B"),
+                      "slider_crank": ("slider_crank", "rod", "mid")}
 
 
 def exudyn_ffrf_ladder(name: str, ref, quick: bool, repeat: int) -> list[dict]:
@@ -298,20 +304,23 @@ def exudyn_ffrf_ladder(name: str, ref, quick: bool, repeat: int) -> list[dict]:
     The body carries the same mode set, modal mass and stiffness as symflex's
     (:mod:`exudyn_ffrf`), so both codes solve the same equations of motion and
     the error of each run is taken against the same reference ``ref`` (the
-    tracked link-1 tip of symflex at its reference tolerance). Timed: the
-    whole call (the model is built in each, as for the ANCF ladder).
+    tracked point of symflex at its reference tolerance: link 1's tip, the
+    rod's mid-point). Timed: the whole call (the model is built in each, as
+    for the ANCF ladder).
     """
     import exudyn_ffrf
     from symflex.model import load_model
     from symflex.pipeline import flexible_invariants
 
     system = load_model(EXAMPLES / f"{name}.toml")
-    inertia = flexible_invariants(system)["link1"]
+    fn, body, key = EXUDYN_FFRF_MODELS[name]
+    fn = getattr(exudyn_ffrf, fn)
+    inertia = flexible_invariants(system)[body]
     steps = EXUDYN_FFRF_STEPS[name][1::2] if quick else EXUDYN_FFRF_STEPS[name]
     out = []
     for n in steps:
-        wall, res = median_time(lambda: exudyn_ffrf.double_pendulum(system, inertia, n, 201), repeat)
-        out.append({"tol": 1.0 / n, "n_steps": n, "wall_s": wall, "err": error(res.points["B"], ref[:, :2])})
+        wall, res = median_time(lambda: fn(system, inertia, n, 201), repeat)
+        out.append({"tol": 1.0 / n, "n_steps": n, "wall_s": wall, "err": error(res.points[key], ref[:, :2])})
     return out
 
 
@@ -319,16 +328,20 @@ EXUDYN_NOTE = (
     "Exudyn peer: ObjectANCFCable2D, 16 elements, generalised-alpha at constant steps; a different model "
     "(nonlinear FE: finite rotations, axial stretch, 64-68 nodal DOF) than symflex's 3-mode reduced body, so its "
     "error is against its own converged run (64000 / 32000 steps), symflex's against its own (reltol 1e-12 / 1e-11); "
-    "the model difference itself is part 4. ObjectFFRFreducedOrder with symflex's own 3 modes: next note (double "
-    "pendulum; the slider crank's is not built)."
+    "the model difference itself is part 4. ObjectFFRFreducedOrder with symflex's own 3 modes (both models): next "
+    "note."
 )
 
 EXUDYN_FFRF_NOTE = (
-    "Exudyn FFRF peer (double pendulum): ObjectFFRFreducedOrder on a lumped stand-in mesh of link1 (40 "
-    "Gauss-Legendre stations with masses rhoA*w_i plus massless pin and tip stations, each doubled at z = +-1 mm; "
-    "mode basis symflex's Phi(x_i), K = M Phi diag(omega^2) Phi^T M, so the modal mass is I and the modal "
-    "stiffness diag(omega^2) as symflex's), planar by CoordinateConstraints on the frame's z, e1, e2, pins "
-    "ObjectJointRevolute2D on MarkerSuperElementPosition, gravity as nodal loads; generalised-alpha at constant "
-    "steps. The same reduced model as symflex's, so its error is against symflex's converged reference; it "
-    "converges to it at second order (16000 steps: 2.2e-7 m)."
+    "Exudyn FFRF peer (both models): ObjectFFRFreducedOrder on a lumped stand-in mesh of the flexible body "
+    "(double pendulum: link1, 3 pinned-free modes, frame tangent at the pin; slider crank: rod, 3 pinned-pinned "
+    "modes, frame the chord) of 40 Gauss-Legendre stations with masses rhoA*w_i plus massless end stations (and "
+    "the rod's mid-point), each doubled at z = +-1 mm; mode basis symflex's Phi(x_i), K = M Phi diag(omega^2) "
+    "Phi^T M, so the modal mass is I and the modal stiffness diag(omega^2) as symflex's; planar by "
+    "CoordinateConstraints on the frame's z, e1, e2, pins ObjectJointRevolute2D on MarkerSuperElementPosition; "
+    "double pendulum gravity as nodal loads; slider crank: crank, drive and slider as the ANCF model's, the rod "
+    "starting undeformed with the loop's rigid-body speeds; generalised-alpha at constant steps. The same reduced "
+    "model as symflex's, so its error is against symflex's converged reference; it converges to it at second "
+    "order (double pendulum link-1 tip, 16000 steps: 2.2e-7 m; slider crank rod mid-point, 6400 steps: 1.0e-6 m, "
+    "12800: 2.6e-7 m)."
 )
