@@ -198,7 +198,7 @@ def double_pendulum(system, inertia, n_steps: int, n_out: int = 201, t_end: floa
     mbs.AddObject(ii.ObjectJointRevolute2D(markerNumbers=[m_g0, m_pin]))
 
     n_2 = mbs.AddNode(ii.NodeRigidBody2D(referenceCoordinates=[L + xc, 0.0, 0.0]))
-    o_2 = mbs.AddObject(ii.ObjectRigidBody2D(physicsMass=link2.mass, physicsInertia=link2.inertia[2][2],
+    o_2 = mbs.AddObject(ii.ObjectRigidBody2D(mass=link2.mass, inertia=link2.inertia[2][2],
                                              nodeNumber=n_2))
     mbs.AddLoad(ii.LoadMassProportional(markerNumber=mbs.AddMarker(ii.MarkerBodyMass(bodyNumber=o_2)),
                                         loadVector=gvec))
@@ -268,7 +268,7 @@ def slider_crank(system, inertia, n_steps: int, n_out: int = 201, t_end: float |
     # Crank: node at its centre of mass, driven at Omega from phi(0) = 0.
     n_c = mbs.AddNode(ii.NodeRigidBody2D(referenceCoordinates=[xc, 0.0, 0.0],
                                          initialVelocities=[0.0, xc * omega, omega]))
-    o_c = mbs.AddObject(ii.ObjectRigidBody2D(physicsMass=crank.mass, physicsInertia=crank.inertia[2][2],
+    o_c = mbs.AddObject(ii.ObjectRigidBody2D(mass=crank.mass, inertia=crank.inertia[2][2],
                                              nodeNumber=n_c))
     m_cA = mbs.AddMarker(ii.MarkerBodyPosition(bodyNumber=o_c, localPosition=[-xc, 0.0, 0.0]))
     m_cB = mbs.AddMarker(ii.MarkerBodyPosition(bodyNumber=o_c, localPosition=[r - xc, 0.0, 0.0]))
@@ -279,7 +279,7 @@ def slider_crank(system, inertia, n_steps: int, n_out: int = 201, t_end: float |
 
     # Slider: a point mass on the rod's end, y = 0 on the track.
     n_s = mbs.AddNode(ii.NodePoint2D(referenceCoordinates=[r + L, 0.0]))
-    mbs.AddObject(ii.ObjectMassPoint2D(physicsMass=slider.mass, nodeNumber=n_s))
+    mbs.AddObject(ii.ObjectMassPoint2D(mass=slider.mass, nodeNumber=n_s))
     m_s = mbs.AddMarker(ii.MarkerNodePosition(nodeNumber=n_s))
     mbs.AddObject(ii.ObjectJointRevolute2D(markerNumbers=[m_B, m_s]))
     m_sy = mbs.AddMarker(ii.MarkerNodeCoordinate(nodeNumber=n_s, coordinate=1))
