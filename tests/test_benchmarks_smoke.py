@@ -122,6 +122,42 @@ def test_exudyn_ffrf_with_symflex_modes_matches_symflex():
     assert err < 3e-5, err
 
 
+
+def test_exudyn_ffrf_slider_crank_converges_to_symflex():
+    """ObjectFFRFreducedOrder carrying symflex's 3 pinned-pinned rod modes converges to symflex's mid-point.
+
+    Same reduced model in both codes, so the difference is Exudyn's step
+    error, second order against symflex's reference (reltol 1e-11): 400 steps
+    2.27e-4 m, 800: 5.65e-5, 1600: 1.43e-5, 3200: 3.76e-6, 6400: 1.03e-6,
+    12800: 2.64e-7, 102400: 4.2e-9 (Richardson of the last two: 1.2e-10 m;
+    the mid-point deflects up to 5.9 mm from the chord). Hence the bound
+    7e-5 m at 800 steps (5.65e-5 measured) and the error ratio 400 -> 800
+    steps of 4 (4.02 measured): a wrong frame, initial speed or modal mass
+    would leave a step-independent error and the ratio would drop toward 1.
+    """
+    pytest.importorskip("exudyn")
+    import exudyn_ffrf
+    import numpy as np
+    import simulation
+
+    from symflex.model import load_model
+    from symflex.pipeline import flexible_invariants
+
+    case = simulation.build_case("slider_crank")
+    _, ref = simulation.symflex_run(case, case.ref_tol)
+    system = load_model(BENCH.parent / "examples" / "slider_crank.toml")
+    inv = flexible_invariants(system)["rod"]
+    coarse, fine = (exudyn_ffrf.slider_crank(system, inv, n) for n in (400, 800))
+    assert fine.t == pytest.approx(np.linspace(0.0, case.t_end, case.n_out), abs=1e-12)
+    # The rod's end A rides on the driven crank pin, its end B on the track y = 0.
+    r, omega = 0.152, 150.0
+    pin = np.c_[r * np.cos(omega * fine.t), r * np.sin(omega * fine.t)]
+    assert fine.points["A"] == pytest.approx(pin, abs=1e-9)
+    assert fine.points["B"][:, 1] == pytest.approx(np.zeros(fine.t.size), abs=1e-9)
+    err = [float(np.max(np.linalg.norm(res.points["mid"] - ref[:, :2], axis=1))) for res in (coarse, fine)]
+    assert err[1] < 7e-5, err
+    assert 3.5 < err[0] / err[1] < 4.5, err
+
 def test_memory_part_measures_a_fresh_process_per_case():
     """One tiny chain (1 link, 1 mode) against Kane + PyDy, through run.measure, JSON and Markdown."""
     pytest.importorskip("pydy")
