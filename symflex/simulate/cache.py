@@ -32,6 +32,7 @@ from typing import Any, Callable, Hashable
 import casadi
 
 from symflex.simulate.compiled import compiled_dae_function
+from symflex.simulate.explicit import ExplicitLibrary, explicit_library
 from symflex.simulate.formulation import Dae, Formulation, build_dae
 from symflex.simulate.initial import ConsistencySolver
 from symflex.simulate.model import CasadiModel, validate_model
@@ -97,6 +98,13 @@ class ModelSetup:
         self._base: dict[str, casadi.Function] = {}
         self._maps = Bounded(4 * _KEEP)
         self._daes = Bounded()
+        self._explicit = None
+
+    def explicit(self) -> ExplicitLibrary:
+        """The compiled Dormand-Prince library of the model (see :mod:`symflex.simulate.explicit`), loaded once."""
+        if self._explicit is None:
+            self._explicit = explicit_library(self.model)
+        return self._explicit
 
     def mapped(self, what: str, n: int, build: Callable[[], casadi.Function]) -> casadi.Function:
         """``build()`` (built once per ``what``) mapped over ``n`` samples (built once per ``n``)."""

@@ -5,16 +5,16 @@ from __future__ import annotations
 import time
 from typing import Any, Mapping, Sequence
 
-import casadi
 import numpy as np
 
 from symflex.errors import SimulationError
 from symflex.simulate.cache import model_setup
-from symflex.simulate.formulation import Formulation, constraint_kinematics
+from symflex.simulate.formulation import Formulation
 from symflex.simulate.initial import Selection, Values, consistent_initial_values
 from symflex.simulate.integrate import integrate_dae
 from symflex.simulate.model import CasadiModel
 from symflex.simulate.projection import project_samples, projection_functions
+from symflex.simulate.sampling import post_function, residual_function, residuals, sample
 from symflex.simulate.trajectory import Trajectory
 
 __all__ = ["simulate", "summary", "DEFAULT_FORMULATION"]
@@ -68,8 +68,9 @@ def simulate(
     compiled: bool = False,
     project: bool | None = None,
     angles: Selection = None,
+    integrator: str = "idas",
 ) -> Trajectory:
-    """Simulate ``model`` from consistent initial values with IDAS.
+    """Simulate ``model`` from consistent initial values with IDAS or compiled Dormand-Prince.
 
     Solves
 
@@ -77,8 +78,11 @@ def simulate(
 
         M(y)\\,\\ddot y = h(y, \\dot y, t) + G^T \\lambda, \\qquad g(y, t) = 0
 
-    in the stabilised form chosen by ``formulation`` (see
-    :func:`~symflex.simulate.formulation.build_dae`).
+    with IDAS in the stabilised form chosen by ``formulation`` (see
+    :func:`~symflex.simulate.formulation.build_dae`), or, with
+    ``integrator="dopri5"``, as the index-1 ODE with Baumgarte terms and a
+    projection of every step, integrated by Dormand-Prince 5(4) entirely in
+    compiled C (see :mod:`symflex.simulate.explicit`).
 
     Parameters
     ----------
@@ -99,13 +103,15 @@ def simulate(
     t_grid : sequence of float, optional
         Explicit output grid; overrides ``t0`` and ``n_out``.
     reltol, abstol : float
-        IDAS tolerances.
+        Integrator tolerances.
     max_num_steps : int
-        IDAS step limit per output interval.
+        Step limit per output interval (IDAS); ``dopri5`` allows
+        ``max_num_steps * (n_out - 1)`` steps over the whole run.
     formulation : Formulation or str
-        ``"ggl"`` (default, smallest drift) or ``"baumgarte"``.
+        ``"ggl"`` (default, smallest drift) or ``"baumgarte"`` (IDAS only).
     baumgarte : (alpha, beta)
-        Baumgarte rates in 1/s.
+        Baumgarte rates in 1/s (the ``"baumgarte"`` formulation, and
+        ``dopri5`` on closed loops).
     p_values : array, optional
         Parameter values (default ``model.p_values``).
     n_chunks : int
@@ -115,7 +121,9 @@ def simulate(
         chunks), and a failure is still located exactly by re-running the
         failed chunk step by step.
     integrator_options : mapping, optional
-        Further IDAS options, passed through to ``casadi.integrator``.
+        Further IDAS options, passed through to ``casadi.integrator``; for
+        ``dopri5``: ``h0`` (first step), ``hmax`` (largest step),
+        ``proj_tol`` (default 1e-12), ``proj_maxit`` (default 8).
     compiled : bool
         Let IDAS call the DAE and its Jacobian as compiled C (gcc, built once
         per model and cached, see :mod:`symflex.simulate.compiled`) instead of
@@ -141,6 +149,15 @@ def simulate(
     angles : sequence of int or str, optional
         Angles the initial assembly may move when restarting (see
         :func:`~symflex.simulate.initial.consistent_initial_values`).
+    integrator : {"idas", "dopri5"}
+        ``"idas"`` (default): variable-order BDF, for stiff and non-stiff
+        models. ``"dopri5"``: explicit Dormand-Prince 5(4) with dense output,
+        the whole loop in compiled C (always compiled; ``compiled`` and
+        ``formulation`` do not apply). For non-stiff models: its step is
+        bounded by the highest modal frequency (:math:`h \\lesssim 3.3/\\omega_{max}`);
+        ``stats["stiff"]`` reports when its stiffness test fired. With
+        ``project`` (default on closed loops) every accepted step and every
+        output sample is projected onto the constraints in C.
 
     Returns
     -------
@@ -171,9 +188,16 @@ def simulate(
         raise SimulationError(f"has {p.size} entries for {model.np} parameters", item="p_values",
                               fix="give one value per parameter")
 
+    if integrator not in INTEGRATORS:
+        raise SimulationError(f"unknown integrator {integrator!r}", item="integrator",
+                              fix=f"use one of: {', '.join(INTEGRATORS)}")
     solver = setup.solver
     iv = consistent_initial_values(model, y0, yd0, fixed=fixed, fixed_speeds=fixed_speeds, t0=grid[0],
                                    p_values=p, solver=solver, angles=angles)
+    if integrator == "dopri5":
+        return _simulate_dopri5(setup, iv, grid, p, start, reltol=reltol, abstol=abstol,
+                                max_num_steps=max_num_steps, baumgarte=baumgarte,
+                                options=integrator_options, project=project)
     dae_setup = setup.dae(formulation, baumgarte)
     dae = dae_setup.dae
     ny, n_mu = model.ny, dae.mu_slice.stop - dae.mu_slice.start
@@ -199,14 +223,14 @@ def simulate(
     raw: dict = {}
     n = grid.size
     if project:
-        raw = _residuals(setup.mapped("residuals", n, lambda: _residual_function(model)), Y, YD, grid, p)
+        raw = residuals(setup.mapped("residuals", n, lambda: residual_function(model)), Y, YD, grid, p)
         pos, vel = (setup.mapped(what, n, lambda i=i: projection_functions(model)[i])
                     for i, what in enumerate(("proj_pos", "proj_vel")))
         proj = project_samples(model, Y, YD, grid, p, functions=(pos, vel))
         Y, YD = proj.y, proj.yd
         extra = {"projection_iterations": proj.iterations, "projection_max_dy": proj.max_dy,
                  "projection_max_dyd": proj.max_dyd, "projection_converged": proj.converged}
-    samples = _sample(model, setup.mapped("post", n, lambda: _post_function(model)), Y, YD, grid, p)
+    samples = sample(model, setup.mapped("post", n, lambda: post_function(model)), Y, YD, grid, p)
     return Trajectory(
         name=model.name, coordinate_names=model.coordinate_names, t=grid, y=Y, yd=YD, lam=lam,
         position_residual=samples["g"], velocity_residual=samples["gdot"], energy=samples["energy"],
@@ -217,40 +241,41 @@ def simulate(
     )
 
 
-def _residual_function(model: CasadiModel) -> casadi.Function:
-    """``residuals(y, yd, t, p) -> (g, gdot)``."""
-    kin = constraint_kinematics(model)
-    return casadi.Function("residuals", [model.y, model.yd, model.t, model.p], [kin.g, kin.gdot])
+#: The integrators :func:`simulate` accepts.
+INTEGRATORS = ("idas", "dopri5")
+_DOPRI5_OPTIONS = ("h0", "hmax", "proj_tol", "proj_maxit")
 
 
-def _residuals(f: casadi.Function, Y: np.ndarray, YD: np.ndarray, t: np.ndarray, p: np.ndarray) -> dict:
-    """:math:`\\max_i|g_i|` and :math:`\\max_i|\\dot g_i|` at every output time (``f``: :func:`_residual_function` mapped)."""
-    n = t.size
-    g, gdot = (np.asarray(o, dtype=float).reshape(-1, n)
-               for o in f(Y.T, YD.T, t.reshape(1, -1), np.tile(p.reshape(-1, 1), (1, n))))
-    return {"g": np.max(np.abs(g), axis=0), "gdot": np.max(np.abs(gdot), axis=0)}
-
-
-def _post_function(model: CasadiModel) -> casadi.Function:
-    """``post(y, yd, t, p) -> (g, gdot, energy, kinetic, *outputs)`` in the order of ``model.outputs``."""
-    kin = constraint_kinematics(model)
-    kinetic = 0.5 * casadi.mtimes([model.yd.T, model.M, model.yd])
-    exprs = [kin.g, kin.gdot, model.energy, kinetic, *(model.outputs[k] for k in model.outputs)]
-    return casadi.Function("post", [model.y, model.yd, model.t, model.p], exprs)
-
-
-def _sample(model: CasadiModel, f: casadi.Function, Y: np.ndarray, YD: np.ndarray, t: np.ndarray,
-            p: np.ndarray) -> dict:
-    """Residuals, energies and outputs at every output time (``f``: :func:`_post_function` mapped)."""
-    names = list(model.outputs)
-    n = t.size
-    out = f(Y.T, YD.T, t.reshape(1, -1), np.tile(p.reshape(-1, 1), (1, n)))
-    out = [np.asarray(o, dtype=float).reshape(-1, n) for o in out]
-    level = (lambda a: np.max(np.abs(a), axis=0)) if model.ng else (lambda a: np.zeros(n))
-    return {
-        "g": level(out[0]), "gdot": level(out[1]), "energy": out[2][0], "kinetic": out[3][0],
-        "outputs": {k: out[4 + i].T.copy() for i, k in enumerate(names)},
-    }
+def _simulate_dopri5(setup, iv, grid: np.ndarray, p: np.ndarray, start: float, *, reltol: float, abstol: float,
+                     max_num_steps: int, baumgarte: tuple[float, float], options: Mapping[str, Any] | None,
+                     project: bool | None) -> Trajectory:
+    """The ``integrator="dopri5"`` branch of :func:`simulate`: one call into the compiled library."""
+    model = setup.model
+    options = dict(options or {})
+    unknown = sorted(set(options) - set(_DOPRI5_OPTIONS))
+    if unknown:
+        raise SimulationError(f"unknown dopri5 option(s) {', '.join(map(repr, unknown))}", item="integrator_options",
+                              fix=f"use only {', '.join(_DOPRI5_OPTIONS)}")
+    project = bool(model.ng) if project is None else bool(project) and bool(model.ng)
+    lib = setup.explicit()
+    res = lib.run(np.concatenate([iv.y, iv.yd]), grid, p, rtol=reltol, atol=abstol, baumgarte=baumgarte,
+                  max_steps=int(max_num_steps) * (grid.size - 1), project=project,
+                  **{k: float(v) if k != "proj_maxit" else int(v) for k, v in options.items()})
+    ny = model.ny
+    Y, YD = res.x[:, :ny], res.x[:, ny:]
+    st = res.stats
+    # The names summary() reads (IDAS's), then dopri5's own counters.
+    stats = {"nsteps": st["n_accepted"], "nfevals": st["n_ode"], "nlinsetups": 0, "nniters": 0,
+             "netfails": st["n_rejected"], "nncfails": 0, "chunks": 1, "newton_init": iv.newton_iterations,
+             **{f"dopri5_{k}": v for k, v in st.items() if k not in ("status", "t_fail")},
+             "stiff": bool(st["stiff"]), "integrator": "dopri5"}
+    samples = lib.sample(res.x, grid, p)
+    return Trajectory(
+        name=model.name, coordinate_names=model.coordinate_names, t=grid, y=Y, yd=YD, lam=res.lam,
+        position_residual=samples["g"], velocity_residual=samples["gdot"], energy=samples["energy"],
+        kinetic=samples["kinetic"], outputs=samples["outputs"], stats=stats,
+        wall_s=time.perf_counter() - start, formulation="index1", projected=project,
+    )
 
 
 def summary(traj: Trajectory) -> dict:

@@ -1,0 +1,302 @@
+r"""The whole integration in compiled C: Dormand-Prince 5(4) over the generated model.
+
+``simulate(..., integrator="dopri5")`` writes the equations of motion as the
+first-order system :math:`x = (y, \dot y)`,
+
+.. math::
+
+    \dot x = \begin{bmatrix} \dot y \\ \ddot y \end{bmatrix}, \qquad
+    \begin{bmatrix} M & G^T \\ G & 0 \end{bmatrix}
+    \begin{bmatrix} \ddot y \\ -\lambda \end{bmatrix} =
+    \begin{bmatrix} h \\ -\gamma - 2\alpha\,\dot g - \beta^2 g \end{bmatrix}
+
+(:math:`M \ddot y = h` on a tree; :math:`\gamma`, :math:`\dot g` as in
+:class:`~symflex.simulate.formulation.ConstraintKinematics`), generates it
+and, on closed loops, one Newton step of the minimum-norm projection in the
+kinetic-energy metric and the velocity projection,
+
+.. math::
+
+    \Delta y = -M^{-1}G^T (G M^{-1} G^T)^{-1} g, \qquad
+    \Delta \dot y = -M^{-1}G^T (G M^{-1} G^T)^{-1} (G \dot y + g_t),
+
+to C with CasADi (the linear solves are expanded symbolically, so each
+function is straight-line code) and compiles it together with the
+model-independent integrator ``c/sfx_dopri5.c`` into one shared library. One
+``ctypes`` call then runs the whole simulation: the steps, the error control,
+the projection of every accepted step and the dense output at the requested
+times never leave C.
+
+Why: on models of 5-20 coordinates IDAS's own work and CasADi's callback
+layer cost 3-5 us per step against 0.1-0.4 us for the evaluations the step
+needs (benchmarks/README.md, part 3). An explicit method needs no Jacobian
+and no factorisation. It suits the *non-stiff* models that the mode-count
+studies start from (a few modes per body); its step is bounded by the
+highest modal frequency, :math:`h \lesssim 3.3/\omega_\text{max}`, so stiff
+models (many modes, stiff joints) belong to IDAS. The integrator reports when
+its stiffness test fires (``stats["stiff"]``).
+
+The library is cached as the DAE library of :mod:`symflex.simulate.compiled`
+(under :func:`~symflex.simulate.compiled.cache_directory`, by the SHA-256 of
+the source), and kept loaded per process.
+"""
+
+from __future__ import annotations
+
+import ctypes
+import hashlib
+from dataclasses import dataclass
+from importlib import resources
+from pathlib import Path
+
+import casadi
+import numpy as np
+
+from symflex.atomic import write_files_atomically
+from symflex.errors import SimulationError
+from symflex.numeric.codegen import compile_shared, render_c
+from symflex.simulate.compiled import cache_directory
+from symflex.simulate.formulation import constraint_kinematics
+from symflex.simulate.model import CasadiModel
+from symflex.simulate.sampling import flat_sizes, post_flat_function, split_flat
+
+__all__ = ["ExplicitLibrary", "explicit_functions", "explicit_library", "integrator_source", "Dopri5Result"]
+
+#: C symbol prefix of the model functions inside the library.
+PREFIX = "sfx_"
+#: Work array of the integrator: 14 state vectors (7 stages, state, new state, stage argument, 4 dense-output terms, scratch).
+WORK_VECTORS = 14
+
+STATUS_TEXT = {
+    1: ("step limit reached", "raise max_num_steps, or use integrator='idas' if the model is stiff"),
+    2: ("step size fell below round-off", "the model is stiff or singular here: use integrator='idas'"),
+    3: ("the state became inf or nan", "check the model and the initial values; try integrator='idas'"),
+    4: ("the projection onto the constraints did not converge",
+        "the mechanism may be near a singular position; try integrator='idas'"),
+    5: ("a model function failed", "regenerate the model; report this if it persists"),
+    6: ("bad grid or tolerances", "give an increasing grid and positive tolerances"),
+}
+
+
+class _Options(ctypes.Structure):
+    _fields_ = [("rtol", ctypes.c_double), ("atol", ctypes.c_double), ("h0", ctypes.c_double),
+                ("hmax", ctypes.c_double), ("max_steps", ctypes.c_long), ("project_steps", ctypes.c_int),
+                ("project_samples", ctypes.c_int), ("proj_tol", ctypes.c_double), ("proj_maxit", ctypes.c_int)]
+
+
+class _Stats(ctypes.Structure):
+    _fields_ = [("n_steps", ctypes.c_long), ("n_accepted", ctypes.c_long), ("n_rejected", ctypes.c_long),
+                ("n_ode", ctypes.c_long), ("n_ode_samples", ctypes.c_long), ("n_proj_pos", ctypes.c_long),
+                ("n_proj_vel", ctypes.c_long), ("proj_max_iter", ctypes.c_int), ("proj_max_g", ctypes.c_double),
+                ("n_stiff", ctypes.c_long), ("stiff", ctypes.c_int), ("status", ctypes.c_int),
+                ("t_fail", ctypes.c_double), ("h_last", ctypes.c_double)]
+
+
+def integrator_source() -> dict[str, bytes]:
+    """The model-independent integrator: ``{"sfx_dopri5.h": ..., "sfx_dopri5.c": ...}``."""
+    folder = resources.files("symflex.simulate") / "c"
+    return {name: (folder / name).read_bytes() for name in ("sfx_dopri5.h", "sfx_dopri5.c")}
+
+
+def explicit_functions(model: CasadiModel, prefix: str = PREFIX) -> list[casadi.Function]:
+    """The functions the C integrator calls, as CasADi SX functions.
+
+    Parameters
+    ----------
+    model : CasadiModel
+        Validated model.
+    prefix : str
+        Prefix of the function names.
+
+    Returns
+    -------
+    list of casadi.Function
+        ``<prefix>ode(x, t, p, ab) -> (xdot, lam)`` with ``ab = (alpha, beta)``
+        the Baumgarte rates (unused on a tree, ``lam`` then empty), and on a
+        closed loop ``<prefix>proj_pos(y, t, p) -> (y_new, max|g(y)|)`` (one
+        Newton step) and ``<prefix>proj_vel(y, yd, t, p) -> (yd_new, max|gdot|)``; see the
+        module docstring for the equations.
+    """
+    y, yd, t, p = model.y, model.yd, model.t, model.p
+    ny, ng = model.ny, model.ng
+    x = casadi.vertcat(y, yd)
+    ab = casadi.SX.sym("ab", 2)
+    if ng == 0:
+        ydd = casadi.solve(model.M, model.h)
+        ode = casadi.Function(f"{prefix}ode", [x, t, p, ab], [casadi.vertcat(yd, ydd), casadi.SX(0, 1)],
+                              ["x", "t", "p", "ab"], ["xdot", "lam"])
+        return [ode]
+    kin = constraint_kinematics(model)
+    kkt = casadi.blockcat([[model.M, kin.G.T], [kin.G, casadi.SX(ng, ng)]])
+    stab = kin.gamma + 2.0 * ab[0] * kin.gdot + ab[1] ** 2 * kin.g
+    sol = casadi.solve(kkt, casadi.vertcat(model.h, -stab))
+    ode = casadi.Function(f"{prefix}ode", [x, t, p, ab], [casadi.vertcat(yd, sol[:ny]), -sol[ny:]],
+                          ["x", "t", "p", "ab"], ["xdot", "lam"])
+    # M^{-1} G^T (G M^{-1} G^T)^{-1}: the minimum-norm correction in the kinetic-energy metric.
+    MiGt = casadi.solve(model.M, kin.G.T)
+    S = casadi.mtimes(kin.G, MiGt)
+    pos = casadi.Function(f"{prefix}proj_pos", [y, t, p],
+                          [y - casadi.mtimes(MiGt, casadi.solve(S, kin.g)), casadi.norm_inf(kin.g)],
+                          ["y", "t", "p"], ["y_new", "g_max"])
+    vel = casadi.Function(f"{prefix}proj_vel", [y, yd, t, p],
+                          [yd - casadi.mtimes(MiGt, casadi.solve(S, kin.gdot)), casadi.norm_inf(kin.gdot)],
+                          ["y", "yd", "t", "p"], ["yd_new", "gdot_max"])
+    return [ode, pos, vel]
+
+
+GLUE_C = """\
+/* symflex: the integrator bound to model {name}; generated, do not edit. */
+#include "{stem}.c"
+#include "sfx_dopri5.c"
+
+int {prefix}simulate(const double* x0, const double* p, const double* ab, const double* grid, long n_grid,
+                  const sfx_options* opt, double* X, double* LAM, double* work, double* w, sfx_int* iw,
+                  sfx_stats* stats) {{
+  sfx_model m = {{{ny}, {np}, {nlam}, {prefix}ode, {proj_pos}, {proj_vel}, w, iw}};
+  return sfx_dopri5(&m, x0, p, ab, grid, n_grid, opt, X, LAM, work, stats);
+}}
+
+/* Residuals, energies and outputs at every sample: OUT row j = {prefix}post(X row j). */
+int {prefix}sample(const double* X, const double* grid, long n_grid, const double* p, double* OUT,
+                   double* w, sfx_int* iw) {{
+  for (long j = 0; j < n_grid; ++j) {{
+    const double* arg[4] = {{X + j * {nx}, X + j * {nx} + {ny}, grid + j, p}};
+    double* res[1] = {{OUT + j * {nout}}};
+    if ({prefix}post(arg, res, iw, w, 0)) return 1;
+  }}
+  return 0;
+}}
+"""
+
+
+def render_library(model: CasadiModel, prefix: str = PREFIX) -> tuple[dict[str, bytes], list[casadi.Function]]:
+    """The C files of the library: the model functions, the integrator and the glue ``<prefix>simulate``."""
+    fns = explicit_functions(model, prefix)
+    post = post_flat_function(model, f"{prefix}post")
+    stem = f"{prefix}funcs"
+    files = {k: v for k, v in render_c([*fns, post], name=stem).items() if k.endswith((".c", ".h"))}
+    files.update(integrator_source())
+    closed = len(fns) == 3
+    glue = GLUE_C.format(name=model.name, stem=stem, prefix=prefix, ny=model.ny, nx=2 * model.ny, np=model.np,
+                         nlam=model.ng, nout=post.nnz_out(0),
+                         proj_pos=f"{prefix}proj_pos" if closed else "NULL",
+                         proj_vel=f"{prefix}proj_vel" if closed else "NULL")
+    files[f"{prefix}simulate.c"] = glue.encode()
+    return files, [*fns, post]
+
+
+@dataclass(frozen=True)
+class Dopri5Result:
+    """The raw output of one C run.
+
+    Attributes
+    ----------
+    x : numpy.ndarray
+        States at the grid times, shape ``(n, 2 ny)``.
+    lam : numpy.ndarray
+        Multipliers at the grid times, shape ``(n, ng)``.
+    stats : dict
+        The integrator's counters (see ``sfx_stats`` in ``sfx_dopri5.h``).
+    """
+
+    x: np.ndarray
+    lam: np.ndarray
+    stats: dict
+
+
+class ExplicitLibrary:
+    """A loaded integrator library of one model."""
+
+    def __init__(self, so_path: Path, model: CasadiModel, functions: list[casadi.Function]):
+        self.so_path = so_path
+        self.ny, self.np, self.ng = model.ny, model.np, model.ng
+        self.has_projection = model.ng > 0
+        self._model = model
+        self._sizes = flat_sizes(model)
+        self._lib = ctypes.CDLL(str(so_path))
+        self._run = getattr(self._lib, f"{PREFIX}simulate")
+        self._run.restype = ctypes.c_int
+        self._sample = getattr(self._lib, f"{PREFIX}sample")
+        self._sample.restype = ctypes.c_int
+        # Work arrays sized for the largest of the model's functions; reused across calls
+        # (this object is not for concurrent use from several threads).
+        self._w = np.zeros(max(f.sz_w() for f in functions) + 16)
+        self._iw = np.zeros(max(f.sz_iw() for f in functions) + 16, dtype=np.int64)
+        self._work = np.zeros(WORK_VECTORS * 2 * self.ny)
+
+    def run(self, x0: np.ndarray, grid: np.ndarray, p: np.ndarray, *, rtol: float, atol: float,
+            baumgarte: tuple[float, float] = (10.0, 10.0), max_steps: int = 10**7, h0: float = 0.0,
+            hmax: float = 0.0, project: bool = True, proj_tol: float = 1e-12, proj_maxit: int = 8) -> Dopri5Result:
+        """Integrate from ``x0`` at ``grid[0]`` over ``grid``.
+
+        Raises
+        ------
+        SimulationError
+            On any failure of the integrator, with its time and the fix.
+        """
+        c = np.ascontiguousarray
+        x0 = c(np.asarray(x0, dtype=float).reshape(-1))
+        grid = c(np.asarray(grid, dtype=float).reshape(-1))
+        p = c(np.asarray(p, dtype=float).reshape(-1))
+        ab = c(np.asarray(baumgarte, dtype=float).reshape(2))
+        X = np.empty((grid.size, 2 * self.ny))
+        LAM = np.zeros((grid.size, self.ng))
+        opt = _Options(float(rtol), float(atol), float(h0), float(hmax), int(max_steps), int(project),
+                       int(project), float(proj_tol), int(proj_maxit))
+        st = _Stats()
+        ptr = lambda a: a.ctypes.data_as(ctypes.c_void_p)
+        status = self._run(ptr(x0), ptr(p), ptr(ab), ptr(grid), ctypes.c_long(grid.size), ctypes.byref(opt),
+                           ptr(X), ptr(LAM), ptr(self._work), ptr(self._w), ptr(self._iw), ctypes.byref(st))
+        stats = {name: getattr(st, name) for name, _ in _Stats._fields_}
+        if status:
+            what, fix = STATUS_TEXT.get(status, (f"status {status}", "report this"))
+            raise SimulationError(f"dopri5 stopped at t={st.t_fail:.9g}: {what} "
+                                  f"({st.n_steps} steps, last step {st.h_last:.3g} s)", item="integrator", fix=fix)
+        return Dopri5Result(X, LAM, stats)
+
+    def sample(self, X: np.ndarray, grid: np.ndarray, p: np.ndarray) -> dict:
+        """Residuals, energies and outputs at the rows of ``X`` (as :func:`symflex.simulate.sampling.sample`)."""
+        X = np.ascontiguousarray(X, dtype=float)
+        grid = np.ascontiguousarray(grid, dtype=float).reshape(-1)
+        p = np.ascontiguousarray(p, dtype=float).reshape(-1)
+        out = np.empty((grid.size, sum(self._sizes)))
+        ptr = lambda a: a.ctypes.data_as(ctypes.c_void_p)
+        if self._sample(ptr(X), ptr(grid), ctypes.c_long(grid.size), ptr(p), ptr(out), ptr(self._w), ptr(self._iw)):
+            raise SimulationError("the compiled output function failed", item="integrator",
+                                  fix="regenerate the model; report this if it persists")
+        return split_flat(self._model, out, self._sizes)
+
+
+# Loaded libraries of this process, keyed by the serialized model functions.
+_LOADED: dict[str, ExplicitLibrary] = {}
+
+
+def explicit_library(model: CasadiModel, cache: Path | None = None,
+                     flags: tuple[str, ...] = ("-O2", "-fPIC", "-shared")) -> ExplicitLibrary:
+    """The compiled integrator library of ``model`` (built once per machine, loaded once per process).
+
+    Parameters
+    ----------
+    model : CasadiModel
+        Validated model.
+    cache : Path, optional
+        Directory of the libraries (default :func:`~symflex.simulate.compiled.cache_directory`).
+    flags : tuple of str
+        gcc flags.
+    """
+    fns = [*explicit_functions(model), post_flat_function(model, f"{PREFIX}post")]
+    folder_root = cache or cache_directory()
+    key = hashlib.sha256("\0".join([f.serialize() for f in fns] + [" ".join(flags), str(folder_root)])
+                         .encode()).hexdigest()
+    if key in _LOADED:
+        return _LOADED[key]
+    files, fns = render_library(model)  # the model functions and the flattened post function
+    digest = hashlib.sha256(b"\0".join(files[k] for k in sorted(files)) + " ".join(flags).encode()).hexdigest()[:20]
+    folder = folder_root / f"dopri5-{digest}"
+    so_path = folder / f"{PREFIX}simulate.so"
+    if not so_path.exists():
+        folder.mkdir(parents=True, exist_ok=True)
+        write_files_atomically({folder / k: v for k, v in files.items()})
+        compile_shared(folder / f"{PREFIX}simulate.c", so_path, flags)
+    _LOADED[key] = ExplicitLibrary(so_path, model, fns)
+    return _LOADED[key]
