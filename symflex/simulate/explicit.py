@@ -20,8 +20,8 @@ kinetic-energy metric and the velocity projection,
     \Delta y = -M^{-1}G^T (G M^{-1} G^T)^{-1} g, \qquad
     \Delta \dot y = -M^{-1}G^T (G M^{-1} G^T)^{-1} (G \dot y + g_t),
 
-to C with CasADi (the linear solves are expanded symbolically, so each
-function is straight-line code) and compiles it together with the
+to C with CasADi (the linear solves are expanded symbolically through
+:func:`ldl`, so each function is straight-line code) and compiles it together with the
 model-independent integrator ``c/sfx_dopri5.c`` into one shared library. One
 ``ctypes`` call then runs the whole simulation: the steps, the error control,
 the projection of every accepted step and the dense output at the requested
@@ -98,8 +98,67 @@ def integrator_source() -> dict[str, bytes]:
     return {name: (folder / name).read_bytes() for name in ("sfx_dopri5.h", "sfx_dopri5.c")}
 
 
+def ldl(A: casadi.SX) -> tuple[list[list], list]:
+    """Symbolic :math:`A = L D L^T` of a symmetric positive definite SX matrix (no pivoting).
+
+    .. math::
+
+        D_j = A_{jj} - \\sum_{k<j} L_{jk}^2 D_k, \\qquad
+        L_{ij} = \\Bigl(A_{ij} - \\sum_{k<j} L_{ik} L_{jk} D_k\\Bigr) / D_j \\quad (i > j).
+
+    About :math:`n^3/6` multiplications, against :math:`\\sim 4n^3/3` for the
+    QR factorisation that ``casadi.solve`` expands symbolically; structural
+    zeros of :math:`A` stay zeros (CasADi folds products with a zero).
+
+    Returns
+    -------
+    L : list of list of SX
+        Unit lower triangle (``L[i][k]`` for ``k < i``).
+    dinv : list of SX
+        :math:`1 / D_j`.
+    """
+    n = A.shape[0]
+    L = [[casadi.SX(0) for _ in range(n)] for _ in range(n)]
+    LD = [[casadi.SX(0) for _ in range(n)] for _ in range(n)]  # L_ik D_k
+    dinv = []
+    for j in range(n):
+        d = A[j, j] - sum((LD[j][k] * L[j][k] for k in range(j)), casadi.SX(0))
+        dinv.append(1.0 / d)
+        for i in range(j + 1, n):
+            a = A[i, j] - sum((L[i][k] * LD[j][k] for k in range(j)), casadi.SX(0))
+            LD[i][j] = a
+            L[i][j] = a * dinv[j]
+    return L, dinv
+
+
+def ldl_solve(factor: tuple[list[list], list], B: casadi.SX) -> casadi.SX:
+    """:math:`A^{-1} B` from :func:`ldl`: forward substitution, scaling by :math:`D^{-1}`, back substitution."""
+    L, dinv = factor
+    n = len(dinv)
+    cols = []
+    for c in range(B.shape[1]):
+        z = [B[i, c] for i in range(n)]
+        for i in range(n):
+            z[i] = z[i] - sum((L[i][k] * z[k] for k in range(i)), casadi.SX(0))
+        z = [z[i] * dinv[i] for i in range(n)]
+        for i in reversed(range(n)):
+            z[i] = z[i] - sum((L[k][i] * z[k] for k in range(i + 1, n)), casadi.SX(0))
+        cols.append(casadi.vertcat(*z))
+    return casadi.horzcat(*cols) if cols else casadi.SX(n, 0)
+
+
 def explicit_functions(model: CasadiModel, prefix: str = PREFIX) -> list[casadi.Function]:
     """The functions the C integrator calls, as CasADi SX functions.
+
+    The accelerations come from the Schur complement of the KKT system, with
+    the symbolic :func:`ldl` of :math:`M` (positive definite) and of
+    :math:`S = G M^{-1} G^T` (positive definite while :math:`G` has full row rank):
+
+    .. math::
+
+        a_0 = M^{-1} h, \\quad X = M^{-1} G^T, \\quad
+        \\lambda = -S^{-1}(\\gamma + 2\\alpha\\dot g + \\beta^2 g + G a_0), \\quad
+        \\ddot y = a_0 + X \\lambda.
 
     Parameters
     ----------
@@ -118,28 +177,28 @@ def explicit_functions(model: CasadiModel, prefix: str = PREFIX) -> list[casadi.
         module docstring for the equations.
     """
     y, yd, t, p = model.y, model.yd, model.t, model.p
-    ny, ng = model.ny, model.ng
+    ng = model.ng
     x = casadi.vertcat(y, yd)
     ab = casadi.SX.sym("ab", 2)
+    mass = ldl(model.M)
+    a0 = ldl_solve(mass, model.h)
     if ng == 0:
-        ydd = casadi.solve(model.M, model.h)
-        ode = casadi.Function(f"{prefix}ode", [x, t, p, ab], [casadi.vertcat(yd, ydd), casadi.SX(0, 1)],
+        ode = casadi.Function(f"{prefix}ode", [x, t, p, ab], [casadi.vertcat(yd, a0), casadi.SX(0, 1)],
                               ["x", "t", "p", "ab"], ["xdot", "lam"])
         return [ode]
     kin = constraint_kinematics(model)
-    kkt = casadi.blockcat([[model.M, kin.G.T], [kin.G, casadi.SX(ng, ng)]])
+    X = ldl_solve(mass, kin.G.T)                       # M^{-1} G^T
+    schur = ldl(casadi.mtimes(kin.G, X))               # G M^{-1} G^T
     stab = kin.gamma + 2.0 * ab[0] * kin.gdot + ab[1] ** 2 * kin.g
-    sol = casadi.solve(kkt, casadi.vertcat(model.h, -stab))
-    ode = casadi.Function(f"{prefix}ode", [x, t, p, ab], [casadi.vertcat(yd, sol[:ny]), -sol[ny:]],
+    lam = -ldl_solve(schur, stab + casadi.mtimes(kin.G, a0))
+    ode = casadi.Function(f"{prefix}ode", [x, t, p, ab], [casadi.vertcat(yd, a0 + casadi.mtimes(X, lam)), lam],
                           ["x", "t", "p", "ab"], ["xdot", "lam"])
-    # M^{-1} G^T (G M^{-1} G^T)^{-1}: the minimum-norm correction in the kinetic-energy metric.
-    MiGt = casadi.solve(model.M, kin.G.T)
-    S = casadi.mtimes(kin.G, MiGt)
+    # X S^{-1} r: the minimum-norm correction in the kinetic-energy metric.
     pos = casadi.Function(f"{prefix}proj_pos", [y, t, p],
-                          [y - casadi.mtimes(MiGt, casadi.solve(S, kin.g)), casadi.norm_inf(kin.g)],
+                          [y - casadi.mtimes(X, ldl_solve(schur, kin.g)), casadi.norm_inf(kin.g)],
                           ["y", "t", "p"], ["y_new", "g_max"])
     vel = casadi.Function(f"{prefix}proj_vel", [y, yd, t, p],
-                          [yd - casadi.mtimes(MiGt, casadi.solve(S, kin.gdot)), casadi.norm_inf(kin.gdot)],
+                          [yd - casadi.mtimes(X, ldl_solve(schur, kin.gdot)), casadi.norm_inf(kin.gdot)],
                           ["y", "yd", "t", "p"], ["yd_new", "gdot_max"])
     return [ode, pos, vel]
 
