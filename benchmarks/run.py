@@ -123,30 +123,38 @@ def markdown(r: dict) -> str:
         lines.append("")
     if "simulation" in r:
         lines += ["### Simulation at equal accuracy", "",
-                  "symflex s: compiled C + IDAS (one-time gcc build excluded); VM: CasADi SX virtual machine. "
-                  "Exudyn's tol column is its step size.", "",
-                  "| model | target err [m] | symflex s | symflex err | symflex tol | symflex VM s | VM err | peer "
-                  "| peer s | peer err | peer tol | ratio peer/symflex | ratio peer/VM |",
-                  "|---|---|---|---|---|---|---|---|---|---|---|---|---|"]
+                  "symflex s: the faster compiled integrator (dopri5: Dormand-Prince with the loop in C; idas: IDAS "
+                  "over the compiled DAE; one-time gcc builds excluded); IDAS s: compiled IDAS alone; VM: IDAS over "
+                  "CasADi's SX virtual machine. Exudyn's tol column is its step size.", "",
+                  "| model | target err [m] | symflex s | integrator | symflex err | symflex tol | IDAS s | VM s | peer "
+                  "| peer s | peer err | peer tol | ratio peer/symflex | ratio peer/IDAS | ratio peer/VM |",
+                  "|---|---|---|---|---|---|---|---|---|---|---|---|---|---|---|"]
         for s in r["simulation"]:
-            lines.append(f"| {s['model']} | {s['target_err']:.0e} | {_f(s['symflex_s'])} | {_f(s['symflex_err'])} | "
-                         f"{_f(s['symflex_tol'])} | {_f(s.get('symflex_vm_s'))} | {_f(s.get('symflex_vm_err'))} | "
+            lines.append(f"| {s['model']} | {s['target_err']:.0e} | {_f(s['symflex_s'])} | "
+                         f"{s.get('symflex_integrator', 'idas')} | {_f(s['symflex_err'])} | "
+                         f"{_f(s['symflex_tol'])} | {_f(s.get('symflex_idas_s'))} | {_f(s.get('symflex_vm_s'))} | "
                          f"{s['peer']} | {_f(s['peer_s'])} | {_f(s['peer_err'])} | "
-                         f"{_f(s['peer_tol'])} | {_f(s['ratio'])} | {_f(s.get('ratio_vm'))} |")
+                         f"{_f(s['peer_tol'])} | {_f(s['ratio'])} | {_f(s.get('ratio_idas'))} | "
+                         f"{_f(s.get('ratio_vm'))} |")
         if r.get("simulation_symflex_compile_s"):
-            lines += ["", "One-time gcc build of the compiled DAE (excluded above): "
+            lines += ["", "One-time gcc builds (excluded above): "
                       + ", ".join(f"{k} {v:.2f} s" for k, v in r["simulation_symflex_compile_s"].items()) + "."]
         lines += [""] + [f"Note: {n}" for n in r["simulation_notes"]] + [""]
     if "overhead" in r:
         lines += ["### Overhead against the C evaluation cost", "",
-                  "| model | symflex | tol | symflex s | steps | n_res | n_jac | t_res us | t_jac us | eval limit s "
-                  "| ratio |",
-                  "|---|---|---|---|---|---|---|---|---|---|---|"]
+                  "IDAS rows: n_res residuals and n_jac iteration matrices. dopri5 rows: n_res right-hand sides "
+                  "(t_res: `ode`, which holds the solve with M or the KKT matrix; t_Mh: M and h alone), plus the "
+                  "projection steps and one `post` per output in the limit; C s / ratio C: the C call alone.", "",
+                  "| model | symflex | tol | symflex s | steps | n_res | n_jac | t_res us | t_jac us | t_Mh us "
+                  "| eval limit s | ratio | C s | ratio C |",
+                  "|---|---|---|---|---|---|---|---|---|---|---|---|---|---|"]
         for o in r["overhead"]:
+            t_mh = o.get("t_Mh_s")
             lines.append(f"| {o['model']} | {o.get('symflex', 'VM')} | {o['tol']:.0e} | {_f(o['symflex_s'])} | "
                          f"{o.get('steps', '-')} | {o['n_res']} | {o['n_jac']} | "
-                         f"{o['t_res_s'] * 1e6:.3g} | {o['t_jac_s'] * 1e6:.3g} | {_f(o['eval_limit_s'])} | "
-                         f"{_f(o['ratio'])} |")
+                         f"{o['t_res_s'] * 1e6:.3g} | {o['t_jac_s'] * 1e6:.3g} | "
+                         f"{_f(t_mh * 1e6 if t_mh else None)} | {_f(o['eval_limit_s'])} | "
+                         f"{_f(o['ratio'])} | {_f(o.get('c_call_s'))} | {_f(o.get('ratio_c'))} |")
         lines.append("")
     if "accuracy" in r:
         lines += ["### Accuracy against Exudyn ANCF", "",

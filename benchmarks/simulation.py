@@ -7,11 +7,12 @@ driven at 150 rad/s) are integrated
 * by symflex: ``simulate`` (IDAS over the CasADi SX functions, and with
   ``compiled=True`` over the compiled C of the DAE and its Jacobian, the
   one-time gcc build excluded; the slider crank in the Baumgarte index-1
-  form),
+  form), and ``simulate(integrator="dopri5")`` (Dormand-Prince 5(4), the
+  whole loop in compiled C, :mod:`symflex.simulate.explicit`),
 * by Exudyn: the ANCF models of :mod:`exudyn_models` (16 elements, a
   ladder of constant step sizes; error against Exudyn's own converged run),
-  and on the double pendulum ``ObjectFFRFreducedOrder`` carrying symflex's
-  own 3 modes (:mod:`exudyn_ffrf`; the same reduced model, so its error is
+  and ``ObjectFFRFreducedOrder`` carrying symflex's own 3 modes on both
+  models (:mod:`exudyn_ffrf`; the same reduced model, so its error is
   against symflex's converged reference, as symflex's own),
 * by sympy ``lambdify`` of the same ``eom.M, eom.h`` (and ``G``,
   :math:`\gamma` for the slider crank) with scipy ``solve_ivp`` (DOP853 and
@@ -42,6 +43,11 @@ from _env import median_time
 
 EXAMPLES = Path(__file__).resolve().parents[1] / "examples"
 TOLERANCES = (1e-4, 1e-5, 1e-6, 1e-7, 1e-8, 1e-9, 1e-10)
+# Dormand-Prince's error per unit tolerance is ~100x below IDAS's on these models, so its ladder starts looser.
+DOPRI5_TOLERANCES = (1e-2, 1e-3) + TOLERANCES
+# The symflex variants of the ladder: key -> (compiled, integrator).
+SYMFLEX_VARIANTS = {"symflex": (False, "idas"), "symflex compiled": (True, "idas"),
+                    "symflex dopri5": (True, "dopri5")}
 BAUMGARTE = (10.0, 10.0)
 
 
@@ -93,17 +99,23 @@ def build_case(name: str) -> Case:
     return Case(name, eom, cm, body, (xs, Phi), ref_tol, t_end, 201, kwargs)
 
 
-def symflex_run(case: Case, tol: float, compiled: bool = False):
+def symflex_run(case: Case, tol: float, compiled: bool = False, integrator: str = "idas"):
     """One symflex simulation; returns (trajectory, tracked point (n_t, 3)).
 
     ``compiled=True``: IDAS over the compiled C of the DAE and its Jacobian
     (built once per model and cached; :func:`run` calls it once before
     timing, so the timings exclude the one-time gcc run).
+    ``integrator="dopri5"``: Dormand-Prince 5(4) with the whole loop in
+    compiled C (the index-1 ODE with the same Baumgarte rates, every step
+    projected on the slider crank; ``formulation`` does not apply).
     """
     from symflex.simulate import simulate
 
+    kwargs = dict(case.sim_kwargs)
+    if integrator != "idas":
+        kwargs.pop("formulation", None)
     traj = simulate(case.cm, case.t_end, n_out=case.n_out, reltol=tol, abstol=tol * 1e-2, compiled=compiled,
-                    **case.sim_kwargs)
+                    integrator=integrator, **kwargs)
     return traj, traj.outputs[f"{case.body}.r"][:, :3]
 
 
@@ -187,20 +199,24 @@ def run(quick: bool, repeat: int) -> dict:
         ref_traj, ref = symflex_run(case, case.ref_tol)
         x0 = np.concatenate([ref_traj.y[0], ref_traj.yd[0]])
         lm = LambdifyModel(case)
-        ladder = {"symflex": [], "symflex compiled": []}
-        t0 = time.perf_counter()
-        symflex_run(case, tols[0], compiled=True)       # one-time gcc build of the DAE (cached)
-        compile_s[name] = time.perf_counter() - t0
-        for key, compiled in (("symflex", False), ("symflex compiled", True)):
-            for tol in tols:
+        ladder = {key: [] for key in SYMFLEX_VARIANTS}
+        for integrator in ("idas", "dopri5"):
+            t0 = time.perf_counter()
+            symflex_run(case, tols[0], True, integrator)   # one-time gcc build (cached)
+            compile_s[f"{name} {integrator}"] = time.perf_counter() - t0
+        for key, (compiled, integrator) in SYMFLEX_VARIANTS.items():
+            key_tols = (DOPRI5_TOLERANCES[::2] if quick else DOPRI5_TOLERANCES) if integrator == "dopri5" else tols
+            for tol in key_tols:
                 try:
-                    wall, (traj, pts) = median_time(lambda: symflex_run(case, tol, compiled), repeat)
+                    wall, (traj, pts) = median_time(lambda: symflex_run(case, tol, compiled, integrator), repeat)
                 except SimulationError as exc:
                     ladder[key].append({"tol": tol, "wall_s": None, "err": None, "failed": str(exc)})
                     continue
                 s = summary(traj)
                 ladder[key].append({"tol": tol, "wall_s": wall, "err": error(pts, ref),
-                                    "n_res": s["rhs_evals"], "n_jac": s["jac_evals"], "steps": s["steps"]})
+                                    "n_res": s["rhs_evals"], "n_jac": s["jac_evals"], "steps": s["steps"],
+                                    **({"stats": {k: v for k, v in traj.stats.items() if k.startswith("dopri5_")},
+                                        "stiff": bool(traj.stats.get("stiff"))} if integrator == "dopri5" else {})})
         for method in methods:
             key = f"lambdify+solve_ivp {method}"
             ladder[key] = []
@@ -219,7 +235,11 @@ def run(quick: bool, repeat: int) -> dict:
         ladders[name] = ladder
         lambdify_keys = [k for k in ladder if k.startswith("lambdify")]
         for target in (1e-4, 1e-6):
-            sf = fastest_at(ladder["symflex compiled"], target)
+            # symflex's headline: the faster of its compiled integrators at the target.
+            best = [(k, fastest_at(ladder[k], target)) for k in ("symflex compiled", "symflex dopri5")]
+            best = [(k, r) for k, r in best if r is not None]
+            sf_key, sf = min(best, key=lambda kr: kr[1]["wall_s"]) if best else (None, None)
+            idas = fastest_at(ladder["symflex compiled"], target)
             vm = fastest_at(ladder["symflex"], target)
             groups = [lambdify_keys] + [[k] for k in (EXUDYN_PEER, EXUDYN_FFRF_PEER) if k in ladder]
             for keys in groups:
@@ -229,12 +249,17 @@ def run(quick: bool, repeat: int) -> dict:
                 rows.append({"model": name, "target_err": target,
                              "symflex_s": sf["wall_s"] if sf else None, "symflex_err": sf["err"] if sf else None,
                              "symflex_tol": sf["tol"] if sf else None,
+                             "symflex_integrator": {"symflex compiled": "idas", "symflex dopri5": "dopri5"}.get(sf_key),
+                             "symflex_idas_s": idas["wall_s"] if idas else None,
+                             "symflex_idas_err": idas["err"] if idas else None,
+                             "symflex_idas_tol": idas["tol"] if idas else None,
                              "symflex_vm_s": vm["wall_s"] if vm else None, "symflex_vm_err": vm["err"] if vm else None,
                              "symflex_vm_tol": vm["tol"] if vm else None,
                              "peer": peer, "peer_s": pr["wall_s"] if pr else None,
                              "peer_err": pr["err"] if pr else None, "peer_tol": pr["tol"] if pr else None,
                              "ratio": (pr["wall_s"] / sf["wall_s"]) if (sf and pr) else None,
-                             "ratio_vm": (pr["wall_s"] / vm["wall_s"]) if (vm and pr) else None})
+                             "ratio_vm": (pr["wall_s"] / vm["wall_s"]) if (vm and pr) else None,
+                             "ratio_idas": (pr["wall_s"] / idas["wall_s"]) if (idas and pr) else None})
         case.x0 = x0
         symflex_best[name] = (case, ladder)
     return {"rows": rows, "ladders": ladders,
@@ -248,8 +273,10 @@ def run(quick: bool, repeat: int) -> dict:
 EXUDYN_PEER = "Exudyn ANCF (ObjectANCFCable2D, 16 el.)"
 EXUDYN_ELEMENTS = 16
 # Step ladders (constant steps of generalised-alpha) and the converged reference's step count.
-EXUDYN_STEPS = {"double_pendulum": ((250, 500, 1000, 2000, 4000, 8000, 16000), 64000),
-                "slider_crank": ((500, 1000, 2000, 4000, 8000), 32000)}
+# Multiples of n_out - 1 = 200, so that Exudyn's sensor times fall on the 201-point output grid (with
+# 250 or 500 steps they drift off it by up to 3 ms and the "error" is mostly that time shift).
+EXUDYN_STEPS = {"double_pendulum": ((200, 400, 1000, 2000, 4000, 8000, 16000), 64000),
+                "slider_crank": ((400, 1000, 2000, 4000, 8000), 32000)}
 
 
 def exudyn_available() -> bool:
@@ -291,8 +318,9 @@ EXUDYN_FFRF_PEER = "Exudyn FFRF (ObjectFFRFreducedOrder, symflex's 3 modes)"
 # Constant-step ladders of generalised-alpha on the FFRF models (the reduced bodies have omega_3 = 449 rad/s,
 # 7351 rad/s). Slider crank: 400 .. 12800 steps give 2.3e-4 .. 2.6e-7 m (6400: 1.03e-6), multiples of 200 so
 # that the 201 outputs fall on steps.
-EXUDYN_FFRF_STEPS = {"double_pendulum": (500, 1000, 2000, 4000, 8000, 16000),
-                     "slider_crank": (400, 800, 1600, 3200, 6400, 12800)}
+# (multiples of 200, see EXUDYN_STEPS; 6600 because 6400 misses 1e-6 by 3 % on the slider crank)
+EXUDYN_FFRF_STEPS = {"double_pendulum": (400, 1000, 2000, 4000, 8000, 16000),
+                     "slider_crank": (400, 800, 1600, 3200, 6600, 12800)}
 # Model function, flexible body and tracked point (symflex's tracked point: link 1 tip, rod mid-point).
 EXUDYN_FFRF_MODELS = {"double_pendulum": ("double_pendulum", "link1", "B"),
                       "slider_crank": ("slider_crank", "rod", "mid")}
