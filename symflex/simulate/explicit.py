@@ -307,6 +307,11 @@ class ExplicitLibrary:
         status = self._run(ptr(x0), ptr(p), ptr(ab), ptr(grid), ctypes.c_long(grid.size), ctypes.byref(opt),
                            ptr(X), ptr(LAM), ptr(self._work), ptr(self._w), ptr(self._iw), ctypes.byref(st))
         stats = {name: getattr(st, name) for name, _ in _Stats._fields_}
+        if status == 3 and st.n_steps == 0:
+            raise SimulationError(f"the accelerations at t0={grid[0]:g} are not finite: M or G M^-1 G^T is "
+                                  "singular there", item="integrator",
+                                  fix="remove redundant constraints, check that M is positive definite, "
+                                      "or start away from a singular configuration")
         if status:
             what, fix = STATUS_TEXT.get(status, (f"status {status}", "report this"))
             raise SimulationError(f"dopri5 stopped at t={st.t_fail:.9g}: {what} "

@@ -168,6 +168,7 @@ def consistent_initial_values(
     solver: "ConsistencySolver | None" = None,
     angles: Selection = None,
     elastic: Selection = None,
+    accelerations: bool = True,
 ) -> InitialValues:
     """Correct ``y0``, ``yd0`` onto the constraints and compute ``ydd``, ``lam``.
 
@@ -201,6 +202,11 @@ def consistent_initial_values(
     elastic : sequence of int or str, optional
         Modal coordinates, held at their guesses in a first, rigid assembly
         (default: :func:`elastic_indices`).
+    accelerations : bool
+        Also solve the index-1 system for ``ydd`` and ``lam`` (and check that
+        it is regular). ``False`` leaves them NaN: for an integrator that
+        computes them itself (dopri5 does, in C, and reports a singular
+        system at ``t0`` as a non-finite state).
 
     Returns
     -------
@@ -234,7 +240,7 @@ def consistent_initial_values(
     solver = solver if solver is not None else ConsistencySolver(model)
     return solver.solve(y, yd, float(t0), p, fixed=fixed_idx, fixed_speeds=fixed_v,
                         tol=tol, max_iter=max_iter, angles=angle_indices(model, angles),
-                        elastic=elastic_indices(model, elastic))
+                        elastic=elastic_indices(model, elastic), accelerations=accelerations)
 
 
 class ConsistencySolver:
@@ -264,7 +270,7 @@ class ConsistencySolver:
     def solve(self, y: np.ndarray, yd: np.ndarray, t0: float, p: np.ndarray, *,
               fixed: Sequence[int] = (), fixed_speeds: Sequence[int] = (),
               tol: float = 1e-12, max_iter: int = 100, angles: Sequence[int] = (),
-              elastic: Sequence[int] = ()) -> InitialValues:
+              elastic: Sequence[int] = (), accelerations: bool = True) -> InitialValues:
         """Correct ``y``, ``yd`` (except the fixed entries) and compute ``ydd``, ``lam``.
 
         ``angles`` are the coordinates the assembly restarts may move (none:
@@ -310,6 +316,9 @@ class ConsistencySolver:
                     fix=f"hold fewer speeds fixed (now: {fixed_names}) or give speeds compatible with the constraints",
                 )
 
+        if not accelerations:
+            return InitialValues(t0=float(t0), y=y, yd=yd, ydd=np.full(ny, np.nan), lam=np.full(ng, np.nan),
+                                 position_residual=pres, velocity_residual=vres, newton_iterations=iterations)
         M, h, G, gamma = self._eval(self._dyn, y, yd, t0, p)
         kkt = np.block([[M, -G.T], [G, np.zeros((ng, ng))]])
         rhs = np.concatenate([h.reshape(-1), -gamma.reshape(-1)])

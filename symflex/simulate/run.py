@@ -193,7 +193,8 @@ def simulate(
                               fix=f"use one of: {', '.join(INTEGRATORS)}")
     solver = setup.solver
     iv = consistent_initial_values(model, y0, yd0, fixed=fixed, fixed_speeds=fixed_speeds, t0=grid[0],
-                                   p_values=p, solver=solver, angles=angles)
+                                   p_values=p, solver=solver, angles=angles,
+                                   accelerations=integrator == "idas")
     if integrator == "dopri5":
         return _simulate_dopri5(setup, iv, grid, p, start, reltol=reltol, abstol=abstol,
                                 max_num_steps=max_num_steps, baumgarte=baumgarte,

@@ -136,6 +136,9 @@ int sfx_dopri5(const sfx_model* m, const double* x0, const double* p, const doub
   memcpy(X, x, sizeof(double) * nx);
   if (eval_ode(m, x, t, p, ab, k1, nlam ? LAM : NULL)) return fail(s, SFX_MODEL_ERROR, t);
   s->n_ode++;
+  /* A singular M (or G M^-1 G^T) at the start: no step can succeed. */
+  for (int i = 0; i < nx; ++i)
+    if (!isfinite(k1[i])) return fail(s, SFX_NOT_FINITE, t);
   if (o->h0 > 0.0) {
     h = fmin(o->h0, hmax);
   } else if ((status = initial_step(m, nx, t, x, k1, p, ab, o, hmax, xnew, k2, s, &h))) {
