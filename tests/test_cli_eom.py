@@ -61,6 +61,43 @@ def test_simulate_closed_loop_with_driver(capsys):
     assert doc["final"]["yd"]["crank_pin.rz"] == pytest.approx(150.0, rel=1e-9)
 
 
+def test_simulate_dopri5_agrees_with_idas(capsys):
+    """``--integrator dopri5`` on the slider crank: same final state as IDAS, constraints at round-off."""
+    code, out, _ = run(capsys, "simulate", SC, "--t-end", "0.02", "--integrator", "dopri5", "--reltol", "1e-10")
+    assert code == 0
+    d5 = json.loads(out)
+    assert d5["integrator"] == "dopri5" and d5["formulation"] == "index1" and d5["stiff"] is False
+    # Every accepted step and sample is projected: measured 2.7e-15.
+    assert d5["max_constraint_residual"] < 1e-13
+    code, out, _ = run(capsys, "simulate", SC, "--t-end", "0.02", "--reltol", "1e-10", "--abstol", "1e-12")
+    idas = json.loads(out)
+    assert idas["integrator"] == "idas"
+    # IDAS (GGL, reltol 1e-10, abstol 1e-12) vs dopri5 (reltol 1e-10, the file's abstol 1e-10): measured
+    # 1.4e-10 as the largest difference of a final coordinate.
+    for name, value in idas["final"]["y"].items():
+        assert d5["final"]["y"][name] == pytest.approx(value, abs=1e-9), name
+
+
+def test_simulate_integrator_errors_are_one_line(capsys, tmp_path):
+    code, out, err = run(capsys, "simulate", SC, "--integrator", "dopri5", "--formulation", "ggl")
+    assert code == 2 and out == "" and len(err.strip().splitlines()) == 1
+    assert "slider_crank.toml" in err and "applies to IDAS only" in err and "fix:" in err
+    bad = tmp_path / "bad.toml"
+    bad.write_text(Path(DP).read_text().replace("[simulation]", '[simulation]\nintegrator = "rk4"'))
+    code, out, err = run(capsys, "simulate", str(bad))
+    assert code == 2 and out == "" and len(err.strip().splitlines()) == 1
+    assert "simulation.integrator" in err and "'rk4'" in err and "idas, dopri5" in err
+
+
+def test_simulate_integrator_from_model_file(capsys, tmp_path):
+    model = tmp_path / "dp.toml"
+    model.write_text(Path(DP).read_text().replace("[simulation]", '[simulation]\nintegrator = "dopri5"'))
+    code, out, _ = run(capsys, "simulate", str(model), "--t-end", "0.2")
+    assert code == 0 and json.loads(out)["integrator"] == "dopri5"
+    code, out, _ = run(capsys, "simulate", str(model), "--t-end", "0.2", "--integrator", "idas")
+    assert code == 0 and json.loads(out)["integrator"] == "idas"
+
+
 def test_simulate_bad_output_suffix_is_one_line(capsys, tmp_path):
     code, out, err = run(capsys, "simulate", DP, "--out", str(tmp_path / "x.txt"))
     assert code == 2 and out == "" and "x.txt" in err and len(err.strip().splitlines()) == 1

@@ -1,4 +1,4 @@
-"""``symflex simulate MODEL.toml``: integrate the equations of motion with IDAS.
+"""``symflex simulate MODEL.toml``: integrate the equations of motion (IDAS or compiled dopri5).
 
 Initial values come from the model file's ``[initial]`` and
 ``[initial_speeds]`` tables (see :func:`initial_conditions` for what is held
@@ -10,6 +10,12 @@ End time, output grid and tolerances come from
 The formulation: ``ggl`` (stabilised index 2) by default; with cut joints
 ``auto`` first tries GGL and falls back to Baumgarte's index-1 form when IDAS
 fails with GGL (the JSON says which one ran and why).
+
+The integrator: ``idas`` (default) or ``dopri5`` (``--integrator`` or the
+file's ``[simulation] integrator``): explicit Dormand-Prince 5(4) with the
+whole loop in compiled C, every step projected onto the constraints; for
+non-stiff models (few modes), where it is several times faster than IDAS.
+The formulation does not apply to it.
 
 Prints one JSON document (:func:`symflex.simulate.summary`: ``t_end, steps,
 rhs_evals, wall_s, max_constraint_residual, energy_drift_rel, final, ...``
@@ -28,6 +34,7 @@ from symflex.commands.derive import Prepared, prepare
 from symflex.errors import SimulationError
 from symflex.simulate.from_system import initial_conditions as system_initial_conditions
 from symflex.simulate import Formulation, Trajectory, simulate, summary
+from symflex.simulate.run import INTEGRATORS
 
 
 class FormulationChoice(enum.Enum):
@@ -47,7 +54,7 @@ class OutputFormat(enum.Enum):
 
 def register(subparsers) -> None:
     """Add the ``simulate`` subcommand."""
-    p = subparsers.add_parser("simulate", help="simulate a model with IDAS and print a JSON summary",
+    p = subparsers.add_parser("simulate", help="simulate a model (IDAS or compiled Dormand-Prince) and print a JSON summary",
                               description=__doc__.splitlines()[0])
     p.add_argument("model", help="model file (TOML)")
     p.add_argument("--t-end", type=float, default=None, help="end time (default: [simulation] t_end)")
@@ -63,6 +70,9 @@ def register(subparsers) -> None:
     p.add_argument("--compiled", action="store_true",
                    help="let IDAS call the DAE as compiled C (gcc once per model, cached in $SYMFLEX_CACHE "
                         "or ~/.cache/symflex)")
+    p.add_argument("--integrator", default=None, choices=list(INTEGRATORS),
+                   help="idas (default) or dopri5 (explicit, the loop in compiled C; for non-stiff models); "
+                        "default: [simulation] integrator")
     p.add_argument("--out", metavar="FILE", help="save the trajectory (.npz or .csv)")
     p.add_argument("--json", action="store_true",
                    help="print the JSON document (the default; kept for scripts that pass it)")
@@ -95,10 +105,16 @@ def initial_conditions(prep: Prepared) -> dict:
 
 
 def run_simulation(prep: Prepared, t_end: float, n_out: int, reltol: float, abstol: float,
-                   choice: FormulationChoice, compiled: bool = False) -> tuple[Trajectory, str | None]:
+                   choice: FormulationChoice, compiled: bool = False,
+                   integrator: str = "idas") -> tuple[Trajectory, str | None]:
     """Simulate; return the trajectory and, when GGL was given up for Baumgarte, why."""
     kw = dict(initial_conditions(prep), n_out=n_out, reltol=reltol, abstol=abstol, compiled=compiled)
     kw.pop("unused")
+    if integrator != "idas":
+        if choice is not FormulationChoice.AUTO:
+            raise SimulationError(f"--formulation {choice.value} applies to IDAS only", source=str(prep.system.source),
+                                  item="--formulation", fix="drop --formulation, or use --integrator idas")
+        return simulate(prep.model, t_end, integrator=integrator, **kw), None
     if choice is FormulationChoice.AUTO:
         if not prep.model.ng:
             return simulate(prep.model, t_end, formulation=Formulation.GGL, **kw), None
@@ -127,6 +143,7 @@ def run(args: argparse.Namespace) -> int:
         abstol=sim.abstol if args.abstol is None else args.abstol,
         choice=FormulationChoice(args.formulation),
         compiled=args.compiled,
+        integrator=sim.integrator if args.integrator is None else args.integrator,
     )
     if fmt is OutputFormat.NPZ:
         traj.save_npz(args.out)
@@ -135,6 +152,7 @@ def run(args: argparse.Namespace) -> int:
     doc = {"model": prep.system.name, "source": prep.system.source, **summary(traj),
            "derive_s": prep.derive_s, "convert_s": prep.convert_s,
            "ggl_failed": fallback, "initial_not_coordinates": initial_conditions(prep)["unused"],
-           "compiled": args.compiled, "out": args.out}
+           "compiled": args.compiled, "integrator": traj.stats.get("integrator", "idas"),
+           "stiff": traj.stats.get("stiff"), "out": args.out}
     print(json.dumps(doc, indent=2))
     return 0

@@ -26,7 +26,8 @@ _BODY_KEYS = {
 }
 _MODE_KEYS = {"fem_elements", "damping_ratio", "stiffening", "override"} | {k.value for k in DeformationKind}
 _JOINT_KEYS = {"name", "kind", "parent", "child", "axis", "axis2", "child_axis", "child_axis2"}
-_SIM_KEYS = {"t_end", "n_out", "reltol", "abstol"}
+_SIM_KEYS = {"t_end", "n_out", "reltol", "abstol", "integrator"}
+_INTEGRATORS = ("idas", "dopri5")
 
 
 def load_model(path: str | Path) -> System:
@@ -90,8 +91,7 @@ def system_from_dict(data: dict[str, Any], *, source: str = "api", default_name:
                              for k, v in _table(data, "initial_speeds").items()),
         fixed_initial=tuple(data["fixed_initial"]) if "fixed_initial" in data else None,
         planar=data.get("planar"),
-        simulation=SimulationSettings(**{k: (_whole(v, f"simulation.{k}") if k == "n_out" else
-                                              _number(v, f"simulation.{k}")) for k, v in sim.items()}),
+        simulation=SimulationSettings(**{k: _simulation_value(k, v) for k, v in sim.items()}),
         source=source,
     )
 
@@ -233,6 +233,18 @@ def _table(data: dict, key: str, item: str = "") -> dict:
         raise ModelError(f"'{key}' must be a table", item=f"{item}.{key}" if item else key,
                          fix=f"write [{key}] with name = value lines")
     return value
+
+
+def _simulation_value(key: str, value):
+    """One ``[simulation]`` entry, checked: ``n_out`` whole, ``integrator`` a known name, the rest numbers."""
+    item = f"simulation.{key}"
+    if key == "n_out":
+        return _whole(value, item)
+    if key == "integrator":
+        if value not in _INTEGRATORS:
+            raise ModelError(f"unknown integrator {value!r}", item=item, fix=f"use one of: {', '.join(_INTEGRATORS)}")
+        return value
+    return _number(value, item)
 
 
 def _whole(value, item: str) -> int:

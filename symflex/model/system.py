@@ -19,6 +19,7 @@ class SimulationSettings:
     n_out: int = 201
     reltol: float = 1e-8
     abstol: float = 1e-10
+    integrator: str = "idas"   # or "dopri5" (see symflex.simulate.simulate)
 
 
 @dataclass(frozen=True)
