@@ -90,3 +90,53 @@ def test_c_driver_rejects_bad_arguments(tmp_path):
         assert subprocess.run([str(exe), *["x"] * 11], capture_output=True).returncode == 2
     finally:
         exe.unlink()
+
+
+@needs_gcc
+@pytest.mark.parametrize("name", MODELS)
+def test_c_simulation_matches_python_dopri5(name, tmp_path):
+    """examples/c_driver/simulate.c over the generated integrator = simulate(integrator="dopri5").
+
+    The same C (sfx_dopri5.c and the generated right-hand side and
+    projections) runs in both, built by two compiler runs; on the slider
+    crank the initial state is made consistent in Python first.
+    """
+    from symflex.simulate import consistent_initial_values, simulate
+    from symflex.simulate.from_system import initial_conditions
+
+    prep = prepare(str(ROOT / "examples" / f"{name}.toml"))
+    cm = prep.model
+    folder = ROOT / "examples" / "c_driver"
+    subprocess.run(["make", "-s", "-C", str(folder), f"MODEL={name}", f"DIR={ROOT / 'generated' / name}",
+                    f"sim_{name}"], check=True)
+    exe = tmp_path / f"sim_{name}"
+    shutil.move(str(folder / f"sim_{name}"), exe)
+    kw = initial_conditions(prep.system, cm)
+    t_end, n_out, rtol = 0.05, 11, 1e-9
+    iv = consistent_initial_values(cm, kw.get("y0"), kw.get("yd0"), fixed=kw.get("fixed"),
+                                   fixed_speeds=kw.get("fixed_speeds"))
+    x0 = np.concatenate([iv.y, iv.yd])
+    run = subprocess.run([str(exe), repr(t_end), str(n_out), repr(rtol), *(repr(float(v)) for v in x0)],
+                         capture_output=True, text=True, check=True)
+    rows = np.array([ln.split() for ln in run.stdout.splitlines()], float)
+    traj = simulate(cm, t_end, y0=iv.y, yd0=iv.yd, fixed=range(cm.ny), fixed_speeds=range(cm.ny), n_out=n_out,
+                    reltol=rtol, abstol=rtol * 1e-2, integrator="dopri5")
+    assert rows.shape == (n_out, 1 + 2 * cm.ny)
+    assert np.array_equal(rows[:, 0], traj.t)
+    steps = int(run.stderr.split()[1])
+    assert steps == traj.stats["nsteps"] > 10
+    # Same code, same inputs: the compiler runs may only differ in round-off.
+    ref = np.hstack([traj.y, traj.yd])
+    assert np.allclose(rows[:, 1:], ref, rtol=0, atol=1e-12 * np.abs(ref).max())
+
+
+@needs_gcc
+def test_c_simulation_rejects_bad_arguments(tmp_path):
+    folder = ROOT / "examples" / "c_driver"
+    subprocess.run(["make", "-s", "-C", str(folder), "sim_double_pendulum"], check=True)
+    exe = folder / "sim_double_pendulum"
+    try:
+        assert subprocess.run([str(exe), "1", "2"], capture_output=True).returncode == 2
+        assert subprocess.run([str(exe), "-1", "11", "1e-6", *["0"] * 10], capture_output=True).returncode == 2
+    finally:
+        exe.unlink()

@@ -7,11 +7,20 @@ DIR ?= ../../generated/$(MODEL)
 CC ?= gcc
 CFLAGS ?= -O2 -Wall
 
+MODEL_UP ?= $(shell echo $(MODEL) | tr a-z A-Z)
+
 driver_$(MODEL): main.c $(DIR)/$(MODEL).c $(DIR)/$(MODEL).h $(DIR)/$(MODEL)_data.h
 	$(CC) $(CFLAGS) -I$(DIR) -include $(MODEL).h -include $(MODEL)_data.h -DMODEL=$(MODEL) \
 		main.c $(DIR)/$(MODEL).c -o $@ -lm
 
+# The whole simulation in C: the Dormand-Prince integrator bound to the model.
+sim_$(MODEL): simulate.c $(DIR)/$(MODEL)_simulate.c $(DIR)/$(MODEL)_simulate.h $(DIR)/$(MODEL)_sim.c \
+		$(DIR)/sfx_dopri5.c $(DIR)/sfx_dopri5.h $(DIR)/$(MODEL)_data.h
+	$(CC) $(CFLAGS) -I$(DIR) -include $(MODEL)_simulate.h -include $(MODEL)_data.h -DMODEL=$(MODEL) \
+		-DMODEL_UP=$(MODEL_UP) simulate.c $(DIR)/$(MODEL)_simulate.c $(DIR)/$(MODEL)_sim.c \
+		$(DIR)/sfx_dopri5.c -o $@ -lm
+
 clean:
-	rm -f driver_*
+	rm -f driver_* sim_*
 
 .PHONY: clean

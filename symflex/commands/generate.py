@@ -7,7 +7,14 @@ Writes to ``DIR``, all files or none (atomic):
   ``<name>_energy`` and, with constraints, ``<name>_g``, ``<name>_G``);
 * ``<fn>.casadi``: each function serialised (``casadi.Function.load``);
 * ``<name>_data.h``: the sizes, the default parameter vector ``p`` and the
-  coordinate names, for C programs calling the functions.
+  coordinate names, for C programs calling the functions;
+* a complete simulator in C (:func:`symflex.simulate.explicit.render_export`):
+  ``<name>_sim.c/.h`` (the right-hand side ``<name>_ode`` of
+  :mod:`symflex.simulate.explicit` and, with constraints, the projections
+  ``<name>_proj_pos``, ``<name>_proj_vel``), ``<name>_simulate.c/.h`` (the
+  Dormand-Prince integrator bound to them, ``<name>_simulate``) and the
+  model-independent ``sfx_dopri5.c/.h``; the same code
+  ``simulate(..., integrator="dopri5")`` runs (see ``examples/c_driver``).
 
 The output depends only on the model file (and ``--modes``, ``--bake``), byte
 for byte; ``--check`` compares with what is in ``DIR`` instead of writing
@@ -30,6 +37,7 @@ from symflex.errors import SymflexError
 from symflex.atomic import write_files_atomically
 from symflex.numeric.codegen import render_c
 from symflex.numeric.model import model_functions
+from symflex.simulate.explicit import render_export
 
 
 def register(subparsers) -> None:
@@ -74,6 +82,7 @@ def render(prep: Prepared) -> dict[str, bytes]:
     functions: list[casadi.Function] = model_functions(prep.model)
     files = render_c(functions, prep.model.name)
     files[f"{prep.model.name}_data.h"] = data_header(prep)
+    files.update(render_export(prep.model))
     return files
 
 

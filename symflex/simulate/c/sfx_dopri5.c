@@ -117,7 +117,7 @@ static int fail(sfx_stats* s, int status, double t) {
 int sfx_dopri5(const sfx_model* m, const double* x0, const double* p, const double* ab,
                const double* grid, long n_grid, const sfx_options* o, double* X, double* LAM,
                double* work, sfx_stats* s) {
-  const int ny = m->ny, nx = 2 * m->ny, nlam = m->nlam;
+  const int nx = 2 * m->ny, nlam = m->nlam;
   const int has_proj = m->proj_pos != NULL && m->proj_vel != NULL;
   double *k1 = work, *k2 = k1 + nx, *k3 = k2 + nx, *k4 = k3 + nx, *k5 = k4 + nx, *k6 = k5 + nx,
          *k7 = k6 + nx, *x = k7 + nx, *xnew = x + nx, *xs = xnew + nx, *r3 = xs + nx, *r4 = r3 + nx,

@@ -22,6 +22,8 @@
 #ifndef SFX_DOPRI5_H
 #define SFX_DOPRI5_H
 
+#include <stddef.h> /* NULL for the projections of a tree */
+
 #ifdef __cplusplus
 extern "C" {
 #endif
