@@ -337,9 +337,14 @@ class ExplicitLibrary:
         self._sizes = flat_sizes(model)
         self._lib = ctypes.CDLL(str(so_path))
         self._run = getattr(self._lib, f"{PREFIX}simulate")
+        # Declared signatures: arrays go in as plain addresses (``ndarray.ctypes.data``), which costs
+        # ~1 us per argument less than ``data_as`` casts (a tenth of a short run's Python side).
+        vp, lg, ref = ctypes.c_void_p, ctypes.c_long, ctypes.POINTER
         self._run.restype = ctypes.c_int
+        self._run.argtypes = [vp, vp, vp, vp, lg, ref(_Options), vp, vp, vp, vp, vp, ref(_Stats)]
         self._sample = getattr(self._lib, f"{PREFIX}sample")
         self._sample.restype = ctypes.c_int
+        self._sample.argtypes = [vp, vp, lg, vp, vp, vp, vp]
         # Work arrays sized for the largest of the model's functions; reused across calls
         # (this object is not for concurrent use from several threads).
         self._w = np.zeros(max(f.sz_w() for f in functions) + 16)
@@ -366,9 +371,9 @@ class ExplicitLibrary:
         opt = _Options(float(rtol), float(atol), float(h0), float(hmax), int(max_steps), int(project),
                        int(project), float(proj_tol), int(proj_maxit))
         st = _Stats()
-        ptr = lambda a: a.ctypes.data_as(ctypes.c_void_p)
-        status = self._run(ptr(x0), ptr(p), ptr(ab), ptr(grid), ctypes.c_long(grid.size), ctypes.byref(opt),
-                           ptr(X), ptr(LAM), ptr(self._work), ptr(self._w), ptr(self._iw), ctypes.byref(st))
+        status = self._run(x0.ctypes.data, p.ctypes.data, ab.ctypes.data, grid.ctypes.data, grid.size,
+                           ctypes.byref(opt), X.ctypes.data, LAM.ctypes.data, self._work.ctypes.data,
+                           self._w.ctypes.data, self._iw.ctypes.data, ctypes.byref(st))
         stats = {name: getattr(st, name) for name, _ in _Stats._fields_}
         if status == 3 and st.n_steps == 0:
             raise SimulationError(f"the accelerations at t0={grid[0]:g} are not finite: M or G M^-1 G^T is "
@@ -387,8 +392,8 @@ class ExplicitLibrary:
         grid = np.ascontiguousarray(grid, dtype=float).reshape(-1)
         p = np.ascontiguousarray(p, dtype=float).reshape(-1)
         out = np.empty((grid.size, sum(self._sizes)))
-        ptr = lambda a: a.ctypes.data_as(ctypes.c_void_p)
-        if self._sample(ptr(X), ptr(grid), ctypes.c_long(grid.size), ptr(p), ptr(out), ptr(self._w), ptr(self._iw)):
+        if self._sample(X.ctypes.data, grid.ctypes.data, grid.size, p.ctypes.data, out.ctypes.data,
+                        self._w.ctypes.data, self._iw.ctypes.data):
             raise SimulationError("the compiled output function failed", item="integrator",
                                   fix="regenerate the model; report this if it persists")
         return split_flat(self._model, out, self._sizes)
