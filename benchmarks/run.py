@@ -8,6 +8,7 @@ Usage::
 Parts: ``derivation`` (scale of derive / CasADi / C compile, vs Kane + PyDy),
 ``simulation`` (speed at equal accuracy, vs lambdify + solve_ivp, Exudyn ANCF and Exudyn FFRF),
 ``overhead`` (wall time vs the pure C evaluation cost; needs ``simulation``),
+``integrators`` (dopri5 against IDAS as the mode count, and so the highest frequency, grows),
 ``accuracy`` (converged symflex vs Exudyn's nonlinear ANCF beams),
 ``memory`` (peak resident memory of parts 1 and 2's cases, each in a fresh process, vs the peers).
 ``--merge FILE`` starts from a previous JSON and replaces only the parts run.
@@ -26,7 +27,7 @@ sys.path.insert(0, os.path.dirname(os.path.abspath(__file__)))
 
 import _env  # noqa: E402  (sets the BLAS thread variables before numpy is imported)
 
-PARTS = ("derivation", "simulation", "overhead", "accuracy", "memory")
+PARTS = ("derivation", "simulation", "overhead", "integrators", "accuracy", "memory")
 
 
 
@@ -59,6 +60,12 @@ def measure(quick: bool, repeat: int, parts, derivation_sweeps: dict | None = No
         out["simulation_exudyn_reference"] = sim["exudyn_reference"]
     if "overhead" in parts:
         out["overhead"] = overhead.run(sim)
+    if "integrators" in parts:
+        import integrators
+
+        rows = integrators.run(quick, repeat)
+        out["integrators"] = integrators.summary_rows(rows)
+        out["integrators_ladders"] = rows
     if "accuracy" in parts:
         import accuracy
 
@@ -155,6 +162,18 @@ def markdown(r: dict) -> str:
                          f"{o['t_res_s'] * 1e6:.3g} | {o['t_jac_s'] * 1e6:.3g} | "
                          f"{_f(t_mh * 1e6 if t_mh else None)} | {_f(o['eval_limit_s'])} | "
                          f"{_f(o['ratio'])} | {_f(o.get('c_call_s'))} | {_f(o.get('ratio_c'))} |")
+        lines.append("")
+    if "integrators" in r:
+        lines += ["### dopri5 and IDAS against the mode count", "",
+                  "Fastest compiled run with error <= 1e-6 (tracked point as in part 2); omega_max the highest "
+                  "modal frequency, h_stab = 3.3 / omega_max dopri5's stability bound; ratio = IDAS s / dopri5 s.",
+                  "", "| model | modes | ny | omega_max [rad/s] | h_stab [s] | dopri5 s | steps | tol | stiff "
+                  "| IDAS s | steps | tol | ratio |", "|---|---|---|---|---|---|---|---|---|---|---|---|---|"]
+        for e in r["integrators"]:
+            lines.append(f"| {e['model']} | {e['n']} | {e['ny']} | {_f(e['omega_max'])} | {_f(e['h_stab'])} | "
+                         f"{_f(e.get('dopri5_s'))} | {e.get('dopri5_steps', '-')} | {_f(e.get('dopri5_tol'))} | "
+                         f"{e.get('stiff', '-')} | {_f(e.get('idas_s'))} | {e.get('idas_steps', '-')} | "
+                         f"{_f(e.get('idas_tol'))} | {_f(e.get('ratio'))} |")
         lines.append("")
     if "accuracy" in r:
         lines += ["### Accuracy against Exudyn ANCF", "",

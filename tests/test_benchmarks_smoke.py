@@ -33,12 +33,13 @@ def tiny_result():
 def test_benchmark_modules_import():
     import accuracy  # noqa: F401  (imports exudyn_models, which imports exudyn lazily)
     import derivation  # noqa: F401
+    import integrators  # noqa: F401
     import overhead  # noqa: F401
     import simulation  # noqa: F401
 
     import memory  # noqa: F401
 
-    assert set(bench_run.PARTS) == {"derivation", "simulation", "overhead", "accuracy", "memory"}
+    assert set(bench_run.PARTS) == {"derivation", "simulation", "overhead", "integrators", "accuracy", "memory"}
 
 
 def test_derivation_row_has_the_issue_keys(tiny_result):
@@ -71,6 +72,24 @@ def test_compiled_mass_matrix_evaluates_in_the_c_loop(tmp_path):
     assert set(row) >= {"compile_O1_s", "M_eval_O1_s", "symflex_O1_s"}
     assert "compile_O2_s" not in row
     assert 0.0 < row["M_eval_O1_s"] < 1e-3
+
+
+def test_dopri5_evaluation_costs_and_mode_sweep_rows():
+    """Part 3's C loop times the dopri5 functions; part 2b builds a 1-mode model and summarises rows."""
+    import integrators
+    import numpy as np
+    import overhead
+
+    cm, kw, key, t_end, omega_max = integrators.build("slider_crank", 1)
+    assert key == "rod.r" and t_end == pytest.approx(0.084)
+    # One pinned-pinned mode: omega_1 = (pi / L)^2 sqrt(EI / rhoA).
+    assert omega_max == pytest.approx((math.pi / 0.304) ** 2 * math.sqrt(11.7 / 0.2), rel=1e-9)
+    cost = overhead.dopri5_costs(cm, np.zeros(2 * cm.ny), n_loop=20000)
+    assert all(0.0 < cost[k] < 1e-4 for k in ("t_ode_s", "t_post_s", "t_Mh_s", "t_pos_s", "t_vel_s"))
+    rows = [{"model": "m", "n": 1, "ny": 3, "omega_max": 10.0, "h_stab": 0.33, "integrator": i, "wall_s": w,
+             "steps": 5, "tol": 1e-3, "stiff": False} for i, w in (("dopri5", 0.5), ("idas", 2.0))]
+    (entry,) = integrators.summary_rows(rows)
+    assert entry["ratio"] == pytest.approx(4.0) and entry["stiff"] is False
 
 
 def test_pydy_peer_generates_code(tiny_result):
