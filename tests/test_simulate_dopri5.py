@@ -275,7 +275,7 @@ def test_pendulum_energy_and_period(pend):
 
 
 def test_pendulum_multiplier_is_rod_force(pend):
-    # T = m g cos(theta) + m v^2 / L = -2 L lam: measured max deviation 8.62e-11 N (tension ~ 40 N).
+    # T = m g cos(theta) + m v^2 / L = -2 L lam: measured max deviation 8.62e-11 N (tension 7-45 N).
     v2 = np.sum(pend.yd**2, axis=1)
     tension = MASS * GRAV * (-pend.y[:, 1] / L) + MASS * v2 / L
     assert np.max(np.abs(-2 * L * pend.lam[:, 0] - tension)) <= 5e-10
@@ -318,7 +318,7 @@ def test_stiffness_detected_on_a_stiff_model():
     assert traj.stats["stiff"] is True
     assert traj.stats["dopri5_n_stiff"] >= 15
     # The step is bounded by stability, h w <= ~3.3 with w = 1.15e4 rad/s: at least 3500 steps for 1 s,
-    # where the slow mode alone at reltol 1e-3 would take ~10.
+    # where the slow mode alone at reltol 1e-3 takes a few (the plain oscillator: 22 in 10 s).
     assert summary(traj)["steps"] >= np.sqrt(2 * 1e8 / 1.5) / 3.3
 
 
