@@ -293,15 +293,27 @@ def test_projection_off_drifts(pend, pend_free):
     assert np.max(np.abs(pend_free.outputs["r"][:, 0] - L)) <= 2e-10
 
 
+def test_raw_residuals_are_those_before_the_sample_projection(pend):
+    """summary's *_raw residuals: the interpolated samples before their projection (not zeros)."""
+    s = summary(pend)
+    # Measured: raw max|g| 5.80e-11 (= the largest a projection started from), projected 9.97e-13;
+    # raw max|G yd| 4.68e-10 (after the position step), projected 4.99e-12.
+    assert s["max_constraint_residual_raw"] == pytest.approx(pend.stats["dopri5_proj_max_g"], rel=1e-12)
+    assert 10 * s["max_constraint_residual"] < s["max_constraint_residual_raw"] <= 5e-10
+    assert 10 * s["max_velocity_residual"] < s["max_velocity_residual_raw"] <= 5e-9
+    assert pend.position_residual_raw.shape == pend.t.shape and np.all(np.isfinite(pend.position_residual_raw))
+
+
 def test_every_step_and_sample_projected_without_baumgarte(pend, pend_model):
-    # One velocity projection per accepted step and per sample after t0: measured 2540 + 2000.
-    assert pend.stats["dopri5_n_proj_vel"] == pend.stats["nsteps"] + pend.t.size - 1
+    # One velocity projection per accepted step and per sample (t0 included: it records the start's
+    # residuals): measured 2540 + 2001.
+    assert pend.stats["dopri5_n_proj_vel"] == pend.stats["nsteps"] + pend.t.size
     # Without Baumgarte terms only the projection holds the constraint. Projected every step, the
     # drift a projection starts from is one step's error, measured 7.53e-11 over 1090 steps; free,
     # the drift accumulates to 1.50e-9 (and projecting only the samples would start from that).
     on = run_pendulum(pend_model, baumgarte=(0.0, 0.0))
     off = run_pendulum(pend_model, baumgarte=(0.0, 0.0), project=False)
-    assert on.stats["dopri5_n_proj_vel"] == on.stats["nsteps"] + on.t.size - 1
+    assert on.stats["dopri5_n_proj_vel"] == on.stats["nsteps"] + on.t.size
     assert 0.0 < on.stats["dopri5_proj_max_g"] <= 5e-10
     assert np.all(on.position_residual <= 1e-12 + 1e-15)  # measured 9.96e-13
     assert off.max_constraint_residual >= 10 * on.stats["dopri5_proj_max_g"]

@@ -58,7 +58,8 @@ int main(int argc, char** argv) {
   /* rtol, atol = rtol / 100, no step limit but 10^7, projection to 1e-12 in at most 8 Newton steps */
   sfx_options opt = {rtol, 1e-2 * rtol, 0.0, 0.0, 10000000L, 1, 1, 1e-12, 8};
   sfx_stats stats;
-  int status = SIMULATE(x0, CAT(MODEL, _p_default), ab, grid, n_out, &opt, X, LAM, work, w, iw, &stats);
+  /* RAW = NULL: the residuals of the samples before their projection are not needed here. */
+  int status = SIMULATE(x0, CAT(MODEL, _p_default), ab, grid, n_out, &opt, X, LAM, NULL, work, w, iw, &stats);
   if (status != SFX_OK) {
     fprintf(stderr, "%s: integration failed, status %d at t = %.9g\n", argv[0], status, stats.t_fail);
     return 1;

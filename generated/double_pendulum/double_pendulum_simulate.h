@@ -12,7 +12,7 @@
 
 /* Integrate x = (y, yd) from x0 at grid[0] over grid[0 .. n_grid-1] (see double_pendulum_simulate.c). */
 int double_pendulum_simulate(const double* x0, const double* p, const double* ab, const double* grid, long n_grid,
-                  const sfx_options* opt, double* X, double* LAM, double* work, double* w, sfx_int* iw,
+                  const sfx_options* opt, double* X, double* LAM, double* RAW, double* work, double* w, sfx_int* iw,
                   sfx_stats* stats);
 
 #endif

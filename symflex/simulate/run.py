@@ -276,6 +276,8 @@ def _simulate_dopri5(setup, iv, grid: np.ndarray, p: np.ndarray, start: float, *
         position_residual=samples["g"], velocity_residual=samples["gdot"], energy=samples["energy"],
         kinetic=samples["kinetic"], outputs=samples["outputs"], stats=stats,
         wall_s=time.perf_counter() - start, formulation="index1", projected=project,
+        **({"position_residual_raw": res.raw[:, 0].copy(), "velocity_residual_raw": res.raw[:, 1].copy()}
+           if res.raw is not None else {}),
     )
 
 

@@ -38,9 +38,10 @@ static int eval_ode(const sfx_model* m, const double* x, double t, const double*
 
 /* Newton on g(y, t) = 0 with the model's minimum-norm step, then the
  * velocity projection (when G yd + g_t is not already at round-off);
- * *moved: whether x changed. tmp: ny + 1 doubles. */
+ * *moved: whether x changed; raw (2 doubles, or NULL): max|g| before the
+ * projection and max|G yd + g_t| before the velocity step. tmp: ny doubles. */
 static int project(const sfx_model* m, double* x, double t, const double* p, const sfx_options* o,
-                   sfx_stats* s, double* tmp, int* moved) {
+                   sfx_stats* s, double* tmp, int* moved, double* raw) {
   const int ny = m->ny;
   double* y = x;
   double* yd = x + ny;
@@ -53,6 +54,7 @@ static int project(const sfx_model* m, double* x, double t, const double* p, con
     if (m->proj_pos(arg, res, m->iw, m->w, 0)) return SFX_MODEL_ERROR;
     s->n_proj_pos++;
     if (it == 0 && gmax > s->proj_max_g) s->proj_max_g = gmax;
+    if (it == 0 && raw) raw[0] = gmax;
     if (!isfinite(gmax)) return SFX_NOT_FINITE;
     if (gmax <= o->proj_tol) break;
     if (it == o->proj_maxit) return SFX_PROJECTION;
@@ -65,6 +67,7 @@ static int project(const sfx_model* m, double* x, double t, const double* p, con
     double* res[2] = {tmp, &gdmax};
     if (m->proj_vel(arg, res, m->iw, m->w, 0)) return SFX_MODEL_ERROR;
     s->n_proj_vel++;
+    if (raw) raw[1] = gdmax;
     for (int i = 0; i < ny; ++i) ydmax = fmax(ydmax, fabs(yd[i]));
     /* The velocity constraint is linear in yd: one step is exact. Skip it at
      * round-off level so that an untouched state keeps its derivative. */
@@ -116,7 +119,7 @@ static int fail(sfx_stats* s, int status, double t) {
 
 int sfx_dopri5(const sfx_model* m, const double* x0, const double* p, const double* ab,
                const double* grid, long n_grid, const sfx_options* o, double* X, double* LAM,
-               double* work, sfx_stats* s) {
+               double* RAW, double* work, sfx_stats* s) {
   const int nx = 2 * m->ny, nlam = m->nlam;
   const int has_proj = m->proj_pos != NULL && m->proj_vel != NULL;
   double *k1 = work, *k2 = k1 + nx, *k3 = k2 + nx, *k4 = k3 + nx, *k5 = k4 + nx, *k6 = k5 + nx,
@@ -133,6 +136,11 @@ int sfx_dopri5(const sfx_model* m, const double* x0, const double* p, const doub
   int last_rejected = 0, n_nonfinite = 0, stiff_run = 0, nonstiff_run = 0, status;
 
   memcpy(x, x0, sizeof(double) * nx);
+  if (has_proj && o->project_samples) {
+    /* x0 should be consistent already; projecting it records its residuals and removes round-off. */
+    int moved;
+    if ((status = project(m, x, t, p, o, s, tmp, &moved, RAW))) return fail(s, status, t);
+  }
   memcpy(X, x, sizeof(double) * nx);
   if (eval_ode(m, x, t, p, ab, k1, nlam ? LAM : NULL)) return fail(s, SFX_MODEL_ERROR, t);
   s->n_ode++;
@@ -226,7 +234,8 @@ int sfx_dopri5(const sfx_model* m, const double* x0, const double* p, const doub
             row[i] = x[i] + th * ((xnew[i] - x[i]) + th1 * (r3[i] + th * (r4[i] + th1 * r5[i])));
         }
         int moved;
-        if (has_proj && o->project_samples && (status = project(m, row, grid[j], p, o, s, tmp, &moved)))
+        if (has_proj && o->project_samples &&
+            (status = project(m, row, grid[j], p, o, s, tmp, &moved, RAW ? RAW + 2 * j : NULL)))
           return fail(s, status, grid[j]);
         if (nlam) {
           if (eval_ode(m, row, grid[j], p, ab, tmp, LAM + j * nlam)) return fail(s, SFX_MODEL_ERROR, t);
@@ -238,7 +247,7 @@ int sfx_dopri5(const sfx_model* m, const double* x0, const double* p, const doub
     /* Back onto the constraints; a moved state needs its own derivative. */
     if (has_proj && o->project_steps) {
       int moved;
-      if ((status = project(m, xnew, t_new, p, o, s, tmp, &moved))) return fail(s, status, t_new);
+      if ((status = project(m, xnew, t_new, p, o, s, tmp, &moved, NULL))) return fail(s, status, t_new);
       if (moved) {
         if (eval_ode(m, xnew, t_new, p, ab, k7, NULL)) return fail(s, SFX_MODEL_ERROR, t_new);
         s->n_ode++;

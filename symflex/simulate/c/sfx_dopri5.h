@@ -88,11 +88,14 @@ typedef struct {
  *     projected when opt->project_samples and the model has a projection);
  * LAM (n_grid x nlam, row-major, may be NULL when nlam = 0): the multipliers
  *     at every grid time from one extra evaluation of ode.
+ * RAW (n_grid x 2, row-major, may be NULL): with sample projection, max|g| of
+ *     each sample before its projection and max|G yd + g_t| before its
+ *     velocity step (after the position step); untouched otherwise.
  * work: at least 14 * 2 ny doubles.
  * Returns stats->status. */
 int sfx_dopri5(const sfx_model* m, const double* x0, const double* p, const double* ab,
                const double* grid, long n_grid, const sfx_options* opt,
-               double* X, double* LAM, double* work, sfx_stats* stats);
+               double* X, double* LAM, double* RAW, double* work, sfx_stats* stats);
 
 #ifdef __cplusplus
 }
