@@ -104,7 +104,7 @@ class Trajectory:
 
     @property
     def max_constraint_residual_raw(self) -> float:
-        """Largest position residual of IDAS's interpolated samples, before any projection."""
+        """Largest position residual of the integrator's interpolated samples, before their projection."""
         r = self.raw_position_residual
         return float(np.max(r)) if r.size else 0.0
 
