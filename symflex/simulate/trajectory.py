@@ -60,13 +60,14 @@ class Trajectory:
     wall_s : float
         Wall time of the simulation in seconds.
     formulation : str
-        Formulation used (``"ggl"``, ``"baumgarte"``).
+        Formulation used (``"ggl"``, ``"baumgarte"``; ``"index1"`` for dopri5).
     projected : bool
         The samples were projected onto the constraints
-        (:func:`~symflex.simulate.projection.project_samples`).
+        (:func:`~symflex.simulate.projection.project_samples`, or in C by dopri5).
     position_residual_raw, velocity_residual_raw : numpy.ndarray
-        The residuals of IDAS's interpolated samples before the projection
-        (empty when not projected: then they are the residuals above).
+        The residuals of the integrator's interpolated samples before the
+        projection (empty when not projected: then they are the residuals
+        above); dopri5's velocity residual is taken after the position step.
     """
 
     name: str
