@@ -18,11 +18,24 @@ Two properties matter for checked-in generated code:
 * **Atomicity.**  Everything is rendered in memory first; files are written
   only when all of them could be produced, through
   :func:`symflex.atomic.write_files_atomically`.
+
+Optimisation level
+------------------
+:func:`compile_shared` picks gcc's level from the source
+(:func:`optimisation_flags`): ``-O2`` unless the longest function has more
+than :data:`LARGE_FUNCTION_STATEMENTS` statements, then ``-O1
+-ftree-vectorize``.  gcc's time on one long straight-line function (the mass
+matrix of a large model) grows about as the square of its length (register
+allocation and the data-flow passes over its thousands of simultaneously
+live values), and at -O2 faster than at -O1; the measurements behind the
+threshold are in ``benchmarks/README.md`` (goal 2) and
+``benchmarks/compile_levels.py``.
 """
 
 from __future__ import annotations
 
 import os
+import re
 import shutil
 import subprocess
 import tempfile
@@ -38,16 +51,43 @@ from symflex.atomic import UMASK, write_files_atomically
 
 __all__ = [
     "DEFAULT_FLAGS",
+    "LARGE_FUNCTION_FLAGS",
+    "LARGE_FUNCTION_STATEMENTS",
     "GeneratedCode",
     "CompileResult",
     "render_c",
     "generate_c",
     "check_reproducible",
     "compile_shared",
+    "default_flags",
+    "largest_function_statements",
     "load_external",
+    "optimisation_flags",
 ]
 
+#: gcc flags of a source whose functions are all short (the usual case; see :func:`default_flags`).
 DEFAULT_FLAGS: tuple[str, ...] = ("-O2", "-Wall", "-fPIC", "-shared")
+
+#: Optimisation flags for a source with a function longer than :data:`LARGE_FUNCTION_STATEMENTS`.
+#: -O1 for the compile time; -ftree-vectorize because it costs gcc almost nothing there and
+#: vectorises CasADi's helper loops (``casadi_mtimes_dense`` in the energy: 10-link chain
+#: energy 11.8 -> 8.1 us per call, -O2 7.0 us).
+LARGE_FUNCTION_FLAGS: tuple[str, ...] = ("-O1", "-ftree-vectorize")
+
+#: Statements (semicolons) in the longest function above which :data:`LARGE_FUNCTION_FLAGS`
+#: replace -O2. Measured with gcc 12 on the flexible chain (benchmarks/README.md, goal 2): up to
+#: 17k statements -O1 saves only 10-35 % of gcc's time (at 15.5k, N = 8: 3.9 vs 4.4 s) while the
+#: mass matrix runs 10-50 % slower; from 19k on (N = 9, 10: 19.3k, 23.7k) -O1 compiles 2.6-2.8x
+#: faster (2.6 vs 6.9 s, 3.1 vs 8.7 s) for an M 15-20 % slower per call, because gcc -O1 then
+#: gives up its register-allocation conflict table (fast allocation) while -O2 keeps growing.
+#: The examples' longest functions have 0.4-2k statements.
+LARGE_FUNCTION_STATEMENTS: int = 18_000
+
+# A function body opens with "{" at the end of a line, right after ")" (the parameter list,
+# possibly on the line before) and closes with "}" in column 0: the layout of CasADi's output
+# and of symflex's own C. Other layouts are undercounted, i.e. compiled at -O2.
+_BODY_START = re.compile(rb"\)\s*\{[ \t]*$", re.M)
+_BODY_END = re.compile(rb"^\}", re.M)
 
 #: Suffix of the serialised function files.
 SERIALIZED_SUFFIX = ".casadi"
@@ -258,6 +298,69 @@ def check_reproducible(
     return sorted(differ)
 
 
+def largest_function_statements(source: str | bytes) -> int:
+    """Statements (semicolons) in the longest function of a C source.
+
+    Parameters
+    ----------
+    source : str or bytes
+        The C text (CasADi's layout: a body opens with ``{`` after the
+        parameter list at the end of a line and closes with ``}`` in column 0).
+
+    Returns
+    -------
+    int
+        0 when no function body is found.
+    """
+    text = source.encode() if isinstance(source, str) else bytes(source)
+    longest, pos = 0, 0
+    while (start := _BODY_START.search(text, pos)) is not None:
+        end = _BODY_END.search(text, start.end())
+        stop = end.start() if end is not None else len(text)
+        longest = max(longest, text.count(b";", start.end(), stop))
+        pos = stop + 1
+    return longest
+
+
+def optimisation_flags(source: str | bytes) -> tuple[str, ...]:
+    """gcc's optimisation flags for a generated C source, from the length of its longest function.
+
+    Parameters
+    ----------
+    source : str or bytes
+        The C text.
+
+    Returns
+    -------
+    tuple of str
+        ``("-O2",)``, or :data:`LARGE_FUNCTION_FLAGS` (``-O1 -ftree-vectorize``)
+        when :func:`largest_function_statements` exceeds
+        :data:`LARGE_FUNCTION_STATEMENTS`.
+
+    Notes
+    -----
+    gcc compiles each function on its own and its time on one function
+    grows faster than the function's length; on the 10-link chain's mass
+    matrix (23.7k statements) -O2 takes 2.8x as long as -O1. Below the
+    threshold -O2 costs little more than -O1 and its code is faster, so
+    small models (the examples, the DAE of ``simulate(compiled=True)``)
+    keep -O2. Both levels give the same numbers here: neither reassociates
+    floating-point operations.
+    """
+    if largest_function_statements(source) > LARGE_FUNCTION_STATEMENTS:
+        return LARGE_FUNCTION_FLAGS
+    return ("-O2",)
+
+
+def default_flags(source: str | bytes, rest: Sequence[str] = DEFAULT_FLAGS[1:]) -> tuple[str, ...]:
+    """:func:`optimisation_flags` followed by ``rest`` (default ``-Wall -fPIC -shared``).
+
+    This is what :func:`compile_shared` runs when no flags are given; for a
+    source with only short functions it equals :data:`DEFAULT_FLAGS`.
+    """
+    return (*optimisation_flags(source), *rest)
+
+
 def _first_error_line(diagnostics: str) -> str:
     lines = [ln.strip() for ln in diagnostics.splitlines() if ln.strip()]
     # gcc/clang format: "file:line:col: error: message" (or "fatal error:").
@@ -270,7 +373,7 @@ def _first_error_line(diagnostics: str) -> str:
 def compile_shared(
     c_path: str | os.PathLike[str],
     so_path: str | os.PathLike[str],
-    flags: Sequence[str] = DEFAULT_FLAGS,
+    flags: Sequence[str] | None = None,
     *,
     compiler: str = "gcc",
     libs: Sequence[str] = ("-lm",),
@@ -285,8 +388,11 @@ def compile_shared(
     ----------
     c_path, so_path : path-like
         Source and library paths.
-    flags : sequence of str
-        Compiler flags, default ``("-O2", "-Wall", "-fPIC", "-shared")``.
+    flags : sequence of str, optional
+        Compiler flags. Default :func:`default_flags` of the source:
+        ``-O2 -Wall -fPIC -shared`` (:data:`DEFAULT_FLAGS`), or ``-O1
+        -ftree-vectorize -Wall -fPIC -shared`` when the source has a
+        function longer than :data:`LARGE_FUNCTION_STATEMENTS` statements.
     compiler : str
         Compiler executable.
     libs : sequence of str
@@ -308,6 +414,8 @@ def compile_shared(
     so_path = Path(so_path)
     if not c_path.is_file():
         raise SymflexError("C source not found", source=str(c_path), fix="generate the code first")
+    if flags is None:
+        flags = default_flags(c_path.read_bytes())
     exe = shutil.which(compiler)
     if exe is None:
         raise SymflexError(

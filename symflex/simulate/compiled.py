@@ -22,7 +22,7 @@ from pathlib import Path
 import casadi
 
 from symflex.atomic import write_files_atomically
-from symflex.numeric.codegen import compile_shared, load_external, render_c
+from symflex.numeric.codegen import compile_shared, load_external, optimisation_flags, render_c
 from symflex.simulate.formulation import Dae
 
 __all__ = ["compiled_dae_function", "cache_directory"]
@@ -46,7 +46,7 @@ def _oracle(dae: Dae, name: str) -> casadi.Function:
 
 
 def compiled_dae_function(dae: Dae, name: str = "symflex_dae", cache: Path | None = None,
-                          flags: tuple[str, ...] = ("-O2", "-fPIC", "-shared")) -> casadi.Function:
+                          flags: tuple[str, ...] | None = None) -> casadi.Function:
     """The DAE as a ``casadi.external`` function from compiled C (built once, cached).
 
     Parameters
@@ -56,8 +56,10 @@ def compiled_dae_function(dae: Dae, name: str = "symflex_dae", cache: Path | Non
         C symbol of the function (its Jacobian is ``jac_<name>``).
     cache : Path, optional
         Directory of the libraries (default :func:`cache_directory`).
-    flags : tuple of str
-        gcc flags.
+    flags : tuple of str, optional
+        gcc flags; default ``optimisation_flags(source) + ("-fPIC", "-shared")``:
+        ``-O2``, or ``-O1 -ftree-vectorize`` for a source with a very long
+        function (:func:`symflex.numeric.codegen.optimisation_flags`).
 
     Returns
     -------
@@ -67,12 +69,15 @@ def compiled_dae_function(dae: Dae, name: str = "symflex_dae", cache: Path | Non
     """
     oracle = _oracle(dae, name)
     folder_root = cache or cache_directory()
-    key = hashlib.sha256("\0".join((oracle.serialize(), name, " ".join(flags),
+    # The default flags are a function of the source, hence of the oracle: "auto" is a complete key.
+    key = hashlib.sha256("\0".join((oracle.serialize(), name, "auto" if flags is None else " ".join(flags),
                                      str(folder_root))).encode()).hexdigest()
     if key in _LOADED:
         return _LOADED[key]
     files = render_c([oracle, oracle.jacobian()], name=name)
     source = files[f"{name}.c"]
+    if flags is None:
+        flags = (*optimisation_flags(source), "-fPIC", "-shared")
     digest = hashlib.sha256(source + " ".join(flags).encode()).hexdigest()[:20]
     folder = folder_root / digest
     so_path = folder / f"{name}.so"

@@ -1,0 +1,132 @@
+"""The optimisation level picked from the generated source (symflex.numeric.codegen).
+
+Behaviour only, no timing: the statement count of the longest function,
+the flags chosen either side of the threshold, what ``compile_shared`` and
+the compiled DAE run by default, and that both levels give the same numbers.
+"""
+
+from __future__ import annotations
+
+import shutil
+
+import casadi as ca
+import numpy as np
+import pytest
+
+from symflex.numeric import codegen
+from symflex.numeric.codegen import (
+    DEFAULT_FLAGS,
+    LARGE_FUNCTION_FLAGS,
+    LARGE_FUNCTION_STATEMENTS,
+    compile_shared,
+    default_flags,
+    generate_c,
+    largest_function_statements,
+    load_external,
+    optimisation_flags,
+)
+
+needs_gcc = pytest.mark.skipif(shutil.which("gcc") is None, reason="gcc not installed")
+
+SOURCE = """\
+#include <math.h>
+/* a comment with a brace { and ; */
+static const int table[3] = {1, 2, 3};
+static double small(double x) {
+  return x * x;
+}
+int wrapped(const double* a,
+            double* b) {
+  double s = 0;
+  int i;
+  for (i = 0; i < 3; ++i) {
+    s += a[i];
+  }
+  b[0] = s;
+  return 0;
+}
+"""
+
+
+def test_statements_of_the_longest_function():
+    # wrapped(): "double s", "int i", the for header's two, "s +=", "b[0]", "return": 7.
+    assert largest_function_statements(SOURCE) == 7
+    assert largest_function_statements(SOURCE.encode()) == 7
+    assert largest_function_statements("int x = 1;\n") == 0
+
+
+def _long_function(statements: int) -> str:
+    body = "".join(f"  a = a * 1.5 + {i};\n" for i in range(statements - 1))
+    return f"double f(double a) {{\n{body}  return a;\n}}\n"
+
+
+def test_flags_switch_above_the_threshold():
+    at = _long_function(LARGE_FUNCTION_STATEMENTS)
+    above = _long_function(LARGE_FUNCTION_STATEMENTS + 1)
+    assert largest_function_statements(at) == LARGE_FUNCTION_STATEMENTS
+    assert optimisation_flags(at) == ("-O2",)
+    assert optimisation_flags(above) == LARGE_FUNCTION_FLAGS
+    assert LARGE_FUNCTION_FLAGS[0] == "-O1"
+    # Many short functions are not one long one.
+    many = "".join(_long_function(1000).replace("double f(", f"double f{i}(") for i in range(30))
+    assert optimisation_flags(many) == ("-O2",)
+    assert default_flags(at) == DEFAULT_FLAGS
+    assert default_flags(above) == (*LARGE_FUNCTION_FLAGS, "-Wall", "-fPIC", "-shared")
+    assert default_flags(above, ("-fPIC",)) == (*LARGE_FUNCTION_FLAGS, "-fPIC")
+
+
+def _chain_like(n_terms: int) -> ca.Function:
+    """An SX function whose generated body has about ``n_terms`` statements."""
+    x = ca.SX.sym("x", 4)
+    acc, out = x[0], []
+    for i in range(n_terms):
+        acc = ca.sin(acc) * x[i % 4] + 0.25 * i
+        if i % 50 == 0:
+            out.append(acc)
+    return ca.Function("big", [x], [ca.vertcat(*out)], ["x"], ["r"])
+
+
+@needs_gcc
+def test_compile_shared_picks_the_level_and_both_levels_agree(tmp_path, monkeypatch):
+    fn = _chain_like(400)
+    code = generate_c([fn], tmp_path / "gen", name="big")
+    statements = largest_function_statements(code.c_path.read_bytes())
+    assert statements > 400
+    small = compile_shared(code.c_path, tmp_path / "small.so")
+    assert small.command[1:1 + len(DEFAULT_FLAGS)] == DEFAULT_FLAGS
+    # Lower the threshold below this source: the same call now compiles at -O1.
+    monkeypatch.setattr(codegen, "LARGE_FUNCTION_STATEMENTS", statements - 1)
+    large = compile_shared(code.c_path, tmp_path / "large.so")
+    assert large.command[1:1 + len(LARGE_FUNCTION_FLAGS)] == LARGE_FUNCTION_FLAGS
+    explicit = compile_shared(code.c_path, tmp_path / "explicit.so", flags=("-O0", "-fPIC", "-shared"))
+    assert explicit.command[1] == "-O0"
+    x = np.linspace(0.1, 0.7, 4)
+    ref = np.asarray(fn(x))
+    for so in (small.so_path, large.so_path, explicit.so_path):
+        val = np.asarray(load_external("big", so)(x))
+        # No level reassociates floating-point operations: the same numbers bit for bit.
+        assert np.array_equal(val, ref)
+
+
+@needs_gcc
+def test_compiled_dae_uses_the_picked_flags(tmp_path, monkeypatch):
+    from symflex.simulate import compiled
+    from symflex.simulate.formulation import Dae, Formulation
+
+    # A pendulum as a DAE with no algebraic states: x = (q, qd), qdd = -p sin q.
+    x, p, t = ca.SX.sym("x", 2), ca.SX.sym("p", 1), ca.SX.sym("t")
+    dae = Dae(formulation=Formulation.GGL, x=x, z=ca.SX(0, 1), t=t, p=p,
+              ode=ca.vertcat(x[1], -p[0] * ca.sin(x[0])), alg=ca.SX(0, 1), ny=1, ng=0)
+    seen = []
+    real = compiled.compile_shared
+    monkeypatch.setattr(compiled, "compile_shared", lambda c, so, flags: (seen.append(flags), real(c, so, flags))[1])
+    compiled.compiled_dae_function(dae, "flagdae", cache=tmp_path)
+    assert seen == [("-O2", "-fPIC", "-shared")]
+    # Above the threshold (lowered to 1 statement) the same DAE is built again at -O1, in its own
+    # cache folder (the flags are part of the source digest); not served from this process's cache.
+    monkeypatch.setattr(codegen, "LARGE_FUNCTION_STATEMENTS", 1)
+    monkeypatch.setattr(compiled, "_LOADED", {})
+    fn = compiled.compiled_dae_function(dae, "flagdae", cache=tmp_path)
+    assert seen[-1] == (*LARGE_FUNCTION_FLAGS, "-fPIC", "-shared")
+    out = fn(0, [0.3, 0.1], [], [2.0], 0)
+    assert float(out[0][1]) == pytest.approx(-2.0 * np.sin(0.3), rel=1e-15)
