@@ -23,10 +23,13 @@ chain of :mod:`chain` (``N`` links, ``n`` modes each):
   The energy calls the split ``M`` as it calls the whole one
   (:func:`symflex.numeric.model._energy_function`).
 
+Levels: ``O1``, ``O2`` and ``O1v`` (``-O1 -ftree-vectorize``, what
+``compile_shared`` uses for a source with a very long function).
 ``--time-report`` prints the passes gcc spends most time in
 (``-ftime-report``) for every source and level::
 
     python benchmarks/compile_levels.py --N 5 8 10 --split none columns sequential --repeat 3
+    python benchmarks/compile_levels.py --N 5 8 10 --split none --levels O1 O2 O1v
     python benchmarks/compile_levels.py --N 10 --time-report --json /tmp/levels.json
 """
 
@@ -48,6 +51,11 @@ import casadi as ca
 
 from chain import flexible_chain
 from derivation import OPT_FLAGS, eval_time
+from symflex.numeric.codegen import LARGE_FUNCTION_FLAGS
+
+#: The levels compared: derivation's -O2 and -O1, and ``O1v``, the flags ``compile_shared`` uses
+#: for a source with a very long function (``-O1 -ftree-vectorize``).
+LEVEL_FLAGS = {**OPT_FLAGS, "O1v": (*LARGE_FUNCTION_FLAGS, *OPT_FLAGS["O2"][1:])}
 
 #: The exported functions timed in the C loop (suffixes of ``<name>_...``).
 TIMED = ("M", "h", "energy")
@@ -224,13 +232,13 @@ def measure(N: int, n: int, split: str, workdir: Path, *, repeat: int = 3, level
            "part_nodes": part_nodes, "c_bytes": code.c_path.stat().st_size}
     for level in levels:
         so = folder / f"{stem}_{level}.so"
-        row[f"gcc_{level}_s"] = gcc_seconds(code.c_path, so, OPT_FLAGS[level], repeat)
+        row[f"gcc_{level}_s"] = gcc_seconds(code.c_path, so, LEVEL_FLAGS[level], repeat)
         for fn in TIMED:
             # The median of 3 runs of the loop: one run is already a median of 5 batches.
             row[f"{fn}_{level}_us"] = 1e6 * statistics.median(
                 eval_time(so, f"{stem}_{fn}", workdir) for _ in range(3))
         if report:
-            row[f"ftime_{level}"] = time_report(code.c_path, OPT_FLAGS[level])
+            row[f"ftime_{level}"] = time_report(code.c_path, LEVEL_FLAGS[level])
     return row
 
 
@@ -254,6 +262,8 @@ def main(argv=None) -> int:
     ap.add_argument("--n", type=int, default=4, help="modes per link (default 4)")
     ap.add_argument("--split", nargs="+", default=["none", "columns", "sequential"],
                     choices=["none", *SPLITTERS], help="ways of building M (default all)")
+    ap.add_argument("--levels", nargs="+", default=["O1", "O2"], choices=list(LEVEL_FLAGS),
+                    help="optimisation levels (default O1 O2)")
     ap.add_argument("--block-nodes", type=int, default=5000, help="SX nodes per part: k = ceil(nodes / this)")
     ap.add_argument("--repeat", type=int, default=3, help="gcc runs per source and level (median)")
     ap.add_argument("--time-report", action="store_true", help="also record gcc -ftime-report's top passes")
@@ -264,17 +274,17 @@ def main(argv=None) -> int:
         for N in args.N:
             fns = chain_functions(N, args.n)
             for split in args.split:
-                row = measure(N, args.n, split, Path(tmp), repeat=args.repeat, block_nodes=args.block_nodes,
-                              report=args.time_report, fns=fns)
+                row = measure(N, args.n, split, Path(tmp), repeat=args.repeat, levels=tuple(args.levels),
+                              block_nodes=args.block_nodes, report=args.time_report, fns=fns)
                 rows.append(row)
                 print(json.dumps(row), file=sys.stderr, flush=True)
     with open("/proc/loadavg") as f:
         load = f.read().split()[:3]
     print(f"load average after the run: {' '.join(load)}")
-    print(table(rows))
+    print(table(rows, tuple(args.levels)))
     if args.time_report:
         for r in rows:
-            for lv in ("O1", "O2"):
+            for lv in args.levels:
                 print(f"\nN = {r['N']}, {r['split']}, -{lv}: " +
                       ", ".join(f"{name} {s:.2f}" for name, s in r[f"ftime_{lv}"]))
     if args.json:

@@ -2,9 +2,12 @@ r"""Part 1: derivation scale.
 
 symflex on a chain of N flexible beams with n modes each: time to derive
 (sympy), to build the CasADi functions, to generate the C code and to
-compile it with gcc at -O2 (the C export's default) and at -O1; the run time
-of the compiled ``M`` at both levels (plain C loop); operation counts of
-``M`` and ``h``. Peers at the same N:
+compile it with gcc at -O2, at -O1 and with the flags ``compile_shared``
+picks by default (``auto``: -O2, or ``-O1 -ftree-vectorize`` for a source
+whose longest function exceeds
+``symflex.numeric.codegen.LARGE_FUNCTION_STATEMENTS``); the run time of the
+compiled ``M``, ``h`` and ``energy`` at every level (plain C loop);
+operation counts of ``M`` and ``h``. Peers at the same N:
 sympy.physics.mechanics Kane's method on the rigid N-link pendulum (bars
 hanging from revolute joints), and PyDy's code generation of that model.
 
@@ -28,8 +31,12 @@ import numpy as np
 from chain import flexible_chain
 
 
-# The C export's default (-O2) and the cheaper -O1 (compile time against run time of the code).
+# -O2 (the C export's default for short functions) and the cheaper -O1 (compile time against run
+# time of the code). "auto" in symflex_pipeline's levels is compile_shared's own choice.
 OPT_FLAGS = {"O2": ("-O2", "-Wall", "-fPIC", "-shared"), "O1": ("-O1", "-Wall", "-fPIC", "-shared")}
+
+# The exported functions timed in the C loop, by the suffix of <name>_<fn>.
+TIMED = ("M", "h", "energy")
 
 # Times one exported function of a shared library in a plain C loop: dlopen, the CasADi C API
 # (<fn>_work, <fn>_sparsity_in), inputs filled with 0.3, the median of 5 batches of calls.
@@ -94,17 +101,22 @@ def eval_time(so_path: Path, fn_name: str, workdir: Path, budget_s: float = 0.2)
     return float(out[0])
 
 
-def symflex_pipeline(N: int, n: int, workdir: Path, *, levels=("O2", "O1"), eval_m: bool = True) -> dict:
+def symflex_pipeline(N: int, n: int, workdir: Path, *, levels=("O2", "O1", "auto"), eval_m: bool = True) -> dict:
     """Derive, convert, generate and compile one chain; timings in seconds and op counts.
 
     The generated C is compiled once per optimisation level of ``levels``
     (``compile_<level>_s``; ``symflex_<level>_s`` is derive + CasADi +
-    generate + that compile; ``symflex_s`` the first level, the C export's
-    default -O2). With ``eval_m`` the compiled ``M`` of every level is
-    timed in a C loop (``M_eval_<level>_s`` per call).
+    generate + that compile; ``symflex_s`` the first level, -O2). Level
+    ``auto`` is what :func:`symflex.numeric.codegen.compile_shared` runs
+    without flags (``auto_flags``, ``auto_level``: ``"O2"`` or ``"O1v"``
+    for ``-O1 -ftree-vectorize``); when those are the flags of a level
+    already compiled, its numbers are reused instead of compiling again.
+    With ``eval_m`` the compiled ``M``, ``h`` and ``energy`` of every level
+    are timed in a C loop (``M_eval_<level>_s``, ``h_eval_<level>_s``,
+    ``energy_eval_<level>_s`` per call).
     """
     from symflex.eom import derive
-    from symflex.numeric.codegen import compile_shared, generate_c
+    from symflex.numeric.codegen import compile_shared, default_flags, generate_c
     from symflex.numeric.model import casadi_model, model_functions
 
     system = flexible_chain(N, n)
@@ -118,24 +130,43 @@ def symflex_pipeline(N: int, n: int, workdir: Path, *, levels=("O2", "O1"), eval
     code = generate_c(fns, workdir / stem, name=stem)
     t3 = time.perf_counter()
     M, h = fns[0], fns[1]
+    auto_flags = default_flags(code.c_path.read_bytes())
     row = {
         "N": N, "n": n, "ny": int(cm.ny),
         "derive_s": t1 - t0, "casadi_s": t2 - t1, "generate_s": t3 - t2,
         "M_nodes": int(M.n_nodes()), "M_instructions": int(M.n_instructions()),
         "h_nodes": int(h.n_nodes()), "h_instructions": int(h.n_instructions()),
         "c_bytes": int(code.c_path.stat().st_size),
+        "longest_function_statements": largest_statements(code.c_path),
+        "auto_flags": " ".join(auto_flags), "auto_level": "O2" if auto_flags[0] == "-O2" else "O1v",
     }
     for level in levels:
+        flags = auto_flags if level == "auto" else OPT_FLAGS[level]
+        # auto with the flags of a level compiled already: the same build, so the same numbers.
+        same = next((lv for lv in levels if level == "auto" and lv != "auto" and OPT_FLAGS[lv] == flags
+                     and f"compile_{lv}_s" in row), None)
+        if same is not None:
+            for key in ("compile", "symflex", *([f"{fn}_eval" for fn in TIMED] if eval_m else [])):
+                row[f"{key}_auto_s"] = row[f"{key}_{same}_s"]
+            continue
         so = workdir / stem / f"{stem}_{level}.so"
         c0 = time.perf_counter()
-        compile_shared(code.c_path, so, flags=OPT_FLAGS[level])
+        compile_shared(code.c_path, so, flags=flags)
         row[f"compile_{level}_s"] = time.perf_counter() - c0
         row[f"symflex_{level}_s"] = (t3 - t0) + row[f"compile_{level}_s"]
         if eval_m:
-            row[f"M_eval_{level}_s"] = eval_time(so, M.name(), workdir)
+            for fn in TIMED:
+                row[f"{fn}_eval_{level}_s"] = eval_time(so, f"{stem}_{fn}", workdir)
     row["compile_s"] = row[f"compile_{levels[0]}_s"]
     row["symflex_s"] = row[f"symflex_{levels[0]}_s"]
     return row
+
+
+def largest_statements(c_path: Path) -> int:
+    """Statements in the longest function of a generated source (what ``auto`` decides on)."""
+    from symflex.numeric.codegen import largest_function_statements
+
+    return largest_function_statements(Path(c_path).read_bytes())
 
 
 def kane_pendulum(N: int):
@@ -261,10 +292,11 @@ def run(quick: bool, repeat: int, sweeps: dict | None = None) -> dict:
         growth[f"{key}_in_N"] = growth_exponent(Ns, [r[key] for r in rows])
     # The slope over the upper half of the sweep (N >= 5), where the start-up costs are gone.
     tail = [r for r in rows if r["N"] >= 5]
-    for key in ("symflex_O2_s", "symflex_O1_s", "compile_O2_s", "compile_O1_s", "M_nodes"):
+    for key in ("symflex_O2_s", "symflex_O1_s", "symflex_auto_s", "compile_O2_s", "compile_O1_s",
+                "compile_auto_s", "M_nodes"):
         growth[f"{key}_in_N_tail"] = growth_exponent([r["N"] for r in tail], [r[key] for r in tail])
     growth["peer_in_N"] = growth_exponent(Ns, [r["peer_s"] for r in rows])
-    for key in ("symflex_O2_s", "symflex_O1_s", "M_nodes"):
+    for key in ("symflex_O2_s", "symflex_O1_s", "symflex_auto_s", "M_nodes"):
         growth[f"{key}_in_n"] = growth_exponent([r["n"] for r in n_line], [r[key] for r in n_line])
     # The names of the earlier runs' JSON, kept for their readers.
     growth["symflex_total_in_N"] = growth["symflex_O2_s_in_N"]
@@ -272,17 +304,83 @@ def run(quick: bool, repeat: int, sweeps: dict | None = None) -> dict:
     growth["symflex_total_in_n"] = growth["symflex_O2_s_in_n"]
     goal_row = next((r for r in rows if r["N"] == 10 and r["n"] == 4), None)
     goal = {"target_s": 60.0, "target_growth": 2.0}
-    for level in ("O2", "O1"):
+    for level in ("O2", "O1", "auto"):
         measured = goal_row[f"symflex_{level}_s"] if goal_row else None
         k = growth[f"symflex_{level}_s_in_N"]
-        goal[level] = {"measured_s": measured, "growth": k,
-                       "met": measured is not None and measured <= 60.0 and k is not None and k <= 2.0}
+        k_tail = growth[f"symflex_{level}_s_in_N_tail"]
+        # Met: the 10x4 total within 60 s and the growth within N^2 over N = 2..10 and over N = 5..10.
+        goal[level] = {"measured_s": measured, "growth": k, "growth_tail": k_tail,
+                       "met": (measured is not None and measured <= 60.0 and k is not None and k <= 2.0
+                               and (k_tail is None or k_tail <= 2.0))}
         if goal_row:
-            goal[level]["M_eval_s"] = goal_row.get(f"M_eval_{level}_s")
-    goal.update(measured_s=goal["O2"]["measured_s"], growth=goal["O2"]["growth"], met=goal["O2"]["met"])
+            for fn in TIMED:
+                goal[level][f"{fn}_eval_s"] = goal_row.get(f"{fn}_eval_{level}_s")
+    # The top-level goal is judged at the flags compile_shared uses by default.
+    goal.update(measured_s=goal["auto"]["measured_s"], growth=goal["auto"]["growth"],
+                growth_tail=goal["auto"]["growth_tail"], met=goal["auto"]["met"], level="auto")
     return {"rows": all_rows, "growth": growth, "goal": goal}
 
 
 # Timed stages and sizes whose growth in N is fitted.
-STAGE_KEYS = ("symflex_O2_s", "symflex_O1_s", "derive_s", "casadi_s", "generate_s", "compile_O2_s",
-              "compile_O1_s", "M_eval_O2_s", "M_eval_O1_s", "M_nodes", "h_nodes")
+STAGE_KEYS = ("symflex_O2_s", "symflex_O1_s", "symflex_auto_s", "derive_s", "casadi_s", "generate_s",
+              "compile_O2_s", "compile_O1_s", "compile_auto_s", "M_eval_O2_s", "M_eval_O1_s", "M_eval_auto_s",
+              "M_nodes", "h_nodes")
+
+
+def _g(v, fmt="{:.3g}") -> str:
+    return "-" if v is None else fmt.format(v)
+
+
+def markdown(result: dict) -> str:
+    """The derivation tables of a ``run.py`` JSON (keys ``derivation``, ``derivation_growth``, ``derivation_goal``).
+
+    One row per chain: stage times, gcc at -O2, -O1 and ``auto`` (the flags
+    ``compile_shared`` picks), totals, the run time of ``M``, ``h`` and
+    ``energy`` per call at the three levels; then the growth exponents and
+    the goal at each level.
+    """
+    rows, g, goal = result["derivation"], result["derivation_growth"], result["derivation_goal"]
+    lv = ("O2", "O1", "auto")
+    us = lambda v: None if v is None else 1e6 * v
+    head = (["N", "n", "ny", "derive s", "CasADi s", "generate s", "longest fn stmts", "auto"]
+            + [f"gcc {x} s" for x in ("-O2", "-O1", "auto")] + [f"total {x} s" for x in ("-O2", "-O1", "auto")]
+            + [f"{fn} us -O2 / -O1 / auto" for fn in TIMED] + ["M nodes", "peer s", "peer / total auto"])
+    out = ["| " + " | ".join(head) + " |", "|" + "---|" * len(head)]
+    for r in rows:
+        auto = {"O2": "-O2", "O1v": "-O1 -ftree-vectorize"}.get(r.get("auto_level"), "-")
+        cells = [r["N"], r["n"], r["ny"], _g(r["derive_s"]), _g(r["casadi_s"]), _g(r.get("generate_s")),
+                 r.get("longest_function_statements", "-"), auto]
+        cells += [_g(r.get(f"compile_{x}_s")) for x in lv] + [_g(r.get(f"symflex_{x}_s")) for x in lv]
+        cells += [" / ".join(_g(us(r.get(f"{fn}_eval_{x}_s"))) for x in lv) for fn in TIMED]
+        total_auto = r.get("symflex_auto_s")
+        cells += [r["M_nodes"], _g(r.get("peer_s")),
+                  _g(r["peer_s"] / total_auto if total_auto and r.get("peer_s") else None)]
+        out.append("| " + " | ".join(map(str, cells)) + " |")
+    e = lambda k: "N^" + _g(g.get(k), "{:.2f}")
+    out += ["", f"Growth in N (n = {g['n_fixed']}), fit over the sweep's N >= 2 / N >= 5: "
+            f"total -O2 {e('symflex_O2_s_in_N')} / {e('symflex_O2_s_in_N_tail')}, "
+            f"-O1 {e('symflex_O1_s_in_N')} / {e('symflex_O1_s_in_N_tail')}, "
+            f"auto {e('symflex_auto_s_in_N')} / {e('symflex_auto_s_in_N_tail')}; "
+            f"gcc -O2 {e('compile_O2_s_in_N')} / {e('compile_O2_s_in_N_tail')}, "
+            f"-O1 {e('compile_O1_s_in_N')} / {e('compile_O1_s_in_N_tail')}, "
+            f"auto {e('compile_auto_s_in_N')} / {e('compile_auto_s_in_N_tail')}; "
+            f"derive {e('derive_s_in_N')}, CasADi {e('casadi_s_in_N')}, generate {e('generate_s_in_N')}; "
+            f"M nodes {e('M_nodes_in_N')} / {e('M_nodes_in_N_tail')}; peer {e('peer_in_N')}."]
+    for x in lv:
+        gl = goal.get(x)
+        if gl and gl.get("measured_s") is not None:
+            out.append(f"Goal (10 x 4 <= 60 s, growth <= N^2 over 2..10 and 5..10) at {x}: "
+                       f"{gl['measured_s']:.3g} s, N^{_g(gl['growth'], '{:.2f}')} / "
+                       f"N^{_g(gl.get('growth_tail'), '{:.2f}')}, met: {gl['met']}.")
+    return "\n".join(out)
+
+
+if __name__ == "__main__":
+    import argparse
+    import json
+    import sys
+
+    ap = argparse.ArgumentParser(description="Render the derivation tables of a run.py JSON as Markdown.")
+    ap.add_argument("json", type=Path, help="a run.py --out file with the derivation part")
+    print(markdown(json.loads(ap.parse_args().json.read_text())))
+    sys.exit(0)
