@@ -26,10 +26,10 @@ Optimisation level
 than :data:`LARGE_FUNCTION_STATEMENTS` statements, then ``-O1
 -ftree-vectorize``.  gcc's time on one long straight-line function (the mass
 matrix of a large model) grows about as the square of its length (register
-allocation and the data-flow passes over its thousands of simultaneously
-live values), and at -O2 faster than at -O1; the measurements behind the
-threshold are in ``benchmarks/README.md`` (goal 2) and
-``benchmarks/compile_levels.py``.
+allocation and the data-flow passes over its ~1000 simultaneously live
+values), and above the threshold -O2 takes 2.5-3x as long as -O1; the
+measurements behind the threshold are in ``benchmarks/README.md`` (goal 2)
+and ``benchmarks/compile_levels.py``.
 """
 
 from __future__ import annotations
@@ -71,16 +71,18 @@ DEFAULT_FLAGS: tuple[str, ...] = ("-O2", "-Wall", "-fPIC", "-shared")
 #: Optimisation flags for a source with a function longer than :data:`LARGE_FUNCTION_STATEMENTS`.
 #: -O1 for the compile time; -ftree-vectorize because it costs gcc almost nothing there and
 #: vectorises CasADi's helper loops (``casadi_mtimes_dense`` in the energy: 10-link chain
-#: energy 11.8 -> 8.1 us per call, -O2 7.0 us).
+#: energy 14.8 us per call at -O1, 8.1 us with it, 7.2 us at -O2).
 LARGE_FUNCTION_FLAGS: tuple[str, ...] = ("-O1", "-ftree-vectorize")
 
 #: Statements (semicolons) in the longest function above which :data:`LARGE_FUNCTION_FLAGS`
-#: replace -O2. Measured with gcc 12 on the flexible chain (benchmarks/README.md, goal 2): up to
-#: 17k statements -O1 saves only 10-35 % of gcc's time (at 15.5k, N = 8: 3.9 vs 4.4 s) while the
-#: mass matrix runs 10-50 % slower; from 19k on (N = 9, 10: 19.3k, 23.7k) -O1 compiles 2.6-2.8x
-#: faster (2.6 vs 6.9 s, 3.1 vs 8.7 s) for an M 15-20 % slower per call, because gcc -O1 then
-#: gives up its register-allocation conflict table (fast allocation) while -O2 keeps growing.
-#: The examples' longest functions have 0.4-2k statements.
+#: replace -O2. Measured with gcc 12.2 on the flexible chain (benchmarks/README.md, goal 2; 2 cores
+#: at load ~2): up to N = 8 links (15.5k statements in M) -O1 saves 10-40 % of gcc's time (N = 8:
+#: 4.2 vs 4.7 s) while M runs up to 30 % slower; from N = 9 (19.3k) on, -O1 compiles 2.3-2.5x
+#: faster (N = 9: 3.1 vs 7.2 s, N = 10, 23.7k: 3.9 vs 9.8 s) for an M 16-17 % slower per call.
+#: The jump comes from gcc: when pseudo-registers x basic blocks of a function reach 2^26, its
+#: register allocator switches to a simplified mode (ira.c, lra_simple_p); at -O1 M's function
+#: crosses that between 15.5k and 19.3k statements (the 16.9k of a 10 x 3 chain do not), at -O2
+#: it does not by 23.7k. The examples' longest functions have 0.4-2k statements.
 LARGE_FUNCTION_STATEMENTS: int = 18_000
 
 # A function body opens with "{" at the end of a line, right after ")" (the parameter list,
@@ -341,11 +343,11 @@ def optimisation_flags(source: str | bytes) -> tuple[str, ...]:
     -----
     gcc compiles each function on its own and its time on one function
     grows faster than the function's length; on the 10-link chain's mass
-    matrix (23.7k statements) -O2 takes 2.8x as long as -O1. Below the
+    matrix (23.7k statements) -O2 takes 2.5x as long as -O1. Below the
     threshold -O2 costs little more than -O1 and its code is faster, so
     small models (the examples, the DAE of ``simulate(compiled=True)``)
-    keep -O2. Both levels give the same numbers here: neither reassociates
-    floating-point operations.
+    keep -O2. Both levels give the same numbers bit for bit: neither
+    reassociates floating-point operations.
     """
     if largest_function_statements(source) > LARGE_FUNCTION_STATEMENTS:
         return LARGE_FUNCTION_FLAGS
