@@ -54,7 +54,7 @@ import numpy as np
 
 from symflex.atomic import write_files_atomically
 from symflex.errors import SimulationError
-from symflex.numeric.codegen import compile_shared, render_c
+from symflex.numeric.codegen import compile_shared, optimisation_flags, render_c
 from symflex.simulate.compiled import cache_directory
 from symflex.simulate.formulation import constraint_kinematics
 from symflex.simulate.model import CasadiModel
@@ -410,7 +410,7 @@ _LOADED: dict[str, ExplicitLibrary] = {}
 
 
 def explicit_library(model: CasadiModel, cache: Path | None = None,
-                     flags: tuple[str, ...] = ("-O2", "-fPIC", "-shared")) -> ExplicitLibrary:
+                     flags: tuple[str, ...] | None = None) -> ExplicitLibrary:
     """The compiled integrator library of ``model`` (built once per machine, loaded once per process).
 
     Parameters
@@ -419,16 +419,21 @@ def explicit_library(model: CasadiModel, cache: Path | None = None,
         Validated model.
     cache : Path, optional
         Directory of the libraries (default :func:`~symflex.simulate.compiled.cache_directory`).
-    flags : tuple of str
-        gcc flags.
+    flags : tuple of str, optional
+        gcc flags; default ``optimisation_flags(model functions' C) + ("-fPIC", "-shared")``, the
+        level chosen from the longest generated function as for every compiled source
+        (:func:`symflex.numeric.codegen.optimisation_flags`).
     """
     fns = [*explicit_functions(model), post_flat_function(model, f"{PREFIX}post")]
     folder_root = cache or cache_directory()
-    key = hashlib.sha256("\0".join([f.serialize() for f in fns] + [" ".join(flags), str(folder_root)])
-                         .encode()).hexdigest()
+    # The default flags are a function of the source, hence of the functions: "auto" is a complete key.
+    key = hashlib.sha256("\0".join([f.serialize() for f in fns] + ["auto" if flags is None else " ".join(flags),
+                                                                    str(folder_root)]).encode()).hexdigest()
     if key in _LOADED:
         return _LOADED[key]
     files, fns = render_library(model)  # the model functions and the flattened post function
+    if flags is None:
+        flags = (*optimisation_flags(files[f"{PREFIX}funcs.c"]), "-fPIC", "-shared")
     digest = hashlib.sha256(b"\0".join(files[k] for k in sorted(files)) + " ".join(flags).encode()).hexdigest()[:20]
     folder = folder_root / f"dopri5-{digest}"
     so_path = folder / f"{PREFIX}simulate.so"
