@@ -70,10 +70,11 @@ def run(quick: bool, repeat: int) -> list[dict]:
 
             ref = sim(1e-11, "idas").outputs[key][:, :3]
             for integrator, ladder in LADDERS.items():
-                sim(ladder[0], integrator)        # one-time gcc build (cached), not timed
                 runs = []
-                for tol in ladder:
+                for i, tol in enumerate(ladder):
                     try:
+                        if i == 0:
+                            sim(tol, integrator)  # the one-time gcc build (cached), not timed
                         wall, traj = median_time(lambda: sim(tol, integrator), repeat)
                     except SimulationError as exc:
                         runs.append({"tol": tol, "wall_s": None, "err": None, "failed": str(exc)})

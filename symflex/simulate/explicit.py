@@ -388,8 +388,10 @@ class ExplicitLibrary:
                                       "or start away from a singular configuration")
         if status:
             what, fix = STATUS_TEXT.get(status, (f"status {status}", "report this"))
+            stiff = "; its stiffness test had fired: the model is stiff for an explicit method" if st.stiff else ""
             raise SimulationError(f"dopri5 stopped at t={st.t_fail:.9g}: {what} "
-                                  f"({st.n_steps} steps, last step {st.h_last:.3g} s)", item="integrator", fix=fix)
+                                  f"({st.n_steps} steps, last step {st.h_last:.3g} s{stiff})", item="integrator",
+                                  fix=fix)
         return Dopri5Result(X, LAM, stats, RAW if project and self.has_projection else None)
 
     def sample(self, X: np.ndarray, grid: np.ndarray, p: np.ndarray) -> dict:
