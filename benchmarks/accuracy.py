@@ -92,8 +92,20 @@ def tangent_deflection(rA, t0, rB):
 
 
 def _on(t, run, key):
+    """Exudyn's samples of ``key`` at symflex's output times ``t``, which they must fall on.
+
+    Exudyn writes its sensors every ``t_end / (n_out - 1)`` of simulated time, on the grid only
+    with constant steps and a step count that is a multiple of ``n_out - 1``; a time shift would
+    otherwise enter the difference (interpolating between samples 1/200 of the run apart does not
+    remove it).
+    """
+    t = np.asarray(t)
+    if len(run.t) != len(t) or np.max(np.abs(run.t - t)) > 1e-9 * max(float(t[-1]), 1.0):
+        off = np.max(np.abs(run.t - t)) if len(run.t) == len(t) else float("nan")
+        raise ValueError(f"Exudyn run ({run.n_el} el., {run.n_steps} steps): {len(run.t)} sensor samples, "
+                         f"up to {off:.3g} s off the {len(t)}-point output grid")
     arr = run.points[key] if key != "slope0" else run.slope0
-    return np.column_stack([np.interp(t, run.t, arr[:, k]) for k in range(2)])
+    return np.asarray(arr)[:, :2]
 
 
 def _stats(a, b):
@@ -136,8 +148,9 @@ def run(quick: bool, modes: int | None = None) -> dict:
     from symflex.simulate.from_system import with_mode_count
 
     modes = modes or (6 if quick else 8)
-    # 64 ANCF elements of the pendulum stall Newton at round-off (EA = 7e7); 16 vs 32 already agree
-    # to 1e-6 of the deflections, far below the differences measured.
+    # 16 vs 32 ANCF elements agree to 1.2e-6 m (32 vs 64, which runs since the Newton tolerance of
+    # exudyn_models is 1e-6: 2.1e-7 m) except the pendulum's tip deflection from the pin tangent,
+    # 3.1e-5 m (5.6e-6 m); below the differences measured (benchmarks/accuracy_study.py).
     meshes = (16, 32)
     n_out = 201
     rows, exudyn_info = [], {}

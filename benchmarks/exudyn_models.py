@@ -24,7 +24,11 @@ Both models start as symflex's do: undeformed, the double pendulum at rest,
 the slider crank with the rigid-body speeds of the loop at :math:`\varphi = 0`
 (crank :math:`\Omega`, rod :math:`-\Omega r/L`, slider at rest) and no elastic
 speed. Integration: Exudyn's implicit generalised-:math:`\alpha` with
-``n_steps`` constant steps (spectral radius 1: no numerical damping).
+``n_steps`` constant steps (spectral radius 1: no numerical damping). Exudyn's
+adaptive step reduction is off: a step whose Newton iteration fails raises
+instead of being cut, which would move every later sensor time off the
+output grid (the sensor times fall on it only with constant steps and
+``n_steps`` a multiple of ``n_out - 1``).
 
 The data are read from the same ``System`` (TOML) as symflex's, so the
 physical parameters match by construction.
@@ -72,9 +76,14 @@ def _settings(exu, t_end, n_steps, n_out, sparse):
     ti.generalizedAlpha.spectralRadius = 1.0
     ti.generalizedAlpha.computeInitialAccelerations = True
     # Newton on the increments: 1e-8 relative stalls at round-off with EA = 7e7 (the
-    # double pendulum starts at rest, so the reference residual is small).
-    ti.newton.relativeTolerance = 1e-7
+    # double pendulum starts at rest, so the reference residual is small), and so does 1e-7
+    # on the pendulum's 32-element mesh at 8000 steps (t = 0.01): Exudyn's adaptive step then
+    # cut the step and every later sensor sample lay 1.5e-5 s off the output grid. 1e-6 converges
+    # on every mesh (16, 32, 64 elements) and moves the other runs of parts 2 and 4 by < 1e-6 m
+    # (< 6e-8 m from 1000 steps on; benchmarks/accuracy_study.py).
+    ti.newton.relativeTolerance = 1e-6
     ti.newton.absoluteTolerance = 1e-10
+    ti.adaptiveStep = False
     s.solutionSettings.writeSolutionToFile = False
     s.solutionSettings.sensorsWritePeriod = t_end / (n_out - 1)
     s.displayStatistics = False
