@@ -99,12 +99,20 @@ class ModelSetup:
         self._maps = Bounded(4 * _KEEP)
         self._daes = Bounded()
         self._explicit = None
+        self._explicit_solver = None
 
     def explicit(self) -> ExplicitLibrary:
         """The compiled Dormand-Prince library of the model (see :mod:`symflex.simulate.explicit`), loaded once."""
         if self._explicit is None:
             self._explicit = explicit_library(self.model)
         return self._explicit
+
+    def explicit_solver(self) -> ConsistencySolver:
+        """:attr:`solver` evaluating ``g, G`` and ``gdot, G`` from the compiled dopri5 library (closed loops)."""
+        if self._explicit_solver is None:
+            evaluators = self.explicit().constraint_evaluators()
+            self._explicit_solver = self.solver.with_evaluators(*evaluators) if evaluators else self.solver
+        return self._explicit_solver
 
     def mapped(self, what: str, n: int, build: Callable[[], casadi.Function]) -> casadi.Function:
         """``build()`` (built once per ``what``) mapped over ``n`` samples (built once per ``n``)."""

@@ -266,6 +266,28 @@ def _glue_fields(model: CasadiModel, prefix: str, functions: list[casadi.Functio
                 proj_vel=f"{prefix}proj_vel" if closed else "NULL")
 
 
+def _check_argument_arrays(functions: list[casadi.Function]) -> None:
+    """The C glue passes ``arg`` / ``res`` arrays of exactly ``n_in`` / ``n_out`` entries: SX functions need no more."""
+    for f in functions:
+        if f.sz_arg() > f.n_in() or f.sz_res() > f.n_out():
+            raise RuntimeError(f"{f.name()} needs larger argument arrays than the dopri5 glue passes")
+
+
+def constraint_functions(model: CasadiModel, prefix: str = PREFIX) -> list[casadi.Function]:
+    """``<prefix>pos(y, yd, t, p) -> (g, G)`` and ``<prefix>vel(y, yd, t, p) -> (gdot, G)``, ``G`` dense.
+
+    The functions of :class:`~symflex.simulate.initial.ConsistencySolver`,
+    compiled into the library so that the assembly of a closed loop at ``t0``
+    calls them through ``ctypes`` (none for a tree).
+    """
+    if model.ng == 0:
+        return []
+    kin = constraint_kinematics(model)
+    args = [model.y, model.yd, model.t, model.p]
+    G = casadi.densify(kin.G)
+    return [casadi.Function(f"{prefix}pos", args, [kin.g, G]), casadi.Function(f"{prefix}vel", args, [kin.gdot, G])]
+
+
 def render_library(model: CasadiModel, prefix: str = PREFIX) -> tuple[dict[str, bytes], list[casadi.Function]]:
     """The C files of the in-process library.
 
@@ -274,12 +296,15 @@ def render_library(model: CasadiModel, prefix: str = PREFIX) -> tuple[dict[str, 
     ``sfx_sample``, the output loop) and ``sfx_unity.c``, the one translation
     unit that is compiled.
     """
-    fns = [*explicit_functions(model, prefix), post_flat_function(model, f"{prefix}post")]
+    fns = [*explicit_functions(model, prefix), post_flat_function(model, f"{prefix}post"),
+           *constraint_functions(model, prefix)]
     stem = f"{prefix}funcs"
+    _check_argument_arrays(fns)
     files = {k: v for k, v in render_c(fns, name=stem).items() if k.endswith((".c", ".h"))}
     files.update(integrator_source())
     fields = _glue_fields(model, prefix, fns)
-    glue = GLUE_C.format(header=f"{stem}.h", **fields) + SAMPLE_C.format(nout=fns[-1].nnz_out(0), **fields)
+    post = next(f for f in fns if f.name() == f"{prefix}post")
+    glue = GLUE_C.format(header=f"{stem}.h", **fields) + SAMPLE_C.format(nout=post.nnz_out(0), **fields)
     files[f"{prefix}simulate.c"] = glue.encode()
     files[f"{prefix}unity.c"] = "".join(f'#include "{f}"\n' for f in (f"{stem}.c", "sfx_dopri5.c",
                                                                      f"{prefix}simulate.c")).encode()
@@ -298,6 +323,7 @@ def render_export(model: CasadiModel) -> dict[str, bytes]:
     name = model.name
     prefix = f"{name}_"
     fns = explicit_functions(model, prefix)
+    _check_argument_arrays(fns)
     files = render_c(fns, name=f"{name}_sim")
     files.update(integrator_source())
     fields = _glue_fields(model, prefix, fns)
@@ -355,6 +381,40 @@ class ExplicitLibrary:
         self._w = np.zeros(max(f.sz_w() for f in functions) + 16)
         self._iw = np.zeros(max(f.sz_iw() for f in functions) + 16, dtype=np.int64)
         self._work = np.zeros(WORK_VECTORS * 2 * self.ny)
+
+    def constraint_evaluators(self):
+        """``(pos, vel)``: the compiled ``(g, G)`` and ``(gdot, G)`` as callables ``(y, yd, t, p) -> [a, b]``.
+
+        For :meth:`symflex.simulate.initial.ConsistencySolver.with_evaluators`;
+        ``None`` for a tree. ``G`` comes back as an ``(ng, ny)`` array, ``g``
+        and ``gdot`` as ``(ng, 1)``, as from the CasADi functions.
+        """
+        if not self.has_projection:
+            return None
+        return tuple(self._caller(f"{PREFIX}{name}", ((self.ng, 1), (self.ng, self.ny))) for name in ("pos", "vel"))
+
+    def _caller(self, name: str, shapes: tuple[tuple[int, int], ...]):
+        """A Python callable of the generated function ``name`` with inputs ``(y, yd, t, p)``."""
+        fn = getattr(self._lib, name)
+        fn.restype = ctypes.c_int
+        fn.argtypes = [ctypes.c_void_p, ctypes.c_void_p, ctypes.c_void_p, ctypes.c_void_p, ctypes.c_int]
+        arg, res = (ctypes.c_void_p * 4)(), (ctypes.c_void_p * len(shapes))()
+        t_buf = np.zeros(1)
+        # Column-major buffers: CasADi writes dense outputs column by column.
+        outs = [np.zeros(shape, order="F") for shape in shapes]
+        for i, o in enumerate(outs):
+            res[i] = o.ctypes.data
+
+        def call(y, yd, t, p):
+            y, yd, p = (np.ascontiguousarray(v, dtype=float).reshape(-1) for v in (y, yd, p))
+            t_buf[0] = float(t)
+            arg[0], arg[1], arg[2], arg[3] = y.ctypes.data, yd.ctypes.data, t_buf.ctypes.data, p.ctypes.data
+            if fn(arg, res, self._iw.ctypes.data, self._w.ctypes.data, 0):
+                raise SimulationError(f"the compiled {name} failed", item="integrator",
+                                      fix="regenerate the model; report this if it persists")
+            return [o.copy(order="F") for o in outs]
+
+        return call
 
     def run(self, x0: np.ndarray, grid: np.ndarray, p: np.ndarray, *, rtol: float, atol: float,
             baumgarte: tuple[float, float] = (10.0, 10.0), max_steps: int = 10**7, h0: float = 0.0,
@@ -426,7 +486,7 @@ def explicit_library(model: CasadiModel, cache: Path | None = None,
         level chosen from the longest generated function as for every compiled source
         (:func:`symflex.numeric.codegen.optimisation_flags`).
     """
-    fns = [*explicit_functions(model), post_flat_function(model, f"{PREFIX}post")]
+    fns = [*explicit_functions(model), post_flat_function(model, f"{PREFIX}post"), *constraint_functions(model)]
     folder_root = cache or cache_directory()
     # The default flags are a function of the source, hence of the functions: "auto" is a complete key.
     key = hashlib.sha256("\0".join([f.serialize() for f in fns] + ["auto" if flags is None else " ".join(flags),

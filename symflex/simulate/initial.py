@@ -31,6 +31,7 @@ fixed); the others are corrected so that the constraints hold at ``t0``:
 
 from __future__ import annotations
 
+import copy
 import re
 from dataclasses import dataclass
 from typing import Mapping, Sequence, Union
@@ -263,6 +264,18 @@ class ConsistencySolver:
         self._pos = casadi.Function("pos", args, [kin.g, kin.G])
         self._vel = casadi.Function("vel", args, [kin.gdot, kin.G])
         self._dyn = casadi.Function("dyn", args, [model.M, model.h, kin.G, kin.gamma])
+
+    def with_evaluators(self, pos, vel) -> "ConsistencySolver":
+        """A copy that evaluates ``(g, G)`` and ``(gdot, G)`` with the given callables.
+
+        ``pos(y, yd, t, p)`` and ``vel(y, yd, t, p)`` return the same values as
+        this solver's CasADi functions (e.g. from a compiled library, see
+        :meth:`symflex.simulate.explicit.ExplicitLibrary.constraint_evaluators`,
+        which skips CasADi's per-call cost in the assembly's iterations).
+        """
+        other = copy.copy(self)
+        other._pos, other._vel = pos, vel
+        return other
 
     def _eval(self, f: casadi.Function, y, yd, t, p) -> list[np.ndarray]:
         return [np.asarray(v, dtype=float) for v in f(y, yd, t, p)]

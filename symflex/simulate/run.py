@@ -191,7 +191,8 @@ def simulate(
     if integrator not in INTEGRATORS:
         raise SimulationError(f"unknown integrator {integrator!r}", item="integrator",
                               fix=f"use one of: {', '.join(INTEGRATORS)}")
-    solver = setup.solver
+    # dopri5's library holds the constraint functions too: its assembly calls them without CasADi.
+    solver = setup.explicit_solver() if integrator == "dopri5" else setup.solver
     iv = consistent_initial_values(model, y0, yd0, fixed=fixed, fixed_speeds=fixed_speeds, t0=grid[0],
                                    p_values=p, solver=solver, angles=angles,
                                    accelerations=integrator == "idas")
