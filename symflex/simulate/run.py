@@ -1,4 +1,4 @@
-"""The simulation entry point: consistent initial values, IDAS, sampling."""
+"""The simulation entry point: consistent initial values, IDAS or the compiled dopri5 loop, sampling."""
 
 from __future__ import annotations
 
