@@ -34,7 +34,7 @@ from symflex.commands.derive import Prepared, prepare
 from symflex.errors import SimulationError
 from symflex.simulate.from_system import initial_conditions as system_initial_conditions
 from symflex.simulate import Formulation, Trajectory, simulate, summary
-from symflex.simulate.run import INTEGRATORS
+from symflex.model.system import INTEGRATORS
 
 
 class FormulationChoice(enum.Enum):

@@ -14,7 +14,7 @@ from symflex.errors import ModelError
 from symflex.model.elements import (BeamSection, Driver, FlexibleBeam, Force, Ground, Joint,
                                     ModeRequest, RigidBody, SpringDamper)
 from symflex.model.kinds import DeformationKind, JointKind
-from symflex.model.system import SimulationSettings, System
+from symflex.model.system import INTEGRATORS, SimulationSettings, System
 
 _TOP_KEYS = {"name", "gravity", "parameters", "bodies", "joints", "drivers", "springs", "forces",
              "initial", "initial_speeds", "fixed_initial", "planar", "simulation", "description"}
@@ -27,7 +27,6 @@ _BODY_KEYS = {
 _MODE_KEYS = {"fem_elements", "damping_ratio", "stiffening", "override"} | {k.value for k in DeformationKind}
 _JOINT_KEYS = {"name", "kind", "parent", "child", "axis", "axis2", "child_axis", "child_axis2"}
 _SIM_KEYS = {"t_end", "n_out", "reltol", "abstol", "integrator"}
-_INTEGRATORS = ("idas", "dopri5")
 
 
 def load_model(path: str | Path) -> System:
@@ -241,8 +240,8 @@ def _simulation_value(key: str, value):
     if key == "n_out":
         return _whole(value, item)
     if key == "integrator":
-        if value not in _INTEGRATORS:
-            raise ModelError(f"unknown integrator {value!r}", item=item, fix=f"use one of: {', '.join(_INTEGRATORS)}")
+        if value not in INTEGRATORS:
+            raise ModelError(f"unknown integrator {value!r}", item=item, fix=f"use one of: {', '.join(INTEGRATORS)}")
         return value
     return _number(value, item)
 

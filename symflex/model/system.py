@@ -11,6 +11,10 @@ from symflex.errors import ModelError
 from symflex.model.elements import (Body, Driver, FlexibleBeam, Force, Ground, Joint, SpringDamper, _vec3)
 
 
+#: The integrators of :func:`symflex.simulate.simulate` (and the model file's ``[simulation] integrator``).
+INTEGRATORS = ("idas", "dopri5")
+
+
 @dataclass(frozen=True)
 class SimulationSettings:
     """Integrator settings a model file may carry (all optional)."""
@@ -19,7 +23,7 @@ class SimulationSettings:
     n_out: int = 201
     reltol: float = 1e-8
     abstol: float = 1e-10
-    integrator: str = "idas"   # or "dopri5" (see symflex.simulate.simulate)
+    integrator: str = "idas"   # one of INTEGRATORS (see symflex.simulate.simulate)
 
 
 @dataclass(frozen=True)

@@ -8,6 +8,7 @@ from typing import Any, Mapping, Sequence
 import numpy as np
 
 from symflex.errors import SimulationError
+from symflex.model.system import INTEGRATORS
 from symflex.simulate.cache import model_setup
 from symflex.simulate.formulation import Formulation
 from symflex.simulate.initial import Selection, Values, consistent_initial_values
@@ -243,8 +244,6 @@ def simulate(
     )
 
 
-#: The integrators :func:`simulate` accepts.
-INTEGRATORS = ("idas", "dopri5")
 _DOPRI5_OPTIONS = ("h0", "hmax", "proj_tol", "proj_maxit")
 
 
