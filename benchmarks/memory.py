@@ -20,7 +20,7 @@ modules the case imports (measured the same way), so
 
 for the raw peaks and for the net ones (> 1: symflex uses less).
 
-Cases: part 1's pipeline (derive + CasADi + generate + gcc -O2) on the
+Cases: part 1's pipeline (derive + CasADi + generate + gcc at the default level) on the
 N-link chain against Kane + PyDy (Cython) on the rigid chain; part 2's
 settings at the 1e-4 target (symflex compiled C and VM, each with its
 derivation, against that target's fastest peer).
@@ -69,7 +69,7 @@ def _case(spec: dict, workdir: Path) -> None:
     if kind == "symflex_derivation":
         import derivation
 
-        derivation.symflex_pipeline(spec["N"], spec["n"], workdir, levels=("O2",), eval_m=False)
+        derivation.symflex_pipeline(spec["N"], spec["n"], workdir, levels=("auto",), eval_m=False)
     elif kind == "kane_pydy":
         import derivation
 
