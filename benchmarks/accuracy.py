@@ -25,10 +25,11 @@ estimates of what the small-deformation theory neglects:
   i.e. absolute :math:`w_{max} (w_{max}/L)^2`;
 * the axial force's effect on the bending stiffness (geometric stiffening,
   absent unless ``stiffening=True``): relative :math:`|N| / P_E` with the
-  Euler load :math:`P_E = \pi^2 EI / L^2` and :math:`N` estimated from the
-  rigid-body loads (slider crank: the slider's and rod's inertia at the crank
-  pin's acceleration :math:`\Omega^2 r`; pendulum: centrifugal and gravity
-  load of the link and the outer body);
+  Euler load :math:`P_E = \pi^2 EI / L^2` and :math:`N` the largest axial
+  force from the rigid-body loads of symflex's motion (slider crank:
+  :func:`rod_axial_force`, the slider's inertia and track force and the rod's
+  distributed inertia; pendulum: centrifugal and gravity load of the link and
+  the outer body, an estimate);
 * axial compliance (ANCF has :math:`EA`, the bending-only Ritz body none):
   :math:`|N| L / EA` along the chord.
 
@@ -74,6 +75,33 @@ def symflex_points(system, body: str, xs, n_out: int, formulation: str | None = 
     traj = simulate(cm, system.simulation.t_end, n_out=n_out, reltol=REF_TOL, abstol=REF_TOL * 1e-2, **kwargs)
     pts = np.asarray(traj.outputs[f"{body}.r"]).reshape(len(traj.t), len(xs), 3)[:, :, :2]
     return np.asarray(traj.t), pts
+
+
+def rod_axial_force(sc, t, pts):
+    r"""Axial force :math:`N(x, t)` of the rod from the rigid-body loads of symflex's motion.
+
+    With :math:`e` the chord direction, :math:`a(x)` the rigid acceleration (linear between the
+    end points' accelerations), the slider's track force normal to the track and the pin's shear
+    from the rod's moment balance about A, :math:`N(x) = F_B\cdot e - \rho A\int_x^L a\cdot e`.
+    """
+    b = {x.name: x for x in sc.bodies}
+    rod, slider = b["rod"], b["slider"]
+    L, rhoA = rod.length, rod.section.rhoA
+    A, B = pts[:, 0], pts[:, 2]
+    aA, aB = (np.gradient(np.gradient(P, t, axis=0), t, axis=0) for P in (A, B))
+    e = (B - A) / np.linalg.norm(B - A, axis=1)[:, None]
+    nrm = np.column_stack([-e[:, 1], e[:, 0]])
+
+    def dot(u, v):
+        return np.sum(u * v, axis=1)
+
+    S_B = rhoA * L * (dot(aA, nrm) / 6 + dot(aB, nrm) / 3)      # shear at B (moment balance about A)
+    N_B = (-slider.mass * aB[:, 0] - S_B * nrm[:, 0]) / e[:, 0]  # slider: m a_x = -(N_B e_x + S_B n_x)
+    xs = np.linspace(0, L, 33)
+    # int_x^L a.e = (L - x) aA.e + (aB - aA).e (L^2 - x^2) / (2 L)
+    N = N_B[:, None] - rhoA * ((L - xs)[None] * dot(aA, e)[:, None]
+                               + dot(aB - aA, e)[:, None] * (L ** 2 - xs ** 2)[None] / (2 * L))
+    return N
 
 
 def _cross(a, b):
@@ -157,18 +185,18 @@ def run(quick: bool, modes: int | None = None) -> dict:
 
     # --- slider crank -------------------------------------------------------------------------
     sc = load_model(EXAMPLES / "slider_crank.toml")
-    b = {x.name: x for x in sc.bodies}
-    rod, crank, slider = b["rod"], b["crank"], b["slider"]
-    L, omega = rod.length, float(dict(sc.parameters)["Omega"])
-    r = float(np.linalg.norm(np.subtract(crank.point("B"), crank.point("A"))))
+    rod = sc.body("rod")
+    L = rod.length
     ex = _exudyn_convergence(exudyn_models.slider_crank, sc, meshes, 4000 if quick else 8400, n_out)
-    # Axial force of the rod, rigid estimate: slider plus half the rod at the crank pin's acceleration.
-    N = (slider.mass + 0.5 * rod.section.rhoA * L) * omega ** 2 * r
     for stiff in (False, True):
         system = with_mode_count(sc, modes)
         if stiff:
             system = with_stiffening(system, "rod")
         t, pts = symflex_points(system, "rod", [0.0, L / 2, L], n_out, formulation="baumgarte")
+        # Axial force of the rod: its largest value over x and t from the rigid-body loads of this
+        # motion (:func:`rod_axial_force`; the earlier estimate, slider plus half the rod at the crank
+        # pin's acceleration, 217 N, was half of the actual 431 N peak).
+        N = float(np.abs(rod_axial_force(sc, t, pts)).max())
         d_sf = slider_crank_measures(t, pts)
         d_ex = slider_crank_measures(t, run=ex["fine"])
         wmax = float(np.max(np.abs(d_sf)))

@@ -713,33 +713,6 @@ def pendulum_section(state: dict, ritz: bool):
 
 
 # ----------------------------------------------------------------------------------------------- bounds
-def rod_axial_force(sc, t, pts):
-    r"""Axial force :math:`N(x, t)` of the rod from the rigid-body loads of symflex's motion.
-
-    With :math:`e` the chord direction, :math:`a(x)` the rigid acceleration (linear between the
-    end points' accelerations), the slider's track force normal to the track and the pin's shear
-    from the rod's moment balance about A, :math:`N(x) = F_B\cdot e - \rho A\int_x^L a\cdot e`.
-    """
-    b = {x.name: x for x in sc.bodies}
-    rod, slider = b["rod"], b["slider"]
-    L, rhoA = rod.length, rod.section.rhoA
-    A, B = pts[:, 0], pts[:, 2]
-    aA, aB = (np.gradient(np.gradient(P, t, axis=0), t, axis=0) for P in (A, B))
-    e = (B - A) / np.linalg.norm(B - A, axis=1)[:, None]
-    nrm = np.column_stack([-e[:, 1], e[:, 0]])
-
-    def dot(u, v):
-        return np.sum(u * v, axis=1)
-
-    S_B = rhoA * L * (dot(aA, nrm) / 6 + dot(aB, nrm) / 3)      # shear at B (moment balance about A)
-    N_B = (-slider.mass * aB[:, 0] - S_B * nrm[:, 0]) / e[:, 0]  # slider: m a_x = -(N_B e_x + S_B n_x)
-    xs = np.linspace(0, L, 33)
-    # int_x^L a.e = (L - x) aA.e + (aB - aA).e (L^2 - x^2) / (2 L)
-    N = N_B[:, None] - rhoA * ((L - xs)[None] * dot(aA, e)[:, None]
-                               + dot(aB - aA, e)[:, None] * (L ** 2 - xs ** 2)[None] / (2 * L))
-    return N
-
-
 def max_slope(system, body, traj):
     """Largest bending slope u_y' of ``body`` in its floating frame over the run (8 modes, stiffened)."""
     from symflex.pipeline import beam_fields, flexible_invariants
@@ -763,7 +736,7 @@ def bounds_section(state: dict):
         state.update(t=t, d_exact=acc.slider_crank_measures(t, pts), traj_exact=traj)
     t, d, traj = state["t"], state["d_exact"], state["traj_exact"]
     pts = np.asarray(traj.outputs["rod.r"]).reshape(len(traj.t), 3, 3)[:, :, :2]
-    N = rod_axial_force(sc, t, pts)
+    N = acc.rod_axial_force(sc, t, pts)
     b = {x.name: x for x in sc.bodies}
     omega = float(dict(sc.parameters)["Omega"])
     r = float(np.linalg.norm(np.subtract(b["crank"].point("B"), b["crank"].point("A"))))
