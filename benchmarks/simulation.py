@@ -91,7 +91,8 @@ def build_case(name: str) -> Case:
     else:
         body, x = "rod", 0.5 * 0.304              # mid-point of the rod
         extra = {"formulation": "baumgarte", "baumgarte": BAUMGARTE}
-        # IDAS's error test fails at reltol 1e-12 on this stiff closed loop.
+        # 1e-11: IDAS's error test failed at reltol 1e-12 on this closed loop in earlier versions (it runs now,
+        # tests/test_simulate_dopri5.py); the reference changes by 4.5e-11 m between 1e-10 and 1e-11.
         t_end, ref_tol = system.simulation.t_end, 1e-11
     xs, Phi = inv[body].shape_samples(np.array([x]))
     cm = casadi_model(eom, samples={body: (xs, Phi)})
