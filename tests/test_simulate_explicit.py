@@ -64,3 +64,22 @@ def test_singular_mass_matrix_at_t0_is_one_line():
         simulate(model, 1.0, y0=[0.0], yd0=[1.0], integrator="dopri5")
     text = str(info.value)
     assert "\n" not in text and "t0=0" in text and "singular" in text and "fix:" in text
+
+
+def test_structurally_sparse_outputs_keep_their_shape():
+    """An output with a structural zero comes back from dopri5 as from IDAS (C writes only nonzeros)."""
+    y, v, t, p = ca.SX.sym("y", 1), ca.SX.sym("yd", 1), ca.SX.sym("t"), ca.SX.sym("p", 2)
+    q = ca.SX(3, 1)
+    q[0], q[2] = y[0], v[0]                     # q[1] is a structural zero
+    model = CasadiModel(
+        name="osc_sparse_out", y=y, yd=v, t=t, p=p, p_values=np.array([1.5, 6.0]), M=ca.reshape(p[0], 1, 1),
+        h=-p[1] * y, g=ca.SX(0, 1), energy=0.5 * p[0] * v**2 + 0.5 * p[1] * y**2, coordinate_names=("u",),
+        outputs={"q": q},
+    )
+    kw = dict(y0=[1.0], n_out=11, reltol=1e-10, abstol=1e-12)
+    a, b = simulate(model, 1.0, **kw), simulate(model, 1.0, integrator="dopri5", **kw)
+    assert a.outputs["q"].shape == b.outputs["q"].shape == (11, 3)
+    assert np.all(b.outputs["q"][:, 1] == 0.0)
+    assert np.allclose(b.outputs["q"][:, 0], b.y[:, 0]) and np.allclose(b.outputs["q"][:, 2], b.yd[:, 0])
+    # Both integrators at reltol 1e-10 on the same oscillator: measured 3.2e-9 apart (IDAS's speed error).
+    assert np.allclose(a.outputs["q"], b.outputs["q"], rtol=0, atol=1e-8)

@@ -61,16 +61,21 @@ def sample(model: CasadiModel, f: casadi.Function, Y: np.ndarray, YD: np.ndarray
 
 
 def post_flat_function(model: CasadiModel, name: str = "post") -> casadi.Function:
-    """:func:`post_function` with every output flattened (``casadi.vec``) into one column."""
+    """:func:`post_function` with every output made dense and flattened (``casadi.vec``) into one column.
+
+    Dense, because generated C writes only the structural nonzeros of an
+    output: a structurally zero entry (e.g. the z of a planar point) would
+    otherwise be missing from the column, and every later entry shifted.
+    """
     f = post_function(model)
     args = [model.y, model.yd, model.t, model.p]
-    return casadi.Function(name, args, [casadi.vertcat(*(casadi.vec(o) for o in f(*args)))])
+    return casadi.Function(name, args, [casadi.vertcat(*(casadi.vec(casadi.densify(o)) for o in f(*args)))])
 
 
 def flat_sizes(model: CasadiModel) -> list[int]:
     """Entries of each output of :func:`post_function`, in the order of :func:`post_flat_function`'s column."""
     f = post_function(model)
-    return [f.nnz_out(i) for i in range(f.n_out())]
+    return [f.numel_out(i) for i in range(f.n_out())]
 
 
 def split_flat(model: CasadiModel, flat: np.ndarray, sizes: list[int]) -> dict:
