@@ -129,12 +129,11 @@ def dopri5_costs(cm, x0: np.ndarray, n_loop: int = 200000) -> dict:
     """Seconds per evaluation of the dopri5 library's functions (and of M, h alone) in compiled C."""
     import casadi
 
-    from symflex.simulate.explicit import explicit_functions
-    from symflex.simulate.sampling import post_flat_function
     from symflex.numeric.codegen import generate_c
+    from symflex.simulate.explicit import library_functions
 
-    fns = explicit_functions(cm) + [post_flat_function(cm, "sfx_post"),
-                                    casadi.Function("sfx_Mh", [cm.y, cm.yd, cm.t, cm.p], [cm.M, cm.h])]
+    # The library's own functions (as compiled for simulate) and, for comparison, M and h alone.
+    fns = library_functions(cm) + [casadi.Function("sfx_Mh", [cm.y, cm.yd, cm.t, cm.p], [cm.M, cm.h])]
     for f in fns:
         if f.sz_w() > 200000 or f.sz_iw() > 20000:
             raise RuntimeError(f"work arrays of {f.name()} exceed the loop's buffers")

@@ -57,11 +57,12 @@ from symflex.errors import SimulationError
 from symflex.numeric.codegen import compile_shared, optimisation_flags, render_c
 from symflex.simulate.compiled import cache_directory
 from symflex.simulate.formulation import constraint_kinematics
+from symflex.simulate.initial import consistency_functions
 from symflex.simulate.model import CasadiModel
 from symflex.simulate.sampling import flat_sizes, post_flat_function, split_flat
 
 __all__ = ["Dopri5Result", "ExplicitLibrary", "explicit_functions", "explicit_library", "integrator_source", "ldl",
-           "ldl_solve", "render_export", "render_library"]
+           "ldl_solve", "library_functions", "render_export", "render_library"]
 
 #: C symbol prefix of the model functions inside the library.
 PREFIX = "sfx_"
@@ -181,10 +182,11 @@ def explicit_functions(model: CasadiModel, prefix: str = PREFIX) -> list[casadi.
     ng = model.ng
     x = casadi.vertcat(y, yd)
     ab = casadi.SX.sym("ab", 2)
+    dense = casadi.densify   # the C integrator reads every output as a dense vector (C writes only nonzeros)
     mass = ldl(model.M)
     a0 = ldl_solve(mass, model.h)
     if ng == 0:
-        ode = casadi.Function(f"{prefix}ode", [x, t, p, ab], [casadi.vertcat(yd, a0), casadi.SX(0, 1)],
+        ode = casadi.Function(f"{prefix}ode", [x, t, p, ab], [dense(casadi.vertcat(yd, a0)), casadi.SX(0, 1)],
                               ["x", "t", "p", "ab"], ["xdot", "lam"])
         return [ode]
     kin = constraint_kinematics(model)
@@ -192,14 +194,15 @@ def explicit_functions(model: CasadiModel, prefix: str = PREFIX) -> list[casadi.
     schur = ldl(casadi.mtimes(kin.G, X))               # G M^{-1} G^T
     stab = kin.gamma + 2.0 * ab[0] * kin.gdot + ab[1] ** 2 * kin.g
     lam = -ldl_solve(schur, stab + casadi.mtimes(kin.G, a0))
-    ode = casadi.Function(f"{prefix}ode", [x, t, p, ab], [casadi.vertcat(yd, a0 + casadi.mtimes(X, lam)), lam],
+    ydd = a0 + casadi.mtimes(X, lam)
+    ode = casadi.Function(f"{prefix}ode", [x, t, p, ab], [dense(casadi.vertcat(yd, ydd)), dense(lam)],
                           ["x", "t", "p", "ab"], ["xdot", "lam"])
     # X S^{-1} r: the minimum-norm correction in the kinetic-energy metric.
     pos = casadi.Function(f"{prefix}proj_pos", [y, t, p],
-                          [y - casadi.mtimes(X, ldl_solve(schur, kin.g)), casadi.norm_inf(kin.g)],
+                          [dense(y - casadi.mtimes(X, ldl_solve(schur, kin.g))), dense(casadi.norm_inf(kin.g))],
                           ["y", "t", "p"], ["y_new", "g_max"])
     vel = casadi.Function(f"{prefix}proj_vel", [y, yd, t, p],
-                          [yd - casadi.mtimes(X, ldl_solve(schur, kin.gdot)), casadi.norm_inf(kin.gdot)],
+                          [dense(yd - casadi.mtimes(X, ldl_solve(schur, kin.gdot))), dense(casadi.norm_inf(kin.gdot))],
                           ["y", "yd", "t", "p"], ["yd_new", "gdot_max"])
     return [ode, pos, vel]
 
@@ -274,30 +277,29 @@ def _check_argument_arrays(functions: list[casadi.Function]) -> None:
 
 
 def constraint_functions(model: CasadiModel, prefix: str = PREFIX) -> list[casadi.Function]:
-    """``<prefix>pos(y, yd, t, p) -> (g, G)`` and ``<prefix>vel(y, yd, t, p) -> (gdot, G)``, ``G`` dense.
+    """:func:`~symflex.simulate.initial.consistency_functions` named for the library (none for a tree).
 
-    The functions of :class:`~symflex.simulate.initial.ConsistencySolver`,
-    compiled into the library so that the assembly of a closed loop at ``t0``
-    calls them through ``ctypes`` (none for a tree).
+    Compiled into the library so that the assembly of a closed loop at ``t0``
+    calls them through ``ctypes``.
     """
-    if model.ng == 0:
-        return []
-    kin = constraint_kinematics(model)
-    args = [model.y, model.yd, model.t, model.p]
-    G = casadi.densify(kin.G)
-    return [casadi.Function(f"{prefix}pos", args, [kin.g, G]), casadi.Function(f"{prefix}vel", args, [kin.gdot, G])]
+    return list(consistency_functions(model, prefix)) if model.ng else []
 
 
-def render_library(model: CasadiModel, prefix: str = PREFIX) -> tuple[dict[str, bytes], list[casadi.Function]]:
-    """The C files of the in-process library.
+def library_functions(model: CasadiModel, prefix: str = PREFIX) -> list[casadi.Function]:
+    """The functions of the in-process library: :func:`explicit_functions`, the flattened output function
+    ``<prefix>post`` and :func:`constraint_functions`."""
+    return [*explicit_functions(model, prefix), post_flat_function(model, f"{prefix}post"),
+            *constraint_functions(model, prefix)]
+
+
+def render_library(model: CasadiModel, fns: list[casadi.Function], prefix: str = PREFIX) -> dict[str, bytes]:
+    """The C files of the in-process library of ``fns`` (:func:`library_functions`).
 
     ``sfx_funcs.c/.h`` (the model functions and the flattened output function
     ``sfx_post``), the integrator, the glue ``sfx_simulate.c`` (with
     ``sfx_sample``, the output loop) and ``sfx_unity.c``, the one translation
     unit that is compiled.
     """
-    fns = [*explicit_functions(model, prefix), post_flat_function(model, f"{prefix}post"),
-           *constraint_functions(model, prefix)]
     stem = f"{prefix}funcs"
     _check_argument_arrays(fns)
     files = {k: v for k, v in render_c(fns, name=stem).items() if k.endswith((".c", ".h"))}
@@ -308,7 +310,7 @@ def render_library(model: CasadiModel, prefix: str = PREFIX) -> tuple[dict[str, 
     files[f"{prefix}simulate.c"] = glue.encode()
     files[f"{prefix}unity.c"] = "".join(f'#include "{f}"\n' for f in (f"{stem}.c", "sfx_dopri5.c",
                                                                      f"{prefix}simulate.c")).encode()
-    return files, fns
+    return files
 
 
 def render_export(model: CasadiModel) -> dict[str, bytes]:
@@ -486,14 +488,14 @@ def explicit_library(model: CasadiModel, cache: Path | None = None,
         level chosen from the longest generated function as for every compiled source
         (:func:`symflex.numeric.codegen.optimisation_flags`).
     """
-    fns = [*explicit_functions(model), post_flat_function(model, f"{PREFIX}post"), *constraint_functions(model)]
+    fns = library_functions(model)
     folder_root = cache or cache_directory()
     # The default flags are a function of the source, hence of the functions: "auto" is a complete key.
     key = hashlib.sha256("\0".join([f.serialize() for f in fns] + ["auto" if flags is None else " ".join(flags),
                                                                     str(folder_root)]).encode()).hexdigest()
     if key in _LOADED:
         return _LOADED[key]
-    files, fns = render_library(model)  # the model functions and the flattened post function
+    files = render_library(model, fns)
     if flags is None:
         flags = (*optimisation_flags(files[f"{PREFIX}funcs.c"]), "-fPIC", "-shared")
     digest = hashlib.sha256(b"\0".join(files[k] for k in sorted(files)) + " ".join(flags).encode()).hexdigest()[:20]

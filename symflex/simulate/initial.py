@@ -44,8 +44,8 @@ from symflex.simulate.assembly import assemble
 from symflex.simulate.formulation import constraint_kinematics
 from symflex.simulate.model import CasadiModel, validate_model
 
-__all__ = ["InitialValues", "ConsistencySolver", "consistent_initial_values", "resolve_indices", "angle_indices",
-           "elastic_indices"]
+__all__ = ["InitialValues", "ConsistencySolver", "consistency_functions", "consistent_initial_values",
+           "resolve_indices", "angle_indices", "elastic_indices"]
 
 Values = Union[None, Sequence[float], np.ndarray, Mapping[str, float]]
 Selection = Union[None, Sequence[Union[int, str]]]
@@ -244,6 +244,19 @@ def consistent_initial_values(
                         elastic=elastic_indices(model, elastic), accelerations=accelerations)
 
 
+def consistency_functions(model: CasadiModel, prefix: str = "") -> tuple[casadi.Function, casadi.Function]:
+    """``<prefix>pos(y, yd, t, p) -> (g, G)`` and ``<prefix>vel(y, yd, t, p) -> (gdot, G)``.
+
+    What the assembly and the velocity correction evaluate. The outputs are
+    dense, so that the same functions compiled to C (the dopri5 library,
+    :mod:`symflex.simulate.explicit`) fill plain arrays.
+    """
+    kin = constraint_kinematics(model)
+    args = [model.y, model.yd, model.t, model.p]
+    g, gdot, G = (casadi.densify(e) for e in (kin.g, kin.gdot, kin.G))
+    return (casadi.Function(f"{prefix}pos", args, [g, G]), casadi.Function(f"{prefix}vel", args, [gdot, G]))
+
+
 class ConsistencySolver:
     """Numeric functions of one model for making states consistent.
 
@@ -261,8 +274,7 @@ class ConsistencySolver:
         self.model = model
         kin = constraint_kinematics(model)
         args = [model.y, model.yd, model.t, model.p]
-        self._pos = casadi.Function("pos", args, [kin.g, kin.G])
-        self._vel = casadi.Function("vel", args, [kin.gdot, kin.G])
+        self._pos, self._vel = consistency_functions(model)
         self._dyn = casadi.Function("dyn", args, [model.M, model.h, kin.G, kin.gamma])
 
     def with_evaluators(self, pos, vel) -> "ConsistencySolver":
