@@ -197,6 +197,8 @@ def simulate(
     iv = consistent_initial_values(model, y0, yd0, fixed=fixed, fixed_speeds=fixed_speeds, t0=grid[0],
                                    p_values=p, solver=solver, angles=angles,
                                    accelerations=integrator == "idas")
+    # Projection only means something with constraints; default on when there are some.
+    project = bool(model.ng) if project is None else bool(project) and bool(model.ng)
     if integrator == "dopri5":
         return _simulate_dopri5(setup, iv, grid, p, start, reltol=reltol, abstol=abstol,
                                 max_num_steps=max_num_steps, baumgarte=baumgarte,
@@ -221,7 +223,6 @@ def simulate(
 
     Y, YD = res.x[:, :ny], res.x[:, ny:]
     lam = res.z[:, dae.lam_slice]
-    project = bool(model.ng) if project is None else bool(project) and bool(model.ng)
     extra: dict = {}
     raw: dict = {}
     n = grid.size
@@ -249,7 +250,7 @@ _DOPRI5_OPTIONS = ("h0", "hmax", "proj_tol", "proj_maxit")
 
 def _simulate_dopri5(setup, iv, grid: np.ndarray, p: np.ndarray, start: float, *, reltol: float, abstol: float,
                      max_num_steps: int, baumgarte: tuple[float, float], options: Mapping[str, Any] | None,
-                     project: bool | None) -> Trajectory:
+                     project: bool) -> Trajectory:
     """The ``integrator="dopri5"`` branch of :func:`simulate`: one call into the compiled library."""
     model = setup.model
     options = dict(options or {})
@@ -257,7 +258,6 @@ def _simulate_dopri5(setup, iv, grid: np.ndarray, p: np.ndarray, start: float, *
     if unknown:
         raise SimulationError(f"unknown dopri5 option(s) {', '.join(map(repr, unknown))}", item="integrator_options",
                               fix=f"use only {', '.join(_DOPRI5_OPTIONS)}")
-    project = bool(model.ng) if project is None else bool(project) and bool(model.ng)
     lib = setup.explicit()
     res = lib.run(np.concatenate([iv.y, iv.yd]), grid, p, rtol=reltol, atol=abstol, baumgarte=baumgarte,
                   max_steps=int(max_num_steps) * (grid.size - 1), project=project,
