@@ -368,8 +368,11 @@ class _Deriver:
                                     M=body_M, f=body_f))
         M, h_inertia = self._assemble(states, blocks)
         h += h_inertia
-        potential += self._springs(states, h)
-        self._forces(states, h)
+        # Both return their generalised forces: sympy's ``h += x`` on an argument
+        # rebinds the local name and would leave this ``h`` unchanged.
+        Q_springs, spring_potential = self._springs(states)
+        h += Q_springs + self._forces(states)
+        potential += spring_potential
         g, g_names = self._constraints(states)
         kinetic = _quadratic_form(M, self.yd)
         return EquationsOfMotion(
@@ -394,8 +397,15 @@ class _Deriver:
             Q += L.T * b.f
         return M, Q
 
-    def _springs(self, states, h: Matrix) -> sympy.Expr:
-        """Add spring-damper forces to ``h``; return their potential energy."""
+    def _springs(self, states) -> tuple[Matrix, sympy.Expr]:
+        r"""Generalised forces and potential energy of the springs and dampers.
+
+        A joint spring acts on its coordinate, :math:`Q_i = -k (y_i - y_0) - d\dot y_i`;
+        a point-to-point spring along the unit vector :math:`e` from a to b with
+        tension :math:`N = k(\ell - \ell_0) + d\,\dot\ell`,
+        :math:`Q = -(J_b - J_a)^T e N`, :math:`V = k(\ell - \ell_0)^2/2`.
+        """
+        h = sympy.zeros(self.ny, 1)
         potential = sympy.Integer(0)
         for s in self.system.springs:
             k = self.table.scalar(f"spring_{s.name}_k", s.stiffness)
@@ -420,13 +430,16 @@ class _Deriver:
             tension = k * (length - rest) + d * rate
             h -= J.T * (e * tension)
             potential += k * (length - rest) ** 2 / 2
-        return potential
+        return h, potential
 
-    def _forces(self, states, h: Matrix) -> None:
+    def _forces(self, states) -> Matrix:
+        r"""Generalised applied forces :math:`Q_a = \sum_f J_f^T F_f` (world components at the point)."""
+        h = sympy.zeros(self.ny, 1)
         for f in self.system.forces:
             _, J = self.point(states, f.body, f.point)
-            F = Matrix([expression(c, self.user, self.t) for c in f.components])
+            F = Matrix([expression(c, self.user, self.t, f"forces.{f.name}.components") for c in f.components])
             h += J.T * F
+        return h
 
     def _constraints(self, states) -> tuple[Matrix, tuple[str, ...]]:
         rows, names = [], []
@@ -455,7 +468,7 @@ class _Deriver:
                 raise ModelError(f"driver on cut joint {drv.joint!r}", source=self.system.source,
                                  item=f"drivers.{drv.name}", fix="drive a joint of the spanning tree")
             i = self.q_index[drv.joint] + drv.coordinate
-            rows.append(self.y[i] - expression(drv.motion, self.user, self.t))
+            rows.append(self.y[i] - expression(drv.motion, self.user, self.t, f"drivers.{drv.name}.motion"))
             names.append(f"driver.{drv.name}")
         return (Matrix(rows) if rows else sympy.zeros(0, 1)), tuple(names)
 

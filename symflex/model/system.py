@@ -8,6 +8,7 @@ from typing import Iterable
 import sympy
 
 from symflex.errors import ModelError
+from symflex.model.expressions import check_parameter_name, parse_expression
 from symflex.model.elements import (Body, Driver, FlexibleBeam, Force, Ground, Joint, SpringDamper, _vec3)
 
 
@@ -145,6 +146,8 @@ class System:
                 raise ModelError(f"body {b.name!r} is connected to nothing", item=f"bodies.{b.name}",
                                  fix="attach it with a joint (use a 'free' joint for a floating body)")
         self._check_reachable(names)
+        for pname, _ in self.parameters:
+            check_parameter_name(pname, f"parameters.{pname}")
         joints = {j.name: j for j in self.joints}
         symbols_ok = set(dict(self.parameters)) | {"t"}
         for d in self.drivers:
@@ -216,17 +219,10 @@ def _unique(names: Iterable[str], what: str) -> None:
 
 
 def _check_expression(text: str, allowed: set[str], item: str) -> None:
-    try:
-        expr = sympy.sympify(text, locals={n: sympy.Symbol(n) for n in allowed})
-    except (sympy.SympifyError, SyntaxError, TypeError) as exc:
-        raise ModelError(f"cannot read expression {text!r} ({type(exc).__name__})", item=item,
-                         fix="write an expression in t and the model's parameters, e.g. '2*pi*t'") from None
-    unknown = sorted(str(s) for s in expr.free_symbols if str(s) not in allowed)
-    if unknown:
-        raise ModelError(f"expression {text!r} uses unknown names {', '.join(unknown)}", item=item,
-                         fix="define them in [parameters] or use t")
+    """Parse ``text`` once at validation, so a bad expression is reported with its item."""
+    parse_expression(text, {n: sympy.Symbol(n, real=True) for n in allowed if n != "t"}, item=item)
 
 
-def expression(text: str, parameters: dict[str, sympy.Symbol], t: sympy.Symbol) -> sympy.Expr:
-    """Parse a driver/force expression into sympy with the given symbols."""
-    return sympy.sympify(text, locals={**parameters, "t": t})
+def expression(text: str, parameters: dict[str, sympy.Symbol], t: sympy.Symbol, item: str = "expression") -> sympy.Expr:
+    """Parse a driver/force expression into sympy with the given symbols (whitelist parser, no eval)."""
+    return parse_expression(text, parameters, item=item, t=t)

@@ -239,7 +239,7 @@ class SympyToCasadi:
         self._memo: dict[sp.Basic, ca.SX] = {}
         owner: dict[sp.Basic, str] = {}
         for name, members in groups.items():
-            members = tuple(sp.sympify(m) for m in members)
+            members = tuple(sp.sympify(m, strict=True) for m in members)
             for m in members:
                 if not isinstance(m, (sp.Symbol, AppliedUndef, sp.Derivative)):
                     raise ModelError(
@@ -306,7 +306,7 @@ class SympyToCasadi:
         elif isinstance(expr, (list, tuple, np.ndarray)):
             mat = sp.Matrix(expr)
         else:
-            mat = sp.Matrix([[sp.sympify(expr)]])
+            mat = sp.Matrix([[sp.sympify(expr, strict=True)]])  # strict: never parses a string
         entries = list(mat)  # row-major
         new = self._convert_nodes(entries)
         self._memo.update(new)
