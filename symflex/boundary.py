@@ -78,12 +78,13 @@ from typing import Iterable
 
 import numpy as np
 
-from symflex.errors import ModeError, ModelError
+from symflex.errors import ModeError, ModelError, SymflexWarning
 from symflex.flex.enums import AxialBC, BendingBC, ReferenceFrame
 from symflex.model.elements import FlexibleBeam, Joint
 from symflex.model.kinds import DeformationKind
 from symflex.model.system import System
 from symflex.topology import Topology, analyse
+from symflex.planar import check_declared_planar
 
 __all__ = ["AxialBC", "BendingBC", "BodyBoundary", "BoundaryChoice", "BoundaryWarning", "EndCondition",
            "ReferenceFrame", "Rule", "choose", "parse_bc"]
@@ -93,8 +94,9 @@ _RIGID_MODES = {DeformationKind.AXIAL: 1, DeformationKind.BENDING_Y: 2, Deformat
                 DeformationKind.TORSION: 1}
 
 
-class BoundaryWarning(UserWarning):
-    """An accepted override that is likely to give worse modes than the rule."""
+class BoundaryWarning(SymflexWarning):
+    """A note on the choice: an accepted override that is likely to give worse modes than the rule,
+    or a beam asked for no modes, which is treated as rigid."""
 
 
 class Rule(enum.Enum):
@@ -301,6 +303,7 @@ def choose(system: System, topology: Topology | None = None, *, kinds: Iterable[
         statically indeterminate.
     """
     topology = analyse(system) if topology is None else topology
+    check_declared_planar(system, topology)
     chosen = tuple(_body_boundary(system, topology, body, None if kinds is None else tuple(kinds))
                    for body in system.flexible_bodies)
     for b in chosen:
@@ -344,6 +347,9 @@ def _body_boundary(system: System, topology: Topology, body: FlexibleBeam,
         if changed:  # the rule's own choice (e.g. a loop) is never warned about
             notes.extend(_indeterminate(kind, row, body))
         ends.extend(row)
+    if body.modes.total == 0 and not kinds:
+        notes.append(f"{body.name}: no elastic modes requested: the beam is treated as rigid (the mass, "
+                     "centre of mass and inertia of the undeformed beam); ask for modes in [bodies.modes]")
     return BodyBoundary(body=body.name, ends=tuple(ends), frames=tuple(frames), warnings=tuple(notes),
                         length=body.length)
 

@@ -15,7 +15,9 @@ import argparse
 import importlib
 import sys
 
-from symflex.errors import SymflexError
+import warnings
+
+from symflex.errors import SymflexError, SymflexWarning
 
 #: Modules providing subcommands, in the order ``symflex --help`` lists them.
 COMMANDS: tuple[str, ...] = (
@@ -62,6 +64,14 @@ def error_line(err: SymflexError) -> str:
     return "symflex: " + " ".join(str(err).split())
 
 
+def _show_warning(message, category, filename, lineno, file=None, line=None, _default=warnings.showwarning):
+    """symflex's own warnings as one line, ``symflex: warning: <text>``; others as Python prints them."""
+    if issubclass(category, SymflexWarning):
+        print("symflex: warning: " + " ".join(str(message).split()), file=file or sys.stderr)
+    else:
+        _default(message, category, filename, lineno, file, line)
+
+
 def main(argv: list[str] | None = None) -> int:
     """Run the command line; return the exit status.
 
@@ -75,6 +85,7 @@ def main(argv: list[str] | None = None) -> int:
         args = build_parser(argv).parse_args(argv)
     except SystemExit as exc:  # --help (0) or a usage error (2); argparse already printed
         return exc.code if isinstance(exc.code, int) else EXIT_USER_ERROR
+    warnings.showwarning = _show_warning
     try:
         return int(args.func(args) or 0)
     except SymflexError as err:

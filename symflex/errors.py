@@ -45,6 +45,10 @@ class SymflexError(Exception):
         return text
 
 
+class SymflexWarning(UserWarning):
+    """Something the user should know that does not stop the work (printed as one line by the CLI)."""
+
+
 class ModelError(SymflexError):
     """The model description is malformed or inconsistent."""
 

@@ -78,7 +78,7 @@ def as_text(choice: BoundaryChoice) -> str:
                 head = (b.body, kind.value, b.frame(kind).value) if i == 0 else ("", "", "")
                 rows.append(head + (e.point, f"{e.x:g}", e.joint or "-", e.bc.value + ("*" if e.overridden else ""),
                                     e.reason))
-    if choice.bodies:
+    if len(rows) > 1:
         lines += _table(rows)
         if any(e.overridden for b in choice.bodies for e in b.ends):
             lines.append("  (* set by an override)")

@@ -32,6 +32,7 @@ from symflex.errors import ModelError
 from symflex.model import FlexibleBeam, System, load_model
 from symflex.numeric.model import casadi_model
 from symflex.pipeline import flexible_invariants
+from symflex.planar import is_planar
 from symflex.simulate.model import CasadiModel
 
 
@@ -123,6 +124,7 @@ def as_dict(prep: Prepared) -> dict:
         "coordinates": list(eom.coordinate_names),
         "constraints": list(eom.constraint_names),
         "parameters": {str(s): float(v) for s, v in zip(eom.p, eom.p_values)},
+        "planar": is_planar(eom.system, eom.topology),
         "n_nodes": {"M": n_nodes(cm.M, cm.y, cm.t, cm.p), "h": n_nodes(cm.h, cm.y, cm.yd, cm.t, cm.p),
                     "g": n_nodes(cm.g, cm.y, cm.t, cm.p)},
         "derive_s": prep.derive_s,
@@ -133,7 +135,8 @@ def as_dict(prep: Prepared) -> dict:
 def as_text(doc: dict) -> str:
     """The readable report of ``symflex derive``."""
     lines = [f"model {doc['model']!r} ({doc['source']})",
-             f"ny = {doc['ny']} coordinates, ng = {doc['ng']} constraints, np = {doc['np']} parameters", "",
+             f"ny = {doc['ny']} coordinates, ng = {doc['ng']} constraints, np = {doc['np']} parameters",
+             "planar (motion in the x-y plane)" if doc["planar"] else "spatial", "",
              "coordinates y:"]
     lines += [f"  {i + 1:3d}  {name}" for i, name in enumerate(doc["coordinates"])]
     lines.append("constraints g:" + ("" if doc["constraints"] else " (none)"))

@@ -47,6 +47,7 @@ from symflex.eom.rigid import RigidInertia
 from symflex.eom.stiffening import StiffeningSymbols, stiffening_terms
 from symflex.model import Ground, Joint, Motion, RigidBody, System
 from symflex.model.system import expression
+from symflex.planar import check_declared_planar
 from symflex.topology import Topology, analyse
 
 Matrix = sympy.Matrix
@@ -180,6 +181,7 @@ def derive(system: System, invariants: Mapping[str, InertiaData] | None = None,
     # to its own objects.
     sympy.core.cache.clear_cache()
     topology = topology or analyse(system)
+    check_declared_planar(system, topology)
     if invariants is None and system.flexible_bodies:
         from symflex.pipeline import flexible_invariants
         invariants = flexible_invariants(system, topology)
