@@ -89,7 +89,7 @@ def system_from_dict(data: dict[str, Any], *, source: str = "api", default_name:
         initial_speeds=tuple((k, _number(v, f"initial_speeds.{k}"))
                              for k, v in _table(data, "initial_speeds").items()),
         fixed_initial=tuple(data["fixed_initial"]) if "fixed_initial" in data else None,
-        planar=data.get("planar"),
+        planar=_flag(data.get("planar"), "planar"),
         simulation=SimulationSettings(**{k: _simulation_value(k, v) for k, v in sim.items()}),
         source=source,
     )
@@ -244,6 +244,13 @@ def _simulation_value(key: str, value):
             raise ModelError(f"unknown integrator {value!r}", item=item, fix=f"use one of: {', '.join(INTEGRATORS)}")
         return value
     return _number(value, item)
+
+
+def _flag(value, item: str) -> bool | None:
+    """An optional true/false key (absent: ``None``)."""
+    if value is None or isinstance(value, bool):
+        return value
+    raise ModelError(f"expected true or false, got {value!r}", item=item, fix=f"write {item} = true or false, or leave it out")
 
 
 def _whole(value, item: str) -> int:
