@@ -114,7 +114,7 @@ def symflex_run(system, body, xs, *, modes=8, stiff=True, form="exact", ic="curr
                 formulation=None):
     """(t, points (n_t, len(xs), 2), trajectory) as :func:`accuracy.symflex_points`, with the study's switches."""
     from symflex.eom import derive
-    from symflex.eom.stiffening import StiffeningForm, with_form
+    from symflex.flex.stiffening import StiffeningForm, with_form
     from symflex.numeric.model import casadi_model
     from symflex.pipeline import flexible_invariants
     from symflex.simulate import simulate

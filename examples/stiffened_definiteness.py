@@ -6,7 +6,7 @@
 One JSON line per mode count: the studies' scenario (initial values, t_end,
 outputs, formulation and tolerances of :mod:`symflex.studies.seed`), the body's
 bending modes clamped-free, stiffening on in the given form
-(:class:`symflex.eom.stiffening.StiffeningForm`); ``lam_min_start``,
+(:class:`symflex.flex.stiffening.StiffeningForm`); ``lam_min_start``,
 ``lam_min_run`` the smallest eigenvalue of M at t = 0 and over the outputs.
 """
 import sys, time, json, warnings
@@ -14,7 +14,7 @@ import numpy as np, casadi
 from symflex.studies import seed
 from symflex.studies.runner import Variant, variant_system, variant_modeset, _beam
 from symflex.eom import derive
-from symflex.eom.stiffening import StiffeningForm, with_form
+from symflex.flex.stiffening import StiffeningForm, with_form
 from symflex.pipeline import beam_inertia
 from symflex.numeric.model import casadi_model
 from symflex.errors import SimulationError

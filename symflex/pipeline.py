@@ -28,7 +28,7 @@ import numpy as np
 
 from symflex.boundary import BoundaryChoice, choose
 from symflex.eom.rigid import Node
-from symflex.eom.stiffening import StiffeningInvariants, foreshortening_G, stiffening_invariants
+from symflex.flex.stiffening import StiffeningInvariants, foreshortening_G, stiffening_invariants
 from symflex.flex.analytic import gauss_panels
 from symflex.flex.invariants import combined_fields, invariants_from_beam
 from symflex.flex.modes import ModeSet, modes_for_bc
@@ -108,7 +108,7 @@ def beam_inertia(beam: FlexibleBeam, modesets: tuple[ModeSet, ...], panels: int 
     """Mass moments of a beam by composite Gauss quadrature (converged: 16 points per panel).
 
     With ``beam.modes.stiffening`` the foreshortening invariants
-    (:func:`symflex.eom.stiffening.stiffening_invariants`) measured from the
+    (:func:`symflex.flex.stiffening.stiffening_invariants`) measured from the
     axis point ``anchor`` are added.
     """
     n = sum(ms.n for ms in modesets)

@@ -11,7 +11,7 @@ import scipy.linalg
 import sympy
 
 from symflex.eom import derive
-from symflex.eom.stiffening import foreshortening_G
+from symflex.flex.stiffening import foreshortening_G
 from symflex.model import DeformationKind, load_model
 from symflex.numeric.model import casadi_model
 from symflex.numeric.sympy_to_casadi import SympyToCasadi
@@ -285,7 +285,7 @@ def test_exact_form_mass_matrix_is_gram_matrix_and_h_is_lagrange():
 
 
 def slider_crank_clamped_free(n, form):
-    from symflex.eom.stiffening import with_form
+    from symflex.flex.stiffening import with_form
     from symflex.pipeline import beam_inertia
     from symflex.simulate.from_system import initial_conditions
     from symflex.studies import seed
@@ -301,7 +301,7 @@ def slider_crank_clamped_free(n, form):
 
 def test_mass_matrix_stays_positive_definite_along_stiffened_clamped_free_run():
     """Slider crank, rod clamped-free n=4 stiffened, two revolutions (the first-order form fails at 4.5 ms)."""
-    from symflex.eom.stiffening import StiffeningForm
+    from symflex.flex.stiffening import StiffeningForm
     from symflex.errors import SymflexError
     cm, sc, kw = slider_crank_clamped_free(4, StiffeningForm.EXACT)
     tr = simulate(cm, sc.t_end, n_out=201, formulation=sc.formulation, reltol=sc.reltol, abstol=sc.abstol, **kw)

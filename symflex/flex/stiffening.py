@@ -1,0 +1,248 @@
+r"""Foreshortening (geometric stiffening) data of a beam: the numbers, by quadrature.
+
+The bending slopes of the modes shorten a beam to second order; the
+invariants of that axial field (:math:`G(x)`, :math:`G_1 \dots G_4` and
+their low-rank Gram factors) are computed here from the mode fields, before
+any symbol exists. :mod:`symflex.eom.stiffening` states the model and turns
+these numbers into the terms of the equations.
+"""
+
+from __future__ import annotations
+
+import enum
+from dataclasses import dataclass, replace
+
+import numpy as np
+
+from symflex.flex.analytic import gauss_panels
+
+__all__ = ["StiffeningForm", "StiffeningInvariants", "GramFactors", "gram_factors", "with_form",
+           "foreshortening_G", "stiffening_invariants"]
+
+
+class StiffeningForm(enum.Enum):
+    """How the kinetic energy of the foreshortened field is kept (see the module docstring)."""
+
+    EXACT = "exact"
+    FIRST_ORDER = "first-order"
+
+
+@dataclass(frozen=True)
+class StiffeningInvariants:
+    r"""Foreshortening invariants of one beam.
+
+    Attributes
+    ----------
+    anchor : float
+        :math:`x_0`, where :math:`w = 0`.
+    G1, G2 : ndarray (n, n)
+        :math:`\int \rho A\,G\,dx` and :math:`\int \rho A\,x\,G\,dx`.
+    nodes : dict
+        Point name -> :math:`G(x_p)` (n, n).
+    G3 : ndarray (3, n, n, n)
+        :math:`\int \rho A\,\phi_{k\alpha} G_{lm}\,dx`.
+    G4 : ndarray (n, n, n, n)
+        :math:`\int \rho A\,G_{kl} G_{mr}\,dx`.
+    form : StiffeningForm
+        Exact (default) or first-order kinetic energy of the axial field.
+    factors : GramFactors or None
+        Low-rank factors of :math:`G_4` and :math:`G_3` (:func:`gram_factors`).
+        The exact form's equations use them when present (cost
+        :math:`O(R n^2)`), else the full tensors (:math:`O(n^4)`, kept as
+        the reference).
+    """
+
+    anchor: float
+    G1: np.ndarray
+    G2: np.ndarray
+    nodes: dict
+    G3: np.ndarray | None = None
+    G4: np.ndarray | None = None
+    form: StiffeningForm = StiffeningForm.EXACT
+    factors: "GramFactors | None" = None
+
+
+@dataclass(frozen=True)
+class GramFactors:
+    r"""Low-rank form of the quadratic and quartic invariants of :math:`G(x)`.
+
+    With the quadrature :math:`(x_q, w_q)` of :math:`G_3, G_4` and
+    :math:`g_q = \mathrm{vec}\,G(x_q)`, the PSD matrix
+    :math:`A = \sum_q w_q \rho A\, g_q g_q^T = V\Lambda V^T` (the Gram matrix
+    of the field :math:`G(x)`) gives, keeping the :math:`R` eigenpairs above
+    ``rel_tol`` of the largest,
+
+    .. math::
+
+        G_4[k,l,m,r] = \sum_\rho B_{\rho,kl} B_{\rho,mr},\qquad
+        G_3[\alpha,k,l,m] = \sum_\rho H_{\alpha k\rho} B_{\rho,lm},\qquad
+        B_\rho = \sqrt{\lambda_\rho}\,\mathrm{mat}(v_\rho),\quad
+        H_{\alpha k\rho} = \sum_q \sqrt{w_q\rho A}\,\phi_{k\alpha}(x_q)\,U_{q\rho},
+
+    :math:`U` the left singular vectors of the weighted samples (the
+    projection of :math:`G(x_q)` on the kept span). The spectrum has a gap
+    down to round-off: for :math:`n` pinned-free bending modes :math:`G(x)`
+    spans :math:`R = \min(n(n+1)/2,\ 2n+3)` dimensions (measured for
+    n = 4..16: 10, 19, 27, 35 kept of 10, 36, 78, 136).
+
+    Attributes
+    ----------
+    B : ndarray (R, n, n)
+        Symmetric, scaled by :math:`\sqrt{\lambda_\rho}`.
+    H : ndarray (3, n, R)
+    dropped : float
+        Dropped spectral mass :math:`\sum_{dropped}\lambda / \sum\lambda`.
+    """
+
+    B: np.ndarray
+    H: np.ndarray
+    dropped: float
+
+    @property
+    def rank(self) -> int:
+        return int(self.B.shape[0])
+
+
+def gram_factors(Gq: np.ndarray, weights: np.ndarray, Phi: np.ndarray, rel_tol: float = 1e-13) -> GramFactors:
+    r"""Factors of :class:`GramFactors` from :math:`G(x_q)` (m, n, n), weights :math:`w_q\rho A` and
+    :math:`\Phi(x_q)` (3, n, m), by the SVD of :math:`\mathrm{diag}(\sqrt{w})\,[g_q^T]`.
+
+    Eigenvalues :math:`\lambda_\rho = \sigma_\rho^2` with
+    :math:`\lambda_\rho > \text{rel\_tol}\,\lambda_0` are kept.
+    """
+    m, n = Gq.shape[0], Gq.shape[1]
+    Gs = 0.5 * (Gq + np.transpose(Gq, (0, 2, 1)))
+    sw = np.sqrt(np.asarray(weights, dtype=float))
+    U, sig, Vt = np.linalg.svd(sw[:, None] * Gs.reshape(m, n * n), full_matrices=False)
+    lam = sig ** 2
+    total = float(lam.sum())
+    if total <= 0.0:
+        return GramFactors(np.zeros((0, n, n)), np.zeros((3, n, 0)), 0.0)
+    keep = lam > rel_tol * lam[0]
+    U, sig, Vt = U[:, keep], sig[keep], Vt[keep]
+    # a sign convention (largest entry of each v positive) so the parameters are reproducible
+    flip = np.sign(Vt[np.arange(Vt.shape[0]), np.argmax(np.abs(Vt), axis=1)])
+    U, Vt = U * flip, Vt * flip[:, None]
+    B = (sig[:, None] * Vt).reshape(-1, n, n)
+    B = 0.5 * (B + np.transpose(B, (0, 2, 1)))
+    H = np.einsum("akq,q,qr->akr", Phi, sw, U)
+    return GramFactors(B, H, float(lam[~keep].sum() / total) if (~keep).any() else 0.0)
+
+
+def with_form(invariants: dict, form: StiffeningForm) -> dict:
+    """``invariants`` (body -> BeamInertia) with every stiffened beam switched to ``form``.
+
+    Pass the result to :func:`symflex.eom.derive`. ``FIRST_ORDER`` warns when
+    the equations are derived (it can lose positive definiteness).
+    """
+    out = {}
+    for name, inv in invariants.items():
+        st = getattr(inv, "stiffening", None)
+        out[name] = inv if st is None else replace(inv, stiffening=replace(st, form=form))
+    return out
+
+
+def _slopes(fields, x) -> np.ndarray:
+    """Bending slopes of all modes at ``x``: array (2, n, m) of (u_y', u_z') up to sign."""
+    _, Psi = fields(x)                    # (3, n, m)
+    return Psi[1:3]
+
+
+def _interval(a: float, b: float, panels: int) -> tuple[np.ndarray, np.ndarray]:
+    """Gauss points and weights on [a, b] (empty if a == b)."""
+    if b <= a:
+        return np.zeros(0), np.zeros(0)
+    x, w = gauss_panels(b - a, panels, 16)
+    return a + x, w
+
+
+def foreshortening_G(fields, x0: float, x: float, panels: int = 16) -> np.ndarray:
+    r""":math:`G(x) = \int_{x_0}^{x} (\phi_y'\phi_y'^T + \phi_z'\phi_z'^T) d\xi` (signed)."""
+    lo, hi = min(x0, x), max(x0, x)
+    xi, w = _interval(lo, hi, panels)
+    s = _slopes(fields, xi) if xi.size else None
+    if s is None:
+        n = fields(np.array([x0]))[1].shape[1]
+        return np.zeros((n, n))
+    G = np.einsum("knm,klm,m->nl", s, s, w)
+    return G if x >= x0 else -G
+
+
+def _G_on_panels(fields, length: float, anchor: float, panels: int):
+    r"""Outer Gauss points ``x``, weights ``w`` on [0, L] and :math:`G(x)` there (m, n, n).
+
+    Breakpoints on both sides of the anchor; :math:`G` at a breakpoint is the
+    signed running sum of panel integrals from the anchor, and at a Gauss
+    point inside a panel it adds a 16-point rule on the partial panel.
+    """
+    edges = []
+    if anchor > 0.0:
+        edges.append(np.linspace(0.0, anchor, panels + 1))
+    if anchor < length:
+        edges.append(np.linspace(anchor, length, panels + 1))
+    b = np.unique(np.concatenate(edges))
+    t, wt = np.polynomial.legendre.leggauss(16)
+    h = np.diff(b)
+    xq = b[:-1, None] + 0.5 * h[:, None] * (1.0 + t[None, :])         # (P, 16) outer points
+    wq = 0.5 * h[:, None] * wt[None, :]
+    # full-panel integrals of s s^T and the running sum from the anchor
+    s_full = _slopes(fields, xq.ravel()).reshape(2, -1, *xq.shape)      # (2, n, P, 16)
+    panel = np.einsum("anpg,alpg,pg->pnl", s_full, s_full, wq)
+    ia = int(np.argmin(np.abs(b - anchor)))
+    Gb = np.zeros((b.size,) + panel.shape[1:])
+    for i in range(ia + 1, b.size):
+        Gb[i] = Gb[i - 1] + panel[i - 1]
+    for i in range(ia - 1, -1, -1):
+        Gb[i] = Gb[i + 1] - panel[i]
+    # partial panels [b_p, x_q]
+    lq = xq - b[:-1, None]                                              # (P, 16)
+    xi = b[:-1, None, None] + 0.5 * lq[:, :, None] * (1.0 + t[None, None, :])
+    wi = 0.5 * lq[:, :, None] * wt[None, None, :]
+    s_part = _slopes(fields, xi.ravel()).reshape(2, -1, *xi.shape)      # (2, n, P, 16, 16)
+    part = np.einsum("anpqg,alpqg,pqg->pqnl", s_part, s_part, wi)
+    G = Gb[:-1, None] + part
+    n = panel.shape[1]
+    return xq.ravel(), wq.ravel(), G.reshape(-1, n, n)
+
+
+def stiffening_invariants(fields, length: float, rhoA: float, anchor: float, points,
+                          panels: int = 32) -> StiffeningInvariants:
+    r"""The invariants of :class:`StiffeningInvariants` by Gauss quadrature.
+
+    For :math:`G_1, G_2` the double integrals are turned into single ones by
+    exchanging the order:
+
+    .. math::
+
+        \int_0^L w(x) \int_{x_0}^{x} g(\xi)\,d\xi\,dx = \int_0^L g(\xi)\,k(\xi)\,d\xi,\qquad
+        k(\xi) = \begin{cases} \int_\xi^L w\,dx & \xi > x_0 \\ -\int_0^\xi w\,dx & \xi < x_0 \end{cases}
+
+    with :math:`w = \rho A` for :math:`G_1` and :math:`w = \rho A\,x` for
+    :math:`G_2`. :math:`G_3, G_4` use :math:`G(x)` at the Gauss points of
+    the same panels (:func:`_G_on_panels`).
+
+    Parameters
+    ----------
+    fields : callable
+        ``x -> (Phi, Psi)`` arrays (3, n, m) of the beam's modes.
+    length, rhoA : float
+    anchor : float
+        :math:`x_0` in [0, L].
+    points : iterable of (name, x)
+    """
+    xa, wa = _interval(0.0, anchor, panels)
+    xb, wb = _interval(anchor, length, panels)
+    x = np.concatenate([xa, xb])
+    w = np.concatenate([wa, wb])
+    k1 = np.concatenate([-rhoA * xa, rhoA * (length - xb)])
+    k2 = np.concatenate([-rhoA * xa ** 2 / 2, rhoA * (length ** 2 - xb ** 2) / 2])
+    s = _slopes(fields, x)
+    G1 = np.einsum("knm,klm,m->nl", s, s, w * k1)
+    G2 = np.einsum("knm,klm,m->nl", s, s, w * k2)
+    nodes = {name: foreshortening_G(fields, anchor, float(xp), panels) for name, xp in points}
+    xq, wq, Gq = _G_on_panels(fields, length, anchor, panels)
+    Phi = fields(xq)[0]                                                 # (3, n, m)
+    G3 = np.einsum("akq,qlm,q->aklm", Phi, Gq, rhoA * wq)
+    G4 = np.einsum("qkl,qmr,q->klmr", Gq, Gq, rhoA * wq)
+    factors = gram_factors(Gq, rhoA * wq, Phi)
+    return StiffeningInvariants(float(anchor), G1, G2, nodes, G3, G4, factors=factors)
