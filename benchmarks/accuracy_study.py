@@ -715,7 +715,8 @@ def pendulum_section(state: dict, ritz: bool):
 # ----------------------------------------------------------------------------------------------- bounds
 def max_slope(system, body, traj):
     """Largest bending slope u_y' of ``body`` in its floating frame over the run (8 modes, stiffened)."""
-    from symflex.pipeline import beam_fields, flexible_invariants
+    from symflex.flex.invariants import beam_fields
+    from symflex.pipeline import flexible_invariants
     from symflex.simulate.from_system import with_mode_count
 
     inv = flexible_invariants(acc.with_stiffening(with_mode_count(system, 8), body))[body]

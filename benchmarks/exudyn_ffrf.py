@@ -17,7 +17,7 @@ exactly:
   body is spatial and needs a regular inertia tensor; the offsets add only to
   :math:`I_{xx}, I_{yy}`, which the planar constraints below make irrelevant;
 * mode basis :math:`\Psi` = symflex's translational field
-  :math:`\Phi(x_i)` (``BeamInertia.shape_samples``), the same at both copies;
+  :math:`\Phi(x_i)` (``BodyData.shape_samples``), the same at both copies;
 * lumped mass matrix :math:`M = \mathrm{diag}(m_i)\otimes I_3` and the
   stiffness that gives symflex's modal stiffness,
 
@@ -164,7 +164,7 @@ def double_pendulum(system, inertia, n_steps: int, n_out: int = 201, t_end: floa
                     n_gauss: int = 40) -> ExudynRun:
     """The double pendulum with ``link1`` as ``ObjectFFRFreducedOrder`` carrying symflex's modes.
 
-    ``inertia``: symflex's ``BeamInertia`` of ``link1`` (its mode set and
+    ``inertia``: symflex's ``BodyData`` of ``link1`` (its mode set and
     :math:`\\omega`). Tracked points: ``"A"`` (the pin), ``"B"`` (the tip).
     ``n_el`` of the result is the station count.
     """
@@ -218,7 +218,7 @@ def slider_crank(system, inertia, n_steps: int, n_out: int = 201, t_end: float |
                  n_gauss: int = 40) -> ExudynRun:
     r"""The slider crank with the rod as ``ObjectFFRFreducedOrder`` carrying symflex's modes.
 
-    ``inertia``: symflex's ``BeamInertia`` of ``rod`` (3 ``bending_y`` modes
+    ``inertia``: symflex's ``BodyData`` of ``rod`` (3 ``bending_y`` modes
     that symflex's rule makes pinned-pinned: :math:`\Phi(0) = \Phi(L) = 0`).
     The modes vanish at both ends, so the floating frame is the chord: its
     origin at the crank pin ``A`` (station 0), its :math:`x` axis through the

@@ -15,7 +15,7 @@ from symflex.studies import seed
 from symflex.studies.runner import Variant, variant_system, variant_modeset, _beam
 from symflex.eom import derive
 from symflex.flex.stiffening import StiffeningForm, with_form
-from symflex.pipeline import beam_inertia
+from symflex.pipeline import beam_body_data
 from symflex.numeric.model import casadi_model
 from symflex.errors import SimulationError
 from symflex.simulate import simulate
@@ -29,7 +29,7 @@ def run(study_name: str, n: int, form: StiffeningForm = StiffeningForm.EXACT, bc
     var = Variant(st.body, bc, n, True)
     sysv = variant_system(st.system, var)
     ms = variant_modeset(sysv, var)
-    inv = {var.body: beam_inertia(_beam(sysv, var.body), (ms,))}
+    inv = {var.body: beam_body_data(_beam(sysv, var.body), (ms,))}
     inv = with_form(inv, form)
     t0 = time.perf_counter()
     with warnings.catch_warnings():

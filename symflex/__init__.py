@@ -2,7 +2,7 @@
 
 The pipeline (see ``docs/architecture.md``)::
 
-    System -> Topology -> BoundaryChoice -> ModeSet -> BodyInvariants
+    System -> Topology -> BoundaryChoice -> ModeSet -> BodyData
            -> EquationsOfMotion -> CasadiModel -> C code | Trajectory
 
 Public entry points are imported lazily so ``import symflex`` stays cheap.

@@ -1,7 +1,10 @@
-r"""The pre-processing chain of a system's flexible bodies, by the rule.
+r"""The pre-processing chain of a system's bodies, by the rule.
 
 System -> Topology -> BoundaryChoice -> ModeSet per deformation kind ->
-mass moments (:class:`BeamInertia`) that :func:`symflex.eom.derive` consumes.
+:class:`~symflex.flex.invariants.BodyData` of every body, which
+:func:`symflex.eom.derive` consumes: one function per body kind
+(:func:`rigid_body_data`, :func:`beam_body_data`), :func:`body_data` for
+all bodies of a system.
 
 For a beam with the elastic fields :math:`\Phi(x)` of all its mode sets side
 by side, the mass moments are computed by
@@ -22,52 +25,21 @@ beams, the foreshortening invariants.
 
 from __future__ import annotations
 
-from dataclasses import dataclass, field
+from dataclasses import replace
 
 import numpy as np
 
 from symflex.boundary import BoundaryChoice, choose
-from symflex.eom.rigid import Node
-from symflex.flex.stiffening import StiffeningInvariants, foreshortening_G, stiffening_invariants
 from symflex.flex.analytic import gauss_panels
-from symflex.flex.invariants import combined_fields, invariants_from_beam
+from symflex.flex.invariants import BodyData, NodeShapes, beam_fields, invariants_from_beam, modal_damping
 from symflex.flex.modes import ModeSet, modes_for_bc
 from symflex.flex.section import Section
-from symflex.model import DeformationKind, FlexibleBeam, System
+from symflex.flex.stiffening import stiffening_invariants
+from symflex.model import DeformationKind, FlexibleBeam, Ground, RigidBody, System
 from symflex.topology import Topology, analyse
 
 
 _NOISE = 1e-11  # relative size below which a moment or node shape entry is round-off
-
-
-@dataclass(frozen=True)
-class BeamInertia:
-    """Mass moments and modal data of one flexible beam (see the module docstring)."""
-
-    mass: float
-    F: np.ndarray
-    P: np.ndarray
-    Ke: np.ndarray
-    De: np.ndarray
-    omega: np.ndarray
-    nodes: dict
-    modesets: tuple = field(repr=False, default=())
-    stiffening: StiffeningInvariants | None = field(repr=False, default=None)
-    J_rot: np.ndarray | None = None
-
-    def shape_samples(self, x) -> tuple:
-        """``(x, Phi)`` with Phi (N, 3, n): the translational field at axis points ``x``.
-
-        With stiffening, ``(x, Phi, G)`` with the foreshortening matrices G (N, n, n):
-        the axial displacement there is :math:`-\\tfrac12 \\eta^T G \\eta`.
-        """
-        x = np.atleast_1d(np.asarray(x, float))
-        Phi = beam_fields(self.modesets, x)[0].transpose(2, 0, 1)
-        if self.stiffening is None:
-            return x, Phi
-        fields = lambda xs: beam_fields(self.modesets, xs)  # noqa: E731
-        G = np.stack([foreshortening_G(fields, self.stiffening.anchor, float(xi)) for xi in x])
-        return x, Phi, G
 
 
 def _clean(values: np.ndarray, scale: float) -> np.ndarray:
@@ -79,15 +51,6 @@ def section_of(beam: FlexibleBeam) -> Section:
     """The flex package's section from the model's section data."""
     s = beam.section
     return Section(rhoA=s.rhoA, EA=s.EA or 0.0, EIy=s.EIy, EIz=s.EIz, GJ=s.GJ or 0.0, rhoIp=s.rhoIp or 0.0)
-
-
-def beam_fields(modesets, x) -> tuple[np.ndarray, np.ndarray]:
-    """Phi, Psi of all mode sets side by side in the equations' layout: arrays (3, n, m)."""
-    if not modesets:
-        m = np.atleast_1d(x).size
-        return np.zeros((3, 0, m)), np.zeros((3, 0, m))
-    phi, psi = combined_fields(modesets, x)          # (n, 3, m)
-    return phi.transpose(1, 0, 2), psi.transpose(1, 0, 2)
 
 
 def beam_mode_sets(beam: FlexibleBeam, choice: BoundaryChoice) -> tuple[ModeSet, ...]:
@@ -103,8 +66,16 @@ def beam_mode_sets(beam: FlexibleBeam, choice: BoundaryChoice) -> tuple[ModeSet,
     return tuple(sets)
 
 
-def beam_inertia(beam: FlexibleBeam, modesets: tuple[ModeSet, ...], panels: int | None = None,
-                 anchor: float = 0.0) -> BeamInertia:
+def rigid_body_data(body: RigidBody) -> BodyData:
+    r"""Body data of a rigid body (n = 0), from its mass, centre of mass and inertia about it.
+
+    .. math:: F = m\,d_C, \qquad P_{00} = m\,d_C d_C^T + \tfrac12 \mathrm{tr}(J_C) I - J_C
+    """
+    return BodyData.rigid(body.mass, body.com, body.inertia, dict(body.points))
+
+
+def beam_body_data(beam: FlexibleBeam, modesets: tuple[ModeSet, ...], panels: int | None = None,
+                   anchor: float = 0.0) -> BodyData:
     """Mass moments of a beam by composite Gauss quadrature (converged: 16 points per panel).
 
     With ``beam.modes.stiffening`` the foreshortening invariants
@@ -115,8 +86,7 @@ def beam_inertia(beam: FlexibleBeam, modesets: tuple[ModeSet, ...], panels: int 
     if not modesets:
         return _rigid_beam(beam)
     inv = invariants_from_beam(modesets, dict(beam.points), check_quadrature=False)
-    Ke = inv.Ke
-    De = np.diag(2.0 * beam.modes.damping_ratio * inv.omega)   # mass-normalised modes: 2 zeta omega
+    De = modal_damping(inv.Me, inv.Ke, ratio=beam.modes.damping_ratio)
     # Kinematic end conditions hold exactly; what quadrature or root-finding leaves
     # there (~1e-16 of the field's size) is noise that would otherwise turn into
     # spurious parameters and couplings.
@@ -124,7 +94,7 @@ def beam_inertia(beam: FlexibleBeam, modesets: tuple[ModeSet, ...], panels: int 
     Phi, Psi = beam_fields(modesets, x)
     phi_scale = max(float(np.abs(Phi).max(initial=0.0)), 1e-300)
     psi_scale = max(float(np.abs(Psi).max(initial=0.0)), 1e-300)
-    nodes = {name: Node(node.c, _clean(node.Phi, phi_scale), _clean(node.Psi, psi_scale))
+    nodes = {name: NodeShapes(node.c, _clean(node.Phi, phi_scale), _clean(node.Psi, psi_scale))
              for name, node in inv.nodes.items()}
     F = _clean(inv.F, np.abs(inv.F).max())
     P = _clean(inv.P, np.abs(inv.P).max())
@@ -133,10 +103,11 @@ def beam_inertia(beam: FlexibleBeam, modesets: tuple[ModeSet, ...], panels: int 
     if beam.modes.stiffening and n:
         stiff = stiffening_invariants(lambda xs: beam_fields(modesets, xs), beam.length, beam.section.rhoA, anchor,
                                       beam.points, panels=panels or 32)
-    return BeamInertia(beam.mass, F, P, Ke, De, inv.omega, nodes, tuple(modesets), stiff, J_rot)
+    return replace(inv, F=F, P=P, De=_clean(De, np.abs(De).max(initial=0.0)), nodes=nodes, J_rot=J_rot,
+                   stiffening=stiff, modesets=tuple(modesets))
 
 
-def _rigid_beam(beam: FlexibleBeam) -> BeamInertia:
+def _rigid_beam(beam: FlexibleBeam) -> BodyData:
     r"""A beam asked for no modes: the uniform rod's moments, the rigid limit.
 
     .. math:: F = (mL/2, 0, 0)^T,\quad P_{xx00} = mL^2/3,\quad J_{rot} = \mathrm{diag}(\rho I_p L, 0, 0)
@@ -147,9 +118,10 @@ def _rigid_beam(beam: FlexibleBeam) -> BeamInertia:
     P[0, 0, 0, 0] = m * L * L / 3.0
     rhoIp = beam.section.rhoIp or 0.0
     J_rot = np.diag([rhoIp * L, 0.0, 0.0]) if rhoIp else None
-    nodes = {name: Node(np.array([x, 0.0, 0.0]), np.zeros((3, 0)), np.zeros((3, 0))) for name, x in beam.points}
+    nodes = {name: NodeShapes(np.array([x, 0.0, 0.0]), np.zeros((3, 0)), np.zeros((3, 0)))
+             for name, x in beam.points}
     empty = np.zeros((0, 0))
-    return BeamInertia(m, F, P, empty, empty, np.zeros(0), nodes, (), None, J_rot)
+    return BodyData(m, F, P, empty, empty, empty, np.zeros(0), nodes, J_rot, "rigid")
 
 
 def anchor_of(beam: FlexibleBeam, system: System, topology: Topology) -> float:
@@ -167,9 +139,23 @@ def anchor_of(beam: FlexibleBeam, system: System, topology: Topology) -> float:
 
 
 def flexible_invariants(system: System, topology: Topology | None = None,
-                        choice: BoundaryChoice | None = None) -> dict[str, BeamInertia]:
-    """Mass moments of every flexible body with the mode sets the rule chooses."""
+                        choice: BoundaryChoice | None = None) -> dict[str, BodyData]:
+    """Body data of every flexible body with the mode sets the rule chooses."""
     topology = topology or analyse(system)
     choice = choice or choose(system, topology)
-    return {b.name: beam_inertia(b, beam_mode_sets(b, choice), anchor=anchor_of(b, system, topology))
+    return {b.name: beam_body_data(b, beam_mode_sets(b, choice), anchor=anchor_of(b, system, topology))
             for b in system.flexible_bodies}
+
+
+def body_data(system: System, flexible: dict[str, BodyData] | None = None,
+              topology: Topology | None = None) -> dict[str, BodyData]:
+    """Body data of every body but the ground: rigid ones from their data, flexible ones as given
+    (``flexible``) or by the rule (:func:`flexible_invariants`)."""
+    if flexible is None:
+        flexible = flexible_invariants(system, topology) if system.flexible_bodies else {}
+    out = {}
+    for b in system.bodies:
+        if isinstance(b, Ground):
+            continue
+        out[b.name] = rigid_body_data(b) if isinstance(b, RigidBody) else flexible.get(b.name)
+    return out

@@ -29,7 +29,8 @@ from symflex.commands.derive import prepare
 from symflex.flex.analytic import gauss_panels
 from symflex.numeric.codegen import compile_shared, generate_c, load_external
 from symflex.numeric.model import model_functions
-from symflex.pipeline import beam_fields, beam_mode_sets
+from symflex.flex.invariants import beam_fields
+from symflex.pipeline import beam_mode_sets
 from symflex.topology import analyse
 
 ROOT = Path(__file__).resolve().parents[1]

@@ -5,7 +5,7 @@ import pytest
 
 from symflex.errors import ModeError
 from symflex.flex.enums import DeformationKind as K
-from symflex.flex.invariants import BodyInvariants, invariants_from_beam, modal_damping
+from symflex.flex.invariants import BodyData, invariants_from_beam, modal_damping
 from symflex.flex.modes import modes_for_bc
 from symflex.flex.section import Section
 
@@ -71,7 +71,7 @@ def test_save_load_roundtrip(tmp_path):
     inv = invariants_from_beam(spatial_sets(), {"root": 0.0, "tip": L}, damping_ratio=0.02)
     for suffix in (".npz", ".json"):
         path = inv.save(tmp_path / f"beam{suffix}")
-        back = BodyInvariants.load(path)
+        back = BodyData.load(path)
         for name in ("F", "P", "Me", "Ke", "De", "omega", "J_rot"):
             np.testing.assert_allclose(getattr(back, name), getattr(inv, name), rtol=1e-15, atol=0)
         assert back.mass == inv.mass and back.frame == inv.frame
@@ -95,18 +95,18 @@ def test_damping():
 def test_rigid_body_constructor():
     J_C = np.diag([0.1, 0.4, 0.5])
     d = np.array([0.5, 0.1, 0.0])
-    r = BodyInvariants.rigid(2.0, d, J_C, {"a": [0, 0, 0], "b": [1, 0, 0]})
+    r = BodyData.rigid(2.0, d, J_C, {"a": [0, 0, 0], "b": [1, 0, 0]})
     assert r.n == 0 and r.F.shape == (3, 1)
     np.testing.assert_allclose(r.F[:, 0], 2.0 * d)
     J_o = J_C + 2.0 * (d @ d * np.eye(3) - np.outer(d, d))
     np.testing.assert_allclose(r.P[:, :, 0, 0], 0.5 * np.trace(J_o) * np.eye(3) - J_o)
     np.testing.assert_allclose(r.inertia_origin, J_o)
     # a uniform rod on the x axis: P00_xx = m L^2 / 3
-    rod = BodyInvariants.rigid(M_TOT, [L / 2, 0, 0], np.diag([0, M_TOT * L**2 / 12] * 1 + [M_TOT * L**2 / 12]), {})
+    rod = BodyData.rigid(M_TOT, [L / 2, 0, 0], np.diag([0, M_TOT * L**2 / 12] * 1 + [M_TOT * L**2 / 12]), {})
     beam = invariants_from_beam(modes_for_bc(L, SEC, "free-free", 1), {})
     np.testing.assert_allclose(rod.P[:, :, 0, 0], beam.P[:, :, 0, 0], atol=1e-13)
     with pytest.raises(ModeError):
-        BodyInvariants.rigid(-1.0, d, J_C, {})
+        BodyData.rigid(-1.0, d, J_C, {})
 
 
 def test_point_outside_beam():

@@ -15,7 +15,8 @@ from symflex.flex.stiffening import foreshortening_G
 from symflex.model import DeformationKind, load_model
 from symflex.numeric.model import casadi_model
 from symflex.numeric.sympy_to_casadi import SympyToCasadi
-from symflex.pipeline import beam_fields, flexible_invariants
+from symflex.flex.invariants import beam_fields
+from symflex.pipeline import flexible_invariants
 from symflex.simulate import simulate
 
 EXAMPLES = Path(__file__).resolve().parents[1] / "examples"
@@ -286,14 +287,14 @@ def test_exact_form_mass_matrix_is_gram_matrix_and_h_is_lagrange():
 
 def slider_crank_clamped_free(n, form):
     from symflex.flex.stiffening import with_form
-    from symflex.pipeline import beam_inertia
+    from symflex.pipeline import beam_body_data
     from symflex.simulate.from_system import initial_conditions
     from symflex.studies import seed
     from symflex.studies.runner import Variant, _beam, variant_modeset, variant_system
     st = seed.study("slider-crank")
     var = Variant(st.body, "clamped-free", n, True)
     system = variant_system(st.system, var)
-    inv = with_form({var.body: beam_inertia(_beam(system, var.body), (variant_modeset(system, var),))}, form)
+    inv = with_form({var.body: beam_body_data(_beam(system, var.body), (variant_modeset(system, var),))}, form)
     eom = derive(system, invariants=inv)
     cm = casadi_model(eom)
     return cm, st.scenario, initial_conditions(system, cm)

@@ -35,13 +35,13 @@ from __future__ import annotations
 
 import enum
 from dataclasses import dataclass
-from typing import Mapping, Protocol
 
 import numpy as np
 import sympy
 
 from symflex.eom.frames import skew
 from symflex.eom.parameters import ParameterTable
+from symflex.flex.invariants import BodyData
 
 Matrix = sympy.Matrix
 
@@ -58,17 +58,6 @@ class InertiaOrder(enum.Enum):
     EXACT = "exact"
     FIRST_ORDER = "first-order"
     ZERO_ORDER = "zero-order"
-
-
-class InertiaData(Protocol):
-    """What the equations need of a body (see :mod:`symflex.flex.invariants`)."""
-
-    mass: float
-    F: np.ndarray          # (3, n+1)
-    P: np.ndarray          # (3, 3, n+1, n+1)
-    Ke: np.ndarray         # (n, n)
-    De: np.ndarray         # (n, n)
-    nodes: Mapping         # name -> object with c (3,), Phi (3,n), Psi (3,n)
 
 
 def vex(X: Matrix) -> Matrix:
@@ -91,7 +80,7 @@ class BodySymbols:
     J_rot: Matrix | None = None     # (3+n) x (3+n) section rotary inertia, or None
 
     @classmethod
-    def build(cls, name: str, data: InertiaData, table: ParameterTable) -> "BodySymbols":
+    def build(cls, name: str, data: BodyData, table: ParameterTable) -> "BodySymbols":
         """Register a body's invariants in the parameter table.
 
         Symmetry :math:`P[i,j,a,b] = P[j,i,b,a]` is used so each independent
@@ -133,7 +122,7 @@ class BodySymbols:
             Phi_s = Matrix(table.array(f"{name}_{point}_Phi", Phi, scale=max(abs(Phi).max(initial=0), 1e-300)).tolist()) if n else sympy.zeros(3, 0)
             Psi_s = Matrix(table.array(f"{name}_{point}_Psi", Psi, scale=max(abs(Psi).max(initial=0), 1e-300)).tolist()) if n else sympy.zeros(3, 0)
             nodes[point] = (c, Phi_s, Psi_s)
-        J_rot = getattr(data, "J_rot", None)
+        J_rot = data.J_rot
         J_sym = None
         if J_rot is not None and np.abs(J_rot).max(initial=0.0) > 0:
             J_sym = table.symmetric(f"{name}_Jrot", J_rot, n + 3)

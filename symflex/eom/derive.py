@@ -40,13 +40,14 @@ import sympy
 
 from symflex.errors import ModelError
 from symflex.eom.composite import BodyBlock, CompositeUnsupported, assemble, step_columns
-from symflex.eom.bodyterms import BodySymbols, BodyTerms, InertiaData, InertiaOrder, body_terms
+from symflex.eom.bodyterms import BodySymbols, BodyTerms, InertiaOrder, body_terms
 from symflex.eom.frames import ConstantRotation, FrameState, Rotate, Translate, inverse_steps, skew
 from symflex.eom.parameters import ParameterTable
-from symflex.eom.rigid import RigidInertia
 from symflex.eom.stiffening import StiffeningSymbols, stiffening_terms
-from symflex.model import Ground, Joint, Motion, RigidBody, System
+from symflex.flex.invariants import BodyData
+from symflex.model import Ground, Joint, Motion, System
 from symflex.model.system import expression
+from symflex.pipeline import body_data
 from symflex.planar import check_declared_planar
 from symflex.topology import Topology, analyse
 
@@ -149,17 +150,19 @@ class EquationsOfMotion:
         return "\n".join(lines) + "\n"
 
 
-def derive(system: System, invariants: Mapping[str, InertiaData] | None = None,
+def derive(system: System, invariants: Mapping[str, BodyData] | None = None,
            options: DeriveOptions = DeriveOptions(), topology: Topology | None = None) -> EquationsOfMotion:
     """Derive the equations of motion of ``system``.
 
     Parameters
     ----------
     system : System
-    invariants : mapping of body name to InertiaData, optional
-        Mass moments of the flexible bodies. By default they are computed
-        from the mode sets the boundary-condition rule chooses
-        (:func:`symflex.pipeline.flexible_invariants`).
+    invariants : mapping of body name to BodyData, optional
+        Data of the flexible bodies. By default they are computed from the
+        mode sets the boundary-condition rule chooses
+        (:func:`symflex.pipeline.flexible_invariants`); rigid bodies' data
+        come from their mass, centre of mass and inertia
+        (:func:`symflex.pipeline.rigid_body_data`).
     options : DeriveOptions
     topology : Topology, optional
 
@@ -182,17 +185,14 @@ def derive(system: System, invariants: Mapping[str, InertiaData] | None = None,
     sympy.core.cache.clear_cache()
     topology = topology or analyse(system)
     check_declared_planar(system, topology)
-    if invariants is None and system.flexible_bodies:
-        from symflex.pipeline import flexible_invariants
-        invariants = flexible_invariants(system, topology)
-    invariants = dict(invariants or {})
-    return _Deriver(system, topology, invariants, options).run()
+    bodies = body_data(system, None if invariants is None else dict(invariants), topology)
+    return _Deriver(system, topology, bodies, options).run()
 
 
 class _Deriver:
     """One derivation: holds the symbols while the equations are built."""
 
-    def __init__(self, system: System, topology: Topology, invariants: dict, options: DeriveOptions):
+    def __init__(self, system: System, topology: Topology, bodies: dict[str, BodyData], options: DeriveOptions):
         self.system, self.topology, self.options = system, topology, options
         self.table = ParameterTable(bake=options.bake)
         self.t = sympy.Symbol("t", real=True)
@@ -204,23 +204,20 @@ class _Deriver:
             self.q_index[joint.name] = len(names)
             names.extend(joint.coordinate_names)
         self.n_q = len(names)
-        self.data: dict[str, InertiaData] = {}
+        self.data: dict[str, BodyData] = {}
         self.eta_slices: dict[str, slice] = {}
         for body_name in topology.order:
-            body = system.body(body_name)
-            if isinstance(body, Ground):
+            if isinstance(system.body(body_name), Ground):
                 continue
-            if isinstance(body, RigidBody):
-                self.data[body_name] = RigidInertia.of(body)
-                continue
-            if body_name not in invariants:
+            data = bodies.get(body_name)
+            if data is None:
                 raise ModelError(f"no modal invariants for flexible body {body_name!r}",
                                  source=system.source, item=f"bodies.{body_name}",
                                  fix="compute them with symflex.flex or let derive() use the rule")
-            data = invariants[body_name]
             n = np.asarray(data.F).shape[1] - 1
-            self.eta_slices[body_name] = slice(len(names), len(names) + n)
-            names.extend(f"{body_name}.eta{k + 1}" for k in range(n))
+            if n:
+                self.eta_slices[body_name] = slice(len(names), len(names) + n)
+                names.extend(f"{body_name}.eta{k + 1}" for k in range(n))
             self.data[body_name] = data
         self.names = tuple(names)
         ny = len(names)
@@ -233,14 +230,14 @@ class _Deriver:
         # geometric stiffening (foreshortening) of the beams that ask for it
         self.stiff: dict[str, StiffeningSymbols] = {}
         for name in self.eta_slices:
-            body = system.body(name)
-            if not body.modes.stiffening:
+            requested = getattr(system.body(name), "modes", None)
+            if requested is None or not requested.stiffening:
                 continue
-            data = getattr(self.data[name], "stiffening", None)
+            data = self.data[name].stiffening
             if data is None:
                 raise ModelError(f"flexible body {name!r} asks for stiffening but its invariants have no "
                                  "foreshortening data", source=system.source, item=f"bodies.{name}.modes",
-                                 fix="compute them with symflex.pipeline.beam_inertia (stiffening on)")
+                                 fix="compute them with symflex.pipeline.beam_body_data (stiffening on)")
             self.stiff[name] = StiffeningSymbols.build(_sym(name), data, self.table)
 
     # ------------------------------------------------------------- kinematics

@@ -1,4 +1,11 @@
-"""Modal invariants of a body: what the equations of motion need of it.
+"""Body data: what the equations of motion need of a body, whatever it came from.
+
+:class:`BodyData` is the one type :mod:`symflex.eom` reads: a rigid body
+(:meth:`BodyData.rigid`), an analytic or FE beam
+(:func:`symflex.pipeline.beam_body_data`) and an FE structure
+(:func:`symflex.flex.structure.structure_invariants`) all become one. Its
+optional foreshortening data (``stiffening``) and mode fields (``modesets``)
+are for beams whose stiffening or sampled points are asked for.
 
 With :math:`S(c) = [c, \\Phi(c)]` (3 x (n+1)) and :math:`z = (1, \\eta)`
 (docs/architecture.md):
@@ -30,10 +37,13 @@ from dataclasses import dataclass, field, replace
 from pathlib import Path
 
 import numpy as np
+import scipy.linalg as sla
 
 from symflex.atomic import atomic_open
 from symflex.errors import ModeError
+from symflex.flex.analytic import gauss_panels
 from symflex.flex.fem import MassQuadrature, fe_mass_quadrature
+from symflex.flex.stiffening import StiffeningInvariants, foreshortening_G
 
 
 @dataclass(frozen=True)
@@ -53,7 +63,7 @@ class NodeShapes:
 
 
 @dataclass(frozen=True)
-class BodyInvariants:
+class BodyData:
     """Mass moments, modal matrices and node shapes of one body (see module docstring).
 
     Attributes
@@ -83,6 +93,26 @@ class BodyInvariants:
     J_rot: np.ndarray | None = None
     frame: str = "none"
     quadrature_error: float = 0.0
+    stiffening: StiffeningInvariants | None = field(default=None, repr=False)
+    modesets: tuple = field(default=(), repr=False, compare=False)
+
+    def shape_samples(self, x) -> tuple:
+        r"""``(x, Phi)`` with Phi (N, 3, n): the translational field at axis points ``x`` of a beam.
+
+        With stiffening, ``(x, Phi, G)`` with the foreshortening matrices G (N, n, n):
+        the axial displacement there is :math:`-\tfrac12 \eta^T G \eta`.
+        Needs the mode sets the data were computed from (``modesets``).
+        """
+        if not self.modesets and self.n:
+            raise ModeError("these body data keep no mode fields to sample", item="shape_samples",
+                            fix="compute them with symflex.pipeline.beam_body_data")
+        x = np.atleast_1d(np.asarray(x, float))
+        Phi = beam_fields(self.modesets, x)[0].transpose(2, 0, 1)
+        if self.stiffening is None:
+            return x, Phi
+        G = np.stack([foreshortening_G(lambda xs: beam_fields(self.modesets, xs), self.stiffening.anchor, float(xi))
+                      for xi in x])
+        return x, Phi, G
 
     @property
     def n(self) -> int:
@@ -105,7 +135,7 @@ class BodyInvariants:
 
     @classmethod
     def rigid(cls, mass: float, com, inertia, points: dict | None = None, *,
-              about: str = "com") -> "BodyInvariants":
+              about: str = "com") -> "BodyData":
         """Invariants of a rigid body (n = 0).
 
         .. math:: F_{:,0} = m\\,d_C,\\qquad P_{:,:,0,0} = \\int c\\,c^T dm
@@ -137,7 +167,7 @@ class BodyInvariants:
 
     @classmethod
     def from_quadrature(cls, q: MassQuadrature, Ke, omega, nodes: dict, *, De=None,
-                        frame: str = "none", quadrature_error: float = 0.0) -> "BodyInvariants":
+                        frame: str = "none", quadrature_error: float = 0.0) -> "BodyData":
         """Integrate the mass moments on a quadrature (see module docstring)."""
         n = q.phi.shape[2]
         S = np.concatenate([q.c[:, :, None], q.phi], axis=2)            # (G, 3, n+1)
@@ -153,7 +183,7 @@ class BodyInvariants:
         return cls(float(q.m.sum()), F, P, Me, Ke, De, np.asarray(omega, dtype=float), dict(nodes),
                    J_rot, frame, quadrature_error)
 
-    def with_damping(self, *, ratio=None, rayleigh=None) -> "BodyInvariants":
+    def with_damping(self, *, ratio=None, rayleigh=None) -> "BodyData":
         """Return a copy with modal damping, see :func:`modal_damping`."""
         return replace(self, De=modal_damping(self.Me, self.Ke, ratio=ratio, rayleigh=rayleigh))
 
@@ -185,7 +215,7 @@ class BodyInvariants:
         return path
 
     @classmethod
-    def load(cls, path) -> "BodyInvariants":
+    def load(cls, path) -> "BodyData":
         """Read a file written by :meth:`save`."""
         path = Path(path)
         if path.suffix == ".json":
@@ -243,7 +273,6 @@ def modal_damping(Me, Ke, *, ratio=None, rayleigh=None) -> np.ndarray:
     with :math:`K_e V = M_e V \\Omega^2`, :math:`V^T M_e V = I` (for
     mass-normalised modes :math:`D_e = \\mathrm{diag}(2\\zeta_k\\omega_k)`).
     """
-    import scipy.linalg as sla
     Me = np.asarray(Me, dtype=float)
     Ke = np.asarray(Ke, dtype=float)
     if (ratio is None) == (rayleigh is None):
@@ -268,8 +297,17 @@ def combined_fields(modesets, x):
     return np.concatenate(phis, axis=0), np.concatenate(psis, axis=0)
 
 
+def beam_fields(modesets, x) -> tuple[np.ndarray, np.ndarray]:
+    """Phi, Psi of all mode sets side by side in the equations' layout: arrays (3, n, m)."""
+    if not modesets:
+        m = np.atleast_1d(x).size
+        return np.zeros((3, 0, m)), np.zeros((3, 0, m))
+    phi, psi = combined_fields(modesets, x)          # (n, 3, m)
+    return phi.transpose(1, 0, 2), psi.transpose(1, 0, 2)
+
+
 def invariants_from_beam(modeset, points: dict, *, damping_ratio=None, rayleigh=None,
-                         check_quadrature: bool = True) -> BodyInvariants:
+                         check_quadrature: bool = True) -> BodyData:
     """Invariants of a beam on the body x axis from one or several mode sets.
 
     Parameters
@@ -284,7 +322,6 @@ def invariants_from_beam(modeset, points: dict, *, damping_ratio=None, rayleigh=
         For analytic shapes, also integrate with a rule of twice the panels and
         store the relative change of ``P`` in ``quadrature_error``.
     """
-    from symflex.flex.analytic import gauss_panels
     sets = [modeset] if hasattr(modeset, "fields") else list(modeset)
     L = sets[0].length
     if any(abs(s.length - L) > 1e-12 * L for s in sets):
@@ -309,19 +346,19 @@ def invariants_from_beam(modeset, points: dict, *, damping_ratio=None, rayleigh=
         phi, psi = combined_fields(sets, [x])
         nodes[name] = NodeShapes(np.array([x, 0.0, 0.0]), phi[:, :, 0].T, psi[:, :, 0].T)
     frame = "+".join(s.frame.value for s in sets)
-    inv = BodyInvariants.from_quadrature(q, Ke, omega, nodes, frame=frame)
+    inv = BodyData.from_quadrature(q, Ke, omega, nodes, frame=frame)
     if check_quadrature and not fe_sets:
         panels = base.quad_points.size // 16
-        fine = BodyInvariants.from_quadrature(quadrature(*gauss_panels(L, 2 * panels)), Ke, omega, nodes)
+        fine = BodyData.from_quadrature(quadrature(*gauss_panels(L, 2 * panels)), Ke, omega, nodes)
         err = float(np.abs(fine.P - inv.P).max() / max(np.abs(fine.P).max(), 1e-300))
-        inv = BodyInvariants.from_quadrature(q, Ke, omega, nodes, frame=frame, quadrature_error=err)
+        inv = BodyData.from_quadrature(q, Ke, omega, nodes, frame=frame, quadrature_error=err)
     if damping_ratio is not None or rayleigh is not None:
         inv = inv.with_damping(ratio=damping_ratio, rayleigh=rayleigh)
     return inv
 
 
 def invariants_from_fe(mesh, vectors, Ke, omega, nodes: dict, *, frame: str = "none",
-                       damping_ratio=None, rayleigh=None, origin=None) -> BodyInvariants:
+                       damping_ratio=None, rayleigh=None, origin=None) -> BodyData:
     """Invariants of an own FE frame model by element quadrature (consistent mass).
 
     Parameters
@@ -337,7 +374,7 @@ def invariants_from_fe(mesh, vectors, Ke, omega, nodes: dict, *, frame: str = "n
     q = MassQuadrature(q.c - o, q.m, q.phi, q.psi, q.j)
     named = {name: NodeShapes(mesh.coords[i] - o, vectors[6 * i:6 * i + 3], vectors[6 * i + 3:6 * i + 6])
              for name, i in nodes.items()}
-    inv = BodyInvariants.from_quadrature(q, Ke, omega, named, frame=frame)
+    inv = BodyData.from_quadrature(q, Ke, omega, named, frame=frame)
     if damping_ratio is not None or rayleigh is not None:
         inv = inv.with_damping(ratio=damping_ratio, rayleigh=rayleigh)
     return inv

@@ -130,7 +130,7 @@ def gram_factors(Gq: np.ndarray, weights: np.ndarray, Phi: np.ndarray, rel_tol: 
 
 
 def with_form(invariants: dict, form: StiffeningForm) -> dict:
-    """``invariants`` (body -> BeamInertia) with every stiffened beam switched to ``form``.
+    """``invariants`` (body -> BodyData) with every stiffened beam switched to ``form``.
 
     Pass the result to :func:`symflex.eom.derive`. ``FIRST_ORDER`` warns when
     the equations are derived (it can lose positive definiteness).

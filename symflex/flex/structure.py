@@ -30,7 +30,7 @@ from symflex.atomic import atomic_open
 from symflex.errors import ModeError
 from symflex.flex import fem
 from symflex.flex.fem import MassQuadrature
-from symflex.flex.invariants import BodyInvariants, NodeShapes
+from symflex.flex.invariants import BodyData, NodeShapes
 from symflex.model.kinds import JointKind
 
 
@@ -335,7 +335,7 @@ def structure_modes(st: FEStructure, interfaces, n: int) -> StructureModes:
 
 
 def invariants_from_structure(sm: StructureModes, points: dict | None = None, *, origin=None,
-                              damping_ratio=None) -> BodyInvariants:
+                              damping_ratio=None) -> BodyData:
     """Invariants of an imported structure.
 
     Only ``K`` and ``M`` are known (no element shape functions), so the mass
@@ -371,7 +371,7 @@ def invariants_from_structure(sm: StructureModes, points: dict | None = None, *,
     for name, nid in (points or {}).items():
         p = st.node_index(nid)
         nodes[name] = NodeShapes(st.coords[p] - o, phi[p], psi[p])
-    inv = BodyInvariants.from_quadrature(q, np.diag(sm.omega**2), sm.omega, nodes, frame=sm.frame)
+    inv = BodyData.from_quadrature(q, np.diag(sm.omega**2), sm.omega, nodes, frame=sm.frame)
     from dataclasses import replace
     inv = replace(inv, Me=sm.vectors.T @ (st.M @ sm.vectors))
     if damping_ratio is not None:

@@ -238,11 +238,11 @@ def _numeric_model(system: System, variant: Variant):
     from symflex.eom import derive
     from symflex.numeric import SympyToCasadi
     from symflex.numeric.model import casadi_model
-    from symflex.pipeline import beam_inertia
+    from symflex.pipeline import beam_body_data
 
     sysv = variant_system(system, variant)
     ms = variant_modeset(sysv, variant)
-    inv = beam_inertia(_beam(sysv, variant.body), (ms,))
+    inv = beam_body_data(_beam(sysv, variant.body), (ms,))
     eom = derive(sysv, invariants={variant.body: inv})
     cm = casadi_model(eom)
     A, r = eom.frames[variant.body]
