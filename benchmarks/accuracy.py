@@ -173,7 +173,7 @@ def _exudyn_convergence(fn, system, meshes, steps, n_out):
 def run(quick: bool, modes: int | None = None) -> dict:
     """The accuracy rows of both examples (see the module docstring)."""
     from symflex.model import load_model
-    from symflex.simulate.from_system import with_mode_count
+    from symflex.build import with_modes
 
     modes = modes or (6 if quick else 8)
     # 16 vs 32 ANCF elements agree to 1.2e-6 m (32 vs 64, which runs since the Newton tolerance of
@@ -189,7 +189,7 @@ def run(quick: bool, modes: int | None = None) -> dict:
     L = rod.length
     ex = _exudyn_convergence(exudyn_models.slider_crank, sc, meshes, 4000 if quick else 8400, n_out)
     for stiff in (False, True):
-        system = with_mode_count(sc, modes)
+        system = with_modes(sc, modes)
         if stiff:
             system = with_stiffening(system, "rod")
         t, pts = symflex_points(system, "rod", [0.0, L / 2, L], n_out, formulation="baumgarte")
@@ -223,7 +223,7 @@ def run(quick: bool, modes: int | None = None) -> dict:
     ex = _exudyn_convergence(exudyn_models.double_pendulum, dp, meshes, 4000 if quick else 8000, n_out)
     delta = 1e-4 * L
     for stiff in (False, True):
-        system = with_mode_count(dp, modes)
+        system = with_modes(dp, modes)
         if stiff:
             system = with_stiffening(system, "link1")
         t, pts = symflex_points(system, "link1", [0.0, delta, L / 2, L], n_out)

@@ -118,9 +118,10 @@ def symflex_run(system, body, xs, *, modes=8, stiff=True, form="exact", ic="curr
     from symflex.numeric.model import casadi_model
     from symflex.pipeline import flexible_invariants
     from symflex.simulate import simulate
-    from symflex.simulate.from_system import initial_conditions, with_mode_count
+    from symflex.build import with_modes
+    from symflex.simulate.from_system import initial_conditions
 
-    system = with_mode_count(system, modes)
+    system = with_modes(system, modes)
     if stiff:
         system = acc.with_stiffening(system, body)
     inv = flexible_invariants(system)
@@ -350,7 +351,7 @@ def _simpson(N, L):
 
 
 def _lagrange_model(casadi, name, y, yd, t, T, V, g, outputs, names):
-    from symflex.simulate.model import CasadiModel
+    from symflex.numeric.model import CasadiModel
 
     M = casadi.hessian(T, yd)[0]
     h = casadi.gradient(T, y) - casadi.jtimes(casadi.gradient(T, yd), y, yd) - casadi.gradient(V, y)
@@ -717,9 +718,9 @@ def max_slope(system, body, traj):
     """Largest bending slope u_y' of ``body`` in its floating frame over the run (8 modes, stiffened)."""
     from symflex.flex.invariants import beam_fields
     from symflex.pipeline import flexible_invariants
-    from symflex.simulate.from_system import with_mode_count
+    from symflex.build import with_modes
 
-    inv = flexible_invariants(acc.with_stiffening(with_mode_count(system, 8), body))[body]
+    inv = flexible_invariants(acc.with_stiffening(with_modes(system, 8), body))[body]
     slopes = beam_fields(inv.modesets, np.linspace(0, system.body(body).length, 65))[1][2].T   # Psi_z = u_y'
     names = list(traj.coordinate_names)
     idx = [names.index(f"{body}.eta{i + 1}") for i in range(slopes.shape[1])]

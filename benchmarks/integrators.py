@@ -37,9 +37,10 @@ def build(name: str, n: int):
     from symflex.model import load_model
     from symflex.numeric.model import casadi_model
     from symflex.pipeline import flexible_invariants
-    from symflex.simulate.from_system import initial_conditions, with_mode_count
+    from symflex.build import with_modes
+    from symflex.simulate.from_system import initial_conditions
 
-    system = with_mode_count(load_model(EXAMPLES / f"{name}.toml"), n)
+    system = with_modes(load_model(EXAMPLES / f"{name}.toml"), n)
     inv = flexible_invariants(system)
     body, x = ("link1", 1.0) if name == "double_pendulum" else ("rod", 0.5 * 0.304)
     cm = casadi_model(derive(system, inv), samples={body: inv[body].shape_samples(np.array([x]))})

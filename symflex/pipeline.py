@@ -103,8 +103,9 @@ def beam_body_data(beam: FlexibleBeam, modesets: tuple[ModeSet, ...], panels: in
     if beam.modes.stiffening and n:
         stiff = stiffening_invariants(lambda xs: beam_fields(modesets, xs), beam.length, beam.section.rhoA, anchor,
                                       beam.points, panels=panels or 32)
-    return replace(inv, F=F, P=P, De=_clean(De, np.abs(De).max(initial=0.0)), nodes=nodes, J_rot=J_rot,
-                   stiffening=stiff, modesets=tuple(modesets))
+    # the mass is rhoA L exactly, not the quadrature's sum of weights (1 ulp apart)
+    return replace(inv, mass=beam.mass, F=F, P=P, De=_clean(De, np.abs(De).max(initial=0.0)), nodes=nodes,
+                   J_rot=J_rot, stiffening=stiff, modesets=tuple(modesets))
 
 
 def _rigid_beam(beam: FlexibleBeam) -> BodyData:

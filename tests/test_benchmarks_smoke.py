@@ -127,9 +127,10 @@ def test_exudyn_ffrf_with_symflex_modes_matches_symflex():
 
     from symflex.model import load_model
     from symflex.pipeline import flexible_invariants
-    from symflex.simulate.from_system import simulate_system, with_mode_count
+    from symflex.build import with_modes
+    from symflex.simulate.from_system import simulate_system
 
-    system = with_mode_count(load_model(BENCH.parent / "examples" / "double_pendulum.toml"), 3)
+    system = with_modes(load_model(BENCH.parent / "examples" / "double_pendulum.toml"), 3)
     ref = simulate_system(system, reltol=1e-10, abstol=1e-12, n_out=201, samples=2)
     tip = ref.trajectory.outputs["link1.r"][:, 3:5]           # samples at x = 0 and x = L
     link1, inv = system.body("link1"), flexible_invariants(system)["link1"]

@@ -9,7 +9,7 @@ from pathlib import Path
 import numpy as np
 
 from symflex.boundary import BoundaryWarning
-from symflex.commands.derive import prepare, with_modes
+from symflex.build import build, with_modes
 from symflex.eom import derive
 from symflex.model import DeformationKind, load_model
 from symflex.numeric.model import casadi_model
@@ -79,11 +79,11 @@ def test_clamped_beam_oscillates_at_first_clamped_free_frequency(tmp_path):
 
 
 def test_slider_crank_supported_modes_meets_constraints_over_two_revolutions():
-    from symflex.commands.simulate import FormulationChoice, run_simulation
-    prep = prepare(str(ROOT / "examples" / "slider_crank.toml"))
+    from symflex.simulate import run_model
+    prep = build(load_model(ROOT / "examples" / "slider_crank.toml"))
     omega = dict(prep.system.parameters)["Omega"]
     t_end = 2 * 2 * np.pi / omega
-    traj, _ = run_simulation(prep, t_end, 401, 1e-8, 1e-10, FormulationChoice.AUTO)
+    traj, _ = run_model(prep.model, prep.system, t_end=t_end, n_out=401, reltol=1e-8, abstol=1e-10)
     assert np.allclose(traj.column("crank_pin.rz"), omega * traj.t, rtol=0, atol=1e-9)   # constant speed
     assert np.abs(traj.y[:, 3:]).max() > 1e-6                                            # the rod deforms
     assert traj.max_constraint_residual <= 1e-9

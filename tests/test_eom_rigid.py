@@ -16,7 +16,7 @@ import numpy as np
 import sympy as sp
 import sympy.physics.mechanics as me
 
-from symflex.commands.derive import with_modes
+from symflex.build import with_modes
 from symflex.eom import derive
 from symflex.model import load_model
 from symflex.numeric.model import casadi_model

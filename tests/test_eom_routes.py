@@ -25,7 +25,8 @@ import pytest
 import sympy as sp
 
 from symflex.boundary import choose
-from symflex.commands.derive import prepare
+from symflex.build import build
+from symflex.model import load_model
 from symflex.flex.analytic import gauss_panels
 from symflex.numeric.codegen import compile_shared, generate_c, load_external
 from symflex.numeric.model import model_functions
@@ -50,7 +51,7 @@ def _close(a, b, tol):
 @pytest.mark.skipif(shutil.which("gcc") is None, reason="gcc not installed")
 @pytest.mark.parametrize("name", ["double_pendulum", "slider_crank"])
 def test_sympy_equals_sx_equals_c(name, tmp_path):
-    prep = prepare(str(ROOT / "examples" / f"{name}.toml"))
+    prep = build(load_model(ROOT / "examples" / f"{name}.toml"))
     eom, cm = prep.eom, prep.model
     args = [list(eom.y), list(eom.yd), eom.t, list(eom.p)]
     lam = {"M": sp.lambdify(args, eom.M, "numpy"), "h": sp.lambdify(args, eom.h, "numpy"),
@@ -125,7 +126,7 @@ def lagrangian_route(system, ny):
 
 
 def test_lagrangian_of_ritz_field_equals_derived_equations():
-    prep = prepare(str(ROOT / "examples" / "double_pendulum.toml"))
+    prep = build(load_model(ROOT / "examples" / "double_pendulum.toml"))
     cm = prep.model
     fM, fh = lagrangian_route(prep.system, cm.ny)
     dM = ca.Function("dM", [cm.y, cm.t, cm.p], [cm.M])

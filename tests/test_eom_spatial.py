@@ -9,8 +9,8 @@ import numpy as np
 import sympy as sp
 import sympy.physics.mechanics as me
 
-from symflex.commands.derive import prepare, with_modes
-from symflex.commands.simulate import FormulationChoice, run_simulation
+from symflex.build import build, with_modes
+from symflex.simulate import run_model
 from symflex.eom import derive
 from symflex.model import DeformationKind, load_model
 from symflex.numeric.model import casadi_model
@@ -59,10 +59,9 @@ def test_rigid_limit_equals_spatial_kane_model():
 
 
 def test_flexible_spatial_beam_bends_in_both_planes_and_keeps_energy():
-    prep = prepare(str(MODEL))
+    prep = build(load_model(MODEL))
     assert dict(prep.system.body("beam").modes.counts) == {DeformationKind.BENDING_Y: 2, DeformationKind.BENDING_Z: 2}
-    sim = prep.system.simulation
-    traj, fallback = run_simulation(prep, sim.t_end, sim.n_out, sim.reltol, sim.abstol, FormulationChoice.AUTO)
+    traj, fallback = run_model(prep.model, prep.system)
     assert fallback is None
     eta = np.abs(traj.y[:, 2:]).max(axis=0)
     assert eta[:2].max() > 1e-5 and eta[2:].max() > 1e-5        # both planes deform

@@ -10,7 +10,8 @@ import casadi
 import numpy as np
 import pytest
 
-from symflex.commands.derive import prepare
+from symflex.build import build
+from symflex.model import load_model
 from symflex.commands.generate import render
 from symflex.numeric.codegen import check_reproducible, compile_shared, load_external
 from symflex.numeric.model import model_functions
@@ -22,7 +23,7 @@ needs_gcc = pytest.mark.skipif(shutil.which("gcc") is None, reason="gcc not inst
 
 @pytest.fixture(scope="module", params=MODELS)
 def prepared(request):
-    return request.param, prepare(str(ROOT / "examples" / f"{request.param}.toml"))
+    return request.param, build(load_model(ROOT / "examples" / f"{request.param}.toml"))
 
 
 def test_regeneration_reproduces_generated_dir(prepared):
@@ -56,7 +57,7 @@ def test_compiles_with_wall_and_loads_back(prepared, tmp_path):
 @needs_gcc
 @pytest.mark.parametrize("name", MODELS)
 def test_c_driver_matches_casadi(name, tmp_path):
-    prep = prepare(str(ROOT / "examples" / f"{name}.toml"))
+    prep = build(load_model(ROOT / "examples" / f"{name}.toml"))
     exe = tmp_path / f"driver_{name}"
     subprocess.run(["make", "-s", "-C", str(ROOT / "examples" / "c_driver"), f"MODEL={name}",
                     f"DIR={ROOT / 'generated' / name}", f"driver_{name}"], check=True)
@@ -104,7 +105,7 @@ def test_c_simulation_matches_python_dopri5(name, tmp_path):
     from symflex.simulate import consistent_initial_values, simulate
     from symflex.simulate.from_system import initial_conditions
 
-    prep = prepare(str(ROOT / "examples" / f"{name}.toml"))
+    prep = build(load_model(ROOT / "examples" / f"{name}.toml"))
     cm = prep.model
     folder = ROOT / "examples" / "c_driver"
     subprocess.run(["make", "-s", "-C", str(folder), f"MODEL={name}", f"DIR={ROOT / 'generated' / name}",

@@ -116,10 +116,10 @@ def test_flexible_bodies_start_undeformed_and_at_rest():
     velocity loop largely through the rod's modal speeds (a unit of eta moves
     the piston pin far more than a unit of angle) and start it vibrating.
     """
-    from symflex.simulate.from_system import with_mode_count
+    from symflex.build import with_modes
 
     system = load_model("examples/slider_crank.toml")
-    run = simulate_system(with_mode_count(system, 2), t_end=1e-3, n_out=3)
+    run = simulate_system(with_modes(system, 2), t_end=1e-3, n_out=3)
     names = list(run.model.coordinate_names)
     yd0 = dict(zip(names, run.trajectory.yd[0]))
     r, l, omega = 0.152, 0.304, 150.0

@@ -4,12 +4,13 @@ import numpy as np
 
 from symflex.model import load_model
 from symflex.simulate import simulate, summary
-from symflex.simulate.from_system import initial_conditions, simulate_system, with_mode_count
+from symflex.build import with_modes
+from symflex.simulate.from_system import initial_conditions, simulate_system
 
 
 def test_compiled_dae_matches_virtual_machine(tmp_path, monkeypatch):
     monkeypatch.setenv("SYMFLEX_CACHE", str(tmp_path))
-    system = with_mode_count(load_model("examples/slider_crank.toml"), 2)
+    system = with_modes(load_model("examples/slider_crank.toml"), 2)
     model = simulate_system(system, t_end=1e-4, n_out=2).model
     kw = initial_conditions(system, model)
     t_end = 2 * np.pi / 150.0

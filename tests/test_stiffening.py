@@ -319,8 +319,8 @@ def test_mass_matrix_stays_positive_definite_along_stiffened_clamped_free_run():
 
 # ----------------------------------------------------------------- low-rank factors of G3, G4
 def _dp_stiffened(n):
-    from symflex.simulate.from_system import with_mode_count
-    return set_beam(with_mode_count(load_model(EXAMPLES / "double_pendulum.toml"), n), "link1", stiffening=True)
+    from symflex.build import with_modes
+    return set_beam(with_modes(load_model(EXAMPLES / "double_pendulum.toml"), n), "link1", stiffening=True)
 
 
 def test_gram_factors_reproduce_G3_and_G4():

@@ -10,88 +10,23 @@ constraints, the parameters and the operation counts (CasADi ``n_nodes``) of
     {"model", "source", "ny", "ng", "np", "coordinates", "constraints", "parameters",
      "planar", "n_nodes": {"M", "h", "g"}, "derive_s", "convert_s"}
 
-The helpers :func:`prepare` and :func:`with_modes` are shared by the
-``simulate`` and ``generate`` commands.
+The chain itself is :func:`symflex.build.build`, shared by every command.
 """
 
 from __future__ import annotations
 
 import argparse
-import dataclasses
 import json
-import time
-from dataclasses import dataclass
 from pathlib import Path
 
 import casadi
-import numpy as np
 
 from symflex.atomic import write_text
-from symflex.eom import DeriveOptions, EquationsOfMotion, derive
+from symflex.build import Built, build
+from symflex.eom import DeriveOptions
 from symflex.errors import ModelError
-from symflex.model import FlexibleBeam, System, load_model
-from symflex.numeric.model import casadi_model
-from symflex.pipeline import flexible_invariants
+from symflex.model import load_model
 from symflex.planar import is_planar
-from symflex.simulate.model import CasadiModel
-
-
-@dataclass(frozen=True)
-class Prepared:
-    """A model file taken through derivation and conversion, with timings."""
-
-    system: System
-    eom: EquationsOfMotion
-    model: CasadiModel
-    derive_s: float
-    convert_s: float
-
-
-def with_modes(system: System, n: int | None) -> System:
-    """``system`` with every requested deformation kind of every beam set to ``n`` modes.
-
-    ``None`` leaves the model file's counts as they are.
-    """
-    if n is None:
-        return system
-    if n < 0:
-        raise ModelError(f"--modes {n}: the number of modes cannot be negative", source=system.source,
-                         item="--modes", fix="give 0 or more")
-    bodies = []
-    for b in system.bodies:
-        if isinstance(b, FlexibleBeam):
-            counts = tuple((kind, n) for kind, _ in b.modes.counts)
-            b = dataclasses.replace(b, modes=dataclasses.replace(b.modes, counts=counts))
-        bodies.append(b)
-    return dataclasses.replace(system, bodies=tuple(bodies))
-
-
-def prepare(path: str, modes: int | None = None, bake: bool = False, samples: int = 0) -> Prepared:
-    """Load, derive and convert a model file.
-
-    Parameters
-    ----------
-    path : str
-        Model file.
-    modes : int, optional
-        Number of modes per requested deformation kind (overrides the file).
-    bake : bool
-        Numbers in the expressions instead of parameters.
-    samples : int
-        Number of equally spaced material points per flexible body whose
-        absolute positions become outputs ``"<body>.r"`` (0: none).
-    """
-    system = with_modes(load_model(path), modes)
-    start = time.perf_counter()
-    invariants = flexible_invariants(system)
-    eom = derive(system, invariants, options=DeriveOptions(bake=bake))
-    derived = time.perf_counter()
-    points = {}
-    for body, inertia in invariants.items():
-        if samples and body in eom.eta_slices:
-            points[body] = inertia.shape_samples(np.linspace(0.0, system.body(body).length, samples))
-    model = casadi_model(eom, samples=points or None)
-    return Prepared(system, eom, model, derived - start, time.perf_counter() - derived)
 
 
 def n_nodes(expr: casadi.SX, *inputs: casadi.SX) -> int:
@@ -112,12 +47,12 @@ def register(subparsers) -> None:
     p.set_defaults(func=run)
 
 
-def as_dict(prep: Prepared) -> dict:
+def as_dict(built: Built) -> dict:
     """The JSON document of ``symflex derive``."""
-    eom, cm = prep.eom, prep.model
+    eom, cm = built.eom, built.model
     return {
-        "model": prep.system.name,
-        "source": prep.system.source,
+        "model": built.system.name,
+        "source": built.system.source,
         "ny": eom.ny,
         "ng": int(eom.g.shape[0]),
         "np": len(eom.p),
@@ -127,8 +62,8 @@ def as_dict(prep: Prepared) -> dict:
         "planar": is_planar(eom.system, eom.topology),
         "n_nodes": {"M": n_nodes(cm.M, cm.y, cm.t, cm.p), "h": n_nodes(cm.h, cm.y, cm.yd, cm.t, cm.p),
                     "g": n_nodes(cm.g, cm.y, cm.t, cm.p)},
-        "derive_s": prep.derive_s,
-        "convert_s": prep.convert_s,
+        "derive_s": built.seconds["bodies"] + built.seconds["derive"],
+        "convert_s": built.seconds["convert"],
     }
 
 
@@ -148,12 +83,12 @@ def as_text(doc: dict) -> str:
 
 
 def run(args: argparse.Namespace) -> int:
-    prep = prepare(args.model, modes=args.modes, bake=args.bake)
+    built = build(load_model(args.model), modes=args.modes, options=DeriveOptions(bake=args.bake))
     if args.latex:
         if not Path(args.latex).resolve().parent.is_dir():
             raise ModelError("the directory of the LaTeX file does not exist", source=args.latex,
                              item="--latex", fix="create the directory or choose another path")
-        write_text(args.latex, prep.eom.latex())
-    doc = as_dict(prep)
+        write_text(args.latex, built.eom.latex())
+    doc = as_dict(built)
     print(json.dumps(doc, indent=2) if args.json else as_text(doc))
     return 0

@@ -32,7 +32,9 @@ from pathlib import Path
 
 import casadi
 
-from symflex.commands.derive import Prepared, prepare
+from symflex.build import Built, build
+from symflex.eom import DeriveOptions
+from symflex.model import load_model
 from symflex.errors import SymflexError
 from symflex.atomic import write_files_atomically
 from symflex.numeric.codegen import render_c
@@ -55,7 +57,7 @@ def register(subparsers) -> None:
     p.set_defaults(func=run)
 
 
-def data_header(prep: Prepared) -> bytes:
+def data_header(prep: Built) -> bytes:
     """``<name>_data.h``: sizes, default parameters and coordinate names as C."""
     cm = prep.model
     name = cm.name
@@ -77,7 +79,7 @@ def data_header(prep: Prepared) -> bytes:
     return "\n".join(lines).encode()
 
 
-def render(prep: Prepared) -> dict[str, bytes]:
+def render(prep: Built) -> dict[str, bytes]:
     """All files of the output directory, in memory."""
     functions: list[casadi.Function] = model_functions(prep.model)
     files = render_c(functions, prep.model.name)
@@ -87,7 +89,7 @@ def render(prep: Prepared) -> dict[str, bytes]:
 
 
 def run(args: argparse.Namespace) -> int:
-    prep = prepare(args.model, modes=args.modes, bake=args.bake)
+    prep = build(load_model(args.model), modes=args.modes, options=DeriveOptions(bake=args.bake))
     start = time.perf_counter()
     files = render(prep)
     render_s = time.perf_counter() - start
@@ -105,7 +107,7 @@ def run(args: argparse.Namespace) -> int:
     write_files_atomically({out / f: data for f, data in files.items()})
     doc = {"model": prep.system.name, "out": str(out), "files": sorted(files),
            "functions": [f.name() for f in model_functions(prep.model)],
-           "derive_s": prep.derive_s, "convert_s": prep.convert_s, "render_s": render_s}
+           "derive_s": prep.seconds["bodies"] + prep.seconds["derive"], "convert_s": prep.seconds["convert"], "render_s": render_s}
     print(json.dumps(doc, indent=2) if args.json else
           "\n".join(f"wrote {out / f}" for f in sorted(files)))
     return 0

@@ -30,19 +30,11 @@ import enum
 import json
 from pathlib import Path
 
-from symflex.commands.derive import Prepared, prepare
+from symflex.build import build
 from symflex.errors import SimulationError
-from symflex.simulate.from_system import initial_conditions as system_initial_conditions
-from symflex.simulate import Formulation, Trajectory, simulate, summary
+from symflex.model import load_model
 from symflex.model.system import INTEGRATORS
-
-
-class FormulationChoice(enum.Enum):
-    """The ``--formulation`` words: a fixed formulation, or GGL with a Baumgarte fallback."""
-
-    AUTO = "auto"
-    GGL = "ggl"
-    BAUMGARTE = "baumgarte"
+from symflex.simulate import FormulationChoice, run_model, summary
 
 
 class OutputFormat(enum.Enum):
@@ -89,69 +81,24 @@ def output_format(path: str) -> OutputFormat:
                           fix="end the file name in .npz or .csv")
 
 
-def initial_conditions(prep: Prepared) -> dict:
-    """Keyword arguments of :func:`symflex.simulate.simulate` for the initial values of the file.
-
-    See :func:`symflex.simulate.from_system.initial_conditions` (the flexible
-    bodies start undeformed and at rest unless the file says otherwise);
-    ``unused`` lists initial values of coordinates the equations do not have
-    (those of cut joints).
-    """
-    system = prep.system
-    names = prep.model.coordinate_names
-    kw = system_initial_conditions(system, prep.model)
-    kw["unused"] = [k for k, _ in system.initial + system.initial_speeds if k not in names]
-    return kw
-
-
-def run_simulation(prep: Prepared, t_end: float, n_out: int, reltol: float, abstol: float,
-                   choice: FormulationChoice, compiled: bool = False,
-                   integrator: str = "idas") -> tuple[Trajectory, str | None]:
-    """Simulate; return the trajectory and, when GGL was given up for Baumgarte, why."""
-    kw = dict(initial_conditions(prep), n_out=n_out, reltol=reltol, abstol=abstol, compiled=compiled)
-    kw.pop("unused")
-    if integrator != "idas":
-        if choice is not FormulationChoice.AUTO:
-            raise SimulationError(f"--formulation {choice.value} applies to IDAS only", source=str(prep.system.source),
-                                  item="--formulation", fix="drop --formulation, or use --integrator idas")
-        return simulate(prep.model, t_end, integrator=integrator, **kw), None
-    if choice is FormulationChoice.AUTO:
-        if not prep.model.ng:
-            return simulate(prep.model, t_end, formulation=Formulation.GGL, **kw), None
-        try:
-            return simulate(prep.model, t_end, formulation=Formulation.GGL, **kw), None
-        except SimulationError as err:
-            # GGL's index-2 Newton iteration can fail on stiff flexible loops at the
-            # first step; the index-1 form with Baumgarte stabilisation is robust there.
-            reason = " ".join(str(err).split())
-            return simulate(prep.model, t_end, formulation=Formulation.BAUMGARTE, **kw), reason
-    return simulate(prep.model, t_end, formulation=Formulation(choice.value), **kw), None
-
-
 def run(args: argparse.Namespace) -> int:
     fmt = output_format(args.out) if args.out else None
     if args.out and not Path(args.out).resolve().parent.is_dir():
         raise SimulationError("the directory of the output file does not exist", source=args.out,
                               item="--out", fix="create the directory or choose another path")
-    prep = prepare(args.model, modes=args.modes, samples=args.samples)
-    sim = prep.system.simulation
-    traj, fallback = run_simulation(
-        prep,
-        t_end=sim.t_end if args.t_end is None else args.t_end,
-        n_out=sim.n_out if args.n_out is None else args.n_out,
-        reltol=sim.reltol if args.reltol is None else args.reltol,
-        abstol=sim.abstol if args.abstol is None else args.abstol,
-        choice=FormulationChoice(args.formulation),
-        compiled=args.compiled,
-        integrator=sim.integrator if args.integrator is None else args.integrator,
-    )
+    built = build(load_model(args.model), modes=args.modes, samples=args.samples)
+    system = built.system
+    traj, fallback = run_model(built.model, system, t_end=args.t_end, n_out=args.n_out, reltol=args.reltol,
+                               abstol=args.abstol, integrator=args.integrator,
+                               formulation=FormulationChoice(args.formulation), compiled=args.compiled)
     if fmt is OutputFormat.NPZ:
         traj.save_npz(args.out)
     elif fmt is OutputFormat.CSV:
         traj.save_csv(args.out)
-    doc = {"model": prep.system.name, "source": prep.system.source, **summary(traj),
-           "derive_s": prep.derive_s, "convert_s": prep.convert_s,
-           "ggl_failed": fallback, "initial_not_coordinates": initial_conditions(prep)["unused"],
+    unused = [k for k, _ in system.initial + system.initial_speeds if k not in built.model.coordinate_names]
+    doc = {"model": system.name, "source": system.source, **summary(traj),
+           "derive_s": built.seconds["bodies"] + built.seconds["derive"], "convert_s": built.seconds["convert"],
+           "ggl_failed": fallback, "initial_not_coordinates": unused,
            "compiled": args.compiled, "integrator": traj.stats.get("integrator", "idas"),
            "stiff": traj.stats.get("stiff"), "out": args.out}
     print(json.dumps(doc, indent=2))

@@ -12,10 +12,16 @@ from __future__ import annotations
 
 import argparse
 import json
+import os
 import time
 from pathlib import Path
 
 from symflex.errors import StudyError
+from symflex.studies.comparison import run_study
+from symflex.studies.plots import write_plots
+from symflex.studies.report import summary, write_outputs
+from symflex.studies.runner import Backend
+from symflex.studies.seed import STUDIES, study
 
 
 def register(subparsers) -> None:
@@ -49,14 +55,6 @@ def parse_modes(text: str) -> tuple[int, ...]:
 
 
 def run(args: argparse.Namespace) -> int:
-    import os
-
-    from symflex.studies.comparison import run_study, stiffening_available
-    from symflex.studies.plots import write_plots
-    from symflex.studies.report import summary, write_outputs
-    from symflex.studies.runner import Backend
-    from symflex.studies.seed import STUDIES, study
-
     if args.name not in STUDIES + ("all",):
         raise StudyError(f"unknown study {args.name!r}", item="study",
                          fix="use one of: " + ", ".join(STUDIES) + ", all")
@@ -69,7 +67,7 @@ def run(args: argparse.Namespace) -> int:
     done, plots = [], {}
     for name in (STUDIES if args.name == "all" else (args.name,)):
         st = study(name, modes)
-        stiff = (False,) if args.no_stiffening or not stiffening_available(st.system, st.body) else (False, True)
+        stiff = (False,) if args.no_stiffening else (False, True)
         st = study(name, modes, stiff)
         res = run_study(st, out / "cache", jobs=jobs, backend=Backend(args.backend), progress=None)
         plots[name] = write_plots(st, res, out)

@@ -16,15 +16,16 @@ Public API::
 from symflex.simulate.formulation import Formulation, build_dae, constraint_kinematics, dae_functions
 from symflex.simulate.initial import InitialValues, consistent_initial_values
 from symflex.simulate.integrate import IntegrationResult, integrate_dae
-from symflex.simulate.model import CasadiModel, validate_model
+from symflex.numeric.model import CasadiModel, validate_model
 from symflex.simulate.projection import ProjectedSamples, project_samples
 from symflex.simulate.run import DEFAULT_FORMULATION, simulate, summary
-from symflex.simulate.from_system import SystemRun, initial_conditions, simulate_system, with_mode_count
+from symflex.simulate.from_system import (FormulationChoice, SystemRun, initial_conditions, run_model,
+                                          simulate_system)
 from symflex.simulate.trajectory import Trajectory
 
 __all__ = [
     "CasadiModel", "validate_model", "Formulation", "build_dae", "constraint_kinematics", "dae_functions",
     "InitialValues", "consistent_initial_values", "IntegrationResult", "integrate_dae",
     "Trajectory", "simulate", "summary", "DEFAULT_FORMULATION", "ProjectedSamples", "project_samples",
-    "SystemRun", "simulate_system", "initial_conditions", "with_mode_count",
+    "FormulationChoice", "SystemRun", "simulate_system", "initial_conditions", "run_model",
 ]

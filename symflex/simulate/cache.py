@@ -18,7 +18,7 @@ built once per model and reused on later calls:
 The setup is keyed by ``id(model)`` and holds the model only through a
 :mod:`weakref`: an entry dies with its model, and a new model that happens
 to get the same id can never pick up the old setup (the weak reference must
-resolve to the very object asked about). :class:`~symflex.simulate.model.CasadiModel`
+resolve to the very object asked about). :class:`~symflex.numeric.model.CasadiModel`
 cannot be a :class:`weakref.WeakKeyDictionary` key: the frozen dataclass
 hashes its fields, and the ``outputs`` dict is unhashable.
 """
@@ -35,7 +35,7 @@ from symflex.simulate.compiled import compiled_dae_function
 from symflex.simulate.explicit import ExplicitLibrary, explicit_library
 from symflex.simulate.formulation import Dae, Formulation, build_dae
 from symflex.simulate.initial import ConsistencySolver
-from symflex.simulate.model import CasadiModel, validate_model
+from symflex.numeric.model import CasadiModel, validate_model
 
 __all__ = ["Bounded", "DaeSetup", "ModelSetup", "model_setup", "clear"]
 
@@ -142,7 +142,7 @@ def model_setup(model: CasadiModel) -> ModelSetup:
     Raises
     ------
     ModelError
-        From :func:`~symflex.simulate.model.validate_model` for a malformed model.
+        From :func:`~symflex.numeric.model.validate_model` for a malformed model.
     """
     key = id(model)
     hit = _SETUPS.get(key)

@@ -58,7 +58,7 @@ from symflex.numeric.codegen import compile_shared, optimisation_flags, render_c
 from symflex.simulate.compiled import cache_directory
 from symflex.simulate.formulation import constraint_kinematics
 from symflex.simulate.initial import consistency_functions
-from symflex.simulate.model import CasadiModel
+from symflex.numeric.model import CasadiModel
 from symflex.simulate.sampling import flat_sizes, post_flat_function, split_flat
 
 __all__ = ["Dopri5Result", "ExplicitLibrary", "explicit_functions", "explicit_library", "integrator_source", "ldl",

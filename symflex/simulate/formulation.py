@@ -33,7 +33,7 @@ from dataclasses import dataclass
 import casadi
 
 from symflex.errors import SimulationError
-from symflex.simulate.model import CasadiModel, validate_model
+from symflex.numeric.model import CasadiModel, validate_model
 
 __all__ = ["Formulation", "ConstraintKinematics", "Dae", "constraint_kinematics", "build_dae", "dae_functions"]
 

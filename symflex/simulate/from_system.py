@@ -1,67 +1,95 @@
-"""The whole chain for a :class:`~symflex.model.System`: derive, convert, simulate.
+"""The whole chain for a :class:`~symflex.model.System`: build, then simulate with its settings.
 
 The integrator settings, initial values and held coordinates come from the
 system (the model file's ``[simulation]``, ``[initial]``,
 ``[initial_speeds]`` and ``fixed_initial``); keyword arguments override them.
+:func:`run_model` is the one place that decides the integrator (the model's
+``[simulation] integrator`` unless told otherwise) and the formulation,
+including the fallback from GGL to Baumgarte's index-1 form; ``symflex
+simulate``, :func:`simulate_system` and the study runner all go through it.
 """
 
 from __future__ import annotations
 
-import dataclasses
+import enum
 import time
 from dataclasses import dataclass
 from typing import Any
 
-import numpy as np
-
-from symflex.errors import ModelError
-from symflex.model import FlexibleBeam, System
+from symflex.build import Built, build
+from symflex.errors import ModelError, SimulationError
+from symflex.model import System
 from symflex.model.kinds import Motion
-from symflex.simulate.model import CasadiModel
-from symflex.simulate.run import DEFAULT_FORMULATION, simulate
+from symflex.model.system import INTEGRATORS
+from symflex.numeric.model import CasadiModel
+from symflex.simulate.formulation import Formulation
+from symflex.simulate.run import simulate
 from symflex.simulate.trajectory import Trajectory
 
-__all__ = ["SystemRun", "simulate_system", "initial_conditions", "with_mode_count"]
+__all__ = ["FormulationChoice", "SystemRun", "simulate_system", "initial_conditions", "run_model"]
+
+
+class FormulationChoice(enum.Enum):
+    """A fixed formulation, or ``AUTO``: GGL, falling back to Baumgarte when IDAS fails with GGL."""
+
+    AUTO = "auto"
+    GGL = "ggl"
+    BAUMGARTE = "baumgarte"
+
+    @classmethod
+    def from_word(cls, word: "str | Formulation | FormulationChoice") -> "FormulationChoice":
+        """Map ``"auto"``, ``"ggl"``, ``"baumgarte"`` (or a :class:`Formulation`) to the enum."""
+        if isinstance(word, cls):
+            return word
+        if isinstance(word, Formulation):
+            return cls(word.value)
+        try:
+            return cls(str(word).strip().lower())
+        except ValueError:
+            raise SimulationError(f"unknown formulation {word!r}", item="formulation",
+                                  fix="use one of: " + ", ".join(c.value for c in cls)) from None
 
 
 @dataclass(frozen=True)
 class SystemRun:
-    """A system taken through the chain.
+    """A system taken through the chain and simulated.
 
     Attributes
     ----------
-    system : System
-        The system simulated (after any ``modes`` override).
-    eom : symflex.eom.EquationsOfMotion
-    model : CasadiModel
+    built : Built
+        The chain's stages (:func:`symflex.build.build`).
     trajectory : Trajectory
-    derive_s, convert_s, simulate_s : float
-        Wall times of the stages in seconds.
+    fallback : str or None
+        Why GGL was given up for Baumgarte (``formulation="auto"``), else None.
+    simulate_s : float
+        Wall time of the simulation in seconds.
     """
 
-    system: System
-    eom: Any
-    model: CasadiModel
+    built: Built
     trajectory: Trajectory
-    derive_s: float
-    convert_s: float
+    fallback: str | None
     simulate_s: float
 
+    @property
+    def system(self) -> System:
+        """The system simulated (after any ``modes`` override)."""
+        return self.built.system
 
-def with_mode_count(system: System, n: int | None) -> System:
-    """``system`` with every requested deformation kind of every beam set to ``n`` modes (``None``: as is)."""
-    if n is None:
-        return system
-    if int(n) < 0:
-        raise ModelError(f"modes={n}: the number of modes cannot be negative", source=system.source,
-                         item="modes", fix="give 0 or more")
-    bodies = []
-    for b in system.bodies:
-        if isinstance(b, FlexibleBeam):
-            counts = tuple((kind, int(n)) for kind, _ in b.modes.counts)
-            b = dataclasses.replace(b, modes=dataclasses.replace(b.modes, counts=counts))
-        bodies.append(b)
-    return dataclasses.replace(system, bodies=tuple(bodies))
+    @property
+    def eom(self):
+        return self.built.eom
+
+    @property
+    def model(self) -> CasadiModel:
+        return self.built.model
+
+    @property
+    def derive_s(self) -> float:
+        return self.built.seconds["bodies"] + self.built.seconds["derive"]
+
+    @property
+    def convert_s(self) -> float:
+        return self.built.seconds["convert"]
 
 
 def initial_conditions(system: System, model: CasadiModel) -> dict:
@@ -123,19 +151,80 @@ def initial_conditions(system: System, model: CasadiModel) -> dict:
     return {"y0": y0, "yd0": yd0, "fixed": fixed, "fixed_speeds": fixed_speeds, "angles": angles}
 
 
+def run_model(model: CasadiModel, system: System, *, t_end: float | None = None, n_out: int | None = None,
+              reltol: float | None = None, abstol: float | None = None, integrator: str | None = None,
+              formulation: "str | Formulation | FormulationChoice" = FormulationChoice.AUTO,
+              **options: Any) -> tuple[Trajectory, str | None]:
+    r"""Simulate ``model`` (built from ``system``) with the system's settings and initial values.
+
+    .. math:: M(y)\,\ddot y = h(y, \dot y, t) + G^T \lambda, \qquad g(y, t) = 0
+
+    Parameters
+    ----------
+    model : CasadiModel
+    system : System
+        Its ``[simulation]`` settings and initial values are the defaults.
+    t_end, n_out, reltol, abstol : optional
+        Override ``system.simulation``.
+    integrator : str, optional
+        ``"idas"`` or ``"dopri5"`` (default: ``system.simulation.integrator``).
+    formulation : str, Formulation or FormulationChoice
+        IDAS only: ``"auto"`` (default: GGL; on closed loops Baumgarte's
+        index-1 form when IDAS fails with GGL), ``"ggl"`` or ``"baumgarte"``.
+    **options
+        Further keywords of :func:`~symflex.simulate.run.simulate` (``y0``,
+        ``fixed``, ``compiled``, ``project``, ... replace the system's values).
+
+    Returns
+    -------
+    (Trajectory, str or None)
+        The trajectory and, when GGL was given up, why.
+
+    Raises
+    ------
+    SimulationError
+        A formulation asked of dopri5, an unknown integrator, or a failed run.
+    """
+    sim = system.simulation
+    integrator = sim.integrator if integrator is None else integrator
+    if integrator not in INTEGRATORS:
+        raise SimulationError(f"unknown integrator {integrator!r}", source=system.source, item="integrator",
+                              fix=f"use one of: {', '.join(INTEGRATORS)}")
+    choice = FormulationChoice.from_word(formulation)
+    kw = {**initial_conditions(system, model), **options}
+    kw.update(n_out=sim.n_out if n_out is None else n_out, reltol=sim.reltol if reltol is None else reltol,
+              abstol=sim.abstol if abstol is None else abstol)
+    t_end = sim.t_end if t_end is None else t_end
+    if integrator != "idas":
+        if choice is not FormulationChoice.AUTO:
+            raise SimulationError(f"formulation {choice.value} applies to IDAS only", source=system.source,
+                                  item="--formulation", fix="drop the formulation, or use the integrator idas")
+        return simulate(model, t_end, integrator=integrator, **kw), None
+    if choice is FormulationChoice.AUTO:
+        if not model.ng:
+            return simulate(model, t_end, formulation=Formulation.GGL, **kw), None
+        try:
+            return simulate(model, t_end, formulation=Formulation.GGL, **kw), None
+        except SimulationError as err:
+            # GGL's index-2 Newton iteration can fail on stiff flexible loops at the
+            # first step; the index-1 form with Baumgarte stabilisation is robust there.
+            reason = " ".join(str(err).split())
+            return simulate(model, t_end, formulation=Formulation.BAUMGARTE, **kw), reason
+    return simulate(model, t_end, formulation=Formulation(choice.value), **kw), None
+
+
 def simulate_system(system: System, *, t_end: float | None = None, n_out: int | None = None,
                     reltol: float | None = None, abstol: float | None = None, modes: int | None = None,
-                    samples: int = 0, formulation=DEFAULT_FORMULATION, project: bool | None = None,
+                    samples: int = 0, integrator: str | None = None,
+                    formulation: "str | Formulation | FormulationChoice" = FormulationChoice.AUTO,
                     **options: Any) -> SystemRun:
-    """Derive, convert and simulate ``system`` with its own settings.
+    r"""Build and simulate ``system`` with its own settings.
 
-    Runs :func:`symflex.pipeline.flexible_invariants` ->
-    :func:`symflex.eom.derive` -> :func:`symflex.numeric.model.casadi_model`
-    -> :func:`~symflex.simulate.run.simulate`, solving
+    Runs :func:`symflex.build.build` -> :func:`run_model`, solving
 
     .. math::
 
-        M(y)\\,\\ddot y = h(y, \\dot y, t) + G^T \\lambda, \\qquad g(y, t) = 0
+        M(y)\,\ddot y = h(y, \dot y, t) + G^T \lambda, \qquad g(y, t) = 0
 
     from consistent initial values built by :func:`initial_conditions`.
 
@@ -149,13 +238,13 @@ def simulate_system(system: System, *, t_end: float | None = None, n_out: int | 
     samples : int
         Equally spaced material points per flexible body whose absolute
         positions become outputs ``"<body>.r"`` (0: none).
-    formulation : Formulation or str
-        See :func:`~symflex.simulate.run.simulate`.
-    project : bool, optional
-        Project the output samples onto the constraints (default: with constraints).
+    integrator : str, optional
+        ``"idas"`` or ``"dopri5"``; default the model's ``[simulation] integrator``.
+    formulation : str, Formulation or FormulationChoice
+        See :func:`run_model`.
     **options
         Further keywords of :func:`~symflex.simulate.run.simulate`
-        (``y0``, ``fixed``, ... replace the system's values).
+        (``y0``, ``fixed``, ``compiled``, ``project``, ... replace the system's values).
 
     Returns
     -------
@@ -172,30 +261,8 @@ def simulate_system(system: System, *, t_end: float | None = None, n_out: int | 
     >>> run.trajectory.max_constraint_residual < 1e-9                           # doctest: +SKIP
     True
     """
-    # Imported here: symflex.numeric imports symflex.simulate.model, so a
-    # module-level import would make the packages import each other.
-    from symflex.eom import derive
-    from symflex.numeric.model import casadi_model
-    from symflex.pipeline import flexible_invariants
-
-    system = with_mode_count(system, modes)
-    sim = system.simulation
+    built = build(system, modes=modes, samples=samples)
     start = time.perf_counter()
-    invariants = flexible_invariants(system)
-    eom = derive(system, invariants)
-    derived = time.perf_counter()
-    points = {}
-    for body, inertia in invariants.items():
-        if samples and body in eom.eta_slices:
-            points[body] = inertia.shape_samples(np.linspace(0.0, system.body(body).length, int(samples)))
-    model = casadi_model(eom, samples=points or None)
-    model = dataclasses.replace(model, constraint_names=tuple(eom.constraint_names))
-    converted = time.perf_counter()
-    kw = {**initial_conditions(system, model), **options}
-    traj = simulate(model, sim.t_end if t_end is None else t_end,
-                    n_out=sim.n_out if n_out is None else n_out,
-                    reltol=sim.reltol if reltol is None else reltol,
-                    abstol=sim.abstol if abstol is None else abstol,
-                    formulation=formulation, project=project, **kw)
-    return SystemRun(system=system, eom=eom, model=model, trajectory=traj, derive_s=derived - start,
-                     convert_s=converted - derived, simulate_s=time.perf_counter() - converted)
+    traj, fallback = run_model(built.model, built.system, t_end=t_end, n_out=n_out, reltol=reltol, abstol=abstol,
+                               integrator=integrator, formulation=formulation, **options)
+    return SystemRun(built, traj, fallback, time.perf_counter() - start)

@@ -42,7 +42,7 @@ import numpy as np
 from symflex.errors import SimulationError
 from symflex.simulate.assembly import assemble
 from symflex.simulate.formulation import constraint_kinematics
-from symflex.simulate.model import CasadiModel, validate_model
+from symflex.numeric.model import CasadiModel, validate_model
 
 __all__ = ["InitialValues", "ConsistencySolver", "consistency_functions", "consistent_initial_values",
            "resolve_indices", "angle_indices", "elastic_indices"]

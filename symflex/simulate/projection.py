@@ -30,7 +30,7 @@ import casadi
 import numpy as np
 
 from symflex.simulate.formulation import constraint_kinematics
-from symflex.simulate.model import CasadiModel
+from symflex.numeric.model import CasadiModel
 
 __all__ = ["ProjectedSamples", "project_samples", "projection_functions"]
 

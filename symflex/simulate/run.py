@@ -13,7 +13,7 @@ from symflex.simulate.cache import model_setup
 from symflex.simulate.formulation import Formulation
 from symflex.simulate.initial import Selection, Values, consistent_initial_values
 from symflex.simulate.integrate import integrate_dae
-from symflex.simulate.model import CasadiModel
+from symflex.numeric.model import CasadiModel
 from symflex.simulate.projection import project_samples, projection_functions
 from symflex.simulate.sampling import post_function, residual_function, residuals, sample
 from symflex.simulate.trajectory import Trajectory

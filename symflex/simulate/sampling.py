@@ -19,7 +19,7 @@ import casadi
 import numpy as np
 
 from symflex.simulate.formulation import constraint_kinematics
-from symflex.simulate.model import CasadiModel
+from symflex.numeric.model import CasadiModel
 
 __all__ = ["residual_function", "residuals", "post_function", "sample", "post_flat_function", "flat_sizes", "split_flat"]
 

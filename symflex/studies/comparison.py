@@ -94,26 +94,6 @@ class ComparisonStudy:
         return vs
 
 
-def stiffening_available(system: System, body: str) -> bool:
-    """Whether the derivation honours ``ModeRequest.stiffening``.
-
-    Derives the one-mode free-free variant with and without it and compares
-    ``h`` at a state with an axial load (a spinning, deflected body): equal
-    forces mean the flag has no effect in this version of the derivation.
-    """
-    import casadi
-
-    from symflex.studies.runner import _numeric_model
-
-    values = []
-    for flag in (False, True):
-        cm = _numeric_model(system, Variant(body, "free-free", 1, flag))[0]
-        f = casadi.Function("h", [cm.y, cm.yd, cm.t, cm.p], [cm.h])
-        rng = np.random.default_rng(0)
-        values.append(np.asarray(f(rng.normal(size=cm.ny), 10 * rng.normal(size=cm.ny), 0.0, cm.p_values)))
-    return not np.allclose(values[0], values[1], rtol=1e-12, atol=0.0)
-
-
 @dataclass
 class _Fields:
     abs: np.ndarray    # (n_t, N, 3) absolute positions at the axis nodes

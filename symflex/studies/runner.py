@@ -32,11 +32,20 @@ from typing import Callable, Iterable, Sequence
 
 import numpy as np
 
+import casadi
+
 from symflex.atomic import atomic_open
+from symflex.build import build
 from symflex.errors import SimulationError, StudyError
+from symflex.flex.invariants import beam_fields
 from symflex.flex.modes import ModeSet, modes_for_bc
+from symflex.flex.stiffening import foreshortening_G
 from symflex.model import DeformationKind, FlexibleBeam, System
+from symflex.numeric import SympyToCasadi
+from symflex.pipeline import anchor_of, beam_body_data, flexible_invariants, section_of
+from symflex.simulate import initial_conditions, run_model
 from symflex.studies.metrics import material_points
+from symflex.topology import analyse
 
 #: Part of every run's key: bump it whenever what a run computes or stores changes
 #: (initial values, formulation defaults, stored arrays), so that runs cached by an
@@ -161,6 +170,7 @@ class RunResult:
     seconds: dict = field(default_factory=dict)
     modeset: ModeSet | None = field(default=None, repr=False, compare=False)
     error: str = ""        # why the simulation failed ("" for a finished run)
+    anchor: float = 0.0    # axis point the foreshortening is measured from (the root-side joint's)
 
     @property
     def omega1(self) -> float:
@@ -180,14 +190,15 @@ class RunResult:
     def _foreshortening(self, ms: ModeSet, x: np.ndarray) -> np.ndarray:
         r"""Axial shift of the stiffened model's points, in absolute axes (n_t, N, 3).
 
-        .. math:: u_x(x) = -\tfrac12 \int_0^x (w'(s))^2\,ds, \qquad w' = \Psi_z(s)\,\eta
+        .. math:: u_x(x) = -\tfrac12\,\eta^T G(x)\,\eta, \qquad
+                  G(x) = \int_{x_0}^{x} \phi'\phi'^T d\xi
+
+        with the anchor :math:`x_0` of the model (:func:`symflex.flex.stiffening.foreshortening_G`,
+        the same field the equations use).
         """
-        g, gw = np.polynomial.legendre.leggauss(16)
-        ux = np.zeros((self.t.size, x.size))
-        for i, xi in enumerate(x):
-            s = 0.5 * xi * (1.0 + g)
-            slope = np.einsum("nm,tn->tm", ms.fields(s)[1][:, 2, :], self.eta)
-            ux[:, i] = -0.25 * xi * (slope ** 2) @ gw
+        fields = lambda xs: beam_fields((ms,), xs)  # noqa: E731
+        ux = np.stack([-0.5 * np.einsum("tk,kl,tl->t", self.eta, foreshortening_G(fields, self.anchor, float(xi)),
+                                        self.eta) for xi in x], axis=1)
         return ux[:, :, None] * self.A[:, None, :, 0]
 
 
@@ -218,7 +229,6 @@ def variant_system(system: System, variant: Variant) -> System:
 
 def variant_modeset(system: System, variant: Variant) -> ModeSet:
     """The bending mode set of the variant's body."""
-    from symflex.pipeline import section_of
     beam = _beam(system, variant.body)
     return modes_for_bc(beam.length, section_of(beam), variant.bc, variant.n, DeformationKind.BENDING_Y,
                         fem=beam.modes.fem_elements)
@@ -229,52 +239,61 @@ def variant_modeset(system: System, variant: Variant) -> ModeSet:
 _MODELS: dict[str, tuple] = {}
 
 
-def _numeric_model(system: System, variant: Variant):
+def variant_model(system: System, variant: Variant):
+    """The variant's numeric model, its body-frame function, the body's eta slice, mode set and anchor.
+
+    Built by :func:`symflex.build.build` with the variant's mode set for its
+    body (the others as the rule chooses); the foreshortening is measured from
+    the body's root-side joint (:func:`symflex.pipeline.anchor_of`).
+    """
     key = hashlib.sha256(repr((repr(system), variant)).encode()).hexdigest()
     if key in _MODELS:
         return _MODELS[key]
-    import casadi
-
-    from symflex.eom import derive
-    from symflex.numeric import SympyToCasadi
-    from symflex.numeric.model import casadi_model
-    from symflex.pipeline import beam_body_data
-
     sysv = variant_system(system, variant)
     ms = variant_modeset(sysv, variant)
-    inv = beam_body_data(_beam(sysv, variant.body), (ms,))
-    eom = derive(sysv, invariants={variant.body: inv})
-    cm = casadi_model(eom)
+    beam = _beam(sysv, variant.body)
+    anchor = anchor_of(beam, sysv, analyse(sysv))
+    built = build(sysv, bodies=_other_bodies(sysv, variant.body) | {
+        variant.body: beam_body_data(beam, (ms,), anchor=anchor)})
+    eom = built.eom
     A, r = eom.frames[variant.body]
     conv = SympyToCasadi({"y": list(eom.y), "t": [eom.t], "p": list(eom.p)})
     frame = casadi.Function("frame", [conv.sx["y"], conv.sx["t"], conv.sx["p"]],
                             [conv.convert(r), conv.convert(A)])
     sl = eom.eta_slices[variant.body]
-    _MODELS[key] = (cm, frame, sl, ms)
+    _MODELS[key] = (built.model, frame, sl, ms, anchor)
     return _MODELS[key]
+
+
+def _other_bodies(system: System, body: str) -> dict:
+    """Data of the flexible bodies other than ``body``, by the rule (none for a one-beam study)."""
+    others = [b for b in system.flexible_bodies if b.name != body]
+    if not others:
+        return {}
+    return {k: v for k, v in flexible_invariants(system).items() if k != body}
 
 
 def execute(spec: RunSpec) -> RunResult:
     """Derive (or reuse) the variant's model, simulate it, keep the body's frame and eta."""
-    from symflex.simulate import simulate
-    from symflex.simulate.from_system import initial_conditions
-
     t0 = time.perf_counter()
-    cm, frame, sl, ms = _numeric_model(spec.system, spec.variant)
+    cm, frame, sl, ms, anchor = variant_model(spec.system, spec.variant)
     t1 = time.perf_counter()
     sc = spec.scenario
+    sysv = variant_system(spec.system, spec.variant)
     try:
-        kw = initial_conditions(variant_system(spec.system, spec.variant), cm)
+        kw = initial_conditions(sysv, cm)
         kw["y0"] = {**kw["y0"], **dict(sc.y0)}
         kw["yd0"] = {**kw["yd0"], **dict(sc.yd0)}
-        traj = simulate(cm, sc.t_end, n_out=sc.n_out, formulation=sc.formulation, reltol=sc.reltol,
-                        abstol=sc.abstol, **kw)
+        # the model's [simulation] integrator decides; the formulation is IDAS's only
+        formulation = sc.formulation if sysv.simulation.integrator == "idas" else "auto"
+        traj, _ = run_model(cm, sysv, t_end=sc.t_end, n_out=sc.n_out, reltol=sc.reltol, abstol=sc.abstol,
+                            formulation=formulation, **kw)
     except SimulationError as exc:
         # a failed integration is a result of the variant (kept, reported), not a crash of the study
         empty = np.zeros((0, 3))
         return RunResult(spec.variant, np.zeros(0), empty, np.zeros((0, 3, 3)), np.zeros((0, spec.variant.n)),
                          np.asarray(ms.omega, float), float(_beam(spec.system, spec.variant.body).length),
-                         {"derive": t1 - t0}, ms, error=" ".join(str(exc).split()))
+                         {"derive": t1 - t0}, ms, error=" ".join(str(exc).split()), anchor=anchor)
     t2 = time.perf_counter()
     p = np.asarray(cm.p_values, float)
     fmap = frame.map(traj.t.size)
@@ -285,7 +304,7 @@ def execute(spec: RunSpec) -> RunResult:
     eta = np.asarray(traj.y)[:, sl]
     return RunResult(spec.variant, np.asarray(traj.t), R, A, eta, np.asarray(ms.omega, float),
                      float(_beam(spec.system, spec.variant.body).length),
-                     {"derive": t1 - t0, "simulate": t2 - t1}, ms)
+                     {"derive": t1 - t0, "simulate": t2 - t1}, ms, anchor=anchor)
 
 
 class RunCache:
@@ -305,11 +324,11 @@ class RunCache:
         with np.load(path, allow_pickle=False) as z:
             meta = json.loads(str(z["meta"]))
             return RunResult(spec.variant, z["t"], z["R"], z["A"], z["eta"], z["omega"], float(meta["length"]),
-                             meta["seconds"], error=meta.get("error", ""))
+                             meta["seconds"], error=meta.get("error", ""), anchor=float(meta.get("anchor", 0.0)))
 
     def put(self, spec: RunSpec, res: RunResult) -> None:
         meta = json.dumps({"variant": dataclasses.asdict(res.variant), "length": res.length,
-                           "seconds": res.seconds, "error": res.error})
+                           "seconds": res.seconds, "error": res.error, "anchor": res.anchor})
         with atomic_open(self.path(spec.key()), "wb") as fh:
             np.savez(fh, t=res.t, R=res.R, A=res.A, eta=res.eta, omega=res.omega, meta=np.array(meta))
 

@@ -1,0 +1,146 @@
+r"""The one chain from a described system to its numeric model.
+
+.. code-block:: text
+
+    System -> Topology -> BoundaryChoice -> BodyData -> EquationsOfMotion -> CasadiModel
+
+:func:`build` is the single entry point every command, :func:`symflex.simulate
+.simulate_system`, the study runner, the examples and the benchmarks use: a
+new body type, output or option is added here once. Each stage is the pure
+function of its module (:func:`symflex.topology.analyse`,
+:func:`symflex.boundary.choose`, :func:`symflex.pipeline.flexible_invariants`,
+:func:`symflex.eom.derive`, :func:`symflex.numeric.model.casadi_model`).
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import time
+from dataclasses import dataclass, field
+from typing import Mapping
+
+import numpy as np
+
+from symflex.boundary import BoundaryChoice, choose
+from symflex.eom.derive import DeriveOptions, EquationsOfMotion, derive
+from symflex.errors import ModelError
+from symflex.flex.invariants import BodyData
+from symflex.model import FlexibleBeam, System
+from symflex.numeric.model import CasadiModel, casadi_model
+from symflex.pipeline import beam_body_data, beam_mode_sets, anchor_of
+from symflex.topology import Topology, analyse
+
+__all__ = ["Built", "build", "with_modes"]
+
+
+@dataclass(frozen=True)
+class Built:
+    """A system taken through the chain.
+
+    Attributes
+    ----------
+    system : System
+        The system built (after any ``modes`` override).
+    topology : Topology
+    choice : BoundaryChoice or None
+        The rule's boundary conditions (``None`` without flexible bodies, or
+        when the flexible bodies' data were given).
+    bodies : dict of str to BodyData
+        Data of the flexible bodies, as the equations use them.
+    eom : EquationsOfMotion
+    model : CasadiModel
+        With the constraint names and, with ``samples``, the outputs
+        ``"<body>.r"``.
+    seconds : dict
+        Wall times of the stages: ``bodies``, ``derive``, ``convert``.
+    """
+
+    system: System
+    topology: Topology
+    choice: BoundaryChoice | None
+    bodies: dict
+    eom: EquationsOfMotion
+    model: CasadiModel
+    seconds: dict = field(default_factory=dict)
+
+
+def with_modes(system: System, n: int | None) -> System:
+    """``system`` with every requested deformation kind of every beam set to ``n`` modes.
+
+    ``None`` leaves the counts as they are.
+
+    Raises
+    ------
+    ModelError
+        For a negative or non-integer ``n``.
+    """
+    if n is None:
+        return system
+    if isinstance(n, bool) or int(n) != n or n < 0:
+        raise ModelError(f"modes={n!r}: the number of modes must be a whole number >= 0", source=system.source,
+                         item="--modes", fix="give 0 or more")
+    bodies = []
+    for b in system.bodies:
+        if isinstance(b, FlexibleBeam):
+            counts = tuple((kind, int(n)) for kind, _ in b.modes.counts)
+            b = dataclasses.replace(b, modes=dataclasses.replace(b.modes, counts=counts))
+        bodies.append(b)
+    return dataclasses.replace(system, bodies=tuple(bodies))
+
+
+def build(system: System, *, modes: int | None = None, samples: int = 0,
+          bodies: Mapping[str, BodyData] | None = None, options: DeriveOptions = DeriveOptions(),
+          name: str | None = None) -> Built:
+    r"""Derive and convert ``system``: the equations
+
+    .. math:: M(y)\,\ddot y = h(y, \dot y, t) + G(y)^T\lambda, \qquad g(y, t) = 0
+
+    as a :class:`~symflex.numeric.model.CasadiModel`.
+
+    Parameters
+    ----------
+    system : System
+    modes : int, optional
+        Modes per requested deformation kind of every beam (overrides the model).
+    samples : int
+        Equally spaced material points per flexible body whose absolute
+        positions become outputs ``"<body>.r"`` (0: none).
+    bodies : mapping of str to BodyData, optional
+        Data of the flexible bodies (default: by the rule's mode sets).
+    options : DeriveOptions
+    name : str, optional
+        Name of the numeric model (default: the system's).
+
+    Returns
+    -------
+    Built
+
+    Examples
+    --------
+    >>> from symflex.model import load_model
+    >>> built = build(load_model("examples/double_pendulum.toml"), samples=5)  # doctest: +SKIP
+    >>> built.model.coordinate_names                                          # doctest: +SKIP
+    ('shoulder.rz', 'elbow.rz', 'link1.eta1', 'link1.eta2', 'link1.eta3')
+    """
+    if int(samples) < 0:
+        raise ModelError(f"samples={samples}: cannot be negative", source=system.source, item="--samples",
+                         fix="give 0 (none) or more points per flexible body")
+    system = with_modes(system, modes)
+    start = time.perf_counter()
+    topology = analyse(system)
+    choice = None
+    if bodies is None:
+        choice = choose(system, topology) if system.flexible_bodies else None
+        bodies = {b.name: beam_body_data(b, beam_mode_sets(b, choice), anchor=anchor_of(b, system, topology))
+                  for b in system.flexible_bodies}
+    bodies = dict(bodies)
+    prepared = time.perf_counter()
+    eom = derive(system, bodies, options=options, topology=topology)
+    derived = time.perf_counter()
+    points = {}
+    for body, data in bodies.items():
+        if samples and body in eom.eta_slices:
+            points[body] = data.shape_samples(np.linspace(0.0, system.body(body).length, int(samples)))
+    model = casadi_model(eom, name=name, samples=points or None)
+    return Built(system, topology, choice, bodies, eom, model,
+                 {"bodies": prepared - start, "derive": derived - prepared, "convert": time.perf_counter() - derived})
