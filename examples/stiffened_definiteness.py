@@ -4,14 +4,14 @@
     python examples/stiffened_definiteness.py double-pendulum first-order 7
 
 One JSON line per mode count: the studies' scenario (initial values, t_end,
-outputs, formulation and tolerances of :mod:`symflex.studies.seed`), the body's
+outputs, formulation and tolerances of :mod:`symflex.studies.heckmann2010`), the body's
 bending modes clamped-free, stiffening on in the given form
 (:class:`symflex.flex.stiffening.StiffeningForm`); ``lam_min_start``,
 ``lam_min_run`` the smallest eigenvalue of M at t = 0 and over the outputs.
 """
 import sys, time, json, warnings
 import numpy as np, casadi
-from symflex.studies import seed
+from symflex.studies import heckmann2010
 from symflex.studies.runner import Variant, variant_system, variant_modeset, _beam
 from symflex.eom import derive
 from symflex.flex.stiffening import StiffeningForm, with_form
@@ -25,7 +25,7 @@ from symflex.simulate.from_system import initial_conditions
 
 def run(study_name: str, n: int, form: StiffeningForm = StiffeningForm.EXACT, bc: str = "clamped-free") -> dict:
     r"""Simulate one stiffened variant; :math:`\lambda_{min}(M(y(t)))` at the outputs if it finishes."""
-    st = seed.study(study_name)
+    st = heckmann2010.study(study_name)
     var = Variant(st.body, bc, n, True)
     sysv = variant_system(st.system, var)
     ms = variant_modeset(sysv, var)
@@ -56,7 +56,7 @@ def main(argv=None) -> int:
     argv = sys.argv[1:] if argv is None else argv
     try:
         study_name, form, ns = argv[0], StiffeningForm(argv[1]), [int(a) for a in argv[2:]]
-        if study_name not in seed.STUDIES or not ns:
+        if study_name not in heckmann2010.STUDIES or not ns:
             raise ValueError
     except (IndexError, ValueError):
         print("usage: stiffened_definiteness.py slider-crank|double-pendulum exact|first-order N [N ...]",

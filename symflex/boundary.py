@@ -1,6 +1,6 @@
 r"""The boundary conditions of every flexible body's mode shapes, from the topology.
 
-The rule (seed talk, Heckmann 2010, "Proposal I" and "Proposal II")
+The rule (Heckmann 2010, "Proposal I" and "Proposal II")
 -------------------------------------------------------------------
 A joint transmits no constraint force in the direction of its degrees of
 freedom, so it imposes no kinematic condition there. At each point where a
@@ -506,11 +506,11 @@ def _contradiction(e: EndCondition, bc: BC, body: str) -> str:
     why = []
     if added:
         why.append(f"it holds {', '.join(added)} = 0 where the joint transmits no reaction, so the modes cannot "
-                   "show the motion the joint allows there and more of them are needed (seed talk, double "
+                   "show the motion the joint allows there and more of them are needed (Heckmann 2010, double "
                    "pendulum: clamped modes converge more slowly than supported ones)")
     if dropped:
         why.append(f"it frees {', '.join(dropped)} where the joint holds the body, so the constraint reaction "
-                   "must be built from many shapes (seed talk, slider crank: free modes converge more slowly "
+                   "must be built from many shapes (Heckmann 2010, slider crank: free modes converge more slowly "
                    "than supported ones)")
     return (f"body {body!r} point {e.point!r} {e.kind.value}: override {bc.value} contradicts the rule "
             f"({e.bc.value}: {e.reason}); " + "; ".join(why))

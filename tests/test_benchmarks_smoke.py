@@ -1,4 +1,4 @@
-"""Smoke test of the benchmarks (issue 6): the modules import, part 1's cheapest case runs.
+"""Smoke test of the benchmarks: the modules import, part 1's cheapest case runs.
 
 No timing is asserted (the machine is shared); the test checks that the
 pipeline runs end to end and that the JSON has the keys the issue names.

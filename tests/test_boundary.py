@@ -46,7 +46,7 @@ def quiet_choose(s, **kw):
         return choose(s, **kw)
 
 
-# ------------------------------------------------------------------ seed examples
+# ------------------------------------------------------------------ examples of Heckmann 2010
 def test_slider_crank_rod_is_supported_supported_in_the_chord_frame():
     choice = quiet_choose(load_model(EXAMPLES / "slider_crank.toml"))
     rod = choice.body("rod")

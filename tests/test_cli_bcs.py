@@ -29,7 +29,7 @@ def ends(doc, body, kind):
     return [(e["point"], e["bc"]) for e in b["ends"] if e["kind"] == kind], b
 
 
-# ------------------------------------------------------------------ seed examples
+# ------------------------------------------------------------------ examples of Heckmann 2010
 def test_slider_crank_json(capsys):
     doc = bcs_json(capsys, EXAMPLES / "slider_crank.toml")
     assert {"bodies", "cut_joints", "loops", "tree"} <= set(doc)

@@ -289,9 +289,9 @@ def slider_crank_clamped_free(n, form):
     from symflex.flex.stiffening import with_form
     from symflex.pipeline import beam_body_data
     from symflex.simulate.from_system import initial_conditions
-    from symflex.studies import seed
+    from symflex.studies import heckmann2010
     from symflex.studies.runner import Variant, _beam, variant_modeset, variant_system
-    st = seed.study("slider-crank")
+    st = heckmann2010.study("slider-crank")
     var = Variant(st.body, "clamped-free", n, True)
     system = variant_system(st.system, var)
     inv = with_form({var.body: beam_body_data(_beam(system, var.body), (variant_modeset(system, var),))}, form)

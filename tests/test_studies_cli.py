@@ -7,7 +7,7 @@ import pytest
 
 from symflex.cli import main
 from symflex.commands.study import parse_modes
-from symflex.studies import seed
+from symflex.studies import heckmann2010
 
 
 @pytest.mark.parametrize("argv", [["study", "four-bar"], ["study", "all", "--modes", "0-3"],
@@ -27,14 +27,14 @@ def test_parse_modes():
 
 
 def _small_studies(monkeypatch):
-    real = seed.study
+    real = heckmann2010.study
 
     def small(name, modes, stiffening=(False,)):
         st = real(name, modes, stiffening)
         return dataclasses.replace(st, reference_n=(3, 4), bcs=(st.rule_bc, st.other_bc),
                                    scenario=dataclasses.replace(st.scenario, t_end=st.scenario.t_end / 10,
                                                                 n_out=101))
-    monkeypatch.setattr(seed, "study", small)
+    monkeypatch.setattr(Heckmann 2010, "study", small)
 
 
 def test_serial_backend_gives_the_tables_of_the_process_pool(monkeypatch, capsys, tmp_path):
@@ -61,7 +61,7 @@ def test_json_keys_and_files(monkeypatch, capsys, tmp_path):
     for name in ("report.md", "double-pendulum.json", "double-pendulum.csv", "double-pendulum_V.png",
                  "double-pendulum_deflection.png"):
         assert (tmp_path / name).stat().st_size > 0
-    assert "| seed V |" in (tmp_path / "report.md").read_text()
+    assert "| Heckmann 2010 V |" in (tmp_path / "report.md").read_text()
 
 
 def _result(A, B, C, rel_rule, rel_other):
@@ -77,7 +77,7 @@ def _result(A, B, C, rel_rule, rel_other):
 
 def test_findings_follow_the_numbers():
     from symflex.studies.report import findings
-    st = seed.double_pendulum()
+    st = heckmann2010.double_pendulum()
     good = findings(st, _result([10, 1, 0.5], [10, 11, 11.5], [10, 2, 3], [0.1, 0.01, 0.001], [0.5, 0.04, 0.01]))
     assert any("pattern is reproduced" in f for f in good)
     assert any("converge to one limit" in f for f in good)
@@ -88,10 +88,10 @@ def test_findings_follow_the_numbers():
 
 
 def test_packaged_study_models_are_the_examples():
-    """The seed studies load their models from the package; they must equal examples/."""
+    """Heckmann's studies load their models from the package; they must equal examples/."""
     from pathlib import Path
 
-    from symflex.studies.seed import MODELS
+    from symflex.studies.heckmann2010 import MODELS
 
     for name in ("slider_crank.toml", "double_pendulum.toml"):
         assert (MODELS / name).read_bytes() == (Path("examples") / name).read_bytes(), name

@@ -11,7 +11,7 @@ from symflex.model import load_model
 from symflex.studies import runner
 from symflex.studies.comparison import run_study
 from symflex.studies.runner import Backend, RunCache, RunResult, Scenario, Variant, run_all, specs_for
-from symflex.studies.seed import MODELS, double_pendulum
+from symflex.studies.heckmann2010 import MODELS, double_pendulum
 
 SYSTEM = load_model(MODELS / "double_pendulum.toml")
 SCENARIO = Scenario(t_end=0.1, n_out=11)
@@ -142,7 +142,7 @@ def test_slider_crank_mode_counts_start_from_the_same_motion():
     # (1 mode was 838 % off). Held modal coordinates and speeds: all start undeformed, at rest,
     # and the rule's set with 1 and 3 modes gives nearly the same mid-point deflection.
     from symflex.studies.comparison import _series
-    from symflex.studies.seed import slider_crank
+    from symflex.studies.heckmann2010 import slider_crank
     st = slider_crank()
     sc = Scenario(t_end=0.02, n_out=81)
     res = {n: runner.execute(runner.RunSpec(st.system, Variant("rod", "pinned-pinned", n), sc)) for n in (1, 3)}

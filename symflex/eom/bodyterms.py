@@ -10,7 +10,7 @@ in the body frame, and the mass moments :math:`F = \int S\,dm`,
 
 The body's equations in body components, for origin acceleration
 :math:`\bar a`, angular velocity and acceleration :math:`\bar\omega, \bar\alpha`
-(the seed's Buckens-frame matrix with the exact, :math:`\eta`-dependent
+(Heckmann's (2010) Buckens-frame matrix with the exact, :math:`\eta`-dependent
 invariants):
 
 .. math::

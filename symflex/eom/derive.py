@@ -5,7 +5,7 @@ the spanning-tree joints, then the modal coordinates of the flexible bodies.
 Each body's floating frame follows from its tree parent through the parent's
 joint node (moving with the deformation, :math:`c + \Phi\eta`, rotation
 :math:`\Psi\eta`), the joint motion and the child's own joint node, so a body's
-kinematics depends only on the coordinates before it (seed, Proposal I).
+kinematics depends only on the coordinates before it (Heckmann 2010, Proposal I).
 
 The equations are assembled by projecting each body's floating-frame
 equations (:mod:`symflex.eom.bodyterms`) with its velocity Jacobian

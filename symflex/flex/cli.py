@@ -3,7 +3,7 @@
 ``symflex modes --bc pinned-free -n 5 [--length L --EI .. --rhoA .. --EA ..
 --GJ .. --rhoIp ..] [--fem ELEMENTS] [--kind bending|axial|torsion] [--json]``
 
-The lead's :mod:`symflex.cli` registers :func:`add_modes_parser` (also
+:mod:`symflex.commands.modes` registers :func:`add_modes_parser` (also
 available as ``register``); :func:`modes_for_bc` is the single entry point
 that a model-file form (modes of every body with the rule's conditions) reuses.
 """

@@ -1,7 +1,7 @@
 """Reference-frame conditions of mode sets: declaration, verification, change of frame.
 
 A mode set's elastic shapes satisfy, by their end conditions, one or more of
-the conditions of :class:`ReferenceFrame` (seed talk, "Reference Frames"):
+the conditions of :class:`ReferenceFrame` (Heckmann 2010, "Reference Frames"):
 
 .. math::
    \\text{tangent: } u(c_0) = 0,\\ u'(c_0) = 0;\\qquad

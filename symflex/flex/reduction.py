@@ -1,6 +1,6 @@
 """Mode sets beyond eigenmodes: user Ritz functions, static modes, Craig-Bampton.
 
-Ritz functions (seed talk, "Ritz approach") must be linearly independent and
+Ritz functions (Heckmann 2010, "Ritz approach") must be linearly independent and
 meet the kinematic end conditions; a good fit of the dynamic ones speeds up
 convergence, so it is reported. With :math:`\\mu` the inertia and :math:`E`
 the stiffness per length of the kind (order :math:`p = 2` bending, 1 bar):

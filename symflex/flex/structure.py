@@ -12,7 +12,7 @@ rigid spider). A slave node :math:`s` follows the master :math:`m`,
 .. math:: u_s = u_m + \\theta_m \\times (x_s - x_m),\\qquad \\theta_s = \\theta_m ,
 
 and the master DOF, in joint axes, that the joint does not free are eliminated:
-the joint's DOF give the conditions at that interface (seed talk, "Boundary
+the joint's DOF give the conditions at that interface (Heckmann 2010, "Boundary
 Conditions II: FEM structures").
 """
 

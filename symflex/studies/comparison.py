@@ -1,6 +1,6 @@
 r"""A boundary-condition comparison study of one flexible body, for any model.
 
-The seed's tables, for a *rule* mode set (the boundary conditions the rule
+Heckmann's (2010) tables, for a *rule* mode set (the boundary conditions the rule
 chooses) and an *other* one, for :math:`n = 1..n_{max}` modes:
 
 * A: :math:`V(\text{other}_n, \text{rule}_n)`,
@@ -9,7 +9,7 @@ chooses) and an *other* one, for :math:`n = 1..n_{max}` modes:
 
 with :math:`V = \int\int\lVert r_a - r_b\rVert\,dx\,dt` of the absolute
 material-point positions (and the same with the deformations in one common
-frame). Beyond the seed, every mode set of ``bcs`` against a converged
+frame). Beyond Heckmann's tables, every mode set of ``bcs`` against a converged
 reference (the rule's set with many modes, at two resolutions), as relative
 errors :math:`V/\int\int\lVert u_{ref}\rVert\,dx\,dt`, and the number of modes
 each set needs for the threshold (5 %).
@@ -53,13 +53,13 @@ class ComparisonStudy:
     stiffening : tuple of bool
         Stiffening settings to run (each gives its own tables).
     threshold : float
-        Relative error that counts as converged (the seed's 5 %).
+        Relative error that counts as converged (Heckmann's (2010) 5 %).
     probe : float
         Axis position (fraction of the length) whose deflection is plotted.
     abscissa_speed : float or None
         Plot over ``speed * t`` (crank angle) instead of time.
-    seed_tables : dict
-        The seed's published tables (for the report), ``{"A": [...], ...}`` in 1e-4 m^2 s.
+    published_tables : dict
+        Heckmann's (2010) published tables (for the report), ``{"A": [...], ...}`` in 1e-4 m^2 s.
     """
 
     name: str
@@ -76,8 +76,8 @@ class ComparisonStudy:
     threshold: float = 0.05
     probe: float = 0.5
     abscissa_speed: float | None = None
-    seed_tables: dict = field(default_factory=dict)
-    seed_threshold: float | None = None
+    published_tables: dict = field(default_factory=dict)
+    published_threshold: float | None = None
 
     def __post_init__(self):
         if not self.modes or min(self.modes) < 1:

@@ -1,6 +1,6 @@
 r"""Error measures between two solutions of one flexible body.
 
-The seed compares two solutions ``a`` and ``b`` of a flexible body by
+Heckmann (2010) compares two solutions ``a`` and ``b`` of a flexible body by
 
 .. math::
 
@@ -159,7 +159,7 @@ def field_integral(values: np.ndarray, wt: np.ndarray, wx: np.ndarray) -> float:
 
 
 def distance_V(fa: np.ndarray, fb: np.ndarray, wt: np.ndarray, wx: np.ndarray) -> float:
-    r"""The seed's :math:`V = \int\int \lVert f_a - f_b\rVert\,dx\,dt` by the given weights."""
+    r"""Heckmann's (2010) :math:`V = \int\int \lVert f_a - f_b\rVert\,dx\,dt` by the given weights."""
     if fa.shape != fb.shape:
         raise StudyError(f"fields of shapes {fa.shape} and {fb.shape} cannot be compared",
                          item="V", fix="sample both solutions on the same grids")

@@ -27,7 +27,7 @@ def write_plots(study, result: dict, out_dir: Path) -> dict[str, str]:
 
     One colour per mode set (deflection, errors) or per table (A, B, C); the
     line style tells the stiffening setting (solid: with, dotted: without) or
-    the seed's values (dashed crosses).
+    Heckmann's (2010) values (dashed crosses).
     """
     import matplotlib
     matplotlib.use("Agg")
@@ -72,12 +72,12 @@ def write_plots(study, result: dict, out_dir: Path) -> dict[str, str]:
             ls, mk, word = style[key]
             a1.semilogy(d["n"], np.asarray(d["V"], float) / 1e-4, ls=ls, marker=mk, color=c,
                         label=f"{tab} symflex, {word}")
-        if tab in study.seed_tables:
+        if tab in study.published_tables:
             n = result[keys[0]]["tables"][tab]["n"]
-            a1.semilogy(n, study.seed_tables[tab][:len(n)], ls="--", marker="x", color=c, label=f"{tab} seed")
+            a1.semilogy(n, study.published_tables[tab][:len(n)], ls="--", marker="x", color=c, label=f"{tab} Heckmann 2010")
     a1.set_xlabel("number of modes n")
     a1.set_ylabel("V [1e-4 m^2 s]")
-    a1.set_title(f"tables A, B, C: {study.other_bc} vs {study.rule_bc}\n(seed: its own, unpublished model)",
+    a1.set_title(f"tables A, B, C: {study.other_bc} vs {study.rule_bc}\n(Heckmann 2010: its own, unpublished model)",
                  fontsize=10)
     a1.legend(fontsize=7, loc="center left", bbox_to_anchor=(1.01, 0.5))
     for i, bc in enumerate(result[keys[0]]["errors"]):

@@ -12,7 +12,7 @@ from pathlib import Path
 
 from symflex.atomic import write_text
 
-UNIT = 1e-4  # the seed's tables are in 1e-4 m^2 s
+UNIT = 1e-4  # Heckmann's (2010) tables are in 1e-4 m^2 s
 
 
 def write_atomic(path: Path, text: str) -> None:
@@ -64,7 +64,7 @@ def csv_text(result: dict) -> str:
 
 
 def _v(value: float) -> str:
-    """A V (m^2 s) in the seed's unit 1e-4 m^2 s, or plain when that would need a second exponent."""
+    """A V (m^2 s) in Heckmann's (2010) unit 1e-4 m^2 s, or plain when that would need a second exponent."""
     scaled = value / UNIT
     return f"{scaled:.3g}e-4 m^2 s" if 1e-3 <= abs(scaled) < 1e4 else f"{value:.3g} m^2 s"
 
@@ -74,7 +74,7 @@ def _row(label: str, values, fmt="{:.3g}") -> str:
 
 
 def markdown(study, result: dict, plots: dict[str, str]) -> str:
-    """The Markdown section of one study (seed's tables beside symflex's)."""
+    """The Markdown section of one study (Heckmann's tables beside symflex's)."""
     lines = [f"## {study.name}", ""]
     lin = result["linear"]
     ref = lin["reference"]
@@ -89,7 +89,7 @@ def markdown(study, result: dict, plots: dict[str, str]) -> str:
               f"(common frame {100 * ref['rel_check_frame']:.3g} %). "
               f"Norm of the reference deformation {_v(ref['norm'])}, so {100 * study.threshold:g} % is "
               f"V = {_v(ref['threshold_V'])}"
-              + (f" (seed: {study.seed_threshold:g}e-4 m^2 s)." if study.seed_threshold is not None else "."), ""]
+              + (f" (Heckmann 2010: {study.published_threshold:g}e-4 m^2 s)." if study.published_threshold is not None else "."), ""]
     names = {"A": f"n {study.other_bc} vs n {study.rule_bc}", "B": f"1 {study.other_bc} vs n {study.rule_bc}",
              "C": f"n {study.other_bc} vs 1 {study.rule_bc}"}
     for key in ("linear", "stiffened"):
@@ -101,9 +101,9 @@ def markdown(study, result: dict, plots: dict[str, str]) -> str:
         for tab in ("A", "B", "C"):
             d = ev["tables"][tab]
             lines += [f"**{tab}**: {names[tab]}", "", head, sep]
-            seed = study.seed_tables.get(tab)
-            if seed:
-                lines.append(_row("seed V", seed[:len(ns)]))
+            published = study.published_tables.get(tab)
+            if published:
+                lines.append(_row("Heckmann 2010 V", published[:len(ns)]))
             lines += [_row("symflex V (absolute points)", [v / UNIT for v in d["V"]]),
                       _row("symflex V (common frame)", [v / UNIT for v in d["V_frame"]]),
                       _row("relative to reference [%]", [100 * r for r in d["rel"]]), ""]
@@ -158,7 +158,7 @@ def findings(study, result: dict) -> list[str]:
     r"""Statements about the tables, each decided by the numbers of ``result``.
 
     * A falls: :math:`A_{n_{max}} < A_1/4`; B flat: :math:`\max B / \min B < 1.25`;
-      C falls: :math:`\min_n C_n < C_1/2` (the seed's pattern).
+      C falls: :math:`\min_n C_n < C_1/2` (Heckmann's (2010) pattern).
     * One limit: the rule's and the other set's errors against the reference at
       their largest finished mode count, and whether both are below the threshold.
     """
@@ -183,7 +183,7 @@ def findings(study, result: dict) -> list[str]:
                    f"({_v(A[0])} -> {_v(a_last)} at n={ev['tables']['A']['n'][ia]}), "
                    f"B {'stays flat' if b_flat else 'is not flat'} "
                    f"({min(fin_b) / UNIT:.3g}..{_v(max(fin_b))}), C "
-                   f"{'falls' if c_falls else 'does not fall'} (min {_v(min(fin_c))}): the seed's pattern is "
+                   f"{'falls' if c_falls else 'does not fall'} (min {_v(min(fin_c))}): Heckmann's (2010) pattern is "
                    f"{'reproduced' if a_falls and b_flat and c_falls else 'not reproduced'}.")
         e_r, e_o = ev["errors"][study.rule_bc], ev["errors"][study.other_bc]
         ir, rr = _last_finite(e_r["rel"])

@@ -56,7 +56,7 @@ CACHE_VERSION = 2
 
 # Modules whose code does not change what a run computes or stores (evaluation,
 # report, plots, command line): left out of the code fingerprint.
-_NOT_IN_FINGERPRINT = ("studies/comparison.py", "studies/report.py", "studies/plots.py", "studies/seed.py",
+_NOT_IN_FINGERPRINT = ("studies/comparison.py", "studies/report.py", "studies/plots.py", "studies/heckmann2010.py",
                        "commands/", "cli.py")
 
 

@@ -1,4 +1,4 @@
-r"""The seed's two comparison studies (slides "Slider Crank Example" and
+r"""Heckmann's (2010) two comparison studies (slides "Slider Crank Example" and
 "Double Pendulum Example"), with every admissible mode set of the flexible body.
 
 Slider crank (``examples/slider_crank.toml``): rigid crank driven at constant
@@ -32,14 +32,14 @@ from symflex.studies.comparison import ComparisonStudy
 from symflex.studies.metrics import CommonFrame
 from symflex.studies.runner import Scenario
 
-#: The seed studies' models ship with the package (``symflex/data``), so that
+#: Heckmann's studies' models ship with the package (``symflex/data``), so that
 #: ``symflex study all`` works from any installation and directory; they are
 #: copies of ``examples/slider_crank.toml`` and ``examples/double_pendulum.toml``
 #: (a test keeps them identical).
 MODELS = Path(__file__).resolve().parents[1] / "data"
 
-#: The seed's tables (V in 1e-4 m^2 s) and its 5 % thresholds.
-SEED = {
+#: Heckmann's (2010) tables (V in 1e-4 m^2 s) and its 5 % thresholds.
+PUBLISHED = {
     "slider-crank": {"threshold": 5.5, "tables": {
         "A": [10.5, 10.6, 2.59, 2.59, 1.26, 1.26, 0.87],
         "B": [10.5, 10.7, 10.7, 10.7, 10.7, 10.7, 10.7],
@@ -70,8 +70,8 @@ def slider_crank(modes=tuple(range(1, 8)), stiffening=(False,)) -> ComparisonStu
         bcs=("pinned-pinned", "free-free", "clamped-pinned", "clamped-free", "pinned-free"),
         scenario=Scenario(t_end=4 * 3.141592653589793 / omega, n_out=2001),
         modes=tuple(modes), frame=CommonFrame.CHORD, stiffening=tuple(stiffening), probe=0.5,
-        abscissa_speed=omega, seed_tables=SEED["slider-crank"]["tables"],
-        seed_threshold=SEED["slider-crank"]["threshold"])
+        abscissa_speed=omega, published_tables=PUBLISHED["slider-crank"]["tables"],
+        published_threshold=PUBLISHED["slider-crank"]["threshold"])
 
 
 def double_pendulum(modes=tuple(range(1, 8)), stiffening=(False,)) -> ComparisonStudy:
@@ -82,11 +82,11 @@ def double_pendulum(modes=tuple(range(1, 8)), stiffening=(False,)) -> Comparison
         bcs=("pinned-free", "clamped-free", "pinned-pinned", "free-free"),
         scenario=Scenario(t_end=1.0, n_out=2001),
         modes=tuple(modes), frame=CommonFrame.PINNED_MEAN, stiffening=tuple(stiffening), probe=1.0,
-        seed_tables=SEED["double-pendulum"]["tables"], seed_threshold=SEED["double-pendulum"]["threshold"])
+        published_tables=PUBLISHED["double-pendulum"]["tables"], published_threshold=PUBLISHED["double-pendulum"]["threshold"])
 
 
 def study(name: str, modes=tuple(range(1, 8)), stiffening=(False,)) -> ComparisonStudy:
-    """The seed study called ``name`` (one of :data:`STUDIES`)."""
+    """Heckmann's study called ``name`` (one of :data:`STUDIES`)."""
     makers = {"slider-crank": slider_crank, "double-pendulum": double_pendulum}
     if name not in makers:
         raise StudyError(f"unknown study {name!r}", item="study", fix="use one of: " + ", ".join(STUDIES) + ", all")
