@@ -34,7 +34,7 @@ def _small_studies(monkeypatch):
         return dataclasses.replace(st, reference_n=(3, 4), bcs=(st.rule_bc, st.other_bc),
                                    scenario=dataclasses.replace(st.scenario, t_end=st.scenario.t_end / 10,
                                                                 n_out=101))
-    monkeypatch.setattr(Heckmann 2010, "study", small)
+    monkeypatch.setattr(heckmann2010, "study", small)
 
 
 def test_serial_backend_gives_the_tables_of_the_process_pool(monkeypatch, capsys, tmp_path):
