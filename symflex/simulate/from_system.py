@@ -126,7 +126,7 @@ def initial_conditions(system: System, model: CasadiModel) -> dict:
 def simulate_system(system: System, *, t_end: float | None = None, n_out: int | None = None,
                     reltol: float | None = None, abstol: float | None = None, modes: int | None = None,
                     samples: int = 0, formulation=DEFAULT_FORMULATION, project: bool | None = None,
-                    **options: Any) -> SystemRun:
+                    integrator: str | None = None, **options: Any) -> SystemRun:
     """Derive, convert and simulate ``system`` with its own settings.
 
     Runs :func:`symflex.pipeline.flexible_invariants` ->
@@ -142,15 +142,16 @@ def simulate_system(system: System, *, t_end: float | None = None, n_out: int | 
     Parameters
     ----------
     system : System
-    t_end, n_out, reltol, abstol : optional
-        Override ``system.simulation``.
+    t_end, n_out, reltol, abstol, integrator : optional
+        Override ``system.simulation`` (the model file's ``[simulation]``;
+        ``integrator`` is ``"idas"`` or ``"dopri5"``).
     modes : int, optional
         Modes per requested deformation kind of every beam (overrides the model).
     samples : int
         Equally spaced material points per flexible body whose absolute
         positions become outputs ``"<body>.r"`` (0: none).
     formulation : Formulation or str
-        See :func:`~symflex.simulate.run.simulate`.
+        See :func:`~symflex.simulate.run.simulate` (IDAS only).
     project : bool, optional
         Project the output samples onto the constraints (default: with constraints).
     **options
@@ -196,6 +197,7 @@ def simulate_system(system: System, *, t_end: float | None = None, n_out: int | 
                     n_out=sim.n_out if n_out is None else n_out,
                     reltol=sim.reltol if reltol is None else reltol,
                     abstol=sim.abstol if abstol is None else abstol,
+                    integrator=sim.integrator if integrator is None else integrator,
                     formulation=formulation, project=project, **kw)
     return SystemRun(system=system, eom=eom, model=model, trajectory=traj, derive_s=derived - start,
                      convert_s=converted - derived, simulate_s=time.perf_counter() - converted)
