@@ -18,63 +18,17 @@ The body's orientation and origin are read from the derived frames
 
 from __future__ import annotations
 
-import casadi
 import numpy as np
 import pytest
-import sympy
 from scipy.integrate import solve_ivp
 
+from elements_common import Pose, linearised
 from symflex.eom import derive
 from symflex.model import Ground, Joint, JointKind, RigidBody, System
 from symflex.numeric.model import casadi_model
 from symflex.simulate import simulate
 
 G = 9.81
-
-
-def linearised(eom) -> tuple[np.ndarray, np.ndarray]:
-    """``M`` and ``K = -dh/dy`` of the generated model at ``y = yd = 0``, ``t = 0``."""
-    cm = casadi_model(eom)
-    fM = casadi.Function("M", [cm.y, cm.t, cm.p], [cm.M])
-    fK = casadi.Function("K", [cm.y, cm.yd, cm.t, cm.p], [-casadi.jacobian(cm.h, cm.y)])
-    z = np.zeros(cm.ny)
-    return np.array(fM(z, 0.0, cm.p_values)), np.array(fK(z, z, 0.0, cm.p_values))
-
-
-def vee(S: np.ndarray) -> np.ndarray:
-    """The vector of a skew matrix, :math:`\\tilde w \\mapsto w`."""
-    return np.array([S[2, 1] - S[1, 2], S[0, 2] - S[2, 0], S[1, 0] - S[0, 1]]) / 2
-
-
-class Pose:
-    """Orientation ``A(y)``, origin ``r(y)`` and their rates of a body, from the derived frames."""
-
-    def __init__(self, eom, body: str):
-        A, r = eom.frames[body]
-        y, p = list(eom.y), list(eom.p)
-        self.p = np.asarray(eom.p_values, float)
-        self._A = sympy.lambdify([y, p], A, "numpy")
-        self._r = sympy.lambdify([y, p], r, "numpy")
-        self._dA = [sympy.lambdify([y, p], A.diff(s), "numpy") for s in y]
-        self._dr = [sympy.lambdify([y, p], r.diff(s), "numpy") for s in y]
-
-    def A(self, y):
-        return np.asarray(self._A(y, self.p), float)
-
-    def r(self, y):
-        return np.asarray(self._r(y, self.p), float).ravel()
-
-    def A_dot(self, y, yd):
-        return sum(np.asarray(f(y, self.p), float) * v for f, v in zip(self._dA, yd))
-
-    def r_dot(self, y, yd):
-        return sum(np.asarray(f(y, self.p), float).ravel() * v for f, v in zip(self._dr, yd))
-
-    def omega_world(self, y, yd):
-        return vee(self.A_dot(y, yd) @ self.A(y).T)
-
-    def omega_body(self, y, yd):
-        return vee(self.A(y).T @ self.A_dot(y, yd))
 
 
 def one_body(body: RigidBody, kind: JointKind, gravity, point: str = "P", **axes) -> System:
@@ -96,7 +50,7 @@ def test_compound_pendulum_frequency(mass, com, inertia):
     inertia with the axis do not enter this one-coordinate motion.
     """
     body = RigidBody("b", mass, com=com, inertia=inertia, points={"P": (0.0, 0.0, 0.0)})
-    M, K = linearised(derive(one_body(body, JointKind.REVOLUTE, (0.0, -G, 0.0))))
+    M, K, _ = linearised(derive(one_body(body, JointKind.REVOLUTE, (0.0, -G, 0.0))))
     d = np.hypot(com[0], com[1])
     J_O = np.array(body.inertia)[2, 2] + mass * d * d
     assert M[0, 0] == pytest.approx(J_O, rel=1e-12)

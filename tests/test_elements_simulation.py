@@ -1,28 +1,18 @@
-"""Drivers, initial values, fixed_initial and the [simulation] settings, each against an analytic answer.
+r"""Drivers, initial values, fixed_initial and the [simulation] settings, each against an analytic answer.
 
 The reference motion is the compound pendulum, whose exact solution is known
-in Jacobi elliptic functions: with :math:`\\omega_n^2 = m g d / J_O`,
-:math:`\\ddot\\theta = -\\omega_n^2 \\sin\\theta` has
-
-.. math::
-
-    \\sin(\\theta/2) = k\\,\\mathrm{sn}(u_0 - \\omega_n t \\mid k^2), \\qquad
-    \\dot\\theta = -2 k \\omega_n\\,\\mathrm{cn}(u_0 - \\omega_n t \\mid k^2),
-
-:math:`k^2 = \\sin^2(\\theta_0/2) + \\dot\\theta_0^2 / (4\\omega_n^2)`, and
-:math:`u_0` from :math:`\\mathrm{sn}(u_0), \\mathrm{cn}(u_0)` at :math:`t = 0`.
+in Jacobi elliptic functions (:func:`elements_common.pendulum_exact`), with
+:math:`\omega_n^2 = m g d / J_O`.
 """
 
 from __future__ import annotations
 
 import dataclasses
-import tomllib
 
 import numpy as np
 import pytest
-from scipy.special import ellipj, ellipkinc
 
-from symflex.model.modelfile import system_from_dict
+from elements_common import model, pendulum_exact
 from symflex.simulate import simulate_system
 
 G = 9.81
@@ -50,20 +40,6 @@ kind = "revolute"
 parent = "ground.O"
 child = "bob.P"
 """
-
-
-def model(text: str):
-    """A System from model-file text (the model-file path, as a user writes it)."""
-    return system_from_dict(tomllib.loads(text), source="test.toml")
-
-
-def pendulum_exact(t, theta0: float, rate0: float, omega_n: float):
-    """Exact angle and rate of the pendulum :math:`\\ddot\\theta = -\\omega_n^2\\sin\\theta` (module docstring)."""
-    k = np.sqrt(np.sin(theta0 / 2) ** 2 + rate0 ** 2 / (4 * omega_n ** 2))
-    m = k * k
-    u0 = ellipkinc(np.arctan2(np.sin(theta0 / 2) / k, -rate0 / (2 * k * omega_n)), m)
-    sn, cn, _, _ = ellipj(u0 - omega_n * np.asarray(t), m)
-    return 2 * np.arcsin(k * sn), -2 * k * omega_n * cn
 
 
 def with_settings(text: str, **settings) -> str:
