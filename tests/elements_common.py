@@ -51,13 +51,18 @@ def linearised(eom, model=None) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     return np.array(fM(z, 0.0, cm.p_values)), np.array(K), np.array(D)
 
 
-def frequencies(M: np.ndarray, K: np.ndarray, floor: float = 1e-6) -> np.ndarray:
-    """Sorted circular frequencies of :math:`M\\ddot y + K y = 0` above ``floor`` (the rigid ones dropped)."""
+def frequencies(M: np.ndarray, K: np.ndarray, rel_floor: float = 1e-6) -> np.ndarray:
+    """Sorted circular frequencies of :math:`M\\ddot y + K y = 0` above ``rel_floor`` times the largest.
+
+    The rigid (zero) frequencies, round-off of zeros, are dropped; the
+    eigenvalues must be real and none clearly negative (stable at rest).
+    """
     lam = np.linalg.eigvals(np.linalg.solve(M, K))
-    assert np.abs(lam.imag).max(initial=0.0) < 1e-8 * max(1.0, np.abs(lam).max())
+    scale = max(np.abs(lam).max(initial=0.0), 1e-300)
+    assert np.abs(lam.imag).max(initial=0.0) < 1e-9 * scale
     w2 = np.sort(lam.real)
-    assert w2.min(initial=0.0) > -1e-6 * max(1.0, w2.max(initial=1.0))      # stable at rest
-    return np.sqrt(w2[w2 > floor ** 2])
+    assert w2.min(initial=0.0) > -1e-9 * scale
+    return np.sqrt(w2[w2 > rel_floor ** 2 * scale])
 
 
 def vee(S: np.ndarray) -> np.ndarray:
