@@ -262,3 +262,44 @@ def test_axial_override_gives_the_frequency_of_its_conditions(modes, bc, x1):
     ms, _ = first_set(BEAM_ON.format(modes=modes, kind="fixed"))
     assert ms.kind is AX and ms.bc == bc
     assert ms.omega[0] == pytest.approx(bar(x1, L_O, EA_O, RHOA_O), rel=1e-10)
+
+
+MATERIAL = """
+name = "material"
+[[bodies]]
+name = "ground"
+type = "ground"
+points = { O = [0.0, 0.0, 0.0] }
+[[bodies]]
+name = "beam"
+type = "beam"
+length = 0.9
+E = 7.0e10
+rho = 2700.0
+A = 1.0e-4
+Iz = 2.0e-10
+Iy = 8.0e-10
+G = 2.6e10
+Ip = 1.0e-9
+points = { A = 0.0, B = 0.9 }
+[bodies.modes]
+bending_y = 1
+bending_z = 1
+axial = 1
+torsion = 1
+[[joints]]
+name = "weld"
+kind = "fixed"
+parent = "ground.O"
+child = "beam.A"
+"""
+
+
+def test_material_and_section_keys_give_the_section_frequencies():
+    """E, rho, A, Iz, Iy, G, Ip of the model file: EIz = E Iz, EIy = E Iy, EA = E A, GJ = G Ip, rhoIp = rho Ip."""
+    E, rho, A, Iz, Iy, Gm, Ip, L = 7.0e10, 2700.0, 1.0e-4, 2.0e-10, 8.0e-10, 2.6e10, 1.0e-9, 0.9
+    got = model_frequencies(model(MATERIAL))
+    x = roots("clamped-free", 1)[0]
+    expected = np.sort([bending(x, L, E * Iz, rho * A), bending(x, L, E * Iy, rho * A),
+                        bar(np.pi / 2, L, E * A, rho * A), bar(np.pi / 2, L, Gm * Ip, rho * Ip)])
+    assert np.allclose(got, expected, rtol=1e-9)

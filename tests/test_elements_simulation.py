@@ -129,6 +129,22 @@ def test_driver_reaction_without_gravity_is_j_alpha():
     assert np.allclose(traj.lam[:, 0], J_BOB * 0.7, rtol=1e-8, atol=0)
 
 
+def test_driver_coordinate_picks_the_joint_coordinate_it_drives():
+    """A cylindrical joint on a vertical axis: driving coordinate 1 (rz) spins the body, tz still falls freely;
+    driving coordinate 0 (tz) moves it down at the prescribed rate and the spin stays as released."""
+    text = PENDULUM.replace('kind = "revolute"', 'kind = "cylindrical"\naxis = [0.0, 1.0, 0.0]\naxis2 = [1.0, 0.0, 0.0]')
+    for coordinate, driven, free in ((1, "pivot.rz", "pivot.tz"), (0, "pivot.tz", "pivot.rz")):
+        drv = f'[[drivers]]\nname = "motor"\njoint = "pivot"\ncoordinate = {coordinate}\nmotion = "2*t"\n'
+        run = simulate_system(model(with_settings(text + drv + '[initial_speeds]\n"pivot.rz" = 0.5\n',
+                                                  t_end=1.0, n_out=11, reltol=1e-10, abstol=1e-12)))
+        traj = run.trajectory
+        assert run.eom.coordinate_names == ("pivot.tz", "pivot.rz")
+        assert np.abs(traj.column(driven) - 2 * traj.t).max() < 1e-10
+        # the axis is vertical: the free coordinate falls as -g t^2/2 (tz) or keeps its initial rate (rz)
+        exact = -0.5 * G * traj.t ** 2 if free == "pivot.tz" else 0.5 * traj.t
+        assert np.abs(traj.column(free) - exact).max() < 1e-8
+
+
 # ------------------------------------------------------------------------- fixed_initial, closed loop
 # A parallelogram linkage: two cranks (length L) hanging from ground pivots 0.4 m apart, joined by a
 # coupler that only translates. One degree of freedom, an exact pendulum with
