@@ -164,7 +164,9 @@ def test_rigid_beam_is_a_uniform_rod_pendulum():
     """
     for L, rhoA in ((0.8, 1.5), (1.7, 0.4)):
         system = beam_system(JointKind.REVOLUTE, L, BeamSection(rhoA=rhoA, EIz=1.0), {BY: 0}, gravity=(9.81, 0, 0))
-        M, K, _ = linearised(derive(system))
+        with warnings.catch_warnings():
+            warnings.simplefilter("ignore", BoundaryWarning)   # a beam without modes may be noted as rigid
+            M, K, _ = linearised(derive(system))
         assert M.shape == (1, 1) and M[0, 0] == pytest.approx(rhoA * L ** 3 / 3, rel=1e-12)
         assert np.sqrt(K[0, 0] / M[0, 0]) == pytest.approx(np.sqrt(1.5 * 9.81 / L), rel=1e-12)
 
