@@ -38,16 +38,12 @@ class FormulationChoice(enum.Enum):
 
     @classmethod
     def from_word(cls, word: "str | Formulation | FormulationChoice") -> "FormulationChoice":
-        """Map ``"auto"``, ``"ggl"``, ``"baumgarte"`` (or a :class:`Formulation`) to the enum."""
+        """Map ``"auto"`` or a word of :meth:`Formulation.from_word` (or the enums) to the enum."""
         if isinstance(word, cls):
             return word
-        if isinstance(word, Formulation):
-            return cls(word.value)
-        try:
-            return cls(str(word).strip().lower())
-        except ValueError:
-            raise SimulationError(f"unknown formulation {word!r}", item="formulation",
-                                  fix="use one of: " + ", ".join(c.value for c in cls)) from None
+        if isinstance(word, str) and word.strip().lower() == cls.AUTO.value:
+            return cls.AUTO
+        return cls(Formulation.from_word(word).value)
 
 
 @dataclass(frozen=True)
