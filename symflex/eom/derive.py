@@ -101,6 +101,12 @@ class EquationsOfMotion:
         Kinetic energy :math:`\tfrac12\dot y^T M\dot y` and potential energy.
     frames : dict
         Per body: ``(A, r)``, rotation and origin of its floating frame.
+    jacobians : dict
+        Per body: ``(Jv, Jw)``, velocity Jacobians of the frame origin and of
+        the frame rotation in world components, :math:`v = J_v\dot y`,
+        :math:`\omega = J_\omega\dot y`.
+    stiffening : dict
+        Per stiffened beam: its :class:`~symflex.eom.stiffening.StiffeningSymbols`.
     """
 
     system: System
@@ -122,6 +128,8 @@ class EquationsOfMotion:
     eta_slices: dict
     constraint_names: tuple[str, ...]
     options: DeriveOptions = field(default_factory=DeriveOptions)
+    jacobians: dict = field(default_factory=dict)
+    stiffening: dict = field(default_factory=dict)
 
     @property
     def energy(self) -> sympy.Expr:
@@ -133,19 +141,9 @@ class EquationsOfMotion:
         return self.y.shape[0]
 
     def latex(self) -> str:
-        """A LaTeX document body with the coordinates and the equations."""
-        lines = [r"\section*{Equations of motion: " + self.system.name.replace("_", r"\_") + "}",
-                 r"Coordinates: $y = (" + ", ".join(sympy.latex(s) for s in self.y) + ")$.",
-                 r"\[ M(y)\,\ddot y = h(y,\dot y,t) + G(y)^T\lambda,\qquad g(y,t) = 0 \]"]
-        for i in range(self.ny):
-            for j in range(i, self.ny):
-                if self.M[i, j] != 0:
-                    lines.append(rf"\[ M_{{{i + 1},{j + 1}}} = {sympy.latex(self.M[i, j])} \]")
-        for i in range(self.ny):
-            lines.append(rf"\[ h_{{{i + 1}}} = {sympy.latex(self.h[i])} \]")
-        for i in range(self.g.shape[0]):
-            lines.append(rf"\[ g_{{{i + 1}}} = {sympy.latex(self.g[i])} = 0 \]")
-        return "\n".join(lines) + "\n"
+        """A LaTeX document of the equations in block form (see :mod:`symflex.eom.latex`)."""
+        from symflex.eom.latex import document
+        return document(self)
 
 
 def derive(system: System, invariants: Mapping[str, InertiaData] | None = None,
@@ -380,7 +378,8 @@ class _Deriver:
             p=tuple(self.table.symbols), p_values=self.table.vector, coordinate_names=self.names,
             n_q=self.n_q, M=M, h=h, g=g, kinetic=kinetic, potential=potential, frames=frames,
             bodies=self.symbols, eta_slices=dict(self.eta_slices), constraint_names=g_names,
-            options=self.options)
+            options=self.options, jacobians={name: (states[name].Jv, states[name].Jw) for name in frames},
+            stiffening=dict(self.stiff))
 
     def _assemble(self, states, blocks: list[BodyBlock]) -> tuple[Matrix, Matrix]:
         r"""``M`` and the projected body forces :math:`\sum_b L_b^T f_b` by the chosen :class:`Assembly`."""
