@@ -28,7 +28,7 @@ LaTeX characters after a light simplification (:func:`explicit`); everything
 else is shown by its block form only.
 
 The document is a complete LaTeX file (``article``, ``amsmath``,
-``amssymb``, ``geometry``, ``booktabs``) that compiles with ``pdflatex``.
+``amssymb``, ``geometry``, ``booktabs``, ``longtable``) that compiles with ``pdflatex``.
 """
 
 from __future__ import annotations
@@ -55,7 +55,7 @@ MATRIX_MAX = 8
 #: Significant digits of the numbers shown.
 DIGITS = 6
 #: Target width of a displayed line, in rendered characters (see :func:`_width`).
-LINE_WIDTH = 78
+LINE_WIDTH = 80
 
 _AXES = "xyz"
 
@@ -111,20 +111,79 @@ def _dot(symbol: str) -> str:
 
 
 class _Printer(LatexPrinter):
-    """sympy's LaTeX printer with numbers to :data:`DIGITS` significant digits."""
+    """sympy's LaTeX printer with numbers to :data:`DIGITS` significant digits.
+
+    Sums are ordered for a reader: the constant first, then by the first
+    coordinate (in the order of ``y``, speeds after coordinates) a term holds.
+    """
+
+    def __init__(self, settings=None, rank: dict | None = None):
+        super().__init__(settings)
+        self._rank = rank or {}
 
     def _print_Float(self, expr):
         return number(float(expr))
 
+    def _term_key(self, term):
+        ranks = [self._rank[s] for s in term.free_symbols if s in self._rank]
+        return (min(ranks) if ranks else -1, len(ranks), sympy.default_sort_key(term))
+
+    def _as_ordered_terms(self, expr, order=None):
+        if expr.is_Add and self._rank:
+            return sorted(expr.args, key=self._term_key)
+        return super()._as_ordered_terms(expr, order=order)
+
+
+_SILENT = {"left", "right", "mathrm", "operatorname", "dot", "ddot", "bar", "tilde", "hat", "big", "Big",
+           "bigg", "mathsf", "text", "texttt", "mathrel", "phantom", "begin", "end", "pmatrix", "T"}
+_FUNCTIONS = {"cos", "sin", "tan", "exp", "log", "diag", "tr", "operatorname"}
+
 
 def _width(tex: str) -> int:
-    """Rough rendered width of a LaTeX math string (subscripts count less)."""
-    s = re.sub(r"\\(left|right|mathrm|operatorname|dot|ddot|bar|tilde)\b", "", tex)
-    s = re.sub(r"\\_", "_", s)
-    s = re.sub(r"\\[A-Za-z]+", "x", s)
-    s = re.sub(r"[{}\s]", "", s)
-    s = s.replace("_", "").replace("^", "")
-    return int(0.8 * len(s)) + 1
+    """Rough rendered width of a LaTeX math string, in widths of an average letter.
+
+    Sub- and superscripts count 0.7, the spacing around ``+ - =`` 1.2 more,
+    ``\\quad`` 2 and ``\\qquad`` 4; layout commands nothing. Used to break long
+    sums into lines that fit the page.
+    """
+    width, i, scales, pending = 0.0, 0, [1.0], None
+    while i < len(tex):
+        ch = tex[i]
+        scale = scales[-1] * (0.7 if pending else 1.0)
+        if ch == "\\":
+            m = re.match(r"\\([A-Za-z]+|.)", tex[i:])
+            name = m.group(1)
+            i += len(m.group(0))
+            if name == "quad":
+                width += 2 * scale
+            elif name == "qquad":
+                width += 4 * scale
+            elif name in _FUNCTIONS:
+                width += len(name) * scale
+            elif name not in _SILENT and name not in ",;:!":
+                width += scale
+            pending = None if pending == "char" else pending
+            continue
+        if ch in "_^":
+            pending = "char"
+            i += 1
+            continue
+        if ch == "{":
+            scales.append(scale)
+            pending = None
+        elif ch == "}":
+            if len(scales) > 1:
+                scales.pop()
+        elif ch in "+-=":
+            width += (1.0 + 1.2) * scale
+            pending = None
+        elif ch == "&":
+            width += 1.5
+        elif not ch.isspace():
+            width += scale
+            pending = None
+        i += 1
+    return int(width + 0.5)
 
 
 def _pmatrix(rows: list[list[str]]) -> str:
@@ -288,7 +347,8 @@ class _Context:
         for i, name in enumerate(eom.coordinate_names):
             names[eom.y[i]] = self.coord[name]
             names[eom.yd[i]] = _dot(self.coord[name])
-        self.printer = _Printer({"symbol_names": names})
+        rank = {s: i for i, s in enumerate(list(eom.y) + list(eom.yd))}
+        self.printer = _Printer({"symbol_names": names}, rank=rank)
         # model parameters keep their names (the reader knows them); invariants become numbers
         user = {re.sub(r"[^0-9A-Za-z_]", "_", k) for k, _ in self.system.parameters}
         self.values = {s: sympy.Float(float(v)) for s, v in zip(eom.p, eom.p_values) if str(s) not in user}
@@ -312,10 +372,10 @@ class _Context:
             return None
         return e
 
-    def equation(self, lhs: str, expr) -> str:
-        """A displayed equation ``lhs = expr``, broken over lines at the terms of the sum."""
+    def parts(self, expr) -> list[str]:
+        """The terms of ``expr`` printed in reading order, signs attached (``["a", "- b", "+ c"]``)."""
         expr = _rounded(sympy.sympify(expr))
-        terms = expr.as_ordered_terms() if expr.is_Add else [expr]
+        terms = self.printer._as_ordered_terms(expr) if expr.is_Add else [expr]
         parts = []
         for k, term in enumerate(terms):
             t = self.printer.doprint(term)
@@ -325,22 +385,41 @@ class _Context:
                 parts.append("+ " + t)
             else:
                 parts.append(t)
-        return display(lhs, parts)
+        return parts
+
+    def rows(self, lhs: str, expr) -> list[str]:
+        """``align*`` rows of ``lhs = expr``, broken at the terms of the sum."""
+        return rows(lhs, self.parts(expr))
+
+    def equation(self, lhs: str, expr) -> str:
+        """A displayed equation ``lhs = expr``, broken over lines at the terms of the sum."""
+        return display(lhs, self.parts(expr))
+
+
+def rows(lhs: str, parts: list[str]) -> list[str]:
+    """``align*`` rows ``lhs &= ...`` of a sum's printed terms, lines of :data:`LINE_WIDTH`."""
+    lines, current = [], ""
+    for part in parts:
+        if current and _width(current + part) > LINE_WIDTH - (_width(lhs) if not lines else 6):
+            lines.append(current)
+            current = ""
+        current = (current + " " + part).strip()
+    lines.append(current)
+    return [lhs + " &= " + lines[0]] + [r"&\quad " + line for line in lines[1:]]
+
+
+def align(all_rows: list[str]) -> str:
+    """One ``align*`` of the given rows (nothing if there are none)."""
+    if not all_rows:
+        return ""
+    return "\\begin{align*}\n" + " \\\\\n".join(all_rows) + "\n\\end{align*}"
 
 
 def display(lhs: str, parts: list[str]) -> str:
     """``lhs = parts...`` as one display, or an ``align*`` broken into lines of :data:`LINE_WIDTH`."""
     if _width(lhs + " ".join(parts)) <= LINE_WIDTH:
         return r"\[ " + lhs + " = " + " ".join(parts) + r" \]"
-    lines, current = [], ""
-    for part in parts:
-        if current and _width(current + part) > LINE_WIDTH - (0 if not lines else 6):
-            lines.append(current)
-            current = ""
-        current = (current + " " + part).strip()
-    lines.append(current)
-    body = [lhs + " &= " + lines[0]] + [r"&\quad " + line for line in lines[1:]]
-    return "\\begin{align*}\n" + " \\\\\n".join(body) + "\n\\end{align*}"
+    return align(rows(lhs, parts))
 
 
 def document(eom) -> str:
@@ -357,6 +436,7 @@ _PREAMBLE = r"""\documentclass[10pt,a4paper]{article}
 \usepackage[margin=2cm]{geometry}
 \usepackage{amsmath,amssymb}
 \usepackage{booktabs}
+\usepackage{longtable}
 \allowdisplaybreaks
 \setlength{\parindent}{0pt}
 \setlength{\parskip}{0.5ex}
@@ -402,7 +482,7 @@ def _coordinates(ctx: _Context) -> str:
     out = [r"\subsection*{1\quad Coordinates}",
            r"$y = (q, \eta)$: the joint coordinates of the spanning-tree joints, then the elastic "
            r"coordinates of the flexible bodies.",
-           r"\begin{center}\begin{tabular}{rlll}\toprule",
+           r"\begin{center}\begin{tabular}{rllp{0.5\textwidth}}\toprule",
            r"$i$ & name & symbol & meaning \\ \midrule", *rows, r"\bottomrule\end{tabular}\end{center}"]
     params = [rf"${ctx.tex(sympy.Symbol(re.sub(r'[^0-9A-Za-z_]', '_', k)))} = {number(v)}$"
               for k, v in system.parameters]
@@ -433,7 +513,7 @@ Q(a, b) = \sum_{\alpha\beta} a_\alpha b_\beta P_{\alpha\beta}, \qquad
 m\,d_C(\eta) = F z = m\,d_{C,0} + C_t\T\eta, \qquad C_t = \Big(\int \Phi\,dm\Big)\T, \qquad
 J(\eta) = \hat J(z, z), \\
 C_r(\eta) = \big[\operatorname{vex} Q(z, e_k)\big]_k\T = \Big[\int s \times \phi_k\,dm\Big]_k\T, \qquad
-(M_e)_{kl} = \operatorname{tr} P_{kl}, \qquad
+(M_e)_{kl} = \operatorname{tr} P_{kl}, \\
 \operatorname{vex} X = (X_{yz} - X_{zy},\ X_{zx} - X_{xz},\ X_{xy} - X_{yx})\T,
 \end{gather*}""",
            r"$J_0 = J(0)$, $C_{r,0} = C_r(0)$; $K_e$, $D_e$ the modal stiffness and damping. "
@@ -549,7 +629,7 @@ def _kinematics(ctx: _Context, body: str) -> list[str]:
     A_p = [] if ground else [rf"A_{{{_rm(parent)}}}"]
     frame_p_list = [frame_p] if frame_p else []
     A_joint = A_p + rot_p + frame_p_list
-    factors = A_joint + motion_r + ([frame_c + r"\T"] if frame_c else []) + _transposed(rot_c)
+    factors = A_joint + motion_r + (["{" + frame_c + r"}\T"] if frame_c else []) + _transposed(rot_c)
     A_b = rf"A_{{{_rm(body)}}}"
     lines = [rf"Tree joint {_tt(joint.name)} ({joint.kind.value}, "
              + (r"traversed from its child side, " if tj.reversed else "")
@@ -614,38 +694,99 @@ def _z_angle(ctx: _Context, A: sympy.Matrix, Jw: sympy.Matrix) -> sympy.Expr | N
     return _integral_floats(phi)
 
 
-def _vector_equation(ctx: _Context, lhs: str, vector) -> str | None:
-    """``lhs = (a, b, c)^T`` with explicit entries, or ``None`` if an entry is long."""
-    entries = [ctx.short(e) for e in vector]
-    if any(e is None for e in entries):
-        return None
-    texs = [ctx.tex(e) for e in entries]
-    if _width(" ".join(texs)) <= LINE_WIDTH:
-        return r"\[ " + lhs + " = " + _vector(texs) + r" \]"
-    return ("\\begin{align*}\n" + " \\\\\n".join(rf"({lhs})_{_AXES[i]} &= {t}" for i, t in enumerate(texs))
-            + "\n\\end{align*}")
+class _Explicit:
+    """Explicit forms collected for one paragraph: short ones inline, longer ones as ``align*`` rows.
+
+    ``inline`` is the rendered width up to which a form stays in the running
+    text (0: all displayed); displayed one-line forms are set two to a row when
+    both are narrow.
+    """
+
+    def __init__(self, ctx: _Context, inline: int = 40):
+        self.ctx, self.limit, self.inline, self.items = ctx, inline, [], []
+
+    def scalar(self, lhs: str, expr) -> None:
+        parts = self.ctx.parts(expr)
+        if _width(lhs + " ".join(parts)) <= self.limit:
+            self.inline.append("$" + lhs + " = " + " ".join(parts) + "$")
+        else:
+            self.items.append(rows(lhs, parts))
+
+    def vector(self, lhs: str, vector) -> bool:
+        """Add ``lhs = (v_x, v_y, v_z)^T`` if every entry is short; False if one is not."""
+        entries = [self.ctx.short(e) for e in vector]
+        if any(e is None for e in entries):
+            return False
+        if all(e == 0 for e in entries):
+            self.inline.append("$" + lhs + " = 0$")
+            return True
+        texs = [self.ctx.tex(e) for e in entries]
+        # a vector is never inline: a matrix cannot break at the end of a line
+        if _width(lhs + " ".join(texs)) <= LINE_WIDTH:
+            self.items.append([lhs + " &= " + _vector(texs)])
+        else:
+            for i, e in enumerate(entries):
+                if e != 0:
+                    self.items.append(self.ctx.rows(rf"({lhs})_{_AXES[i]}", e))
+        return True
+
+    def _blocks(self) -> list[list[str]]:
+        """``align*`` blocks: a run of narrow one-line forms set two to a row, the rest one to a row.
+
+        The runs are separate blocks because ``align*`` aligns its columns over
+        all rows: one wide row would push the second column off the page.
+        """
+        narrow = [len(item) == 1 and _width(item[0]) <= LINE_WIDTH // 2 - 4 for item in self.items]
+        # a narrow form between wide ones is not worth a block of its own
+        narrow = [f and ((k > 0 and narrow[k - 1]) or (k + 1 < len(narrow) and narrow[k + 1]))
+                  for k, f in enumerate(narrow)]
+        blocks: list[tuple[bool, list[str]]] = []   # (paired, rows)
+        for item, narrow in zip(self.items, narrow):
+            if not blocks or blocks[-1][0] != narrow:
+                blocks.append((narrow, []))
+            blocks[-1][1].extend(item)
+        return [[" & ".join(rows[k:k + 2]) for k in range(0, len(rows), 2)] if paired else rows
+                for paired, rows in blocks]
+
+    def text(self, lead: str) -> str:
+        out = []
+        if self.inline:
+            out.append(lead + " " + ", ".join(self.inline) + ("," if self.items else "."))
+        elif self.items:
+            out.append(lead)
+        out += [align(block) for block in self._blocks()]
+        return "\n".join(out)
 
 
 def _explicit_kinematics(ctx: _Context, body: str) -> list[str]:
+    """Explicit rotation, origin and body-component velocities of a body, where short."""
     eom = ctx.eom
     A, r = eom.frames[body]
     Jv, Jw = eom.jacobians[body]
     b = _rm(body)
     out = []
+    pose = _Explicit(ctx)
     phi = _z_angle(ctx, A, Jw)
-    planar = phi is not None
-    if planar:
-        out.append(r"Explicitly, $A_{" + b + r"} = R_z(\varphi_{" + b + r"})$ with")
-        out.append(ctx.equation(r"\varphi_{" + b + "}", phi))
+    if phi is not None:
+        if phi == 0:
+            pose.inline.append("$A_{" + b + "} = I_3$")
+        else:
+            texs = ctx.parts(phi)
+            if _width(" ".join(texs)) <= pose.limit:
+                pose.inline.append("$A_{" + b + "} = R_z(" + " ".join(texs) + ")$")
+            else:
+                pose.inline.append("$A_{" + b + r"} = R_z(\varphi_{" + b + "})$")
+                pose.scalar(r"\varphi_{" + b + "}", phi)
     else:
         entries = [[ctx.short(A[i, j]) for j in range(3)] for i in range(3)]
         if all(e is not None for row in entries for e in row):
             texs = [[ctx.tex(e) for e in row] for row in entries]
-            if _width(" ".join(" ".join(row) for row in texs)) <= 2 * LINE_WIDTH:
-                out.append(r"Explicitly, \[ A_{" + b + "} = " + _pmatrix(texs) + r" \]")
-    rt = _vector_equation(ctx, "r_{" + b + "}", r)
-    if rt:
-        out.append(("and" if out else "Explicitly,") + rt)
+            if all(_width(" & ".join(row)) <= LINE_WIDTH - 10 for row in texs):
+                pose.items.append(["A_{" + b + "} &= " + _pmatrix(texs)])
+    if any(v != 0 for v in r):
+        pose.vector("r_{" + b + "}", r)
+    if pose.inline or pose.items:
+        out.append(pose.text("Explicitly:"))
     columns = [j for j in range(eom.ny) if any(Jv[i, j] != 0 or Jw[i, j] != 0 for i in range(3))]
     own = eom.eta_slices.get(body)
     if own is not None:
@@ -653,21 +794,20 @@ def _explicit_kinematics(ctx: _Context, body: str) -> list[str]:
     names = [f"${ctx.coord[eom.coordinate_names[j]]}$" for j in columns]
     out.append(rf"$L_{{{b}}}$ has nonzero columns for " + (", ".join(names) if names else "no coordinate")
                + ".")
-    yd = eom.yd
-    w_bar = A.T * (Jw * yd)
-    v_bar = A.T * (Jv * yd)
-    if planar:
+    speeds = _Explicit(ctx)
+    w_bar = A.T * (Jw * eom.yd)
+    v_bar = A.T * (Jv * eom.yd)
+    if phi is not None:
         wz = ctx.short(w_bar[2])
         if wz is not None:
-            out.append(r"\[ \bar\omega_{" + b + r"} = \omega_{" + b + r"} = e_z \big(" + ctx.tex(wz)
-                       + r"\big) \]")
+            speeds.scalar(r"\bar\omega_{" + b + ",z}", wz)
     else:
-        wt = _vector_equation(ctx, r"\bar\omega_{" + b + "}", w_bar)
-        if wt:
-            out.append(wt)
-    vt = _vector_equation(ctx, r"\bar v_{" + b + "}", v_bar)
-    if vt:
-        out.append(vt)
+        speeds.vector(r"\bar\omega_{" + b + "}", w_bar)
+    speeds.vector(r"\bar v_{" + b + "}", v_bar)
+    if speeds.inline or speeds.items:
+        lead = ("Velocities in body components (" + rf"$\bar\omega_{{{b},x}} = \bar\omega_{{{b},y}} = 0$):"
+                if phi is not None else "Velocities in body components:")
+        out.append(speeds.text(lead))
     return out
 
 
@@ -679,7 +819,7 @@ def _mass_block(ctx: _Context, body: str) -> list[str]:
     n = sym.n
     if n == 0:
         block = (r"M_{" + b + r"} = \begin{pmatrix} m I_3 & m\tilde d_C\T \\ m\tilde d_C & J_0 \end{pmatrix}")
-        return [r"Mass matrix block (rigid, constant):", r"\[ " + block + r" \]"]
+        return [r"Mass matrix block (rigid, constant; values below):", r"\[ " + block + r" \]"]
     sl = eom.eta_slices[body]
     eta = eom.y[sl, :]
     etad = eom.yd[sl, :]
@@ -690,31 +830,35 @@ def _mass_block(ctx: _Context, body: str) -> list[str]:
            + ", ".join(ctx.coord[f"{body}.eta{k + 1}"] for k in range(n)) + ")$):",
            r"\[ M_{" + b + r"}(\eta_{" + b + r"}) = \begin{pmatrix} m I_3 & m\tilde d_C\T(\eta) & C_t\T \\ "
            r"m\tilde d_C(\eta) & J(\eta) & C_r\T(\eta) \\ C_t & C_r(\eta) & M_e \end{pmatrix} \]"]
-    first = _vector_equation(ctx, r"m\,d_C(\eta)", terms.Fz)
-    if first:
-        out.append(r"with" + first)
-    shown, hidden = [], []
+    found = _Explicit(ctx, inline=0)
+    hidden = []
+    if not found.vector(r"m\,d_C(\eta)", terms.Fz):
+        hidden.append(r"$m\,d_C(\eta)$")
     J = M[3:6, 3:6]
-    for i in range(3):
-        for j in range(i, 3):
-            if J[i, j] == 0:
-                continue
-            lhs = rf"J_{{{_AXES[i]}{_AXES[j]}}}(\eta)"
-            e = ctx.short(J[i, j])
-            (shown if e is not None else hidden).append(ctx.equation(lhs, e) if e is not None else f"${lhs}$")
-    Cr = M[6:, 3:6]   # n x 3, the talk's C_r
-    for k in range(n):
-        for a in range(3):
-            if Cr[k, a] == 0:
-                continue
-            lhs = rf"(C_r)_{{{k + 1},{_AXES[a]}}}(\eta)"
-            e = ctx.short(Cr[k, a])
-            (shown if e is not None else hidden).append(ctx.equation(lhs, e) if e is not None else f"${lhs}$")
-    out += shown
+    Cr = M[6:, 3:6]   # n x 3: the talk's C_r (rows: modes)
+    entries = [(rf"J_{{{_AXES[i]}{_AXES[j]}}}(\eta)", J[i, j]) for i in range(3) for j in range(i, 3)]
+    entries += [(rf"(C_r)_{{{k + 1},{_AXES[a]}}}(\eta)", Cr[k, a]) for k in range(n) for a in range(3)]
+    for lhs, entry in entries:
+        if entry == 0:
+            continue
+        e = ctx.short(entry)
+        if e is None:
+            hidden.append(f"${lhs}$")
+        else:
+            found.scalar(lhs, e)
+    if found.inline or found.items:
+        out.append(found.text("with"))
+    zero = []
+    if all(J[i, j] == 0 for i in range(3) for j in range(3)):
+        zero.append("J")
+    if all(Cr[k, a] == 0 for k in range(n) for a in range(3)):
+        zero.append("C_r")
+    if zero:
+        out.append(", ".join(f"${z}(\\eta) = 0$" for z in zero) + " identically.")
     if hidden:
-        out.append("Longer entries, shown by their definitions of section 2 only: " + ", ".join(hidden) + ".")
-    if not any(Cr[k, a] != 0 for k in range(n) for a in range(3)):
-        out.append(r"$C_r(\eta) = 0$ identically.")
+        out.append("Longer entries, given by their definitions in section 2 only: " + ", ".join(hidden) + ".")
+    if found.inline or found.items:
+        out.append(r"Entries of $J$ and $C_r$ not listed are zero ($J$ is symmetric).")
     return out
 
 
@@ -749,19 +893,19 @@ def _invariants(ctx: _Context, body: str) -> list[str]:
         rows += [(r"$G_1$", r"$\int\rho A\,G\,dx$", numeric_matrix(ctx.array(stiff.G1))),
                  (r"$G_2$", r"$\int\rho A\,x\,G\,dx$", numeric_matrix(ctx.array(stiff.G2)))]
     for point, (c, Phi, Psi) in sorted(sym.nodes.items()):
-        p = escape(point)
+        p = _rm(body) + "," + escape(point)
         rows.append((rf"$c_{{{p}}}$", rf"node {_tt(point)}", numeric_matrix(ctx.array(c))))
         if n:
             rows += [(rf"$\Phi_{{{p}}}$", r"translation shapes, $3\times n$", numeric_matrix(ctx.array(Phi))),
                      (rf"$\Psi_{{{p}}}$", r"rotation shapes, $3\times n$", numeric_matrix(ctx.array(Psi)))]
             if stiff is not None and point in stiff.nodes:
                 rows.append((rf"$G(x_{{{p}}})$", "foreshortening", numeric_matrix(ctx.array(stiff.nodes[point]))))
-    lines = [r"\begin{center}\begin{tabular}{lll}\toprule",
-             r"invariant & meaning & value \\ \midrule"]
+    lines = [r"\begin{longtable}{lll}\toprule",
+             r"invariant & meaning & value \\ \midrule\endhead"]
     for symbol, meaning, value in rows:
         shown = "$" + value + "$" if value is not None else r"(too large to list)"
         lines.append(f"{symbol} & {meaning} & {shown} " + r"\\[0.3ex]")
-    lines.append(r"\bottomrule\end{tabular}\end{center}")
+    lines.append(r"\bottomrule\end{longtable}")
     return [rf"Invariants of {_tt(body)}:", "\n".join(lines)]
 
 
@@ -788,140 +932,145 @@ def _point_name(body: str, point: str) -> str:
 
 
 def _loads(ctx: _Context) -> str:
-    system = ctx.system
-    if not system.springs and not system.forces:
-        return (r"\subsection*{4\quad Springs and applied loads}" + "\n\n"
-                r"None: $Q_s = Q_a = 0$.")
+    r"""Springs (:math:`Q_s`) and applied forces (:math:`f_{a,b}`, :math:`L_b^T f_{a,b} = J_P^T F`)."""
     from symflex.model.system import expression
 
-    out = [r"\subsection*{4\quad Springs and applied loads}",
-           r"A point $P$ of body $b$ is at $r_P = r_b + A_b (c_P + \Phi_P\eta_b)$; "
-           r"$J_P = \partial r_P/\partial y$ is its velocity Jacobian."]
-    for s in system.springs:
-        k, d, rest = number(s.stiffness), number(s.damping), number(s.rest)
-        if s.joint is not None:
-            joint = system.joint(s.joint)
-            name = joint.coordinate_names[s.coordinate]
-            q = ctx.coord.get(name, _rm(name))
-            out.append(rf"Spring {_tt(s.name)} on {_tt(name)}: "
-                       rf"\[ Q_{{s}}[{q}] = -k\,({q} - q_0) - d\,{_dot(q)}, \quad k = {k},\ d = {d},\ q_0 = {rest} \]")
-        else:
-            a, b = _point_name(s.body_a, s.point_a), _point_name(s.body_b, s.point_b)
-            out.append(rf"Spring {_tt(s.name)} from {a} to {b}, $\ell = |r_b - r_a|$, "
-                       rf"$e = (r_b - r_a)/\ell$: "
-                       rf"\[ Q_s \mathrel{{+}}= -(J_b - J_a)\T e\,N, \quad N = k(\ell - \ell_0) + d\,\dot\ell, "
-                       rf"\quad k = {k},\ d = {d},\ \ell_0 = {rest} \]")
+    system = ctx.system
+    out = [r"\subsection*{4\quad Springs and applied loads}"]
+    if not system.springs and not system.forces:
+        out.append(r"None: $f_{a,b} = 0$, $Q_s = 0$.")
+        return "\n\n".join(out)
+    out.append(r"A point $P$ of body $b$ is at $r_P = r_b + A_b s_P$, $s_P = c_P + \Phi_P\eta_b$, with the "
+               r"velocity Jacobian $J_P = \partial r_P/\partial y$. A force $F$ (world components) at $P$ gives "
+               r"the body load $f_{a,b} = (\bar F,\ \tilde s_P \bar F,\ \Phi_P\T \bar F)$, $\bar F = A_b\T F$, "
+               r"so that $L_b\T f_{a,b} = J_P\T F$.")
     user = {k: sympy.Symbol(re.sub(r"[^0-9A-Za-z_]", "_", k), real=True) for k, _ in system.parameters}
     for f in system.forces:
         comps = [expression(c, user, ctx.eom.t, f"forces.{f.name}.components") for c in f.components]
-        texs = [ctx.tex(c) for c in comps]
-        out.append(rf"Force {_tt(f.name)} at {_point_name(f.body, f.point)} (world components): "
-                   rf"\[ F_{{{_rm(f.name)}}}(t) = {_vector(texs)}, \qquad Q_a \mathrel{{+}}= "
-                   rf"J_{{{_rm(f.body + '.' + f.point)}}}\T F_{{{_rm(f.name)}}} \]")
+        out.append(rf"Force {_tt(f.name)} at {_point_name(f.body, f.point)}: "
+                   rf"$F_{{{_rm(f.name)}}}(t) = {_vector([ctx.tex(c) for c in comps])}$.")
+    for sp in system.springs:
+        k, d, rest = number(sp.stiffness), number(sp.damping), number(sp.rest)
+        if sp.joint is not None:
+            name = system.joint(sp.joint).coordinate_names[sp.coordinate]
+            q = ctx.coord.get(name, _rm(name))
+            out.append(rf"Spring-damper {_tt(sp.name)} on {_tt(name)}: "
+                       rf"$Q_s \mathrel{{+}}= e_{{{q}}}\,\big(-k\,({q} - q_0) - d\,{_dot(q)}\big)$, "
+                       rf"$k = {k}$, $d = {d}$, $q_0 = {rest}$.")
+        else:
+            a, b = _point_name(sp.body_a, sp.point_a), _point_name(sp.body_b, sp.point_b)
+            out.append(rf"Spring-damper {_tt(sp.name)} from $a$ = {a} to $b$ = {b}: "
+                       r"$Q_s \mathrel{+}= -(J_b - J_a)\T e\,N$, $N = k(\ell - \ell_0) + d\,\dot\ell$, "
+                       r"$\ell = |r_b - r_a|$, $e = (r_b - r_a)/\ell$, "
+                       rf"$k = {k}$, $d = {d}$, $\ell_0 = {rest}$.")
     return "\n\n".join(out)
 
 
 def _assembly(ctx: _Context) -> str:
     names = [_rm(b) for b in ctx.eom.bodies]
-    m_sum = " + ".join(rf"L_{{{b}}}\T M_{{{b}}} L_{{{b}}}" for b in names)
-    h_sum = " + ".join(rf"L_{{{b}}}\T (h_{{\omega,{b}}} + h_{{g,{b}}} + h_{{e,{b}}} - M_{{{b}}}\beta_{{{b}}})"
-                       for b in names)
+    m_parts = [("+ " if k else "") + rf"L_{{{b}}}\T M_{{{b}}} L_{{{b}}}" for k, b in enumerate(names)]
+    h_parts = [("+ " if k else "") + rf"L_{{{b}}}\T (h_{{\omega,{b}}} + h_{{g,{b}}} + h_{{e,{b}}} + f_{{a,{b}}} "
+               rf"- M_{{{b}}}\beta_{{{b}}})" for k, b in enumerate(names)] + ["+ Q_s"]
     out = [r"\subsection*{5\quad Assembly (Jourdain's principle)}",
            r"\[ M(y) = \sum_b L_b\T M_b L_b, \qquad "
-           r"h(y, \dot y, t) = \sum_b L_b\T \big(h_{\omega,b} + h_{g,b} + h_{e,b} - M_b\,\beta_b\big) + Q_s + Q_a, \]",
-           "here"]
-    out.append(display("M", [m_sum]) if len(names) <= 3 else display("M", _split_sum(m_sum)))
-    out.append(display("h", _split_sum(h_sum + " + Q_s + Q_a")))
-    out.append(r"(The sums are evaluated by composite bodies accumulated from the leaves, "
-               r"\texttt{symflex.eom.composite}: the same values.)")
+           r"h(y, \dot y, t) = \sum_b L_b\T \big(h_{\omega,b} + h_{g,b} + h_{e,b} + f_{a,b} - M_b\,\beta_b\big)"
+           r" + Q_s, \]",
+           "that is, for the bodies of this model,",
+           align(rows("M", m_parts) + rows("h", h_parts)),
+           r"(The sums are evaluated by composite bodies accumulated from the leaves, "
+           r"\texttt{symflex.eom.composite}: the same values.)"]
     return "\n\n".join(out)
 
 
-def _split_sum(text: str) -> list[str]:
-    """A LaTeX sum ``a + b + c`` as display parts ``["a", "+ b", "+ c"]`` (split at top-level ``+``)."""
-    parts, depth, current = [], 0, ""
-    i = 0
-    while i < len(text):
-        ch = text[i]
-        depth += ch in "({[" and 1 or 0
-        depth -= ch in ")}]" and 1 or 0
-        if depth == 0 and text.startswith(" + ", i):
-            parts.append(current)
-            current = "+ "
-            i += 3
-            continue
-        current += ch
-        i += 1
-    parts.append(current)
-    return parts
-
-
 # ------------------------------------------------------------- constraints
+def _joint_side(ctx: _Context, body: str, point: str, frame: str | None) -> tuple[str, str]:
+    """Named rotation and origin of a joint frame on one side of a joint (through the deforming node)."""
+    d, rot = _node_parts(ctx, body, point)
+    ground = isinstance(ctx.system.body(body), Ground)
+    A_b = [] if ground else [rf"A_{{{_rm(body)}}}"]
+    factors = A_b + rot + ([frame] if frame else [])
+    r_terms = [] if ground else [rf"r_{{{_rm(body)}}}"]
+    if d:
+        r_terms.append(" ".join(A_b + [d]))
+    return (" ".join(factors) if factors else "I_3"), (" + ".join(r_terms) if r_terms else "0")
+
+
 def _constraints(ctx: _Context) -> str:
     from symflex.eom.derive import _rotation_conditions
 
     eom, system = ctx.eom, ctx.system
-    if not eom.g.shape[0]:
-        return r"\subsection*{6\quad Constraints}" + "\n\nNone: the system is a tree without drivers."
     out = [r"\subsection*{6\quad Constraints $g(y, t) = 0$}"]
-    cuts = list(eom.topology.cut_joints)
-    if cuts:
-        out.append(r"A cut joint $J$ closes a loop: with its joint frames on both sides through the deforming "
-                   r"nodes, $A_J = A_p R_P C_J$, $r_J = r_p + A_p d_P$ on the parent side and $A'_J$, $r'_J$ "
-                   r"likewise on the child side, "
+    if not eom.g.shape[0]:
+        out.append("None: the system is a tree without drivers.")
+        return "\n\n".join(out)
+    if eom.topology.cut_joints:
+        out.append(r"A cut joint $J$ closes a loop. With its joint frames $(A_J, r_J)$ on the parent side and "
+                   r"$(A'_J, r'_J)$ on the child side, both through the deforming nodes,"
                    r"\[ d_J = A_J\T (r'_J - r_J), \qquad R_J = A_J\T A'_J, \]"
                    r"the constrained translations are components of $d_J$ and the constrained rotations "
-                   r"entries of $R_J$ (which is $I + \tilde\theta$ near the identity).")
-        for cut in cuts:
-            joint = system.joint(cut)
-            out.append(rf"Cut joint {_tt(cut)} ({joint.kind.value}): parent side "
-                       rf"{_point_name(joint.parent, joint.parent_point)}, child side "
-                       rf"{_point_name(joint.child, joint.child_point)}.")
-    rows = []
-    for i, name in enumerate(eom.constraint_names):
-        row = eom.g[i]
-        lhs = rf"g_{{{i + 1}}}"
-        if name.startswith("driver."):
-            drv = next(d for d in system.drivers if d.name == name[len("driver."):])
-            coord = system.joint(drv.joint).coordinate_names[drv.coordinate]
-            q = ctx.coord[coord]
-            motion = eom.y[eom.coordinate_names.index(coord)] - row
-            block = q + r" - s_{" + _rm(drv.name) + "}(t)"
-            rows.append(rf"{_tt(name)} (driver on {_tt(coord)}): ")
-            rows.append(r"\[ " + lhs + " = " + block + r" \]")
-            s = ctx.short(motion)
-            rows.append(ctx.equation(r"s_{" + _rm(drv.name) + "}(t)", s) if s is not None
-                        else r"(the motion is longer than the limit; see the model file)")
-            continue
-        cut, _, label = name.rpartition(".")
+                   r"entries of $R_J$ ($R_J \approx I + \tilde\theta$ near the identity).")
+    index = {name: i for i, name in enumerate(eom.constraint_names)}
+    for cut in eom.topology.cut_joints:
         joint = system.joint(cut)
         J = _rm(cut)
-        if label[0] == "t":
-            block = rf"e_{label[1]}\T d_{{{J}}}"
-        else:
-            (i_, j_), = [ij for lab, ij in _rotation_conditions(joint, joint.kind.free_rotations) if lab == label]
-            block = rf"(R_{{{J}}})_{{{_AXES[i_]}{_AXES[j_]}}}"
-        rows.append(rf"{_tt(name)}: \[ {lhs} = {block} \]")
-        s = ctx.short(row)
-        rows.append(ctx.equation(r"\phantom{" + lhs + "}", s) if s is not None
-                    else r"(explicit form longer than the limit: block form only)")
-    out += rows
-    out.append(r"$G = \partial g/\partial y$ ($n_g \times n_y$) by automatic differentiation.")
+        A_p, r_p = _joint_side(ctx, joint.parent, joint.parent_point, _joint_frame(joint, on_child=False))
+        A_c, r_c = _joint_side(ctx, joint.child, joint.child_point, _joint_frame(joint, on_child=True))
+        out.append(rf"Cut joint {_tt(cut)} ({joint.kind.value}) from "
+                   rf"{_point_name(joint.parent, joint.parent_point)} to "
+                   rf"{_point_name(joint.child, joint.child_point)}:")
+        out.append(align([rf"A_{{{J}}} &= {A_p}, & r_{{{J}}} &= {r_p}",
+                          rf"A'_{{{J}}} &= {A_c}, & r'_{{{J}}} &= {r_c}"]))
+        lines = []
+        for name in eom.constraint_names:
+            if name.rpartition(".")[0] != cut:
+                continue
+            i = index[name]
+            label = name.rpartition(".")[2]
+            if label[0] == "t":
+                block = rf"e_{label[1]}\T d_{{{J}}}"
+            else:
+                (a, b), = [ij for lab, ij in _rotation_conditions(joint, joint.kind.free_rotations)
+                           if lab == label]
+                block = rf"(R_{{{J}}})_{{{_AXES[a]}{_AXES[b]}}}"
+            lines.append(rf"g_{{{i + 1}}} &= {block} \quad \text{{({_tt(name)})}}")
+            e = ctx.short(eom.g[i])
+            if e is not None:
+                lines += [r"&= " + row.partition("&= ")[2] if k == 0 else row
+                          for k, row in enumerate(ctx.rows("", e))]
+        out.append(align(lines))
+    drivers = [n for n in eom.constraint_names if n.startswith("driver.")]
+    if drivers:
+        out.append(r"Drivers prescribe a joint coordinate, $g = q - s(t)$:")
+        lines = []
+        for name in drivers:
+            i = index[name]
+            drv = next(d for d in system.drivers if d.name == name[len("driver."):])
+            coord = system.joint(drv.joint).coordinate_names[drv.coordinate]
+            motion = eom.y[eom.coordinate_names.index(coord)] - eom.g[i]
+            s_name = r"s_{" + _rm(drv.name) + "}(t)"
+            lines.append(rf"g_{{{i + 1}}} &= {ctx.coord[coord]} - {s_name} \quad \text{{({_tt(name)})}}")
+            e = ctx.short(motion)
+            lines += ctx.rows(s_name, e) if e is not None else [s_name + r" &= \text{(longer than the limit)}"]
+        out.append(align(lines))
+    out.append(r"$G = \partial g/\partial y$ ($n_g \times n_y$) by automatic differentiation. "
+               r"Rows whose explicit form is longer than the limit are shown by their block form only.")
     return "\n\n".join(out)
 
 
 def _final(ctx: _Context) -> str:
     eom = ctx.eom
-    y = ", ".join(ctx.coord[n] for n in eom.coordinate_names)
     ng = eom.g.shape[0]
+    y_parts = [", ".join(ctx.coord[n] for n in eom.coordinate_names[k:k + 6]) for k in range(0, eom.ny, 6)]
+    y_parts = ["(" + p if k == 0 else p for k, p in enumerate(y_parts)]
+    y_parts[-1] += r")\T"
+    y_parts = [p + ("," if k + 1 < len(y_parts) else "") for k, p in enumerate(y_parts)]
     out = [r"\subsection*{7\quad Equations of motion}",
            (r"\[ M(y)\,\ddot y = h(y, \dot y, t) + G(y)\T\lambda, \qquad g(y, t) = 0, \]" if ng
             else r"\[ M(y)\,\ddot y = h(y, \dot y, t), \]"),
-           display("y", ["(" + y + r")\T"]) if _width(y) < LINE_WIDTH else r"with $y$ as in section 1"
-           + (r", $\lambda_i$ the multiplier of $g_i$." if ng else ".")]
-    if ng and _width(y) < LINE_WIDTH:
-        out.append(r"$\lambda_i$ is the multiplier of $g_i$ (section 6).")
-    shown, long_, zero = [], 0, 0
+           align(rows("y", y_parts)) if eom.ny else "",
+           r"$\lambda_i$ is the multiplier of $g_i$ (section 6)." if ng else ""]
+    entries = _Explicit(ctx, inline=0)
+    zero = long_ = 0
     for i in range(eom.ny):
         for j in range(i, eom.ny):
             if eom.M[i, j] == 0:
@@ -931,17 +1080,21 @@ def _final(ctx: _Context) -> str:
             if e is None:
                 long_ += 1
             else:
-                shown.append(ctx.equation(rf"M_{{{i + 1},{j + 1}}}", e))
-    h_shown, h_long = [], 0
+                entries.scalar(rf"M_{{{i + 1},{j + 1}}}", e)
+    n_m = len(entries.items)
+    h_zero = 0
     for i in range(eom.ny):
-        e = ctx.short(eom.h[i]) if eom.h[i] != 0 else sympy.Integer(0)
-        if e is None:
-            h_long += 1
-        else:
-            h_shown.append(ctx.equation(rf"h_{{{i + 1}}}", e))
+        if eom.h[i] == 0:
+            h_zero += 1
+            continue
+        e = ctx.short(eom.h[i])
+        if e is not None:
+            entries.scalar(rf"h_{{{i + 1}}}", e)
+    n_h = len(entries.items) - n_m
     total = eom.ny * (eom.ny + 1) // 2
-    out.append(rf"Of the {total} entries $M_{{ij}}$, $i \le j$ (indices of section 1), {zero} are zero, "
-               rf"{len(shown)} are short and shown below, {long_} are longer than the limit and follow "
-               rf"from the block form of section 5; of the {eom.ny} entries of $h$, {len(h_shown)} are shown.")
-    out += shown + h_shown
-    return "\n\n".join(out)
+    out.append(rf"Of the {total} entries $M_{{ij}}$, $i \le j$ (indices as in section 1), {zero} are zero, "
+               rf"{n_m} are short and shown below and {long_} are longer than the limit (block form of "
+               rf"section 5 only); of the {eom.ny} entries of $h$, {h_zero} are zero and {n_h} are shown.")
+    if entries.items:
+        out.append(entries.text(""))
+    return "\n\n".join(p for p in out if p)
