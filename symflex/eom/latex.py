@@ -50,8 +50,9 @@ RAW_NODES = 1500
 EXPANDED_TERMS = 400
 #: Explicit forms longer than this (LaTeX characters) are shown by their block form only.
 SHOWN_CHARS = 400
-#: Matrices with more rows or columns than this are not listed in the tables.
-MATRIX_MAX = 8
+#: Matrices with more rows or columns than these are not listed in the tables.
+MATRIX_ROWS = 12
+MATRIX_COLUMNS = 6
 #: Significant digits of the numbers shown.
 DIGITS = 6
 #: Target width of a displayed line, in rendered characters (see :func:`_width`).
@@ -194,8 +195,17 @@ def _vector(entries: list[str]) -> str:
     return r"\begin{pmatrix}" + " & ".join(entries) + r"\end{pmatrix}^{T}"
 
 
-def numeric_matrix(values: np.ndarray) -> str:
-    """A small numeric matrix (``diag(...)`` when diagonal, ``0`` when zero); ``None`` if too large."""
+def number_list(values) -> str:
+    """``(a, b, c)`` of numbers, breakable after every comma (it may sit in a table cell)."""
+    return "(" + r",\allowbreak\ ".join(number(v) for v in values) + ")"
+
+
+def numeric_matrix(values: np.ndarray) -> str | None:
+    """A small numeric matrix (``diag(...)`` when diagonal, ``0`` when zero); ``None`` if too large.
+
+    At most :data:`MATRIX_ROWS` rows and :data:`MATRIX_COLUMNS` columns are
+    listed (the table column is about 9 cm wide).
+    """
     values = np.atleast_2d(np.asarray(values, dtype=float))
     r, c = values.shape
     if r == 0 or c == 0:
@@ -203,8 +213,8 @@ def numeric_matrix(values: np.ndarray) -> str:
     if not values.any():
         return "0" if r * c == 1 else rf"0_{{{r}\times {c}}}"
     if r == c and r > 1 and not (values - np.diag(np.diag(values))).any():
-        return r"\mathrm{diag}(" + ", ".join(number(v) for v in np.diag(values)) + ")"
-    if r > MATRIX_MAX or c > MATRIX_MAX:
+        return r"\mathrm{diag}" + number_list(np.diag(values))
+    if r > MATRIX_ROWS or c > MATRIX_COLUMNS:
         return None
     if c == 1:
         return _vector([number(v) for v in values[:, 0]])
@@ -827,7 +837,7 @@ def _mass_block(ctx: _Context, body: str) -> list[str]:
     terms = body_terms(sym, eta, etad, z3, z3, z3, eom.options.inertia)
     M = terms.M
     out = [r"Mass matrix block ($n = " + str(n) + r"$ elastic coordinates $\eta_{" + b + "} = ("
-           + ", ".join(ctx.coord[f"{body}.eta{k + 1}"] for k in range(n)) + ")$):",
+           + r",\allowbreak ".join(ctx.coord[f"{body}.eta{k + 1}"] for k in range(n)) + ")$):",
            r"\[ M_{" + b + r"}(\eta_{" + b + r"}) = \begin{pmatrix} m I_3 & m\tilde d_C\T(\eta) & C_t\T \\ "
            r"m\tilde d_C(\eta) & J(\eta) & C_r\T(\eta) \\ C_t & C_r(\eta) & M_e \end{pmatrix} \]"]
     found = _Explicit(ctx, inline=0)
@@ -884,8 +894,7 @@ def _invariants(ctx: _Context, body: str) -> list[str]:
         if not (Ke - np.diag(np.diag(Ke))).any() and not (Me - np.diag(np.diag(Me))).any() \
                 and (np.diag(Me) > 0).all():
             omega = np.sqrt(np.maximum(np.diag(Ke), 0.0) / np.diag(Me))
-            rows.append((r"$\omega_k$", r"$\sqrt{K_{e,kk}/M_{e,kk}}$ [rad/s]",
-                         "(" + ", ".join(number(w) for w in omega) + ")"))
+            rows.append((r"$\omega_k$", r"$\sqrt{K_{e,kk}/M_{e,kk}}$ [rad/s]", number_list(omega)))
     if sym.J_rot is not None:
         rows.append((r"$J^{rot}$", "section rotary inertia", numeric_matrix(ctx.array(sym.J_rot))))
     stiff = eom.stiffening.get(body)
@@ -896,11 +905,15 @@ def _invariants(ctx: _Context, body: str) -> list[str]:
         p = _rm(body) + "," + escape(point)
         rows.append((rf"$c_{{{p}}}$", rf"node {_tt(point)}", numeric_matrix(ctx.array(c))))
         if n:
-            rows += [(rf"$\Phi_{{{p}}}$", r"translation shapes, $3\times n$", numeric_matrix(ctx.array(Phi))),
-                     (rf"$\Psi_{{{p}}}$", r"rotation shapes, $3\times n$", numeric_matrix(ctx.array(Psi)))]
+            # wide shape matrices are listed transposed (n x 3)
+            t, shape = (r"\T", r"$n\times 3$") if n > MATRIX_COLUMNS else ("", r"$3\times n$")
+            for sym_name, meaning, X in ((r"\Phi", "translation shapes", Phi), (r"\Psi", "rotation shapes", Psi)):
+                X = ctx.array(X)
+                rows.append((rf"${sym_name}_{{{p}}}{t}$", f"{meaning}, {shape}", numeric_matrix(X.T if t else X)))
             if stiff is not None and point in stiff.nodes:
                 rows.append((rf"$G(x_{{{p}}})$", "foreshortening", numeric_matrix(ctx.array(stiff.nodes[point]))))
-    lines = [r"\begin{longtable}{lll}\toprule",
+    # fixed column widths: every page of the table is as wide as the first, in one LaTeX run
+    lines = [r"\begin{longtable}{@{}p{2.4cm}p{4.6cm}p{8.8cm}@{}}\toprule",
              r"invariant & meaning & value \\ \midrule\endhead"]
     for symbol, meaning, value in rows:
         shown = "$" + value + "$" if value is not None else r"(too large to list)"
@@ -955,7 +968,7 @@ def _loads(ctx: _Context) -> str:
             name = system.joint(sp.joint).coordinate_names[sp.coordinate]
             q = ctx.coord.get(name, _rm(name))
             out.append(rf"Spring-damper {_tt(sp.name)} on {_tt(name)}: "
-                       rf"$Q_s \mathrel{{+}}= e_{{{q}}}\,\big(-k\,({q} - q_0) - d\,{_dot(q)}\big)$, "
+                       rf"$(Q_s)_{{{q}}} \mathrel{{+}}= -k\,({q} - q_0) - d\,{_dot(q)}$, "
                        rf"$k = {k}$, $d = {d}$, $q_0 = {rest}$.")
         else:
             a, b = _point_name(sp.body_a, sp.point_a), _point_name(sp.body_b, sp.point_b)
