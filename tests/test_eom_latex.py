@@ -95,7 +95,7 @@ def test_block_form_and_named_parts(docs, name):
     eom = load_model(EXAMPLES / f"{name}.toml")
     for body in (b.name for b in eom.bodies if b.name != eom.ground.name):
         b = latex.escape(body)
-        assert rf"\subsection*{{3." in doc and rf"Body \texttt{{{b}}}" in doc
+        assert r"\subsection*{3." in doc and rf"Body \texttt{{{b}}}" in doc
         assert rf"L_{{\mathrm{{{b}}}}}\T M_{{\mathrm{{{b}}}}} L_{{\mathrm{{{b}}}}}" in doc  # in the assembly
 
 

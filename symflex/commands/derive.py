@@ -4,7 +4,8 @@ Derives :math:`M(y)\\,\\ddot y = h(y, \\dot y, t) + G^T\\lambda`, :math:`g(y, t)
 for the model file (mode sets by the boundary-condition rule, or as overridden
 in the file), converts them to CasADi and prints the coordinates ``y``, the
 constraints, the parameters and the operation counts (CasADi ``n_nodes``) of
-``M`` and ``h``. ``--latex FILE`` writes the equations as LaTeX (atomically);
+``M`` and ``h``. ``--latex FILE`` writes the equations as a LaTeX document in
+block form (:mod:`symflex.eom.latex`, compiles with pdflatex; atomically);
 ``--json`` prints one JSON document instead of the table::
 
     {"model", "source", "ny", "ng", "np", "coordinates", "constraints", "parameters",
@@ -103,7 +104,7 @@ def register(subparsers) -> None:
     p = subparsers.add_parser("derive", help="derive the equations of motion and show their sizes",
                               description=__doc__.splitlines()[0])
     p.add_argument("model", help="model file (TOML)")
-    p.add_argument("--latex", metavar="FILE", help="write the equations as LaTeX to FILE")
+    p.add_argument("--latex", metavar="FILE", help="write the equations as a LaTeX document (block form, pdflatex) to FILE")
     p.add_argument("--json", action="store_true", help="print one JSON document")
     p.add_argument("--modes", type=int, default=None, metavar="N",
                    help="modes per requested deformation kind of every beam (overrides the file)")

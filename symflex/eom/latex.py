@@ -192,7 +192,7 @@ def _pmatrix(rows: list[list[str]]) -> str:
 
 
 def _vector(entries: list[str]) -> str:
-    return r"\begin{pmatrix}" + " & ".join(entries) + r"\end{pmatrix}^{T}"
+    return r"\begin{pmatrix}" + " & ".join(entries) + r"\end{pmatrix}\T"
 
 
 def number_list(values) -> str:
