@@ -18,7 +18,7 @@ import sympy
 from scipy.optimize import brentq
 
 from symflex.cli import main
-from symflex.commands.derive import with_modes
+from symflex.build import with_modes
 from symflex.eom import derive
 from symflex.eom import latex
 from symflex.model import load_model
