@@ -70,6 +70,12 @@ _FIX = ("write a formula in t and the model's [parameters] with + - * / ** and "
         "sin, cos, tan, exp, log, sqrt, abs, min, max, where, Piecewise, pi")
 
 
+#: Why a coordinate cannot appear in an expression, and what to use instead.
+_NO_COORDINATES = ("joint coordinates and speeds cannot appear in an expression: a driver motion or a force is "
+                   "a function of time and the parameters only; for a load that depends on the motion use a "
+                   "spring or damper")
+
+
 def parse_expression(text: object, names: Mapping[str, sympy.Symbol], *, item: str = "expression",
                      t: sympy.Symbol | None = None) -> sympy.Expr:
     r"""Parse a model-file expression into a sympy expression.
@@ -168,6 +174,12 @@ class _Builder:
             return self.compare(node, depth)
         if isinstance(node, ast.Call):
             return self.call(node, depth)
+        if isinstance(node, ast.Attribute) and isinstance(node.value, ast.Name) and not (
+                node.attr.startswith("_") or node.value.id.startswith("_")):
+            # "joint.rz" reads as attribute access: it names a joint coordinate
+            token = ast.get_source_segment(self.text.strip(), node)
+            raise ModelError(f"expression {self.text!r}: {token!r} is not a parameter or t ({_NO_COORDINATES})",
+                             item=self.item, fix=_FIX)
         kind = {ast.Attribute: "attribute access", ast.Subscript: "subscript", ast.Lambda: "lambda",
                 ast.ListComp: "comprehension", ast.GeneratorExp: "comprehension", ast.SetComp: "comprehension",
                 ast.DictComp: "comprehension", ast.NamedExpr: "assignment", ast.Starred: "unpacking",
@@ -211,10 +223,8 @@ class _Builder:
         if n in ("True", "False"):
             return sympy.true if n == "True" else sympy.false
         known = ", ".join(sorted(self.names)) or "none"
-        hint = (" (joint coordinates and speeds cannot appear: a driver or force is a function of time; "
-                "for a load that depends on the motion use a spring or damper)" if "." in self.text or "_" in n
-                else "")
-        raise ModelError(f"expression {self.text!r} uses unknown name {n!r}{hint}", item=self.item,
+        # An unknown name is often a coordinate ("q1", "phi"): say that those cannot appear.
+        raise ModelError(f"expression {self.text!r} uses unknown name {n!r} ({_NO_COORDINATES})", item=self.item,
                          fix=f"define it in [parameters] (defined: {known}) or use t")
 
     def power(self, node: ast.AST, base, exponent):

@@ -48,11 +48,7 @@ def load_model(path: str | Path) -> System:
     """
     path = Path(path)
     source = str(path)
-    try:
-        text = path.read_text(encoding="utf-8")
-    except OSError as exc:
-        raise ModelError(f"cannot read the model file ({exc.strerror})", source=source,
-                         fix="check the path") from None
+    text = read_model_text(path)
     try:
         data = tomllib.loads(text)
     except tomllib.TOMLDecodeError as exc:
@@ -62,6 +58,60 @@ def load_model(path: str | Path) -> System:
         return system_from_dict(data, source=source, default_name=path.stem)
     except ModelError as err:
         raise err.with_source(source) from None
+
+
+#: Largest model file read (bytes). A model file is a few kilobytes; the cap
+#: keeps a wrong argument (``/dev/zero``, a disk image) from filling memory.
+MAX_FILE_BYTES = 16 * 1024 * 1024
+
+#: Byte-order marks, longest first (the UTF-32 LE mark begins with the UTF-16 LE one).
+_BOMS = ((b"\xff\xfe\x00\x00", "UTF-32"), (b"\x00\x00\xfe\xff", "UTF-32"), (b"\xef\xbb\xbf", "UTF-8"),
+         (b"\xff\xfe", "UTF-16"), (b"\xfe\xff", "UTF-16"))
+
+
+def read_model_text(path: Path) -> str:
+    """The text of a model file: UTF-8 without a byte-order mark, at most :data:`MAX_FILE_BYTES`.
+
+    A file that starts with a byte-order mark is refused with a message that
+    names the mark: TOML readers (Python's :mod:`tomllib` among them) do not
+    accept a UTF-8 BOM, so a model file that other tools cannot read is not
+    accepted here either; a UTF-16 or UTF-32 file is not UTF-8 at all. A file
+    that is not UTF-8 (a binary file, a Latin-1 text) is refused with the
+    offset of the first bad byte.
+
+    Raises
+    ------
+    ModelError
+        Naming the file, what is wrong and how to fix it.
+    """
+    source = str(path)
+    try:
+        with open(path, "rb") as fh:
+            data = fh.read(MAX_FILE_BYTES + 1)
+    except OSError as exc:
+        raise ModelError(f"cannot read the model file ({exc.strerror})", source=source,
+                         fix="check the path") from None
+    if len(data) > MAX_FILE_BYTES:
+        raise ModelError(f"larger than {MAX_FILE_BYTES // 2**20} MiB: not a model file", source=source,
+                         fix="give the TOML model file (see docs/model_file.md)")
+    for mark, encoding in _BOMS:
+        if data.startswith(mark):
+            if encoding == "UTF-8":
+                raise ModelError("the file starts with a UTF-8 byte-order mark (BOM), which TOML readers refuse",
+                                 source=source, item="byte 0",
+                                 fix="save the file as UTF-8 without BOM (an editor's encoding option, "
+                                     "or: sed -i '1s/^\\xEF\\xBB\\xBF//' FILE)")
+            raise ModelError(f"the file starts with a {encoding} byte-order mark (BOM): it is {encoding} text, "
+                             "not UTF-8", source=source, item="byte 0",
+                             fix=f"save the file as UTF-8 (an editor's encoding option, or: "
+                                 f"iconv -f {encoding} -t UTF-8 FILE > NEW.toml)")
+    try:
+        return data.decode("utf-8")
+    except UnicodeDecodeError as exc:
+        line = data.count(b"\n", 0, exc.start) + 1
+        raise ModelError(f"not UTF-8 text: byte 0x{data[exc.start]:02x} at offset {exc.start} (line {line}) "
+                         "cannot be decoded; a binary file?", source=source, item=f"byte {exc.start}",
+                         fix="give the TOML model file, saved as UTF-8 (see docs/model_file.md)") from None
 
 
 def system_from_dict(data: dict[str, Any], *, source: str = "api", default_name: str = "model") -> System:

@@ -150,6 +150,7 @@ class System:
             check_parameter_name(pname, f"parameters.{pname}")
         joints = {j.name: j for j in self.joints}
         symbols_ok = set(dict(self.parameters)) | {"t"}
+        driven: dict[tuple[str, int], str] = {}
         for d in self.drivers:
             item = f"drivers.{d.name}"
             if d.joint not in joints:
@@ -158,6 +159,13 @@ class System:
             if not 0 <= d.coordinate < joints[d.joint].kind.dof:
                 raise ModelError(f"joint {d.joint!r} has no coordinate {d.coordinate}", item=item,
                                  fix=f"use 0..{joints[d.joint].kind.dof - 1}")
+            other = driven.setdefault((d.joint, d.coordinate), d.name)
+            if other != d.name:
+                # Two prescribed motions of one coordinate: redundant (equal) or contradictory constraints.
+                coordinate = joints[d.joint].coordinate_names[d.coordinate]
+                raise ModelError(f"drivers {other!r} and {d.name!r} both prescribe coordinate {coordinate!r}",
+                                 item=item, fix=f"keep one driver per coordinate: remove {d.name!r} or "
+                                                f"give it another joint or coordinate")
             _check_expression(d.motion, symbols_ok, f"{item}.motion")
         for s in self.springs:
             item = f"springs.{s.name}"
