@@ -59,3 +59,7 @@ class SimulationError(SymflexError):
 
 class StudyError(SymflexError):
     """A study request is malformed."""
+
+
+class CacheWarning(UserWarning):
+    """A cache entry (a study run, a compiled library) could not be used and is computed again."""

@@ -48,6 +48,26 @@ def parse_modes(text: str) -> tuple[int, ...]:
     return tuple(range(nums[0], nums[1] + 1))
 
 
+def output_folder(out: Path) -> Path:
+    """Create ``out`` and ``out/cache`` before any run, or refuse them (an existing file stays untouched).
+
+    Raises
+    ------
+    StudyError
+        If ``out`` or ``out/cache`` is an existing file, or the folders cannot be created.
+    """
+    for folder in (out, out / "cache"):
+        if folder.exists() and not folder.is_dir():
+            raise StudyError("exists and is not a directory", source=str(folder), item="--out",
+                             fix="give a folder (new or existing) for the study's outputs, e.g. --out study_out")
+    try:
+        (out / "cache").mkdir(parents=True, exist_ok=True)
+    except OSError as exc:
+        raise StudyError(f"cannot create the output folder ({exc.strerror})", source=str(out), item="--out",
+                         fix="give a folder you can write (no part of the path may be a file)") from None
+    return out
+
+
 def run(args: argparse.Namespace) -> int:
     import os
 
@@ -65,6 +85,7 @@ def run(args: argparse.Namespace) -> int:
     if jobs < 1:
         raise StudyError(f"--jobs {jobs} must be at least 1", item="--jobs", fix="give --jobs 1 or more")
     out = Path(args.out)
+    output_folder(out)
     t0 = time.perf_counter()
     done, plots = [], {}
     for name in (STUDIES if args.name == "all" else (args.name,)):

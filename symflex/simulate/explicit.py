@@ -38,7 +38,8 @@ its stiffness test fires (``stats["stiff"]``).
 
 The library is cached as the DAE library of :mod:`symflex.simulate.compiled`
 (under :func:`~symflex.simulate.compiled.cache_directory`, by the SHA-256 of
-the source), and kept loaded per process.
+the source, checked against its own SHA-256 before it is loaded:
+:func:`~symflex.simulate.compiled.cached_library`), and kept loaded per process.
 """
 
 from __future__ import annotations
@@ -55,7 +56,7 @@ import numpy as np
 from symflex.atomic import write_files_atomically
 from symflex.errors import SimulationError
 from symflex.numeric.codegen import compile_shared, optimisation_flags, render_c
-from symflex.simulate.compiled import cache_directory
+from symflex.simulate.compiled import cache_directory, cached_library
 from symflex.simulate.formulation import constraint_kinematics
 from symflex.simulate.initial import consistency_functions
 from symflex.simulate.model import CasadiModel
@@ -501,9 +502,11 @@ def explicit_library(model: CasadiModel, cache: Path | None = None,
     digest = hashlib.sha256(b"\0".join(files[k] for k in sorted(files)) + " ".join(flags).encode()).hexdigest()[:20]
     folder = folder_root / f"dopri5-{digest}"
     so_path = folder / f"{PREFIX}simulate.so"
-    if not so_path.exists():
-        folder.mkdir(parents=True, exist_ok=True)
+
+    def build() -> None:
         write_files_atomically({folder / k: v for k, v in files.items()})
         compile_shared(folder / f"{PREFIX}unity.c", so_path, flags)
-    _LOADED[key] = ExplicitLibrary(so_path, model, fns)
+
+    # checksummed: a truncated library would be mapped past its end and end the process (SIGBUS)
+    _LOADED[key] = cached_library(so_path, build, lambda path: ExplicitLibrary(path, model, fns))
     return _LOADED[key]

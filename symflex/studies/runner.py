@@ -25,6 +25,9 @@ import json
 import os
 import sys
 import time
+import warnings
+import zipfile
+import zlib
 from concurrent.futures import ProcessPoolExecutor, as_completed
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -33,7 +36,7 @@ from typing import Callable, Iterable, Sequence
 import numpy as np
 
 from symflex.atomic import atomic_open
-from symflex.errors import SimulationError, StudyError
+from symflex.errors import CacheWarning, SimulationError, StudyError
 from symflex.flex.modes import ModeSet, modes_for_bc
 from symflex.model import DeformationKind, FlexibleBeam, System
 from symflex.studies.metrics import material_points
@@ -299,19 +302,43 @@ class RunCache:
         return self.folder / f"{key}.npz"
 
     def get(self, spec: RunSpec) -> RunResult | None:
+        """The cached result of ``spec``, or None when there is none.
+
+        An entry that cannot be read (truncated by a full disk, overwritten,
+        arrays of the wrong shapes) is reported with a :class:`CacheWarning`
+        and treated as missing: the run is computed again and the entry
+        replaced by :meth:`put`.
+        """
         path = self.path(spec.key())
         if not path.exists():
             return None
-        with np.load(path, allow_pickle=False) as z:
-            meta = json.loads(str(z["meta"]))
-            return RunResult(spec.variant, z["t"], z["R"], z["A"], z["eta"], z["omega"], float(meta["length"]),
-                             meta["seconds"], error=meta.get("error", ""))
+        try:
+            with np.load(path, allow_pickle=False) as z:
+                meta = json.loads(str(z["meta"]))
+                res = RunResult(spec.variant, z["t"], z["R"], z["A"], z["eta"], z["omega"], float(meta["length"]),
+                                dict(meta["seconds"]), error=str(meta.get("error", "")))
+            _check_shapes(res)
+        except (OSError, ValueError, KeyError, TypeError, EOFError, zipfile.BadZipFile, zlib.error) as exc:
+            reason = " ".join(str(exc).split()) or type(exc).__name__
+            warnings.warn(f"{path}: unreadable study cache entry ({reason}); computing the run again",
+                          CacheWarning, stacklevel=2)
+            return None
+        return res
 
     def put(self, spec: RunSpec, res: RunResult) -> None:
         meta = json.dumps({"variant": dataclasses.asdict(res.variant), "length": res.length,
                            "seconds": res.seconds, "error": res.error})
         with atomic_open(self.path(spec.key()), "wb") as fh:
             np.savez(fh, t=res.t, R=res.R, A=res.A, eta=res.eta, omega=res.omega, meta=np.array(meta))
+
+
+def _check_shapes(res: RunResult) -> None:
+    """Raise ValueError unless the arrays of a cached result fit together: n_t samples, n modes."""
+    n_t, n = res.t.shape[0] if res.t.ndim == 1 else -1, res.variant.n
+    if (n_t < 0 or res.R.shape != (n_t, 3) or res.A.shape != (n_t, 3, 3) or res.eta.shape != (n_t, n)
+            or res.omega.ndim != 1):
+        raise ValueError(f"arrays of shapes t {res.t.shape}, R {res.R.shape}, A {res.A.shape}, "
+                         f"eta {res.eta.shape} do not fit {n} modes")
 
 
 class Progress:
