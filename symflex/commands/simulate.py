@@ -31,7 +31,7 @@ import json
 from pathlib import Path
 
 from symflex.commands.derive import Prepared, prepare
-from symflex.errors import SimulationError
+from symflex.errors import SimulationError, SymflexError
 from symflex.simulate.from_system import initial_conditions as system_initial_conditions
 from symflex.simulate import Formulation, Trajectory, simulate, summary
 from symflex.model.system import INTEGRATORS
@@ -135,16 +135,25 @@ def run(args: argparse.Namespace) -> int:
                               item="--out", fix="create the directory or choose another path")
     prep = prepare(args.model, modes=args.modes, samples=args.samples)
     sim = prep.system.simulation
-    traj, fallback = run_simulation(
-        prep,
-        t_end=sim.t_end if args.t_end is None else args.t_end,
-        n_out=sim.n_out if args.n_out is None else args.n_out,
-        reltol=sim.reltol if args.reltol is None else args.reltol,
-        abstol=sim.abstol if args.abstol is None else args.abstol,
-        choice=FormulationChoice(args.formulation),
-        compiled=args.compiled,
-        integrator=sim.integrator if args.integrator is None else args.integrator,
-    )
+    if not prep.model.ny:
+        # bcs and derive answer such a model (an empty tree, no equations); there is nothing to integrate
+        raise SimulationError("the model has no coordinates to integrate (ny = 0: no body moves relative to "
+                              "the ground)", source=prep.system.source, item="bodies",
+                              fix="attach a body to the ground with a joint that has a degree of freedom, "
+                                  "e.g. kind = \"revolute\"")
+    try:
+        traj, fallback = run_simulation(
+            prep,
+            t_end=sim.t_end if args.t_end is None else args.t_end,
+            n_out=sim.n_out if args.n_out is None else args.n_out,
+            reltol=sim.reltol if args.reltol is None else args.reltol,
+            abstol=sim.abstol if args.abstol is None else args.abstol,
+            choice=FormulationChoice(args.formulation),
+            compiled=args.compiled,
+            integrator=sim.integrator if args.integrator is None else args.integrator,
+        )
+    except SymflexError as err:  # the simulation layer knows no file: name the model file
+        raise (err.with_source(prep.system.source) if err.source == "api" else err) from None
     if fmt is OutputFormat.NPZ:
         traj.save_npz(args.out)
     elif fmt is OutputFormat.CSV:

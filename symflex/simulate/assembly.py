@@ -30,7 +30,7 @@ from typing import Callable, Sequence
 
 import numpy as np
 
-__all__ = ["AssemblyResult", "levenberg_marquardt", "assemble", "restart_guesses"]
+__all__ = ["AssemblyResult", "levenberg_marquardt", "assemble", "restart_guesses", "dependent_rows"]
 
 # (y) -> (g, G): constraint residual (ng,) and Jacobian (ng, ny) at fixed t0, p.
 Residual = Callable[[np.ndarray], tuple[np.ndarray, np.ndarray]]
@@ -221,3 +221,52 @@ def assemble(residual: Residual, guess: np.ndarray, dep: Sequence[int], angles: 
         _, ys, gs, its = min(found, key=lambda item: item[0])
         return AssemblyResult(ys, gs, True, its, 1 + len(starts), total)
     return AssemblyResult(best[0], best[1], False, best[2], 1 + len(starts), total)
+
+
+def dependent_rows(G: np.ndarray, rtol: float = 1e-10) -> tuple[int, ...]:
+    """The constraints whose Jacobian rows are combinations of earlier rows (redundant constraints).
+
+    Rows are taken in order and orthogonalised against the independent rows
+    kept so far (Gram-Schmidt, twice for round-off); row :math:`i` is
+    dependent when what is left of it,
+
+    .. math:: \\|G_i - Q^T Q\\, G_i\\| \\le \\mathrm{rtol}\\, \\|G\\|_2 ,
+
+    is round-off. With dependent rows the constraints do not determine the
+    multipliers and :math:`[[M, -G^T], [G, 0]]` is singular: a closed loop that
+    leaves some constraint direction no motion (a locked spatial loop, more
+    constraints than coordinates), or a singular configuration.
+
+    Parameters
+    ----------
+    G : numpy.ndarray, shape (ng, ny)
+        Constraint Jacobian at one configuration.
+    rtol : float
+        Relative tolerance; the default 1e-10 flags only what the index-1
+        system could not be solved with anyway (its condition grows like
+        :math:`(\\|G\\|/\\sigma_{min})^2`).
+
+    Returns
+    -------
+    tuple of int
+        Indices of the dependent rows (empty: full row rank).
+    """
+    G = np.asarray(G, dtype=float)
+    if G.size == 0:
+        return ()
+    scale = float(np.linalg.norm(G, 2))
+    if not np.isfinite(scale):
+        return ()  # not a Jacobian at all: left to the callers' finiteness checks
+    basis: list[np.ndarray] = []
+    dependent = []
+    for i, row in enumerate(G):
+        rest = row.copy()
+        for _ in range(2):
+            for q in basis:
+                rest -= (q @ rest) * q
+        norm = float(np.linalg.norm(rest))
+        if norm <= rtol * scale or scale == 0.0:
+            dependent.append(i)
+        else:
+            basis.append(rest / norm)
+    return tuple(dependent)

@@ -189,7 +189,6 @@ def simulate_system(system: System, *, t_end: float | None = None, n_out: int | 
         if samples and body in eom.eta_slices:
             points[body] = inertia.shape_samples(np.linspace(0.0, system.body(body).length, int(samples)))
     model = casadi_model(eom, samples=points or None)
-    model = dataclasses.replace(model, constraint_names=tuple(eom.constraint_names))
     converted = time.perf_counter()
     kw = {**initial_conditions(system, model), **options}
     traj = simulate(model, sim.t_end if t_end is None else t_end,

@@ -40,7 +40,7 @@ import casadi
 import numpy as np
 
 from symflex.errors import SimulationError
-from symflex.simulate.assembly import assemble
+from symflex.simulate.assembly import assemble, dependent_rows
 from symflex.simulate.formulation import constraint_kinematics
 from symflex.simulate.model import CasadiModel, validate_model
 
@@ -128,6 +128,14 @@ def _largest(values: np.ndarray, names: Sequence[str] = (), k: int = 3) -> str:
     """The ``k`` largest residuals as ``g[i]=v`` text (``g[i] name=v`` when named)."""
     order = np.argsort(-np.abs(values))[:k]
     return ", ".join(f"g[{i}]{' ' + names[i] if i < len(names) else ''}={values[i]:.3g}" for i in order)
+
+
+def _owner(constraint: str) -> str:
+    """The model item a constraint comes from: ``"j3.tz"`` -> ``"joints.j3"``, ``"driver.m"`` -> ``"drivers.m"``."""
+    head, _, tail = constraint.rpartition(".")
+    if head == "driver":
+        return f"drivers.{tail}"
+    return f"joints.{head}" if head else constraint
 
 
 # Rotation coordinates of symflex.model joints are named "<joint>.rx|ry|rz"
@@ -329,6 +337,9 @@ class ConsistencySolver:
             if not result.converged:
                 raise self._no_assembly(result, fixed, dep, angles, t0)
             gdot, G = self._eval(self._vel, y, yd, t0, p)
+            redundant = dependent_rows(G)
+            if redundant:
+                raise self._redundant(redundant, t0)
             if dep_v:
                 yd[dep_v] += np.linalg.lstsq(G[:, dep_v], -gdot.reshape(-1), rcond=None)[0]
             gdot = self._eval(self._vel, y, yd, t0, p)[0].reshape(-1)
@@ -362,6 +373,22 @@ class ConsistencySolver:
     def _residual(self, y, yd, t0, p) -> tuple[np.ndarray, np.ndarray]:
         gval, G = self._eval(self._pos, y, yd, t0, p)
         return gval.reshape(-1), G.reshape(self.model.ng, self.model.ny)
+
+    def _redundant(self, rows: Sequence[int], t0: float) -> SimulationError:
+        """The error for constraints that depend on the others (:func:`~symflex.simulate.assembly.dependent_rows`)."""
+        model = self.model
+        ng, ny = model.ng, model.ny
+        names = model.constraint_names or tuple(f"g[{i}]" for i in range(ng))
+        owners = sorted({_owner(names[i]) for i in rows})
+        counted = f"; {ng} constraints on {ny} coordinates" if ng > ny else ""
+        return SimulationError(
+            f"redundant constraints at t={t0:g}: {', '.join(names[i] for i in rows)} depend on the other "
+            f"constraints (G = dg/dy has rank {ng - len(rows)} for {ng} constraints{counted}), so the loop leaves "
+            "them no motion to remove and the multipliers are not determined",
+            item=owners[0] if len(owners) == 1 else f"model '{model.name}'",
+            fix="loosen the joint that closes the loop (e.g. spherical or universal instead of revolute), "
+                "remove a joint or a driver, or start away from a singular configuration",
+        )
 
     def _no_assembly(self, result, fixed, dep, angles, t0) -> SimulationError:
         """The error when no starting guess assembles the constraints."""
