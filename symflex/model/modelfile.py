@@ -73,9 +73,9 @@ def read_model_text(path: Path) -> str:
     """The text of a model file: UTF-8 without a byte-order mark, at most :data:`MAX_FILE_BYTES`.
 
     A file that starts with a byte-order mark is refused with a message that
-    names the mark: TOML readers (Python's :mod:`tomllib` among them) do not
-    accept a UTF-8 BOM, so a model file that other tools cannot read is not
-    accepted here either; a UTF-16 or UTF-32 file is not UTF-8 at all. A file
+    names the mark: Python's TOML reader (:mod:`tomllib`) does not accept a
+    UTF-8 BOM, and a file it refuses is not silently read here either; a
+    UTF-16 or UTF-32 file is not UTF-8 at all. A file
     that is not UTF-8 (a binary file, a Latin-1 text) is refused with the
     offset of the first bad byte.
 
@@ -97,7 +97,7 @@ def read_model_text(path: Path) -> str:
     for mark, encoding in _BOMS:
         if data.startswith(mark):
             if encoding == "UTF-8":
-                raise ModelError("the file starts with a UTF-8 byte-order mark (BOM), which TOML readers refuse",
+                raise ModelError("the file starts with a UTF-8 byte-order mark (BOM), which the TOML reader refuses",
                                  source=source, item="byte 0",
                                  fix="save the file as UTF-8 without BOM (an editor's encoding option, "
                                      "or: sed -i '1s/^\\xEF\\xBB\\xBF//' FILE)")
