@@ -228,6 +228,26 @@ def test_cached_library_rebuilds_a_damaged_entry_and_warns_once(tmp_path):
     assert len(builds) == 3
 
 
+@pytest.mark.slow  # two real studies (six runs, references of 12 and 16 modes): about 25 s
+def test_study_recomputes_a_corrupt_cache_entry(capsys, tmp_path):
+    argv = ("study", "double-pendulum", "--modes", "1", "--no-stiffening", "--backend", "serial",
+            "--out", tmp_path, "--json")
+    code, out, _ = run(capsys, *argv)
+    assert code == 0
+    first = json.loads(out)
+    entry = sorted((tmp_path / "cache").glob("*.npz"))[0]
+    _truncate(entry)
+    code, out, err = run(capsys, *argv)
+    assert code == 0 and "Traceback" not in err
+    said = [ln for ln in err.splitlines() if ln.startswith("symflex: warning:")]
+    assert len(said) == 1 and str(entry) in said[0] and "computing the run again" in said[0]
+    again = json.loads(out)
+    assert len(first) == len(again) == 1 and first[0]["tables"]
+    for a, b in zip(first, again):  # the recomputed run gives the study the same numbers
+        for name, table in a["tables"].items():
+            assert np.allclose(b["tables"][name]["V"], table["V"], rtol=1e-9, atol=0.0)
+
+
 PENDULUM = """
 name = "pendulum"
 gravity = [0.0, -9.81, 0.0]
@@ -430,6 +450,14 @@ def test_locked_planar_loop_without_redundancy_stands_still(capsys, tmp_path):
     assert np.linalg.norm(doc["final"]["lam"]) == pytest.approx(9.81 * 0.2 / 0.3, rel=1e-9)
 
 
+def test_a_driver_on_a_locked_loop_is_named_as_the_redundant_constraint(capsys, tmp_path):
+    """The triangle has no motion left for a driver: its row is a combination of the loop's two rows."""
+    path = tmp_path / "driven_triangle.toml"
+    path.write_text(TRIANGLE + driver(repr(float(np.arccos(0.8))), joint="j1"))
+    refused(capsys, "simulate", path, "drivers.m: redundant constraints at t=0: driver.m depend on",
+                   "rank 2 for 3 constraints; 3 constraints on 2 coordinates")
+
+
 def test_dependent_rows_finds_combinations_and_spares_independent_rows():
     a, b = np.array([1.0, 2.0, 0.0, 1.0]), np.array([0.0, 1.0, 3.0, -1.0])
     assert dependent_rows(np.array([a, b, 2 * a - 0.5 * b, np.zeros(4)])) == (2, 3)
@@ -438,6 +466,7 @@ def test_dependent_rows_finds_combinations_and_spares_independent_rows():
     rng = np.random.default_rng(1)
     assert dependent_rows(rng.normal(size=(3, 5))) == ()
     assert dependent_rows(np.zeros((0, 3))) == ()
+    assert dependent_rows(np.array([a, np.full(4, np.nan)])) == ()  # no verdict on a broken G (no LinAlgError)
 
 
 # --------------------------------------------------------- 6. two drivers, one coordinate

@@ -252,11 +252,9 @@ def dependent_rows(G: np.ndarray, rtol: float = 1e-10) -> tuple[int, ...]:
         Indices of the dependent rows (empty: full row rank).
     """
     G = np.asarray(G, dtype=float)
-    if G.size == 0:
-        return ()
+    if G.size == 0 or not np.all(np.isfinite(G)):
+        return ()  # nothing to compare, or not a Jacobian at all: left to the callers' finiteness checks
     scale = float(np.linalg.norm(G, 2))
-    if not np.isfinite(scale):
-        return ()  # not a Jacobian at all: left to the callers' finiteness checks
     basis: list[np.ndarray] = []
     dependent = []
     for i, row in enumerate(G):

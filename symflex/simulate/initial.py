@@ -132,10 +132,10 @@ def _largest(values: np.ndarray, names: Sequence[str] = (), k: int = 3) -> str:
 
 def _owner(constraint: str) -> str:
     """The model item a constraint comes from: ``"j3.tz"`` -> ``"joints.j3"``, ``"driver.m"`` -> ``"drivers.m"``."""
-    head, _, tail = constraint.rpartition(".")
-    if head == "driver":
-        return f"drivers.{tail}"
-    return f"joints.{head}" if head else constraint
+    if constraint.startswith("driver."):
+        return "drivers." + constraint.removeprefix("driver.")
+    joint = constraint.rpartition(".")[0]
+    return f"joints.{joint}" if joint else constraint
 
 
 # Rotation coordinates of symflex.model joints are named "<joint>.rx|ry|rz"
