@@ -519,10 +519,19 @@ def test_parameter_named_t_is_refused(capsys, tmp_path, command):
     (driver("1/0"), "drivers.m.motion"),
     ("[parameters]\nF0 = 1.0\nT = 2.0\n" + driver("F0/(T-T)"), "drivers.m.motion"),
     ("[parameters]\nF0 = 1.0\nT = 2.0\n" + force("0", "F0/(T-T)*sin(t)", "0"), "forces.f.components"),
+    ("[parameters]\nF0 = 1.0\nT = 2.0\n" + force("0", "F0/(T-2)", "0"), "forces.f.components"),  # by value
 ])
 def test_division_by_zero_is_refused(capsys, tmp_path, command, extra, item):
     path = double_pendulum_with(tmp_path, extra)
     refused(capsys, command, path, item, "division by zero")
+
+
+def test_a_guarded_division_by_a_zero_parameter_is_fine(capsys, tmp_path):
+    """where(T > 0, F0/T, 0) with T = 0 never divides: the value check must not refuse it."""
+    guarded = force("0", "where(T > 0, F0/T, 0)", "0")
+    path = double_pendulum_with(tmp_path, "[parameters]\nF0 = 1.0\nT = 0.0\n" + guarded)
+    code, out, err = run(capsys, "derive", path, "--json")
+    assert code == 0 and err == "" and json.loads(out)["ny"] == 5
 
 
 # ----------------------------------------------------------------- 10. a closed pipe

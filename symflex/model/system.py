@@ -149,7 +149,6 @@ class System:
         for pname, _ in self.parameters:
             check_parameter_name(pname, f"parameters.{pname}")
         joints = {j.name: j for j in self.joints}
-        symbols_ok = set(dict(self.parameters)) | {"t"}
         driven: dict[tuple[str, int], str] = {}
         for d in self.drivers:
             item = f"drivers.{d.name}"
@@ -166,7 +165,7 @@ class System:
                 raise ModelError(f"drivers {other!r} and {d.name!r} both prescribe coordinate {coordinate!r}",
                                  item=item, fix=f"keep one driver per coordinate: remove {d.name!r} or "
                                                 f"give it another joint or coordinate")
-            _check_expression(d.motion, symbols_ok, f"{item}.motion")
+            _check_expression(d.motion, self.parameters, f"{item}.motion")
         for s in self.springs:
             item = f"springs.{s.name}"
             if s.joint is not None:
@@ -183,7 +182,7 @@ class System:
             item = f"forces.{f.name}"
             self._check_point(names, f.body, f.point, item)
             for c in f.components:
-                _check_expression(c, symbols_ok, f"{item}.components")
+                _check_expression(c, self.parameters, f"{item}.components")
         coordinate_names = {c for j in self.joints for c in j.coordinate_names}
         for key, _ in self.initial + self.initial_speeds:
             if key not in coordinate_names:
@@ -226,9 +225,20 @@ def _unique(names: Iterable[str], what: str) -> None:
         seen.add(n)
 
 
-def _check_expression(text: str, allowed: set[str], item: str) -> None:
-    """Parse ``text`` once at validation, so a bad expression is reported with its item."""
-    parse_expression(text, {n: sympy.Symbol(n, real=True) for n in allowed if n != "t"}, item=item)
+def _check_expression(text: str, parameters: tuple[tuple[str, float], ...], item: str) -> None:
+    """Parse ``text`` once at validation, so a bad expression is reported with its item.
+
+    Also with the parameters' values in: ``"F0/(T - 2)"`` with ``T = 2``
+    divides by zero at every time, which would otherwise surface only as a
+    NaN in the integrator.
+    """
+    symbols = {n: sympy.Symbol(n, real=True) for n, _ in parameters}
+    expr = parse_expression(text, symbols, item=item)
+    valued = expr.subs({symbols[n]: v for n, v in parameters})
+    if valued.has(sympy.zoo, sympy.oo, -sympy.oo, sympy.nan):
+        used = ", ".join(f"{n} = {v:g}" for n, v in parameters if symbols[n] in expr.free_symbols)
+        raise ModelError(f"expression {text!r} is undefined or infinite with the parameter values ({used}): "
+                         "a division by zero?", item=item, fix="check the denominators against [parameters]")
 
 
 def expression(text: str, parameters: dict[str, sympy.Symbol], t: sympy.Symbol, item: str = "expression") -> sympy.Expr:
