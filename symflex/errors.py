@@ -63,3 +63,7 @@ class SimulationError(SymflexError):
 
 class StudyError(SymflexError):
     """A study request is malformed."""
+
+
+class CacheWarning(SymflexWarning):
+    """A cache entry (a study run, a compiled library) could not be used and is computed again."""

@@ -31,7 +31,7 @@ import json
 from pathlib import Path
 
 from symflex.build import build
-from symflex.errors import SimulationError
+from symflex.errors import SimulationError, SymflexError
 from symflex.model import load_model
 from symflex.model.system import INTEGRATORS
 from symflex.simulate import FormulationChoice, run_model, summary
@@ -88,9 +88,18 @@ def run(args: argparse.Namespace) -> int:
                               item="--out", fix="create the directory or choose another path")
     built = build(load_model(args.model), modes=args.modes, samples=args.samples)
     system = built.system
-    traj, fallback = run_model(built.model, system, t_end=args.t_end, n_out=args.n_out, reltol=args.reltol,
-                               abstol=args.abstol, integrator=args.integrator,
-                               formulation=FormulationChoice(args.formulation), compiled=args.compiled)
+    if not built.model.ny:
+        # bcs and derive answer such a model (an empty tree, no equations); there is nothing to integrate
+        raise SimulationError("the model has no coordinates to integrate (ny = 0: no body moves relative to "
+                              "the ground)", source=system.source, item="bodies",
+                              fix="attach a body to the ground with a joint that has a degree of freedom, "
+                                  "e.g. kind = \"revolute\"")
+    try:
+        traj, fallback = run_model(built.model, system, t_end=args.t_end, n_out=args.n_out, reltol=args.reltol,
+                                   abstol=args.abstol, integrator=args.integrator,
+                                   formulation=FormulationChoice(args.formulation), compiled=args.compiled)
+    except SymflexError as err:  # the simulation layer knows no file: name the model file
+        raise (err.with_source(system.source) if err.source == "api" else err) from None
     if fmt is OutputFormat.NPZ:
         traj.save_npz(args.out)
     elif fmt is OutputFormat.CSV:
