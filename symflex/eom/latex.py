@@ -258,7 +258,7 @@ def expanded_terms(expr: sympy.Basic, cap: int = 10**6) -> int:
         memo[e] = n = min(n, cap)
         return n
 
-    return count(sympy.sympify(expr))
+    return count(sympy.sympify(expr, strict=True))
 
 
 def _integral_floats(expr: sympy.Expr) -> sympy.Expr:
@@ -317,7 +317,7 @@ def explicit(expr: sympy.Expr, values: dict) -> sympy.Expr | None:
         :data:`EXPANDED_TERMS` terms (:func:`expanded_terms`), or is still a sum of more than 60 terms or :math:`4\times` :data:`SHOWN_CHARS`
         characters after the reduction of the squared sines.
     """
-    expr = sympy.sympify(expr)
+    expr = sympy.sympify(expr, strict=True)
     if _nodes(expr, RAW_NODES) > RAW_NODES or expanded_terms(expr, EXPANDED_TERMS + 1) > EXPANDED_TERMS:
         return None
     e = sympy.expand(_integral_floats(expr.xreplace(values)))
@@ -365,10 +365,10 @@ class _Context:
         self.all_values = {s: float(v) for s, v in zip(eom.p, eom.p_values)}
 
     def tex(self, expr) -> str:
-        return self.printer.doprint(_rounded(sympy.sympify(expr)))
+        return self.printer.doprint(_rounded(sympy.sympify(expr, strict=True)))
 
     def num(self, expr) -> float:
-        return float(sympy.sympify(expr).xreplace(self.all_values))
+        return float(sympy.sympify(expr, strict=True).xreplace(self.all_values))
 
     def array(self, matrix) -> np.ndarray:
         m = sympy.Matrix(matrix)
@@ -384,7 +384,7 @@ class _Context:
 
     def parts(self, expr) -> list[str]:
         """The terms of ``expr`` printed in reading order, signs attached (``["a", "- b", "+ c"]``)."""
-        expr = _rounded(sympy.sympify(expr))
+        expr = _rounded(sympy.sympify(expr, strict=True))
         terms = self.printer._as_ordered_terms(expr) if expr.is_Add else [expr]
         parts = []
         for k, term in enumerate(terms):
