@@ -324,8 +324,9 @@ def test_every_step_and_sample_projected_without_baumgarte(pend, pend_model):
 
 
 def test_stiffness_detected_on_a_stiff_model():
+    # Run on past the detection (the default stops there, see tests/test_limits.py).
     traj = simulate(two_mass_chain(), 1.0, y0=[1.0, 1.0], yd0=[0.0, 0.0], n_out=11, reltol=1e-3, abstol=1e-3,
-                    integrator="dopri5")
+                    integrator="dopri5", integrator_options={"stop_stiff": False})
     # Measured: 10240 accepted steps (3187 rejected), 2244 of them with h |lambda| > 3.25.
     assert traj.stats["stiff"] is True
     assert traj.stats["dopri5_n_stiff"] >= 15

@@ -69,28 +69,36 @@ PREFIX = "sfx_"
 #: Work array of the integrator: 14 state vectors (7 stages, state, new state, stage argument, 4 dense-output terms, scratch).
 WORK_VECTORS = 14
 
+#: How to name IDAS in a fix: the command-line flag, the model-file key and the Python argument.
+USE_IDAS = "--integrator idas ([simulation] integrator = \"idas\"; Python: integrator='idas')"
+#: How to name the step limit in a fix.
+RAISE_MAX_STEPS = "raise --max-steps ([simulation] max_steps; Python: max_num_steps)"
+
 STATUS_TEXT = {
-    1: ("step limit reached", "raise max_num_steps, or use integrator='idas' if the model is stiff"),
+    1: ("the step limit max_steps was reached", f"{RAISE_MAX_STEPS}, or use {USE_IDAS} if the model is stiff"),
     2: ("step size fell below round-off", "the model is stiff or singular here: use integrator='idas'"),
     3: ("the state became inf or nan", "check the model and the initial values; try integrator='idas'"),
     4: ("the projection onto the constraints did not converge",
         "the mechanism may be near a singular position; try integrator='idas'"),
     5: ("a model function failed", "regenerate the model; report this if it persists"),
     6: ("bad grid or tolerances", "give an increasing grid and positive tolerances"),
+    7: ("the model is stiff for an explicit method", f"use {USE_IDAS}"),
 }
 
 
 class _Options(ctypes.Structure):
     _fields_ = [("rtol", ctypes.c_double), ("atol", ctypes.c_double), ("h0", ctypes.c_double),
                 ("hmax", ctypes.c_double), ("max_steps", ctypes.c_long), ("project_steps", ctypes.c_int),
-                ("project_samples", ctypes.c_int), ("proj_tol", ctypes.c_double), ("proj_maxit", ctypes.c_int)]
+                ("project_samples", ctypes.c_int), ("proj_tol", ctypes.c_double), ("proj_maxit", ctypes.c_int),
+                ("stop_stiff", ctypes.c_int)]
 
 
 class _Stats(ctypes.Structure):
     _fields_ = [("n_steps", ctypes.c_long), ("n_accepted", ctypes.c_long), ("n_rejected", ctypes.c_long),
                 ("n_ode", ctypes.c_long), ("n_ode_samples", ctypes.c_long), ("n_proj_pos", ctypes.c_long),
                 ("n_proj_vel", ctypes.c_long), ("proj_max_iter", ctypes.c_int), ("proj_max_g", ctypes.c_double),
-                ("n_stiff", ctypes.c_long), ("stiff", ctypes.c_int), ("status", ctypes.c_int),
+                ("n_stiff", ctypes.c_long), ("stiff", ctypes.c_int), ("stiff_step", ctypes.c_long),
+                ("stiff_detected_step", ctypes.c_long), ("t_stiff", ctypes.c_double), ("status", ctypes.c_int),
                 ("t_fail", ctypes.c_double), ("h_last", ctypes.c_double)]
 
 
@@ -420,8 +428,16 @@ class ExplicitLibrary:
 
     def run(self, x0: np.ndarray, grid: np.ndarray, p: np.ndarray, *, rtol: float, atol: float,
             baumgarte: tuple[float, float] = (10.0, 10.0), max_steps: int = 10**7, h0: float = 0.0,
-            hmax: float = 0.0, project: bool = True, proj_tol: float = 1e-12, proj_maxit: int = 8) -> Dopri5Result:
-        """Integrate from ``x0`` at ``grid[0]`` over ``grid``.
+            hmax: float = 0.0, project: bool = True, proj_tol: float = 1e-12, proj_maxit: int = 8,
+            stop_stiff: bool = True) -> Dopri5Result:
+        r"""Integrate from ``x0`` at ``grid[0]`` over ``grid``.
+
+        ``stop_stiff``: stop as soon as the stiffness test detects stiffness
+        (Hairer's DOPRI5 does the same): on a stiff model the step stays at the
+        stability boundary :math:`h|\lambda| \approx 3.3` whatever the
+        tolerance, and the run would only end at ``max_steps`` (measured on a
+        two-mass chain with a 1e8 N/m spring over 100 s: 1.39e6 steps where IDAS
+        takes 385; stopped, dopri5 ends at step 51, 47 after the first firing).
 
         Raises
         ------
@@ -437,7 +453,7 @@ class ExplicitLibrary:
         LAM = np.zeros((grid.size, self.ng))
         RAW = np.full((grid.size, 2), np.nan)
         opt = _Options(float(rtol), float(atol), float(h0), float(hmax), int(max_steps), int(project),
-                       int(project), float(proj_tol), int(proj_maxit))
+                       int(project), float(proj_tol), int(proj_maxit), int(bool(stop_stiff)))
         st = _Stats()
         status = self._run(x0.ctypes.data, p.ctypes.data, ab.ctypes.data, grid.ctypes.data, grid.size,
                            ctypes.byref(opt), X.ctypes.data, LAM.ctypes.data, RAW.ctypes.data, self._work.ctypes.data,
@@ -448,8 +464,16 @@ class ExplicitLibrary:
                                   "singular there", item="integrator",
                                   fix="remove redundant constraints, check that M is positive definite, "
                                       "or start away from a singular configuration")
+        if status == 7:
+            raise SimulationError(
+                f"dopri5 stopped at t={st.t_fail:.9g}: the model is stiff for an explicit method (its stiffness "
+                f"test h|lambda| > 3.25 fired on 15 steps from step {st.stiff_step}; stopped at step "
+                f"{st.n_steps}, step size {st.h_last:.3g} s, bounded by stability, not accuracy)",
+                item="integrator", fix=STATUS_TEXT[7][1])
         if status:
             what, fix = STATUS_TEXT.get(status, (f"status {status}", "report this"))
+            if status == 1:
+                what += f" (max_steps = {int(max_steps)} over the run)"
             stiff = "; its stiffness test had fired: the model is stiff for an explicit method" if st.stiff else ""
             raise SimulationError(f"dopri5 stopped at t={st.t_fail:.9g}: {what} "
                                   f"({st.n_steps} steps, last step {st.h_last:.3g} s{stiff})", item="integrator",

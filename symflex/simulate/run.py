@@ -124,7 +124,10 @@ def simulate(
     integrator_options : mapping, optional
         Further IDAS options, passed through to ``casadi.integrator``; for
         ``dopri5``: ``h0`` (first step), ``hmax`` (largest step),
-        ``proj_tol`` (default 1e-12), ``proj_maxit`` (default 8).
+        ``proj_tol`` (default 1e-12), ``proj_maxit`` (default 8),
+        ``stop_stiff`` (default True: stop with an error naming IDAS as soon
+        as the stiffness test detects stiffness; False: run on and report it
+        in ``stats["stiff"]``).
     compiled : bool
         Let IDAS call the DAE and its Jacobian as compiled C (gcc, built once
         per model and cached, see :mod:`symflex.simulate.compiled`) instead of
@@ -156,7 +159,10 @@ def simulate(
         the whole loop in compiled C (always compiled; ``compiled`` and
         ``formulation`` do not apply). For non-stiff models: its step is
         bounded by the highest modal frequency (:math:`h \\lesssim 3.3/\\omega_{max}`);
-        ``stats["stiff"]`` reports when its stiffness test fired. With
+        when its stiffness test detects stiffness (15 steps at the stability
+        boundary) it stops with a :class:`SimulationError` naming IDAS
+        (``integrator_options={"stop_stiff": False}`` runs on and sets
+        ``stats["stiff"]``). With
         ``project`` (default on closed loops) every accepted step and every
         output sample is projected onto the constraints in C.
 
@@ -245,7 +251,8 @@ def simulate(
     )
 
 
-_DOPRI5_OPTIONS = ("h0", "hmax", "proj_tol", "proj_maxit")
+_DOPRI5_OPTIONS = ("h0", "hmax", "proj_tol", "proj_maxit", "stop_stiff")
+_DOPRI5_TYPES = {"proj_maxit": int, "stop_stiff": bool}
 
 
 def _simulate_dopri5(setup, iv, grid: np.ndarray, p: np.ndarray, start: float, *, reltol: float, abstol: float,
@@ -261,7 +268,7 @@ def _simulate_dopri5(setup, iv, grid: np.ndarray, p: np.ndarray, start: float, *
     lib = setup.explicit()
     res = lib.run(np.concatenate([iv.y, iv.yd]), grid, p, rtol=reltol, atol=abstol, baumgarte=baumgarte,
                   max_steps=int(max_num_steps) * (grid.size - 1), project=project,
-                  **{k: float(v) if k != "proj_maxit" else int(v) for k, v in options.items()})
+                  **{k: _DOPRI5_TYPES.get(k, float)(v) for k, v in options.items()})
     ny = model.ny
     Y, YD = res.x[:, :ny], res.x[:, ny:]
     st = res.stats
