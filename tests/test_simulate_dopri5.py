@@ -369,13 +369,15 @@ def test_unknown_integrator_option(osc_model):
 
 
 def test_step_limit(osc_model):
-    # 5 steps per output interval, 10 intervals: 50 steps, where reltol 1e-10 needs 671 over 10 s.
+    # 2 steps per output interval, 200 intervals: 400 steps, where reltol 1e-10 needs 671 over 10 s.
+    # (Fewer output times would not lower the limit: intervals longer than 1/200 of the run count
+    # as several, see symflex.simulate.run.integration_grid.)
     with pytest.raises(SimulationError) as info:
-        simulate(osc_model, 10.0, y0=[1.0], n_out=11, reltol=1e-10, abstol=1e-12, max_num_steps=5,
+        simulate(osc_model, 10.0, y0=[1.0], n_out=201, reltol=1e-10, abstol=1e-12, max_num_steps=2,
                  integrator="dopri5")
     text = one_line(info)
-    assert "step limit" in text and "(50 steps" in text, text
-    # It stops where the 50 steps end (measured t = 0.725), before the end time.
+    assert "step limit" in text and "(400 steps" in text and "max_steps = 400" in text, text
+    # It stops where the 400 steps end, before the end time.
     t_fail = float(re.search(r"stopped at t=(\S+):", text).group(1))
     assert 0.0 < t_fail < 10.0
 

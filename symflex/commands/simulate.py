@@ -4,8 +4,8 @@ Initial values come from the model file's ``[initial]`` and
 ``[initial_speeds]`` tables (see :func:`initial_conditions` for what is held
 during the consistent initialisation: the given coordinates, the elastic
 coordinates and speeds, and without drivers the given coordinates' speeds).
-End time, output grid and tolerances come from
-``[simulation]`` unless given on the command line.
+End time, output grid, tolerances and the step limit per output interval
+(``max_steps``) come from ``[simulation]`` unless given on the command line.
 
 The formulation: ``ggl`` (stabilised index 2) by default; with cut joints
 ``auto`` first tries GGL and falls back to Baumgarte's index-1 form when IDAS
@@ -34,7 +34,7 @@ from symflex.commands.derive import Prepared, prepare
 from symflex.errors import SimulationError
 from symflex.simulate.from_system import initial_conditions as system_initial_conditions
 from symflex.simulate import Formulation, Trajectory, simulate, summary
-from symflex.model.system import INTEGRATORS
+from symflex.model.system import DEFAULT_MAX_STEPS, INTEGRATORS
 
 
 class FormulationChoice(enum.Enum):
@@ -59,6 +59,9 @@ def register(subparsers) -> None:
     p.add_argument("model", help="model file (TOML)")
     p.add_argument("--t-end", type=float, default=None, help="end time (default: [simulation] t_end)")
     p.add_argument("--n-out", type=int, default=None, help="output times (default: [simulation] n_out)")
+    p.add_argument("--max-steps", type=int, default=None, metavar="N",
+                   help="step limit per output interval; intervals longer than 1/200 of the run count as "
+                        "several (default: [simulation] max_steps, 100000)")
     p.add_argument("--reltol", type=float, default=None)
     p.add_argument("--abstol", type=float, default=None)
     p.add_argument("--modes", type=int, default=None, metavar="N",
@@ -106,9 +109,10 @@ def initial_conditions(prep: Prepared) -> dict:
 
 def run_simulation(prep: Prepared, t_end: float, n_out: int, reltol: float, abstol: float,
                    choice: FormulationChoice, compiled: bool = False,
-                   integrator: str = "idas") -> tuple[Trajectory, str | None]:
+                   integrator: str = "idas", max_steps: int = DEFAULT_MAX_STEPS) -> tuple[Trajectory, str | None]:
     """Simulate; return the trajectory and, when GGL was given up for Baumgarte, why."""
-    kw = dict(initial_conditions(prep), n_out=n_out, reltol=reltol, abstol=abstol, compiled=compiled)
+    kw = dict(initial_conditions(prep), n_out=n_out, reltol=reltol, abstol=abstol, compiled=compiled,
+              max_num_steps=max_steps)
     kw.pop("unused")
     if integrator != "idas":
         if choice is not FormulationChoice.AUTO:
@@ -135,16 +139,21 @@ def run(args: argparse.Namespace) -> int:
                               item="--out", fix="create the directory or choose another path")
     prep = prepare(args.model, modes=args.modes, samples=args.samples)
     sim = prep.system.simulation
-    traj, fallback = run_simulation(
-        prep,
-        t_end=sim.t_end if args.t_end is None else args.t_end,
-        n_out=sim.n_out if args.n_out is None else args.n_out,
-        reltol=sim.reltol if args.reltol is None else args.reltol,
-        abstol=sim.abstol if args.abstol is None else args.abstol,
-        choice=FormulationChoice(args.formulation),
-        compiled=args.compiled,
-        integrator=sim.integrator if args.integrator is None else args.integrator,
-    )
+    try:
+        traj, fallback = run_simulation(
+            prep,
+            t_end=sim.t_end if args.t_end is None else args.t_end,
+            n_out=sim.n_out if args.n_out is None else args.n_out,
+            reltol=sim.reltol if args.reltol is None else args.reltol,
+            abstol=sim.abstol if args.abstol is None else args.abstol,
+            choice=FormulationChoice(args.formulation),
+            compiled=args.compiled,
+            integrator=sim.integrator if args.integrator is None else args.integrator,
+            max_steps=sim.max_steps if args.max_steps is None else args.max_steps,
+        )
+    except SimulationError as err:
+        # The simulation API names no file; here the run is the model file's.
+        raise (err.with_source(args.model) if err.source == "api" else err) from None
     if fmt is OutputFormat.NPZ:
         traj.save_npz(args.out)
     elif fmt is OutputFormat.CSV:

@@ -26,7 +26,7 @@ _BODY_KEYS = {
 }
 _MODE_KEYS = {"fem_elements", "damping_ratio", "stiffening", "override"} | {k.value for k in DeformationKind}
 _JOINT_KEYS = {"name", "kind", "parent", "child", "axis", "axis2", "child_axis", "child_axis2"}
-_SIM_KEYS = {"t_end", "n_out", "reltol", "abstol", "integrator"}
+_SIM_KEYS = {"t_end", "n_out", "reltol", "abstol", "integrator", "max_steps"}
 
 
 def load_model(path: str | Path) -> System:
@@ -235,10 +235,17 @@ def _table(data: dict, key: str, item: str = "") -> dict:
 
 
 def _simulation_value(key: str, value):
-    """One ``[simulation]`` entry, checked: ``n_out`` whole, ``integrator`` a known name, the rest numbers."""
+    """One ``[simulation]`` entry, checked: ``n_out`` and ``max_steps`` whole, ``integrator`` a known name,
+    the rest numbers."""
     item = f"simulation.{key}"
     if key == "n_out":
         return _whole(value, item)
+    if key == "max_steps":
+        steps = _whole(value, item)
+        if steps < 1:
+            raise ModelError(f"must be at least 1, got {steps}", item=item,
+                             fix="give the step limit per output interval, e.g. max_steps = 100000")
+        return steps
     if key == "integrator":
         if value not in INTEGRATORS:
             raise ModelError(f"unknown integrator {value!r}", item=item, fix=f"use one of: {', '.join(INTEGRATORS)}")

@@ -16,15 +16,25 @@ from symflex.model.elements import (Body, Driver, FlexibleBeam, Force, Ground, J
 INTEGRATORS = ("idas", "dopri5")
 
 
+#: Default step limit per output interval (IDAS's ``max_num_steps``; see :data:`SimulationSettings.max_steps`).
+DEFAULT_MAX_STEPS = 100000
+
+
 @dataclass(frozen=True)
 class SimulationSettings:
-    """Integrator settings a model file may carry (all optional)."""
+    """Integrator settings a model file may carry (all optional).
+
+    ``max_steps`` is the step limit per output interval; an interval longer
+    than 1/200 of the run counts as several (see :func:`symflex.simulate.simulate`),
+    so a coarse output grid does not shrink the budget of a long run.
+    """
 
     t_end: float = 1.0
     n_out: int = 201
     reltol: float = 1e-8
     abstol: float = 1e-10
     integrator: str = "idas"   # one of INTEGRATORS (see symflex.simulate.simulate)
+    max_steps: int = DEFAULT_MAX_STEPS
 
 
 @dataclass(frozen=True)

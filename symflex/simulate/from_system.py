@@ -143,7 +143,8 @@ def simulate_system(system: System, *, t_end: float | None = None, n_out: int | 
     ----------
     system : System
     t_end, n_out, reltol, abstol : optional
-        Override ``system.simulation``.
+        Override ``system.simulation`` (whose ``max_steps`` is passed as
+        ``max_num_steps`` unless given in ``options``).
     modes : int, optional
         Modes per requested deformation kind of every beam (overrides the model).
     samples : int
@@ -196,6 +197,6 @@ def simulate_system(system: System, *, t_end: float | None = None, n_out: int | 
                     n_out=sim.n_out if n_out is None else n_out,
                     reltol=sim.reltol if reltol is None else reltol,
                     abstol=sim.abstol if abstol is None else abstol,
-                    formulation=formulation, project=project, **kw)
+                    formulation=formulation, project=project, **{"max_num_steps": sim.max_steps, **kw})
     return SystemRun(system=system, eom=eom, model=model, trajectory=traj, derive_s=derived - start,
                      convert_s=converted - derived, simulate_s=time.perf_counter() - converted)

@@ -35,10 +35,13 @@ __all__ = ["IntegrationResult", "integrate_dae", "STAT_COUNTERS"]
 # IDAS counters that add up over chunks (the rest of F.stats() is per run).
 STAT_COUNTERS = ("nsteps", "nfevals", "nlinsetups", "netfails", "nniters", "nncfails")
 
+#: What the step limit is called where the user sets it.
+MAX_STEPS_NAMES = "--max-steps ([simulation] max_steps; Python: max_num_steps)"
+
 _HINTS = {
-    "IDA_TOO_MUCH_WORK": "max_num_steps steps were taken before the next output time; the solution may grow "
-                         "without bound (finite-time blow-up) - check the model, or raise max_num_steps / "
-                         "use a smaller output step",
+    "IDA_TOO_MUCH_WORK": f"raise {MAX_STEPS_NAMES} or ask for more output times (n_out); a fast or stiff "
+                         "model needs many steps, and a state that grows without bound (finite-time blow-up) "
+                         "as well - then check the model",
     "IDA_ERR_FAIL": "the error test failed repeatedly with the minimum step; the solution is probably singular "
                     "here (blow-up, impact, singular configuration) - check the model and initial values, "
                     "or try tighter tolerances",
@@ -56,7 +59,7 @@ _HINTS = {
     "NONFINITE": "the state became NaN or infinite; check the model expressions and the initial values, "
                  "or try tighter tolerances",
 }
-_GENERIC_HINT = ("try tighter tolerances, a smaller output step, more max_num_steps, "
+_GENERIC_HINT = (f"try tighter tolerances, a smaller output step, a larger {MAX_STEPS_NAMES}, "
                  "and check the initial values")
 
 
@@ -138,7 +141,8 @@ def integrate_dae(
     reltol, abstol : float
         IDAS tolerances (``abstol`` on the differential states).
     max_num_steps : int
-        IDAS step limit per output interval.
+        IDAS step limit per interval of ``t_grid`` (IDAS's ``max_num_steps``);
+        reaching it is reported as the step limit ``max_steps``, with the fix.
     n_chunks : int
         Number of integrator chunks (IDAS restarts); more chunks locate a
         failure sooner but cost restarts.
@@ -249,7 +253,7 @@ def integrate_dae(
         if ok:
             runs = [dict(F.stats())]
         else:
-            xf, zf, runs = _stepwise(make, t_grid, i0, i1, X[i0], Z[i0], p, restart)
+            xf, zf, runs = _stepwise(make, t_grid, i0, i1, X[i0], Z[i0], p, restart, int(opts["max_num_steps"]))
         X[i0 + 1:i1 + 1], Z[i0 + 1:i1 + 1] = xf, zf
         for last in runs:
             for key in STAT_COUNTERS:
@@ -260,7 +264,7 @@ def integrate_dae(
 
 
 def _stepwise(make, t_grid: np.ndarray, i0: int, i1: int, x: np.ndarray, z: np.ndarray,
-              p: np.ndarray, restart) -> tuple[np.ndarray, np.ndarray, list[dict]]:
+              p: np.ndarray, restart, max_steps: int) -> tuple[np.ndarray, np.ndarray, list[dict]]:
     """Re-run a failed chunk one output interval at a time.
 
     Restarting IDAS at every output sometimes gets past a difficult spot; if
@@ -293,6 +297,11 @@ def _stepwise(make, t_grid: np.ndarray, i0: int, i1: int, x: np.ndarray, z: np.n
             flag, err = "RESTART", io.StringIO(exc.message)
         if flag:
             message = " ".join(err.getvalue().split())
+            if flag == "IDA_TOO_MUCH_WORK":
+                # Say which limit was hit, in the words the user sets it with, before IDAS's own text.
+                message = (f"the step limit max_steps = {max_steps} per output interval was reached "
+                           f"(mean step below {(t_grid[i + 1] - t_grid[i]) / max_steps:.3g} s)"
+                           + (f"; IDAS: {message}" if message else ""))
             why = flag + (f": {message}" if message else "")
             raise SimulationError(
                 f"IDAS failed between t={t_grid[i]:.9g} and t={t_grid[i + 1]:.9g} "

@@ -46,6 +46,39 @@ def _grid(t_end: float | None, t0: float, n_out: int, t_grid: Sequence[float] | 
     return np.linspace(t0, float(t_end), int(n_out))
 
 
+#: A run is integrated on at least this many intervals (the model file's default n_out - 1):
+#: longer output intervals are split evenly (:func:`integration_grid`), so the step limit
+#: per interval gives a long run with a coarse output grid the budget of a fine one. Without
+#: it, t_end = 100 s with n_out = 3 on the flexible double pendulum (3 modes) failed after
+#: max_steps = 1e5 steps in the first 50 s interval (it takes 5.8e5 steps over the 100 s).
+MIN_INTERVALS = 200
+
+
+def integration_grid(grid: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """The grid the integrator runs on: ``grid`` with its long intervals split evenly.
+
+    An interval of length :math:`\\Delta_i` is split into
+    :math:`\\lceil \\Delta_i N / (t_{end} - t_0) \\rceil` equal parts, :math:`N` =
+    :data:`MIN_INTERVALS`; a grid whose intervals are all at most
+    :math:`(t_{end} - t_0)/N` (e.g. ``n_out >= 201`` equally spaced) is returned unchanged.
+
+    Returns
+    -------
+    fine : numpy.ndarray
+        The integration grid (contains every time of ``grid`` exactly).
+    rows : numpy.ndarray of int
+        ``fine[rows] == grid``.
+    """
+    span = float(grid[-1] - grid[0])
+    # The tolerance keeps n_out = 201 (200 intervals of span/200 up to round-off) unsplit.
+    parts = np.maximum(1, np.ceil(np.diff(grid) * (MIN_INTERVALS / span) - 1e-9)).astype(int)
+    rows = np.concatenate([[0], np.cumsum(parts)])
+    if rows[-1] == grid.size - 1:
+        return grid, rows
+    pieces = [grid[:1]] + [np.linspace(a, b, k + 1)[1:] for a, b, k in zip(grid[:-1], grid[1:], parts)]
+    return np.concatenate(pieces), rows
+
+
 def simulate(
     model: CasadiModel,
     t_end: float | None,
@@ -106,8 +139,12 @@ def simulate(
     reltol, abstol : float
         Integrator tolerances.
     max_num_steps : int
-        Step limit per output interval (IDAS); ``dopri5`` allows
-        ``max_num_steps * (n_out - 1)`` steps over the whole run.
+        Step limit per output interval (the model file's ``[simulation]
+        max_steps``). An output interval longer than :math:`(t_{end} - t_0)/200`
+        counts as several (:func:`integration_grid`: IDAS integrates on the
+        split grid), so a run has at least ``200 * max_num_steps`` steps;
+        ``dopri5`` allows ``max_num_steps`` times the number of (split)
+        intervals over the whole run.
     formulation : Formulation or str
         ``"ggl"`` (default, smallest drift) or ``"baumgarte"`` (IDAS only).
     baumgarte : (alpha, beta)
@@ -205,9 +242,13 @@ def simulate(
                                    accelerations=integrator == "idas")
     # Projection only means something with constraints; default on when there are some.
     project = bool(model.ng) if project is None else bool(project) and bool(model.ng)
+    if int(max_num_steps) < 1:
+        raise SimulationError(f"max_num_steps={max_num_steps} must be at least 1", item="max_steps",
+                              fix="give the step limit per output interval, e.g. 100000")
+    fine, rows = integration_grid(grid)
     if integrator == "dopri5":
         return _simulate_dopri5(setup, iv, grid, p, start, reltol=reltol, abstol=abstol,
-                                max_num_steps=max_num_steps, baumgarte=baumgarte,
+                                max_steps=int(max_num_steps) * (fine.size - 1), baumgarte=baumgarte,
                                 options=integrator_options, project=project)
     dae_setup = setup.dae(formulation, baumgarte)
     dae = dae_setup.dae
@@ -222,13 +263,14 @@ def simulate(
         return state(solver.solve(x[:ny], x[ny:], t, p, tol=1e-13))
 
     x0, z0 = state(iv)
-    res = integrate_dae(dae, x0, z0, grid, p, reltol=reltol, abstol=abstol, max_num_steps=max_num_steps,
+    res = integrate_dae(dae, x0, z0, fine, p, reltol=reltol, abstol=abstol, max_num_steps=max_num_steps,
                         n_chunks=n_chunks, options=integrator_options, name=model.name,
                         restart=restart if model.ng else None, algebraic_abstol=algebraic_abstol,
                         oracle=dae_setup.oracle() if compiled else None, reuse=dae_setup.reuse[bool(compiled)])
 
-    Y, YD = res.x[:, :ny], res.x[:, ny:]
-    lam = res.z[:, dae.lam_slice]
+    X, Z = (res.x, res.z) if fine is grid else (res.x[rows], res.z[rows])
+    Y, YD = X[:, :ny], X[:, ny:]
+    lam = Z[:, dae.lam_slice]
     extra: dict = {}
     raw: dict = {}
     n = grid.size
@@ -256,7 +298,7 @@ _DOPRI5_TYPES = {"proj_maxit": int, "stop_stiff": bool}
 
 
 def _simulate_dopri5(setup, iv, grid: np.ndarray, p: np.ndarray, start: float, *, reltol: float, abstol: float,
-                     max_num_steps: int, baumgarte: tuple[float, float], options: Mapping[str, Any] | None,
+                     max_steps: int, baumgarte: tuple[float, float], options: Mapping[str, Any] | None,
                      project: bool) -> Trajectory:
     """The ``integrator="dopri5"`` branch of :func:`simulate`: one call into the compiled library."""
     model = setup.model
@@ -267,7 +309,7 @@ def _simulate_dopri5(setup, iv, grid: np.ndarray, p: np.ndarray, start: float, *
                               fix=f"use only {', '.join(_DOPRI5_OPTIONS)}")
     lib = setup.explicit()
     res = lib.run(np.concatenate([iv.y, iv.yd]), grid, p, rtol=reltol, atol=abstol, baumgarte=baumgarte,
-                  max_steps=int(max_num_steps) * (grid.size - 1), project=project,
+                  max_steps=max_steps, project=project,
                   **{k: _DOPRI5_TYPES.get(k, float)(v) for k, v in options.items()})
     ny = model.ny
     Y, YD = res.x[:, :ny], res.x[:, ny:]
