@@ -13,6 +13,7 @@ from symflex.simulate.cache import model_setup
 from symflex.simulate.formulation import Formulation
 from symflex.simulate.initial import Selection, Values, consistent_initial_values
 from symflex.simulate.integrate import integrate_dae
+from symflex.simulate.limits import check_memory, doubles_per_sample, run_memory_bytes
 from symflex.simulate.model import CasadiModel
 from symflex.simulate.projection import project_samples, projection_functions
 from symflex.simulate.sampling import post_function, residual_function, residuals, sample
@@ -221,6 +222,11 @@ def simulate(
     setup = model_setup(model)
     model = setup.model
     formulation = Formulation.from_word(formulation)
+    if integrator not in INTEGRATORS:
+        raise SimulationError(f"unknown integrator {integrator!r}", item="integrator",
+                              fix=f"use one of: {', '.join(INTEGRATORS)}")
+    # Before the grid is even allocated: n_out = 1e8 killed the machine at 23.5 GB.
+    _check_run_memory(model, integrator, project, n_out if t_grid is None else np.size(t_grid))
     if t_grid is not None:
         t0 = float(np.asarray(t_grid, dtype=float).reshape(-1)[0])
     grid = _grid(t_end, float(t0), n_out, t_grid)
@@ -232,9 +238,6 @@ def simulate(
         raise SimulationError(f"has {p.size} entries for {model.np} parameters", item="p_values",
                               fix="give one value per parameter")
 
-    if integrator not in INTEGRATORS:
-        raise SimulationError(f"unknown integrator {integrator!r}", item="integrator",
-                              fix=f"use one of: {', '.join(INTEGRATORS)}")
     # dopri5's library holds the constraint functions too: its assembly calls them without CasADi.
     solver = setup.explicit_solver() if integrator == "dopri5" else setup.solver
     iv = consistent_initial_values(model, y0, yd0, fixed=fixed, fixed_speeds=fixed_speeds, t0=grid[0],
@@ -291,6 +294,23 @@ def simulate(
         wall_s=time.perf_counter() - start, formulation=formulation.value, projected=project,
         **({"position_residual_raw": raw["g"], "velocity_residual_raw": raw["gdot"]} if project else {}),
     )
+
+
+def _check_run_memory(model: CasadiModel, integrator: str, project: bool | None, n_samples) -> None:
+    """Refuse a run whose samples would not fit in memory (see :mod:`symflex.simulate.limits`)."""
+    try:
+        n = int(n_samples)
+    except (TypeError, ValueError, OverflowError):
+        return  # _grid reports a malformed n_out
+    if n < 2:
+        return
+    project = bool(model.ng) if project is None else bool(project) and bool(model.ng)
+    # The integration grid has at most MIN_INTERVALS more times than the output grid.
+    per_sample = run_memory_bytes(model, 1, integrator=integrator, project=project)
+    check_memory(per_sample * (n + MIN_INTERVALS), item="n_out", per_sample=per_sample, n_samples=n,
+                 what=f"{n} output times of {doubles_per_sample(model, integrator=integrator, project=project)} "
+                      f"doubles each ({model.ny} coordinates, {model.ng} constraints, {model.np} parameters, "
+                      f"{sum(int(v.numel()) for v in model.outputs.values())} sampled outputs) with {integrator}")
 
 
 _DOPRI5_OPTIONS = ("h0", "hmax", "proj_tol", "proj_maxit", "stop_stiff")

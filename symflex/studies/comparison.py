@@ -25,6 +25,7 @@ import numpy as np
 
 from symflex.errors import StudyError
 from symflex.model import System
+from symflex.simulate.limits import check_memory
 from symflex.studies.metrics import (CommonFrame, axis_rule, common_frame_deformation, distance_V, field_integral,
                                      quadrature_check, time_weights)
 from symflex.studies.runner import (Backend, RunCache, RunResult, RunSpec, Scenario, Variant, run_all)
@@ -223,6 +224,28 @@ def evaluate(study: ComparisonStudy, results: dict[Variant, RunResult], stiffeni
     }
 
 
+#: Doubles per output time a study keeps for one variant besides its modal coordinates: the
+#: frame (R: 3, A: 9) and, per evaluated mode set, the absolute points at the 32 axis nodes and
+#: both ends (34 x 3) and their deformation in the common frame (32 x 3).
+STUDY_DOUBLES_PER_VARIANT = 12 + 34 * 3 + 32 * 3
+#: Temporaries of the evaluation (point fields of a pair, the quadrature check at twice the
+#: nodes) on top of what is kept: counted as one more copy.
+STUDY_COPIES = 2
+
+
+def study_memory_bytes(study: ComparisonStudy) -> int:
+    r"""Estimated bytes the evaluation of ``study`` holds (before any run).
+
+    .. math:: B = 8\,c\,n_{out} \sum_{\text{variants } v} (d + n_v)
+
+    with :math:`d` = :data:`STUDY_DOUBLES_PER_VARIANT`, :math:`n_v` the
+    variant's modes and :math:`c` = :data:`STUDY_COPIES`; every run's own
+    integration is checked by :func:`symflex.simulate.simulate`.
+    """
+    per_time = sum(STUDY_DOUBLES_PER_VARIANT + v.n for s in study.stiffening for v in study.variants(s))
+    return int(8 * STUDY_COPIES * int(study.scenario.n_out) * per_time)
+
+
 def run_study(study: ComparisonStudy, cache_dir: str | Path, *, jobs: int = 1,
               backend: Backend | str = Backend.PROCESSES, progress=None) -> dict:
     """Run (or resume) every variant of ``study`` and evaluate it.
@@ -231,6 +254,13 @@ def run_study(study: ComparisonStudy, cache_dir: str | Path, *, jobs: int = 1,
     :func:`evaluate` (``"linear"`` and, when run, ``"stiffened"``), and
     ``"runs"`` (computed now / from the cache, seconds).
     """
+    # Before any derivation: a study whose samples cannot be held fails at once, not after every run.
+    need = study_memory_bytes(study)
+    check_memory(need, item="scenario.n_out", error=StudyError,
+                 what=f"the study's {study.scenario.n_out} output times over "
+                      f"{sum(len(study.variants(s)) for s in study.stiffening)} runs",
+                 per_sample=need / max(int(study.scenario.n_out), 1), n_samples=int(study.scenario.n_out),
+                 setting="Scenario.n_out", also="or fewer mode counts")
     specs = []
     for s in study.stiffening:
         specs += [RunSpec(study.system, v, study.scenario) for v in study.variants(s)]
