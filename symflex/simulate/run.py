@@ -246,7 +246,7 @@ def simulate(
     # Projection only means something with constraints; default on when there are some.
     project = bool(model.ng) if project is None else bool(project) and bool(model.ng)
     if int(max_num_steps) < 1:
-        raise SimulationError(f"max_num_steps={max_num_steps} must be at least 1", item="max_steps",
+        raise SimulationError(f"max_steps={max_num_steps} must be at least 1", item="max_steps",
                               fix="give the step limit per output interval, e.g. 100000")
     fine, rows = integration_grid(grid)
     if integrator == "dopri5":
