@@ -128,6 +128,21 @@ class System:
         """Named parameters as a dict."""
         return dict(self.parameters)
 
+    def nonconservative_items(self) -> tuple[str, ...]:
+        """The items whose forces do work that is neither in the energy :math:`T + V` nor the drivers'.
+
+        Spring dampers (``damping != 0``), the modal damping of beams with
+        elastic modes (``damping_ratio > 0``) and the applied forces (their
+        potential, if any, is not in :math:`V`). Empty: the energy changes
+        only by the work of the driver reactions
+        (:attr:`symflex.simulate.Trajectory.energy_drift_rel`).
+        """
+        items = [f"springs.{s.name}.damping" for s in self.springs if s.damping != 0]
+        items += [f"bodies.{b.name}.modes.damping_ratio" for b in self.flexible_bodies
+                  if b.modes.damping_ratio > 0 and any(n for _, n in b.modes.counts)]
+        items += [f"forces.{f.name}" for f in self.forces]
+        return tuple(items)
+
     def joints_of(self, body: str) -> tuple[Joint, ...]:
         """Joints attached to ``body`` (as parent or child)."""
         return tuple(j for j in self.joints if body in (j.parent, j.child))

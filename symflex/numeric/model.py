@@ -109,6 +109,7 @@ def casadi_model(eom: EquationsOfMotion, name: str | None = None,
         energy=energy,
         coordinate_names=eom.coordinate_names,
         outputs=outputs,
+        nonconservative=eom.system.nonconservative_items(),
     )
 
 

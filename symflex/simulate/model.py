@@ -65,6 +65,12 @@ class CasadiModel:
     constraint_names : tuple of str, optional
         One name per entry of ``g`` (e.g. ``"coupler_rocker.tx"``), used in
         error messages; empty when not known.
+    nonconservative : tuple of str, optional
+        The items whose forces in ``h`` do work that ``energy`` does not
+        contain (dampers, applied forces; see
+        :meth:`symflex.model.System.nonconservative_items`). Empty: ``energy``
+        changes only by the work of the constraint reactions, and the
+        trajectory's energy balance applies.
     """
 
     name: str
@@ -80,6 +86,7 @@ class CasadiModel:
     coordinate_names: tuple[str, ...]
     outputs: Mapping[str, casadi.SX] = field(default_factory=dict)
     constraint_names: tuple[str, ...] = ()
+    nonconservative: tuple[str, ...] = ()
 
     @property
     def ny(self) -> int:
@@ -180,5 +187,5 @@ def validate_model(model: CasadiModel) -> CasadiModel:
     return CasadiModel(
         name=model.name, y=y, yd=yd, t=t, p=p, p_values=p_values, M=M, h=h, g=g,
         energy=energy, coordinate_names=names, outputs=outputs,
-        constraint_names=constraint_names,
+        constraint_names=constraint_names, nonconservative=tuple(str(k) for k in model.nonconservative),
     )

@@ -16,7 +16,9 @@ from symflex.simulate.integrate import integrate_dae
 from symflex.simulate.limits import check_memory, doubles_per_sample, run_memory_bytes
 from symflex.simulate.model import CasadiModel
 from symflex.simulate.projection import project_samples, projection_functions
-from symflex.simulate.sampling import post_function, residual_function, residuals, sample
+from symflex.simulate.sampling import (constraint_power, constraint_power_function, is_rheonomic,
+                                      multiplier_function, multipliers, post_function, residual_function, residuals,
+                                      sample)
 from symflex.simulate.trajectory import Trajectory
 
 __all__ = ["simulate", "summary", "DEFAULT_FORMULATION"]
@@ -285,8 +287,12 @@ def simulate(
         Y, YD = proj.y, proj.yd
         extra = {"projection_iterations": proj.iterations, "projection_max_dy": proj.max_dy,
                  "projection_max_dyd": proj.max_dyd, "projection_converged": proj.converged}
+    if model.ng:
+        # From the (projected) samples themselves: IDAS's interpolated multipliers can be far off.
+        lam = multipliers(setup.mapped("kkt", n, lambda: multiplier_function(model)), Y, YD, grid, p)
     samples = sample(model, setup.mapped("post", n, lambda: post_function(model)), Y, YD, grid, p)
     return Trajectory(
+        constraint_power=_power(setup, Y, grid, p, lam), nonconservative=model.nonconservative,
         name=model.name, coordinate_names=model.coordinate_names, t=grid, y=Y, yd=YD, lam=lam,
         position_residual=samples["g"], velocity_residual=samples["gdot"], energy=samples["energy"],
         kinetic=samples["kinetic"], outputs=samples["outputs"],
@@ -294,6 +300,15 @@ def simulate(
         wall_s=time.perf_counter() - start, formulation=formulation.value, projected=project,
         **({"position_residual_raw": raw["g"], "velocity_residual_raw": raw["gdot"]} if project else {}),
     )
+
+
+def _power(setup, Y: np.ndarray, grid: np.ndarray, p: np.ndarray, lam: np.ndarray) -> np.ndarray:
+    """The drivers' power at the samples (:func:`~symflex.simulate.sampling.constraint_power`); empty without drivers."""
+    model = setup.model
+    if not is_rheonomic(model):
+        return np.empty(0)
+    f = setup.mapped("power", grid.size, lambda: constraint_power_function(model))
+    return constraint_power(f, Y, grid, p, lam)
 
 
 def _check_run_memory(model: CasadiModel, integrator: str, project: bool | None, n_samples) -> None:
@@ -341,6 +356,7 @@ def _simulate_dopri5(setup, iv, grid: np.ndarray, p: np.ndarray, start: float, *
              "stiff": bool(st["stiff"]), "integrator": "dopri5"}
     samples = lib.sample(res.x, grid, p)
     return Trajectory(
+        constraint_power=_power(setup, Y, grid, p, res.lam), nonconservative=model.nonconservative,
         name=model.name, coordinate_names=model.coordinate_names, t=grid, y=Y, yd=YD, lam=res.lam,
         position_residual=samples["g"], velocity_residual=samples["gdot"], energy=samples["energy"],
         kinetic=samples["kinetic"], outputs=samples["outputs"], stats=stats,
@@ -360,10 +376,15 @@ def summary(traj: Trajectory) -> dict:
         newton_iters, error_test_fails, newton_conv_fails, chunks, wall_s,
         max_constraint_residual, max_velocity_residual,
         max_constraint_residual_raw, max_velocity_residual_raw, projected,
-        energy_drift_rel, final`` where the residuals are those of the
-        (projected, when ``projected``) samples and the ``_raw`` ones those of
-        IDAS's interpolated samples before the projection; ``final`` maps
-        ``y`` and ``yd`` to ``{name: value}`` and ``lam`` to a list.
+        energy_drift_rel, energy_drift_note, driver_work, driver_work_quadrature,
+        final`` where the residuals are those of the (projected, when
+        ``projected``) samples and the ``_raw`` ones those of IDAS's
+        interpolated samples before the projection; ``energy_drift_rel`` is the
+        relative drift of the energy balance :math:`E - E_0 - W` with
+        :math:`W` the drivers' work (``driver_work`` at ``t_end``; ``None``
+        with ``energy_drift_note`` saying why when dampers or applied forces
+        act, see :attr:`Trajectory.energy_drift_rel`); ``final`` maps ``y``
+        and ``yd`` to ``{name: value}`` and ``lam`` to a list.
     """
     s = traj.stats
 
@@ -389,6 +410,9 @@ def summary(traj: Trajectory) -> dict:
         "max_velocity_residual_raw": traj.max_velocity_residual_raw,
         "projected": bool(traj.projected),
         "energy_drift_rel": traj.energy_drift_rel,
+        "energy_drift_note": traj.energy_drift_note,
+        "driver_work": float(traj.constraint_work[-1]),
+        "driver_work_quadrature": traj.constraint_work_quadrature,
         "final": {
             "y": {n: float(v) for n, v in zip(traj.coordinate_names, traj.y[-1])},
             "yd": {n: float(v) for n, v in zip(traj.coordinate_names, traj.yd[-1])},

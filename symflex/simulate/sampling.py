@@ -21,7 +21,8 @@ import numpy as np
 from symflex.simulate.formulation import constraint_kinematics
 from symflex.simulate.model import CasadiModel
 
-__all__ = ["residual_function", "residuals", "post_function", "sample", "post_flat_function", "flat_sizes", "split_flat"]
+__all__ = ["residual_function", "residuals", "post_function", "sample", "post_flat_function", "flat_sizes", "split_flat",
+           "is_rheonomic", "constraint_power_function", "constraint_power", "multiplier_function", "multipliers"]
 
 
 def residual_function(model: CasadiModel) -> casadi.Function:
@@ -90,3 +91,67 @@ def split_flat(model: CasadiModel, flat: np.ndarray, sizes: list[int]) -> dict:
         "g": level(cols[0]), "gdot": level(cols[1]), "energy": cols[2][:, 0].copy(), "kinetic": cols[3][:, 0].copy(),
         "outputs": {k: cols[4 + i].copy() for i, k in enumerate(model.outputs)},
     }
+
+
+def is_rheonomic(model: CasadiModel) -> bool:
+    """Whether some constraint depends on time explicitly (a driver): only those reactions do work."""
+    return bool(model.ng) and bool(casadi.depends_on(model.g, model.t))
+
+
+def constraint_power_function(model: CasadiModel) -> casadi.Function:
+    r"""``constraint_power(y, t, p, lam) -> P``, the power of the constraint reactions :math:`G^T\lambda`.
+
+    .. math::
+
+        P = \dot y^T G^T \lambda = \lambda^T G \dot y = -\lambda^T g_t
+        \qquad (G \dot y + g_t = 0)
+
+    Zero for time-independent (ideal, scleronomic) constraints; for a driver
+    :math:`g = q_d - f(t)` it is :math:`\lambda_d f'(t)`, the power the driver
+    puts into the mechanism. Written with :math:`g_t` so that it holds on the
+    velocity constraint whatever the speeds of the sample.
+    """
+    kin = constraint_kinematics(model)
+    lam = casadi.SX.sym("lam", model.ng)
+    return casadi.Function("constraint_power", [model.y, model.t, model.p, lam], [-casadi.dot(lam, kin.g_t)])
+
+
+def constraint_power(f: casadi.Function, Y: np.ndarray, t: np.ndarray, p: np.ndarray, lam: np.ndarray) -> np.ndarray:
+    """:func:`constraint_power_function` at every output time (``f`` mapped over them), shape ``(n,)``."""
+    n = t.size
+    return np.asarray(f(Y.T, t.reshape(1, -1), np.tile(p.reshape(-1, 1), (1, n)), lam.T), dtype=float).reshape(-1)
+
+
+def multiplier_function(model: CasadiModel) -> casadi.Function:
+    """``kkt(y, yd, t, p) -> (M, h, G, gamma)``: what :func:`multipliers` solves at a sample."""
+    kin = constraint_kinematics(model)
+    return casadi.Function("kkt", [model.y, model.yd, model.t, model.p], [model.M, model.h, kin.G, kin.gamma])
+
+
+def multipliers(f: casadi.Function, Y: np.ndarray, YD: np.ndarray, t: np.ndarray, p: np.ndarray) -> np.ndarray:
+    r"""The multipliers of consistent samples from the index-1 equations, shape ``(n, ng)``.
+
+    .. math::
+
+        M \ddot y = h + G^T \lambda, \quad G \ddot y + \gamma = 0
+        \;\Rightarrow\;
+        \lambda = -(G M^{-1} G^T)^{-1} (\gamma + G M^{-1} h)
+
+    (``f``: :func:`multiplier_function` mapped over the samples). IDAS's own
+    multipliers at the output times are interpolated from its step history,
+    and as algebraic states outside its error test they can be far off
+    between steps: on a fully driven arm (``lam`` = drive torque) they were
+    off by up to 1.5x of the torque, where these are exact to round-off.
+    """
+    n, ny = t.size, Y.shape[1]
+    M, h, G, gamma = (np.asarray(o, dtype=float) for o in f(Y.T, YD.T, t.reshape(1, -1),
+                                                            np.tile(p.reshape(-1, 1), (1, n))))
+    ng = gamma.shape[0]
+    # Mapped outputs come side by side: (rows, n * cols), column-major per sample.
+    M = M.reshape(ny, n, ny).transpose(1, 0, 2)
+    G = G.reshape(ng, n, ny).transpose(1, 0, 2)
+    rhs = np.concatenate([h.T[:, :, None], np.transpose(G, (0, 2, 1))], axis=2)   # (n, ny, 1 + ng)
+    sol = np.linalg.solve(M, rhs)                                                 # M^-1 [h, G^T]
+    a0, X = sol[:, :, :1], sol[:, :, 1:]
+    S = G @ X                                                                     # G M^-1 G^T
+    return -np.linalg.solve(S, gamma.T[:, :, None] + G @ a0)[:, :, 0]

@@ -8,12 +8,21 @@ from dataclasses import dataclass, field
 from typing import Any, Mapping
 
 import numpy as np
+from scipy.interpolate import CubicSpline
 
 from symflex.atomic import atomic_open
 
 __all__ = ["Trajectory"]
 
 _FORMAT = "symflex-trajectory-1"
+
+
+def _cumulative_integral(t: np.ndarray, f: np.ndarray) -> np.ndarray:
+    """:math:`\\int_{t_0}^{t_k} f\\,dt` at every sample of the cubic spline through ``(t, f)`` (not-a-knot)."""
+    if t.size < 2:
+        return np.zeros(t.size)
+    w = CubicSpline(t, f).antiderivative()(t)
+    return w - w[0]
 
 
 def _json_safe(value: Any) -> Any:
@@ -68,6 +77,14 @@ class Trajectory:
         The residuals of the integrator's interpolated samples before the
         projection (empty when not projected: then they are the residuals
         above); dopri5's velocity residual is taken after the position step.
+    constraint_power : numpy.ndarray
+        Power of the constraint reactions :math:`P = -\\lambda^T g_t` per time
+        (:func:`~symflex.simulate.sampling.constraint_power_function`: the
+        drivers' power); empty when no constraint depends on time (then it is zero).
+    nonconservative : tuple of str
+        The model's items whose work is neither in ``energy`` nor in
+        ``constraint_power`` (dampers, applied forces); the energy balance
+        does not apply when there are any.
     """
 
     name: str
@@ -87,6 +104,8 @@ class Trajectory:
     projected: bool = False
     position_residual_raw: np.ndarray = field(default_factory=lambda: np.empty(0))
     velocity_residual_raw: np.ndarray = field(default_factory=lambda: np.empty(0))
+    constraint_power: np.ndarray = field(default_factory=lambda: np.empty(0))
+    nonconservative: tuple[str, ...] = ()
 
     @property
     def max_constraint_residual(self) -> float:
@@ -121,20 +140,71 @@ class Trajectory:
         return float(np.max(self.velocity_residual)) if self.velocity_residual.size else 0.0
 
     @property
-    def energy_drift_rel(self) -> float:
-        """Relative energy drift.
+    def constraint_work(self) -> np.ndarray:
+        r"""Work of the constraint reactions since :math:`t_0` per time (the drivers' work).
+
+        .. math:: W(t_k) = \int_{t_0}^{t_k} P\,dt
+
+        of the cubic spline through the sampled power :attr:`constraint_power`
+        (fourth order in the output step); zeros when no constraint depends on time.
+        """
+        if self.constraint_power.size == 0:
+            return np.zeros(self.t.size)
+        return _cumulative_integral(self.t, self.constraint_power)
+
+    @property
+    def constraint_work_quadrature(self) -> float | None:
+        """How far :attr:`constraint_work` may be off by its quadrature: the largest difference to
+        the same rule on every second sample (that rule's error; the full grid's is ~16x smaller),
+        relative to :meth:`energy_scale`. ``None`` without constraint power or with fewer than 5 samples."""
+        if self.constraint_power.size == 0 or self.t.size < 5:
+            return None
+        half = _cumulative_integral(self.t[::2], self.constraint_power[::2])
+        return float(np.max(np.abs(self.constraint_work[::2] - half)) / self.energy_scale())
+
+    @property
+    def energy_balance(self) -> np.ndarray:
+        r"""The energy balance per time, zero on the exact solution of a model without dampers and applied forces.
+
+        .. math:: E(t) - E(t_0) - W(t)
+
+        with :math:`W` the work of the driver reactions (:attr:`constraint_work`).
+        """
+        e = self.energy
+        return e - e[0] - self.constraint_work
+
+    def energy_scale(self) -> float:
+        """:math:`\\max(|E(t_0)|, \\max_t T, \\max_t |W|)`, the scale of the relative energy measures."""
+        e, w = self.energy, self.constraint_work
+        return max(abs(float(e[0])), float(np.max(np.abs(self.kinetic))), float(np.max(np.abs(w))),
+                   np.finfo(float).tiny)
+
+    @property
+    def energy_drift_rel(self) -> float | None:
+        r"""Relative drift of the energy balance, or ``None`` where it does not apply.
 
         .. math::
 
-            \\frac{\\max_t |E(t) - E(t_0)|}{\\max(|E(t_0)|,\\ \\max_t T(t))}
+            \frac{\max_t |E(t) - E(t_0) - W(t)|}{\max(|E(t_0)|,\ \max_t T(t),\ \max_t |W(t)|)}
 
-        The kinetic energy in the scale keeps the measure meaningful when the
-        potential datum makes :math:`E(t_0)` zero. Only meaningful for
-        conservative systems (no drivers, damping or applied power).
+        :math:`W` is the work of the driver reactions (:attr:`constraint_work`,
+        zero without drivers: then this is the drift of :math:`E`). The kinetic
+        energy in the scale keeps the measure meaningful when the potential
+        datum makes :math:`E(t_0)` zero. ``None`` when dampers or applied
+        forces do work the balance does not contain (:attr:`energy_drift_note`
+        says which).
         """
-        e = self.energy
-        scale = max(abs(float(e[0])), float(np.max(np.abs(self.kinetic))), np.finfo(float).tiny)
-        return float(np.max(np.abs(e - e[0])) / scale)
+        if self.nonconservative:
+            return None
+        return float(np.max(np.abs(self.energy_balance)) / self.energy_scale())
+
+    @property
+    def energy_drift_note(self) -> str | None:
+        """Why :attr:`energy_drift_rel` does not apply (``None`` when it does)."""
+        if not self.nonconservative:
+            return None
+        return ("does not apply: " + ", ".join(self.nonconservative)
+                + " do work that is not in the energy (only the drivers' work is balanced)")
 
     def column(self, name: str) -> np.ndarray:
         """The coordinate called ``name`` over time."""
@@ -148,12 +218,14 @@ class Trajectory:
             "format": _FORMAT, "name": self.name, "coordinate_names": list(self.coordinate_names),
             "outputs": list(self.outputs), "stats": _json_safe(self.stats), "wall_s": float(self.wall_s),
             "formulation": self.formulation, "projected": bool(self.projected),
+            "nonconservative": list(self.nonconservative),
         }
         arrays = {
             "t": self.t, "y": self.y, "yd": self.yd, "lam": self.lam,
             "position_residual": self.position_residual, "velocity_residual": self.velocity_residual,
             "energy": self.energy, "kinetic": self.kinetic,
             "position_residual_raw": self.position_residual_raw, "velocity_residual_raw": self.velocity_residual_raw,
+            "constraint_power": self.constraint_power,
             **{f"output_{i}": np.asarray(self.outputs[k]) for i, k in enumerate(self.outputs)},
         }
         # A file object, not a name: np.savez would append ".npz" to a name.
@@ -175,7 +247,9 @@ class Trajectory:
                 energy=data["energy"], kinetic=data["kinetic"], outputs=outputs,
                 stats=meta["stats"], wall_s=meta["wall_s"], formulation=meta["formulation"],
                 projected=bool(meta.get("projected", False)),
-                **{k: data[k] for k in ("position_residual_raw", "velocity_residual_raw") if k in data.files},
+                nonconservative=tuple(meta.get("nonconservative", ())),
+                **{k: data[k] for k in ("position_residual_raw", "velocity_residual_raw", "constraint_power")
+                   if k in data.files},
             )
 
     def csv_header(self) -> list[str]:
