@@ -279,3 +279,69 @@ def test_dopri5_budget_counts_split_intervals():
     g = np.array([0.0, 0.05, 0.1, 1.0])
     fine, rows = integration_grid(g)
     assert list(np.diff(rows)) == [10, 10, 180] and np.array_equal(fine[rows], g)
+
+
+# -- 2. derivations too large to finish ---------------------------------------------------------
+
+
+def test_derive_500_modes_is_refused_with_its_cost(capsys):
+    line = one_line_error(*run(capsys, "derive", DP, "--modes", "500")[::2])
+    assert line.startswith(f"symflex: {DP}: --modes: deriving 502 coordinates (500 modes of 'link1')"), line
+    assert re.search(r"would take about \d+ min and build an M of ~\S+ operations \(~[\d.]+ GB\)", line), line
+    # The asymptote of the roots, beta_500 ~ 500 pi: (500 pi)^2 sqrt(50 / 2.7) = 1.06e7 rad/s.
+    assert "~1.1e+07 rad/s" in line and "--force" in line
+    fits = int(re.search(r"use at most (\d+) modes", line).group(1))
+    assert 50 <= fits < 500
+
+
+def test_model_file_mode_counts_are_checked_too(capsys, tmp_path):
+    path = tmp_path / "dp500.toml"
+    path.write_text(DP.read_text().replace("bending_y = 3", "bending_y = 500"))
+    for command in ("derive", "simulate", "generate"):
+        extra = ("--out", tmp_path / "gen") if command == "generate" else ()
+        line = one_line_error(*run(capsys, command, path, *extra)[::2])
+        assert line.startswith(f"symflex: {path}: modes: deriving 502 coordinates"), line
+    assert not (tmp_path / "gen").exists()
+
+
+def test_suggested_mode_count_is_the_largest_within_the_limit():
+    from symflex.commands.derive import with_modes
+    from symflex.eom.cost import DERIVE_LIMIT_S, check_derivation, estimate_derivation
+    from symflex.model import load_model
+
+    system = load_model(DP)
+    with pytest.raises(Exception) as info:
+        check_derivation(with_modes(system, 500))
+    fits = int(re.search(r"use at most (\d+) modes", info.value.fix).group(1))
+    assert estimate_derivation(with_modes(system, fits)).seconds <= DERIVE_LIMIT_S
+    assert estimate_derivation(with_modes(system, fits + 1)).seconds > DERIVE_LIMIT_S
+    check_derivation(with_modes(system, fits))
+
+
+@pytest.mark.parametrize("path, modes", [(DP, 20), (ROOT / "examples" / "slider_crank.toml", 20),
+                                         (ROOT / "examples" / "spatial_beam.toml", 8),
+                                         (ROOT / "examples" / "branched_tree.toml", 10)])
+def test_size_estimate_bounds_the_derived_size(path, modes):
+    """The estimated operation count of M is above the real one (CasADi n_nodes), by less than 3x."""
+    from symflex.commands.derive import n_nodes, prepare, with_modes
+    from symflex.eom.cost import estimate_derivation
+    from symflex.model import load_model
+
+    est = estimate_derivation(with_modes(load_model(path), modes))
+    prep = prepare(str(path), modes=modes)
+    cm = prep.model
+    assert est.ny == cm.ny
+    nodes = n_nodes(cm.M, cm.y, cm.t, cm.p)
+    # Measured: double pendulum 2938 (estimate 4884), slider crank 4747 (4929), spatial beam 3162 (3076...).
+    assert nodes <= est.nodes_M <= 3 * nodes, (nodes, est.nodes_M)
+
+
+def test_force_derives_above_the_limit(capsys, monkeypatch):
+    from symflex.eom import cost
+
+    monkeypatch.setattr(cost, "DERIVE_LIMIT_S", 0.1)   # below even the smallest model's estimate
+    line = one_line_error(*run(capsys, "derive", DP, "--json")[::2])
+    assert "above the limit of 0 s" in line and "even without modes the estimate is above the limit" in line, line
+    code, out, err = run(capsys, "derive", DP, "--json", "--force")
+    assert code == 0, err
+    assert json.loads(out)["ny"] == 5

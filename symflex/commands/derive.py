@@ -5,6 +5,10 @@ for the model file (mode sets by the boundary-condition rule, or as overridden
 in the file), converts them to CasADi and prints the coordinates ``y``, the
 constraints, the parameters and the operation counts (CasADi ``n_nodes``) of
 ``M`` and ``h``. ``--latex FILE`` writes the equations as LaTeX (atomically);
+A derivation whose estimated cost (:mod:`symflex.eom.cost`: the mode
+counts squared, calibrated on the examples) exceeds 120 s is refused with
+its estimated time and size and the largest mode count within the limit;
+``--force`` derives it anyway.
 ``--json`` prints one JSON document instead of the table::
 
     {"model", "source", "ny", "ng", "np", "coordinates", "constraints", "parameters",
@@ -28,6 +32,7 @@ import numpy as np
 
 from symflex.atomic import write_text
 from symflex.eom import DeriveOptions, EquationsOfMotion, derive
+from symflex.eom.cost import DERIVE_LIMIT_S, check_derivation
 from symflex.errors import ModelError
 from symflex.model import FlexibleBeam, System, load_model
 from symflex.numeric.model import casadi_model
@@ -65,7 +70,8 @@ def with_modes(system: System, n: int | None) -> System:
     return dataclasses.replace(system, bodies=tuple(bodies))
 
 
-def prepare(path: str, modes: int | None = None, bake: bool = False, samples: int = 0) -> Prepared:
+def prepare(path: str, modes: int | None = None, bake: bool = False, samples: int = 0,
+            force: bool = False) -> Prepared:
     """Load, derive and convert a model file.
 
     Parameters
@@ -79,8 +85,21 @@ def prepare(path: str, modes: int | None = None, bake: bool = False, samples: in
     samples : int
         Number of equally spaced material points per flexible body whose
         absolute positions become outputs ``"<body>.r"`` (0: none).
+    force : bool
+        Derive even when :func:`symflex.eom.cost.check_derivation` estimates
+        more than :data:`~symflex.eom.cost.DERIVE_LIMIT_S` (``--force``).
+
+    Raises
+    ------
+    ModelError
+        For a malformed file, and (without ``force``) for a derivation
+        estimated above the limit: the message says how long and how large
+        it would be and the largest mode count within the limit.
     """
     system = with_modes(load_model(path), modes)
+    if not force:
+        # Before any mode shape is computed: --modes 500 seemed to hang (about 9 min by the estimate).
+        check_derivation(system, item="--modes" if modes is not None else "modes")
     start = time.perf_counter()
     invariants = flexible_invariants(system)
     eom = derive(system, invariants, options=DeriveOptions(bake=bake))
@@ -108,7 +127,15 @@ def register(subparsers) -> None:
     p.add_argument("--modes", type=int, default=None, metavar="N",
                    help="modes per requested deformation kind of every beam (overrides the file)")
     p.add_argument("--bake", action="store_true", help="numbers instead of parameter symbols")
+    add_force_argument(p)
     p.set_defaults(func=run)
+
+
+def add_force_argument(p) -> None:
+    """``--force``: derive even a model whose estimated derivation exceeds the limit."""
+    p.add_argument("--force", action="store_true",
+                   help=f"derive even when the estimated derivation takes more than {DERIVE_LIMIT_S:.0f} s "
+                        "(many modes; see symflex.eom.cost)")
 
 
 def as_dict(prep: Prepared) -> dict:
@@ -145,7 +172,7 @@ def as_text(doc: dict) -> str:
 
 
 def run(args: argparse.Namespace) -> int:
-    prep = prepare(args.model, modes=args.modes, bake=args.bake)
+    prep = prepare(args.model, modes=args.modes, bake=args.bake, force=args.force)
     if args.latex:
         if not Path(args.latex).resolve().parent.is_dir():
             raise ModelError("the directory of the LaTeX file does not exist", source=args.latex,

@@ -32,7 +32,7 @@ from pathlib import Path
 
 import casadi
 
-from symflex.commands.derive import Prepared, prepare
+from symflex.commands.derive import Prepared, add_force_argument, prepare
 from symflex.errors import SymflexError
 from symflex.atomic import write_files_atomically
 from symflex.numeric.codegen import render_c
@@ -52,6 +52,7 @@ def register(subparsers) -> None:
     p.add_argument("--check", action="store_true",
                    help="write nothing; exit 1 if DIR does not hold exactly what would be written")
     p.add_argument("--json", action="store_true", help="print a JSON document of what was written")
+    add_force_argument(p)
     p.set_defaults(func=run)
 
 
@@ -87,7 +88,7 @@ def render(prep: Prepared) -> dict[str, bytes]:
 
 
 def run(args: argparse.Namespace) -> int:
-    prep = prepare(args.model, modes=args.modes, bake=args.bake)
+    prep = prepare(args.model, modes=args.modes, bake=args.bake, force=args.force)
     start = time.perf_counter()
     files = render(prep)
     render_s = time.perf_counter() - start

@@ -30,7 +30,7 @@ import enum
 import json
 from pathlib import Path
 
-from symflex.commands.derive import Prepared, prepare
+from symflex.commands.derive import Prepared, add_force_argument, prepare
 from symflex.errors import SimulationError
 from symflex.simulate.from_system import initial_conditions as system_initial_conditions
 from symflex.simulate import Formulation, Trajectory, simulate, summary
@@ -76,6 +76,7 @@ def register(subparsers) -> None:
     p.add_argument("--integrator", default=None, choices=list(INTEGRATORS),
                    help="idas (default) or dopri5 (explicit, the loop in compiled C; for non-stiff models); "
                         "default: [simulation] integrator")
+    add_force_argument(p)
     p.add_argument("--out", metavar="FILE", help="save the trajectory (.npz or .csv)")
     p.add_argument("--json", action="store_true",
                    help="print the JSON document (the default; kept for scripts that pass it)")
@@ -137,7 +138,7 @@ def run(args: argparse.Namespace) -> int:
     if args.out and not Path(args.out).resolve().parent.is_dir():
         raise SimulationError("the directory of the output file does not exist", source=args.out,
                               item="--out", fix="create the directory or choose another path")
-    prep = prepare(args.model, modes=args.modes, samples=args.samples)
+    prep = prepare(args.model, modes=args.modes, samples=args.samples, force=args.force)
     sim = prep.system.simulation
     try:
         traj, fallback = run_simulation(

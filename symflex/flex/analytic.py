@@ -134,6 +134,16 @@ def solve_beta(bc_pair, n: int, kind: DeformationKind = DeformationKind.BENDING_
     bar with these end conditions has an elastic root below
     :math:`\\pi/2` (sliding-pinned bending, fixed-free bar), while
     :math:`\\beta \\to 0` is the degenerate limit of the basis, not a mode.
+
+    Accuracy at high counts: the scaled boundary matrix keeps the roots at
+    full relative precision (measured 3e-16 against the asymptotes
+    :math:`(2k-1)\\pi/2`, :math:`k\\pi`, ... up to 500 modes), but a root is
+    only known to :math:`4\\varepsilon\\beta` absolutely, so the phase
+    :math:`\\beta\\xi` of the shapes and their end conditions and
+    orthogonality lose :math:`\\log_{10}\\beta` digits: measured 5e-14 at 500
+    (clamped-free) and 2e-13 at 2000 modes. The scan costs
+    :math:`\\beta_n / 0.05` determinant evaluations (2000 modes: 17 s with
+    the shapes).
     """
     if n < 0 or n > MAX_ANALYTIC_MODES:
         raise ModeError(f"{n} analytic modes requested", item="n",
