@@ -345,3 +345,151 @@ def test_force_derives_above_the_limit(capsys, monkeypatch):
     code, out, err = run(capsys, "derive", DP, "--json", "--force")
     assert code == 0, err
     assert json.loads(out)["ny"] == 5
+
+
+# -- 5. the energy balance of driven models -------------------------------------------------------
+
+#: A rigid arm (m = 2 kg, centre of mass at l = 0.4 m, J_C = 0.05 kg m^2) on a hub driven at
+#: theta = Omega t + alpha t^2 / 2 in gravity g = 9.81 m/s^2.
+ARM = """\
+name = "driven_arm"
+gravity = [0.0, -9.81, 0.0]
+
+[parameters]
+Omega = 3.0
+alpha = 2.0
+
+[[bodies]]
+name = "ground"
+type = "ground"
+points = { O = [0.0, 0.0, 0.0] }
+
+[[bodies]]
+name = "arm"
+mass = 2.0
+com = [0.4, 0.0, 0.0]
+inertia = [0.0, 0.05, 0.05]
+points = { A = [0.0, 0.0, 0.0] }
+
+[[joints]]
+name = "hub"
+kind = "revolute"
+parent = "ground.O"
+child = "arm.A"
+
+[[drivers]]
+name = "motor"
+joint = "hub"
+motion = "Omega*t + alpha*t**2/2"
+
+[simulation]
+t_end = 2.0
+n_out = 401
+"""
+ARM_M, ARM_L, ARM_JO, ARM_OMEGA, ARM_ALPHA, GRAVITY = 2.0, 0.4, 0.05 + 2.0 * 0.4**2, 3.0, 2.0, 9.81
+
+
+def arm_exact(t):
+    """Angle, drive torque and the drive's work since t = 0 of the driven arm.
+
+    The driver's reaction is the torque that turns the arm: tau = J_O theta'' + m g l cos(theta), and
+    its work is the change of kinetic and potential energy,
+    W = J_O (theta'(t)^2 - Omega^2) / 2 + m g l sin(theta).
+    """
+    theta = ARM_OMEGA * t + 0.5 * ARM_ALPHA * t**2
+    rate = ARM_OMEGA + ARM_ALPHA * t
+    torque = ARM_JO * ARM_ALPHA + ARM_M * GRAVITY * ARM_L * np.cos(theta)
+    work = 0.5 * ARM_JO * (rate**2 - ARM_OMEGA**2) + ARM_M * GRAVITY * ARM_L * np.sin(theta)
+    return theta, torque, work
+
+
+@pytest.fixture(scope="module")
+def arm_runs(tmp_path_factory):
+    from symflex.commands.derive import prepare
+    from symflex.commands.simulate import initial_conditions
+    from symflex.simulate import simulate
+
+    path = tmp_path_factory.mktemp("arm") / "arm.toml"
+    path.write_text(ARM)
+    prep = prepare(str(path))
+    kw = initial_conditions(prep)
+    kw.pop("unused")
+    return path, {i: simulate(prep.model, 2.0, n_out=401, integrator=i, **kw) for i in ("idas", "dopri5")}
+
+
+@pytest.mark.parametrize("integrator", ["idas", "dopri5"])
+def test_driver_work_matches_the_analytic_work(arm_runs, integrator):
+    traj = arm_runs[1][integrator]
+    theta, torque, work = arm_exact(traj.t)
+    assert np.max(np.abs(traj.y[:, 0] - theta)) <= 1e-12
+    # The multiplier is the drive torque (G = [1]): measured errors 5e-14 (IDAS), 3e-11 (dopri5).
+    # (IDAS's own interpolated multipliers were off by up to 10 N m on this run: a 1.5x error.)
+    assert np.max(np.abs(traj.lam[:, 0] - torque)) <= 1e-9
+    # The work of the spline quadrature on 401 samples: measured 9.5e-10 of max |W| (both).
+    assert np.max(np.abs(traj.constraint_work - work)) <= 1e-8 * np.max(np.abs(work))
+    # Balanced, the energy is kept to the quadrature: measured 9.5e-10; the plain drift of E is
+    # the whole scale (measured 1.0: E grows by the work the drive puts in).
+    assert traj.energy_drift_rel <= 1e-8
+    plain = np.max(np.abs(traj.energy - traj.energy[0])) / traj.energy_scale()
+    assert plain >= 0.5
+    # The quadrature's own estimate (every second sample): measured 1.4e-8, above the true error.
+    assert np.max(np.abs(traj.constraint_work - work)) / traj.energy_scale() <= traj.constraint_work_quadrature <= 1e-6
+    assert traj.energy_drift_note is None
+
+
+def test_summary_reports_the_balance(capsys, arm_runs):
+    code, out, err = run(capsys, "simulate", arm_runs[0], "--integrator", "dopri5")
+    assert code == 0, err
+    doc = json.loads(out)
+    assert doc["driver_work"] == pytest.approx(arm_exact(2.0)[2], rel=1e-8)
+    assert doc["energy_drift_rel"] <= 1e-8 and doc["energy_drift_note"] is None
+
+
+def test_flexible_driven_slider_crank_balance(capsys):
+    # The seed's slider crank: the crank driven at 150 rad/s, a flexible rod. E alone changes by
+    # 74 % of its scale over the two revolutions; with the driver's work it is kept to 3.3e-6
+    # (measured, IDAS and dopri5: the quadrature of the power on 401 samples, whose own estimate
+    # is 6.3e-5 for every second sample).
+    for integrator in ("idas", "dopri5"):
+        code, out, err = run(capsys, "simulate", ROOT / "examples" / "slider_crank.toml", "--integrator", integrator)
+        assert code == 0, err
+        doc = json.loads(out)
+        assert doc["energy_drift_rel"] <= 2e-5 and doc["driver_work"] > 0.1
+        assert doc["driver_work_quadrature"] <= 5e-4
+
+
+def test_balance_does_not_apply_with_dampers_or_forces(capsys, tmp_path):
+    text = DP.read_text().replace("[simulation]", textwrap.dedent("""\
+        [parameters]
+        F0 = 2.0
+
+        [[springs]]
+        name = "elbow_spring"
+        joint = "elbow"
+        stiffness = 10.0
+        damping = 0.1
+
+        [[forces]]
+        name = "push"
+        at = "link2.A"
+        components = ["0", "-F0*sin(2*pi*t)", 0]
+
+        [simulation]"""))
+    path = tmp_path / "damped.toml"
+    path.write_text(text)
+    code, out, err = run(capsys, "simulate", path, "--t-end", "0.2")
+    assert code == 0, err
+    doc = json.loads(out)
+    assert doc["energy_drift_rel"] is None
+    assert doc["energy_drift_note"].startswith("does not apply: springs.elbow_spring.damping, forces.push do work")
+    assert doc["driver_work"] == 0.0 and doc["driver_work_quadrature"] is None
+
+
+def test_balance_survives_the_trajectory_file(arm_runs, tmp_path):
+    from symflex.simulate import Trajectory
+
+    traj = arm_runs[1]["idas"]
+    traj.save_npz(tmp_path / "arm.npz")
+    back = Trajectory.load_npz(tmp_path / "arm.npz")
+    assert np.array_equal(back.constraint_power, traj.constraint_power)
+    assert back.energy_drift_rel == traj.energy_drift_rel and back.nonconservative == ()
