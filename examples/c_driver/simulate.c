@@ -55,8 +55,9 @@ int main(int argc, char** argv) {
   const double step = t_end / (double)(n_out - 1);
   for (long j = 0; j < n_out; ++j) grid[j] = (double)j * step;
   grid[n_out - 1] = t_end;
-  /* rtol, atol = rtol / 100, no step limit but 10^7, projection to 1e-12 in at most 8 Newton steps */
-  sfx_options opt = {rtol, 1e-2 * rtol, 0.0, 0.0, 10000000L, 1, 1, 1e-12, 8};
+  /* rtol, atol = rtol / 100, no step limit but 10^7, projection to 1e-12 in at most 8 Newton steps,
+   * stop when the stiffness test detects stiffness (status SFX_STIFF: use IDAS) */
+  sfx_options opt = {rtol, 1e-2 * rtol, 0.0, 0.0, 10000000L, 1, 1, 1e-12, 8, 1};
   sfx_stats stats;
   /* RAW = NULL: the residuals of the samples before their projection are not needed here. */
   int status = SIMULATE(x0, CAT(MODEL, _p_default), ab, grid, n_out, &opt, X, LAM, NULL, work, w, iw, &stats);

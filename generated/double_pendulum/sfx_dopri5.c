@@ -26,8 +26,11 @@ static const double D1 = -12715105075.0 / 11282082432.0, D3 = 87487479700.0 / 32
 
 /* Step-size control: safety factor, bounds on h_new / h, PI exponent. */
 static const double SAFE = 0.9, FAC_MIN = 0.2, FAC_MAX = 10.0, BETA = 0.04;
-/* Stiffness test: h |lambda| estimate above the stability boundary on the real axis. */
+/* Stiffness test: h |lambda| estimate above the stability boundary on the real axis;
+ * stiff after STIFF_RUN firings with fewer than NONSTIFF_RESET quiet steps between
+ * any two (Hairer's DOPRI5: 15 and 6). */
 static const double STIFF_BOUND = 3.25;
+enum { STIFF_RUN = 15, NONSTIFF_RESET = 6 };
 
 static int eval_ode(const sfx_model* m, const double* x, double t, const double* p, const double* ab,
                     double* xdot, double* lam) {
@@ -134,6 +137,7 @@ int sfx_dopri5(const sfx_model* m, const double* x0, const double* p, const doub
   const double hmax = o->hmax > 0.0 ? fmin(o->hmax, t_end - grid[0]) : t_end - grid[0];
   double t = grid[0], h, facold = 1e-4;
   int last_rejected = 0, n_nonfinite = 0, stiff_run = 0, nonstiff_run = 0, status;
+  long run_start = 0; /* attempted steps before the first firing of the current run */
 
   memcpy(x, x0, sizeof(double) * nx);
   if (has_proj && o->project_samples) {
@@ -210,8 +214,19 @@ int sfx_dopri5(const sfx_model* m, const double* x0, const double* p, const doub
       if (den > 0.0 && h * sqrt(num / den) > STIFF_BOUND) {
         s->n_stiff++;
         nonstiff_run = 0;
-        if (++stiff_run >= 15) s->stiff = 1;
-      } else if (++nonstiff_run >= 6) {
+        if (stiff_run == 0) run_start = s->n_steps - 1;
+        if (++stiff_run >= STIFF_RUN && !s->stiff) {
+          s->stiff = 1;
+          s->stiff_step = run_start;
+          s->stiff_detected_step = s->n_steps;
+          s->t_stiff = t_new;
+          /* Hairer's DOPRI5 stops here too: on a stiff problem the step stays
+           * at the stability boundary whatever the tolerance, so going on only
+           * burns steps (and max_steps is reached hours later). */
+          s->h_last = h;
+          if (o->stop_stiff) return fail(s, SFX_STIFF, t_new);
+        }
+      } else if (++nonstiff_run >= NONSTIFF_RESET) {
         stiff_run = 0;
       }
     }

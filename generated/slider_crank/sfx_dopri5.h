@@ -53,6 +53,7 @@ typedef struct {
   int project_samples; /* project every output sample                                     */
   double proj_tol;   /* Newton on g(y, t) = 0 until max|g| <= proj_tol                     */
   int proj_maxit;    /* Newton iterations per projection                                  */
+  int stop_stiff;    /* stop with SFX_STIFF when the stiffness test detects stiffness     */
 } sfx_options;
 
 enum {
@@ -62,7 +63,8 @@ enum {
   SFX_NOT_FINITE = 3,     /* a stage or the error estimate is inf / nan     */
   SFX_PROJECTION = 4,     /* Newton on the position constraints failed      */
   SFX_MODEL_ERROR = 5,    /* a model function returned non-zero             */
-  SFX_BAD_INPUT = 6       /* grid not increasing, tolerances not positive   */
+  SFX_BAD_INPUT = 6,      /* grid not increasing, tolerances not positive   */
+  SFX_STIFF = 7           /* stiffness detected (opt->stop_stiff)           */
 };
 
 typedef struct {
@@ -76,7 +78,11 @@ typedef struct {
   int proj_max_iter; /* most Newton iterations of one projection       */
   double proj_max_g; /* largest max|g| a projection started from       */
   long n_stiff;      /* accepted steps whose stiffness test fired      */
-  int stiff;         /* the test fired on 15 consecutive checks        */
+  int stiff;         /* stiffness detected: the test fired on 15 accepted steps
+                      * with fewer than 6 non-firing ones between any two */
+  long stiff_step;   /* attempted steps before the first firing of that run */
+  long stiff_detected_step; /* attempted steps when stiffness was detected */
+  double t_stiff;    /* time of the detection                          */
   int status;        /* SFX_OK or an error code                        */
   double t_fail;     /* time of the failure (status != SFX_OK)         */
   double h_last;     /* last step size                                 */
