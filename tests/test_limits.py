@@ -124,12 +124,13 @@ def test_huge_n_out_is_refused_before_allocating(capsys, sixteen_gib):
     code, _, err = run(capsys, "simulate", DP, "--n-out", "100000000")
     line = one_line_error(code, err)
     assert "n_out: 100000000 output times" in line and "limit of 8 GB" in line, line
-    # 8 n (3.5 q + 200) bytes with q = 46 doubles per sample (5 coordinates, 26 parameters):
+    # 64 MiB + 8 n (3.5 q + 200) bytes with q = 46 doubles per sample (5 coordinates, 26 parameters):
     # 2.69e11 bytes, where the kernel killed the run at 23.5 GB before.
+    per_sample = 8 * (3.5 * 46 + 200)
     need = float(re.search(r"would need about (\S+) GB", line).group(1)) * 1024**3
-    assert need == pytest.approx(8 * (100_000_000 + 200) * (3.5 * 46 + 200), rel=2e-3)
+    assert need == pytest.approx(64 * 1024**2 + (100_000_000 + 200) * per_sample, rel=2e-3)
     fits = int(re.search(r"at most (\d+) output times", line).group(1))
-    assert fits == pytest.approx(8 * 1024**3 / (8 * (3.5 * 46 + 200)), abs=300)
+    assert fits == pytest.approx((8 * 1024**3 - 64 * 1024**2) / per_sample - 200, abs=2)
 
 
 def test_model_file_n_out_is_refused_too(capsys, tmp_path, sixteen_gib):
@@ -189,20 +190,24 @@ except OSError:
     pass
 base = status("VmRSS")
 traj = simulate(prep.model, 0.05, n_out=n, integrator=integrator, **kw)
-print(status("VmHWM") - base, run_memory_bytes(prep.model, n, integrator=integrator, project=traj.projected))
+print(status("VmHWM") - base, run_memory_bytes(prep.model, n, integrator=integrator))
 """
 
 
 @pytest.mark.skipif(not Path("/proc/self/status").exists(), reason="needs /proc")
-@pytest.mark.parametrize("integrator, samples", [("idas", 0), ("dopri5", 10)])
-def test_estimate_bounds_the_measured_peak(integrator, samples):
+@pytest.mark.parametrize("integrator, model, samples", [("idas", "double_pendulum", 0),
+                                                       ("dopri5", "double_pendulum", 10),
+                                                       ("idas", "slider_crank", 0)])
+def test_estimate_bounds_the_measured_peak(integrator, model, samples):
     """The estimate is above the peak memory a run takes, and not far above it."""
-    n = 100_001
-    out = subprocess.run([sys.executable, "-c", MEASURE, integrator, str(n), str(DP), str(samples)],
+    n = 50_001
+    path = ROOT / "examples" / f"{model}.toml"
+    out = subprocess.run([sys.executable, "-c", MEASURE, integrator, str(n), str(path), str(samples)],
                          capture_output=True, text=True, check=True, timeout=120)
     measured, estimate = map(int, out.stdout.split())
-    # Measured here: IDAS 2.55e8 bytes against the estimate 2.89e8; dopri5 with 10 points per
-    # beam 1.10e8 against 1.44e8.
+    # Measured here: double pendulum, IDAS 1.28e8 bytes against the estimate 2.12e8; dopri5 with
+    # 10 points per beam 5.5e7 against 1.39e8; slider crank (closed loop, projected), IDAS 2.77e8
+    # against 3.72e8.
     assert measured <= estimate <= 4 * measured, (measured, estimate)
 
 

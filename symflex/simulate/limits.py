@@ -7,12 +7,13 @@ outputs). :func:`run_memory_bytes` estimates the peak as
 
 .. math::
 
-    B = 8\,n\,(c\,q + f), \qquad
+    B = B_0 + 8\,n\,(c\,q + f), \qquad
     q = 2 n_y + n_z + n_p + n_{proj} + (2 n_g + 4) + n_{out} + 1,
 
-with :math:`q` the doubles sampled per output time (:func:`doubles_per_sample`)
-and :math:`c`, :math:`f` measured per integrator (:data:`COPIES`,
-:data:`FIXED`). :func:`check_memory` compares it with :func:`memory_limit`,
+with :math:`q` the doubles sampled per output time (:func:`doubles_per_sample`),
+:math:`c`, :math:`f` measured per integrator (:data:`COPIES`,
+:data:`FIXED`) and :math:`B_0` what any run allocates once (:data:`BASE_BYTES`).
+:func:`check_memory` compares it with :func:`memory_limit`,
 half of the available memory (``MemAvailable`` of ``/proc/meminfo``; the
 environment variable ``SYMFLEX_MEMORY_LIMIT``, e.g. ``"4G"``, sets a fixed
 cap instead), and raises a :class:`~symflex.errors.SimulationError` naming
@@ -25,10 +26,12 @@ from __future__ import annotations
 import os
 import re
 
+import numpy as np
+
 from symflex.errors import SimulationError, SymflexError
 
-__all__ = ["COPIES", "FIXED", "MEMORY_FRACTION", "ENV_LIMIT", "available_memory", "memory_limit", "doubles_per_sample",
-           "run_memory_bytes", "check_memory", "format_bytes"]
+__all__ = ["BASE_BYTES", "COPIES", "FIXED", "MEMORY_FRACTION", "ENV_LIMIT", "available_memory", "memory_limit",
+           "doubles_per_sample", "sample_bytes", "run_memory_bytes", "check_memory", "format_bytes"]
 
 #: Fraction of the available memory one run may plan to use (the rest: the derivation, the
 #: interpreter, other processes).
@@ -47,6 +50,9 @@ ENV_LIMIT = "SYMFLEX_MEMORY_LIMIT"
 #: with 10 points q=115: 152 | 201 (the loop writes into the arrays kept).
 COPIES = {"idas": 3.5, "dopri5": 1.75}
 FIXED = {"idas": 200.0, "dopri5": 0.0}
+#: What a run allocates once whatever its length (the integrator and the maps built for its grid):
+#: measured ~40 MB on the slider crank (peak 2.77e8 bytes at n = 5e4 against 9.40e8 at 2e5).
+BASE_BYTES = 64 * 1024**2
 
 _UNITS = {"": 1, "k": 1024, "m": 1024**2, "g": 1024**3, "t": 1024**4}
 
@@ -96,33 +102,38 @@ def memory_limit() -> int | None:
     return None if avail is None else int(MEMORY_FRACTION * avail)
 
 
-def doubles_per_sample(model, *, integrator: str = "idas", project: bool = False) -> int:
+def doubles_per_sample(model, *, integrator: str = "idas") -> int:
     r"""The doubles :math:`q` a run holds per output sample (see the module docstring).
 
     :math:`2 n_y` states; :math:`n_z` algebraic states (IDAS: accelerations,
     multipliers and the GGL multipliers, :math:`n_y + 2 n_g`; dopri5: the
     multipliers and two raw residuals, :math:`n_g + 2`); :math:`n_p` for the
     parameter column every mapped CasADi call takes per sample;
-    :math:`n_{proj} = n_y^2 + 3 n_g n_y + n_g^2` for IDAS's sample projection
-    on closed loops (``M``, ``G``, :math:`M^{-1}G^T`, :math:`GM^{-1}G^T` per
-    sample); :math:`2 n_g + 4` residuals, energy and kinetic energy; the
-    entries of the sampled outputs; the time.
+    :math:`n_{proj} = n_y^2 + 3 n_g n_y + n_g^2` for IDAS on closed loops
+    (``M``, ``G``, :math:`M^{-1}G^T`, :math:`GM^{-1}G^T` per sample, in the
+    sample projection and in the multipliers solved at the samples);
+    :math:`2 n_g + 4` residuals, energy and kinetic energy; the entries of
+    the sampled outputs; the time.
     """
     ny, ng, n_p = int(model.ny), int(model.ng), int(model.np)
     n_out = sum(int(v.numel()) for v in model.outputs.values())
     nz = ng + 2 if integrator == "dopri5" else ny + 2 * ng
-    proj = ny * ny + 3 * ng * ny + ng * ng if (project and ng and integrator != "dopri5") else 0
+    proj = ny * ny + 3 * ng * ny + ng * ng if (ng and integrator != "dopri5") else 0
     return 2 * ny + nz + n_p + proj + 2 * ng + 4 + n_out + 1
 
 
-def run_memory_bytes(model, n_samples: int, *, integrator: str = "idas", project: bool = False) -> int:
+def sample_bytes(model, *, integrator: str = "idas") -> float:
+    r"""Estimated bytes of a run per output (and integration) time: :math:`8\,(c\,q + f)`."""
+    return 8.0 * (COPIES[integrator] * doubles_per_sample(model, integrator=integrator) + FIXED[integrator])
+
+
+def run_memory_bytes(model, n_samples: int, *, integrator: str = "idas") -> int:
     r"""Estimated peak bytes of a run of ``model`` with ``n_samples`` output (and integration) times.
 
-    .. math:: B = 8\,n\,(c\,q + f) \quad (c = \text{COPIES},\ f = \text{FIXED},\
-              q = \text{doubles\_per\_sample})
+    .. math:: B = B_0 + 8\,n\,(c\,q + f) \quad (B_0 = \text{BASE\_BYTES},\ c = \text{COPIES},\
+              f = \text{FIXED},\ q = \text{doubles\_per\_sample})
     """
-    q = doubles_per_sample(model, integrator=integrator, project=project)
-    return int(8 * int(n_samples) * (COPIES[integrator] * q + FIXED[integrator]))
+    return int(BASE_BYTES + int(n_samples) * sample_bytes(model, integrator=integrator))
 
 
 def check_memory(need: int, *, item: str, what: str, per_sample: float | None = None,
@@ -156,8 +167,8 @@ def check_memory(need: int, *, item: str, what: str, per_sample: float | None = 
               else f"{MEMORY_FRACTION:.0%} of the {format_bytes(available_memory() or 0)} available")
     advice = f"ask for fewer output times ({setting}), {also}"
     if per_sample and n_samples:
-        # need may count samples beyond the n asked for (the integration grid's extra times).
-        fits = max(0, int(limit // per_sample) - max(0, int(round(need / per_sample)) - int(n_samples)))
+        # need - limit bytes too many, per_sample bytes per output time.
+        fits = max(0, int(n_samples) - int(np.ceil((need - limit) / per_sample)))
         advice = f"ask for at most {fits} output times ({setting}), {also}"
     raise error(f"{what} would need about {format_bytes(need)}, more than the limit of "
                 f"{format_bytes(limit)} ({source})", item=item, fix=advice)

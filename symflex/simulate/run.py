@@ -13,7 +13,7 @@ from symflex.simulate.cache import model_setup
 from symflex.simulate.formulation import Formulation
 from symflex.simulate.initial import Selection, Values, consistent_initial_values
 from symflex.simulate.integrate import integrate_dae
-from symflex.simulate.limits import check_memory, doubles_per_sample, run_memory_bytes
+from symflex.simulate.limits import check_memory, doubles_per_sample, run_memory_bytes, sample_bytes
 from symflex.simulate.model import CasadiModel
 from symflex.simulate.projection import project_samples, projection_functions
 from symflex.simulate.sampling import (constraint_power, constraint_power_function, is_rheonomic,
@@ -228,7 +228,7 @@ def simulate(
         raise SimulationError(f"unknown integrator {integrator!r}", item="integrator",
                               fix=f"use one of: {', '.join(INTEGRATORS)}")
     # Before the grid is even allocated: n_out = 1e8 killed the machine at 23.5 GB.
-    _check_run_memory(model, integrator, project, n_out if t_grid is None else np.size(t_grid))
+    _check_run_memory(model, integrator, n_out if t_grid is None else np.size(t_grid))
     if t_grid is not None:
         t0 = float(np.asarray(t_grid, dtype=float).reshape(-1)[0])
     grid = _grid(t_end, float(t0), n_out, t_grid)
@@ -311,7 +311,7 @@ def _power(setup, Y: np.ndarray, grid: np.ndarray, p: np.ndarray, lam: np.ndarra
     return constraint_power(f, Y, grid, p, lam)
 
 
-def _check_run_memory(model: CasadiModel, integrator: str, project: bool | None, n_samples) -> None:
+def _check_run_memory(model: CasadiModel, integrator: str, n_samples) -> None:
     """Refuse a run whose samples would not fit in memory (see :mod:`symflex.simulate.limits`)."""
     try:
         n = int(n_samples)
@@ -319,11 +319,10 @@ def _check_run_memory(model: CasadiModel, integrator: str, project: bool | None,
         return  # _grid reports a malformed n_out
     if n < 2:
         return
-    project = bool(model.ng) if project is None else bool(project) and bool(model.ng)
     # The integration grid has at most MIN_INTERVALS more times than the output grid.
-    per_sample = run_memory_bytes(model, 1, integrator=integrator, project=project)
-    check_memory(per_sample * (n + MIN_INTERVALS), item="n_out", per_sample=per_sample, n_samples=n,
-                 what=f"{n} output times of {doubles_per_sample(model, integrator=integrator, project=project)} "
+    check_memory(run_memory_bytes(model, n + MIN_INTERVALS, integrator=integrator), item="n_out",
+                 per_sample=sample_bytes(model, integrator=integrator), n_samples=n,
+                 what=f"{n} output times of {doubles_per_sample(model, integrator=integrator)} "
                       f"doubles each ({model.ny} coordinates, {model.ng} constraints, {model.np} parameters, "
                       f"{sum(int(v.numel()) for v in model.outputs.values())} sampled outputs) with {integrator}")
 
