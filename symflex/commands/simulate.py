@@ -18,9 +18,15 @@ non-stiff models (few modes), where it is several times faster than IDAS.
 The formulation does not apply to it.
 
 Prints one JSON document (:func:`symflex.simulate.summary`: ``t_end, steps,
-rhs_evals, wall_s, max_constraint_residual, energy_drift_rel, final, ...``
-plus ``derive_s``, ``convert_s``); ``--out FILE.npz`` or ``FILE.csv`` saves
-the trajectory (atomically).
+rhs_evals, wall_s, max_constraint_residual, energy_drift_rel,
+energy_drift_note, driver_work, final, ...`` plus ``derive_s``,
+``convert_s``); ``--out FILE.npz`` or ``FILE.csv`` saves the trajectory
+(atomically).
+
+Refused before they start, with one line saying why and what to do: a run
+whose output samples would not fit in memory (:mod:`symflex.simulate.limits`;
+``SYMFLEX_MEMORY_LIMIT`` sets the cap) and a derivation estimated above
+120 s (:mod:`symflex.eom.cost`; ``--force``).
 """
 
 from __future__ import annotations
