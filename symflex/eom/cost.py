@@ -18,7 +18,7 @@ with constants measured on the examples (:data:`COST`), and
 :func:`check_derivation` refuses a derivation above :data:`DERIVE_LIMIT_S`
 (the command line's ``--force`` overrides it). Without it, ``symflex derive
 double_pendulum.toml --modes 500`` seemed to hang: by this model it would
-take about 5 minutes (and the analytic modes that high are of little use, see
+take about 7 minutes (and the analytic modes that high are of little use, see
 :func:`check_derivation`).
 """
 
@@ -40,19 +40,21 @@ __all__ = ["COST", "DERIVE_LIMIT_S", "DerivationEstimate", "estimate_derivation"
 #: - double_pendulum (one beam):   10: (12, 0.73 s, 1148);  20: (22, 1.19 s, 2938);  40: (42, 2.31 s, 8918);
 #:   80: (82, 6.12 s, 30478; 158 MB);  120: (122, 12.56 s, 64838; 165 MB);  200: (202, 35.3 s, 171958; 271 MB)
 #: - slider_crank (one beam, one loop): 10: (13, 0.83 s, 1652);  20: (23, 1.37 s, 4747);
-#:   40: (43, 3.70 s, 15737);  60: (63, 6.46 s, 33127);  80: (83, 9.48 s, 56917; 184 MB)
+#:   40: (43, 3.70 s, 15737);  60: (63, 6.46 s, 33127);  80: (83, 9.48 s, 56917; 184 MB);
+#:   160: (163, 38.5 s, 216077; 329 MB)
 #: - spatial_beam (one beam, two bending kinds: n_b = 2N): 5: (12, 0.78 s, 1709);  10: (22, 1.30 s, 5154);
 #:   20: (42, 2.97 s, 17669);  40: (82, 9.09 s, 65199; 171 MB)
 #: - two_loop (two beams of N modes): 5: (15, 1.06 s, 1566);  10: (25, 1.22 s, 3446);  20: (45, 2.36 s, 9581)
 #: - branched_tree, four_bar at N = 10: nodes 4128, 1652
 #:
 #: The time per node of M is 1.3-2.7e-4 s on all of them and nodes(M) ~ (4-10) n_b^2 + (60-70) n_b
-#: for large n_b. The constants below put the estimates above every measurement, the time by at
-#: most 2.0x (double pendulum, 80 modes), the nodes by at most 2.5x.
+#: for large n_b; the time grows like 0.85e-3 n_b^2 s (double pendulum) to 1.5e-3 n_b^2 s (slider
+#: crank). The constants below put the estimates above every measurement, the time by at most
+#: 2.3x (double pendulum, 80 modes; 1.2x on the slider crank at 160), the nodes by at most 2.5x.
 COST = {
     "t0_s": 0.5,             # loading, mode shapes and invariants of small sets
     "per_coordinate_s": 0.05,
-    "per_mode_squared_s": 1.2e-3,
+    "per_mode_squared_s": 1.5e-3,
     "nodes_per_mode_squared": 10.0,
     "nodes_per_mode": 100.0,
     "nodes_per_coordinate": 10.0,
@@ -62,7 +64,7 @@ COST = {
 }
 
 #: Largest estimated derivation time (CPU seconds) the command line starts without ``--force``:
-#: about 300 modes on one beam (the studies use at most 16).
+#: about 270 modes on one beam (the studies use at most 16).
 DERIVE_LIMIT_S = 120.0
 
 
