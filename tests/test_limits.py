@@ -195,19 +195,18 @@ print(status("VmHWM") - base, run_memory_bytes(prep.model, n, integrator=integra
 
 
 @pytest.mark.skipif(not Path("/proc/self/status").exists(), reason="needs /proc")
-@pytest.mark.parametrize("integrator, model, samples", [("idas", "double_pendulum", 0),
-                                                       ("dopri5", "double_pendulum", 10),
-                                                       ("idas", "slider_crank", 0)])
-def test_estimate_bounds_the_measured_peak(integrator, model, samples):
+@pytest.mark.parametrize("integrator, model, samples, n", [("idas", "double_pendulum", 0, 50_001),
+                                                          ("dopri5", "double_pendulum", 10, 50_001),
+                                                          ("idas", "slider_crank", 0, 20_001)])
+def test_estimate_bounds_the_measured_peak(integrator, model, samples, n):
     """The estimate is above the peak memory a run takes, and not far above it."""
-    n = 50_001
     path = ROOT / "examples" / f"{model}.toml"
     out = subprocess.run([sys.executable, "-c", MEASURE, integrator, str(n), str(path), str(samples)],
                          capture_output=True, text=True, check=True, timeout=120)
     measured, estimate = map(int, out.stdout.split())
     # Measured here: double pendulum, IDAS 1.28e8 bytes against the estimate 2.12e8; dopri5 with
-    # 10 points per beam 5.5e7 against 1.39e8; slider crank (closed loop, projected), IDAS 2.77e8
-    # against 3.72e8.
+    # 10 points per beam 5.5e7 against 1.39e8; slider crank (closed loop, projected; 2e4 samples,
+    # the mapped projection is slow to build), IDAS 1.07e8 against 1.89e8.
     assert measured <= estimate <= 4 * measured, (measured, estimate)
 
 
