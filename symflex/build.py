@@ -14,7 +14,6 @@ function of its module (:func:`symflex.topology.analyse`,
 
 from __future__ import annotations
 
-import dataclasses
 import time
 from dataclasses import dataclass, field
 from typing import Mapping
@@ -22,12 +21,14 @@ from typing import Mapping
 import numpy as np
 
 from symflex.boundary import BoundaryChoice, choose
+from symflex.eom.cost import check_derivation
 from symflex.eom.derive import DeriveOptions, EquationsOfMotion, derive
 from symflex.errors import ModelError
 from symflex.flex.invariants import BodyData
-from symflex.model import FlexibleBeam, System
+from symflex.model import System
+from symflex.model.system import with_modes
 from symflex.numeric.model import CasadiModel, casadi_model
-from symflex.pipeline import beam_body_data, beam_mode_sets, anchor_of
+from symflex.pipeline import anchor_of, beam_body_data, beam_mode_sets
 from symflex.topology import Topology, analyse
 
 __all__ = ["Built", "build", "with_modes"]
@@ -64,33 +65,9 @@ class Built:
     seconds: dict = field(default_factory=dict)
 
 
-def with_modes(system: System, n: int | None) -> System:
-    """``system`` with every requested deformation kind of every beam set to ``n`` modes.
-
-    ``None`` leaves the counts as they are.
-
-    Raises
-    ------
-    ModelError
-        For a negative or non-integer ``n``.
-    """
-    if n is None:
-        return system
-    if isinstance(n, bool) or int(n) != n or n < 0:
-        raise ModelError(f"modes={n!r}: the number of modes must be a whole number >= 0", source=system.source,
-                         item="--modes", fix="give 0 or more")
-    bodies = []
-    for b in system.bodies:
-        if isinstance(b, FlexibleBeam):
-            counts = tuple((kind, int(n)) for kind, _ in b.modes.counts)
-            b = dataclasses.replace(b, modes=dataclasses.replace(b.modes, counts=counts))
-        bodies.append(b)
-    return dataclasses.replace(system, bodies=tuple(bodies))
-
-
 def build(system: System, *, modes: int | None = None, samples: int = 0,
           bodies: Mapping[str, BodyData] | None = None, options: DeriveOptions = DeriveOptions(),
-          name: str | None = None) -> Built:
+          name: str | None = None, force: bool = False) -> Built:
     r"""Derive and convert ``system``: the equations
 
     .. math:: M(y)\,\ddot y = h(y, \dot y, t) + G(y)^T\lambda, \qquad g(y, t) = 0
@@ -110,10 +87,19 @@ def build(system: System, *, modes: int | None = None, samples: int = 0,
     options : DeriveOptions
     name : str, optional
         Name of the numeric model (default: the system's).
+    force : bool
+        Derive even when :func:`symflex.eom.cost.check_derivation` estimates
+        more than :data:`~symflex.eom.cost.DERIVE_LIMIT_S` (``--force``).
 
     Returns
     -------
     Built
+
+    Raises
+    ------
+    ModelError
+        Without ``force``, for a derivation estimated above the limit (the
+        message gives its time and size and the largest mode count within it).
 
     Examples
     --------
@@ -126,6 +112,8 @@ def build(system: System, *, modes: int | None = None, samples: int = 0,
         raise ModelError(f"samples={samples}: cannot be negative", source=system.source, item="--samples",
                          fix="give 0 (none) or more points per flexible body")
     system = with_modes(system, modes)
+    if not force:  # before any mode is computed: a hopeless request is refused at once
+        check_derivation(system, item="--modes" if modes is not None else "modes")
     start = time.perf_counter()
     topology = analyse(system)
     choice = None

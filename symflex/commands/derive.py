@@ -25,6 +25,7 @@ import casadi
 from symflex.atomic import write_text
 from symflex.build import Built, build
 from symflex.eom import DeriveOptions
+from symflex.eom.cost import DERIVE_LIMIT_S
 from symflex.errors import ModelError
 from symflex.model import load_model
 from symflex.planar import is_planar
@@ -45,7 +46,15 @@ def register(subparsers) -> None:
     p.add_argument("--modes", type=int, default=None, metavar="N",
                    help="modes per requested deformation kind of every beam (overrides the file)")
     p.add_argument("--bake", action="store_true", help="numbers instead of parameter symbols")
+    add_force_argument(p)
     p.set_defaults(func=run)
+
+
+def add_force_argument(p) -> None:
+    """``--force``: derive even a model whose estimated derivation exceeds the limit."""
+    p.add_argument("--force", action="store_true",
+                   help=f"derive even when the estimated derivation takes more than {DERIVE_LIMIT_S:.0f} s "
+                        "(many modes; see symflex.eom.cost)")
 
 
 def as_dict(built: Built) -> dict:
@@ -84,7 +93,8 @@ def as_text(doc: dict) -> str:
 
 
 def run(args: argparse.Namespace) -> int:
-    built = build(load_model(args.model), modes=args.modes, options=DeriveOptions(bake=args.bake))
+    built = build(load_model(args.model), modes=args.modes, options=DeriveOptions(bake=args.bake),
+                  force=args.force)
     if args.latex:
         if not Path(args.latex).resolve().parent.is_dir():
             raise ModelError("the directory of the LaTeX file does not exist", source=args.latex,

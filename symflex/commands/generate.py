@@ -33,6 +33,7 @@ from pathlib import Path
 import casadi
 
 from symflex.build import Built, build
+from symflex.commands.derive import add_force_argument
 from symflex.eom import DeriveOptions
 from symflex.model import load_model
 from symflex.errors import SymflexError
@@ -54,6 +55,7 @@ def register(subparsers) -> None:
     p.add_argument("--check", action="store_true",
                    help="write nothing; exit 1 if DIR does not hold exactly what would be written")
     p.add_argument("--json", action="store_true", help="print a JSON document of what was written")
+    add_force_argument(p)
     p.set_defaults(func=run)
 
 
@@ -89,7 +91,7 @@ def render(prep: Built) -> dict[str, bytes]:
 
 
 def run(args: argparse.Namespace) -> int:
-    prep = build(load_model(args.model), modes=args.modes, options=DeriveOptions(bake=args.bake))
+    prep = build(load_model(args.model), modes=args.modes, options=DeriveOptions(bake=args.bake), force=args.force)
     start = time.perf_counter()
     files = render(prep)
     render_s = time.perf_counter() - start

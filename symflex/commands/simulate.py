@@ -4,8 +4,8 @@ Initial values come from the model file's ``[initial]`` and
 ``[initial_speeds]`` tables (see :func:`initial_conditions` for what is held
 during the consistent initialisation: the given coordinates, the elastic
 coordinates and speeds, and without drivers the given coordinates' speeds).
-End time, output grid and tolerances come from
-``[simulation]`` unless given on the command line.
+End time, output grid, tolerances and the step limit per output interval
+(``max_steps``) come from ``[simulation]`` unless given on the command line.
 
 The formulation: ``ggl`` (stabilised index 2) by default; with cut joints
 ``auto`` first tries GGL and falls back to Baumgarte's index-1 form when IDAS
@@ -18,9 +18,15 @@ non-stiff models (few modes), where it is several times faster than IDAS.
 The formulation does not apply to it.
 
 Prints one JSON document (:func:`symflex.simulate.summary`: ``t_end, steps,
-rhs_evals, wall_s, max_constraint_residual, energy_drift_rel, final, ...``
-plus ``derive_s``, ``convert_s``); ``--out FILE.npz`` or ``FILE.csv`` saves
-the trajectory (atomically).
+rhs_evals, wall_s, max_constraint_residual, energy_drift_rel,
+energy_drift_note, driver_work, final, ...`` plus ``derive_s``,
+``convert_s``); ``--out FILE.npz`` or ``FILE.csv`` saves the trajectory
+(atomically).
+
+Refused before they start, with one line saying why and what to do: a run
+whose output samples would not fit in memory (:mod:`symflex.simulate.limits`;
+``SYMFLEX_MEMORY_LIMIT`` sets the cap) and a derivation estimated above
+120 s (:mod:`symflex.eom.cost`; ``--force``).
 """
 
 from __future__ import annotations
@@ -31,6 +37,7 @@ import json
 from pathlib import Path
 
 from symflex.build import build
+from symflex.commands.derive import add_force_argument
 from symflex.errors import SimulationError, SymflexError
 from symflex.model import load_model
 from symflex.model.system import INTEGRATORS
@@ -51,6 +58,9 @@ def register(subparsers) -> None:
     p.add_argument("model", help="model file (TOML)")
     p.add_argument("--t-end", type=float, default=None, help="end time (default: [simulation] t_end)")
     p.add_argument("--n-out", type=int, default=None, help="output times (default: [simulation] n_out)")
+    p.add_argument("--max-steps", type=int, default=None, metavar="N",
+                   help="step limit per output interval; intervals longer than 1/200 of the run count as "
+                        "several (default: [simulation] max_steps, 100000)")
     p.add_argument("--reltol", type=float, default=None)
     p.add_argument("--abstol", type=float, default=None)
     p.add_argument("--modes", type=int, default=None, metavar="N",
@@ -65,6 +75,7 @@ def register(subparsers) -> None:
     p.add_argument("--integrator", default=None, choices=list(INTEGRATORS),
                    help="idas (default) or dopri5 (explicit, the loop in compiled C; for non-stiff models); "
                         "default: [simulation] integrator")
+    add_force_argument(p)
     p.add_argument("--out", metavar="FILE", help="save the trajectory (.npz or .csv)")
     p.add_argument("--json", action="store_true",
                    help="print the JSON document (the default; kept for scripts that pass it)")
@@ -86,7 +97,7 @@ def run(args: argparse.Namespace) -> int:
     if args.out and not Path(args.out).resolve().parent.is_dir():
         raise SimulationError("the directory of the output file does not exist", source=args.out,
                               item="--out", fix="create the directory or choose another path")
-    built = build(load_model(args.model), modes=args.modes, samples=args.samples)
+    built = build(load_model(args.model), modes=args.modes, samples=args.samples, force=args.force)
     system = built.system
     if not built.model.ny:
         # bcs and derive answer such a model (an empty tree, no equations); there is nothing to integrate
@@ -97,7 +108,8 @@ def run(args: argparse.Namespace) -> int:
     try:
         traj, fallback = run_model(built.model, system, t_end=args.t_end, n_out=args.n_out, reltol=args.reltol,
                                    abstol=args.abstol, integrator=args.integrator,
-                                   formulation=FormulationChoice(args.formulation), compiled=args.compiled)
+                                   formulation=FormulationChoice(args.formulation), compiled=args.compiled,
+                                   **({} if args.max_steps is None else {"max_num_steps": args.max_steps}))
     except SymflexError as err:  # the simulation layer knows no file: name the model file
         raise (err.with_source(system.source) if err.source == "api" else err) from None
     if fmt is OutputFormat.NPZ:

@@ -41,7 +41,9 @@ import sympy
 from symflex.errors import ModelError
 from symflex.eom.composite import BodyBlock, CompositeUnsupported, assemble, step_columns
 from symflex.eom.bodyterms import BodySymbols, BodyTerms, InertiaOrder, body_terms
-from symflex.eom.frames import ConstantRotation, FrameState, Rotate, Translate, inverse_steps, skew
+from symflex.eom.latex import document
+from symflex.eom.frames import (ConstantRotation, FrameState, Rotate, Translate, inverse_steps,
+                                rotation_conditions, skew)
 from symflex.eom.parameters import ParameterTable
 from symflex.eom.stiffening import StiffeningSymbols, stiffening_terms
 from symflex.flex.invariants import BodyData
@@ -144,7 +146,6 @@ class EquationsOfMotion:
 
     def latex(self) -> str:
         """A LaTeX document of the equations in block form (see :mod:`symflex.eom.latex`)."""
-        from symflex.eom.latex import document
         return document(self)
 
 
@@ -451,7 +452,7 @@ class _Deriver:
             R = parent.A.T * child.A
             free_t, free_r = joint.kind.free_translations, joint.kind.free_rotations
             candidates = [(f"{cut}.t{'xyz'[a]}", d[a]) for a in range(3) if a not in free_t]
-            candidates += [(f"{cut}.{label}", R[i, j]) for label, (i, j) in _rotation_conditions(joint, free_r)]
+            candidates += [(f"{cut}.{label}", R[i, j]) for label, (i, j) in rotation_conditions(joint, free_r)]
             for label, expr in candidates:
                 if expr == 0:
                     continue  # identically met, e.g. out-of-plane conditions of a planar model
@@ -486,24 +487,6 @@ def _quadratic_form(M: Matrix, v: Matrix) -> sympy.Expr:
             if M[i, j] != 0:
                 terms.append(sympy.Mul(v[i], v[j], M[i, j]))
     return sympy.Add(*terms)
-
-
-def _rotation_conditions(joint: Joint, free: frozenset[int]):
-    """Entries of the relative rotation that vanish when the joint's rotations are met.
-
-    Near the identity :math:`R \\approx I + \\tilde\\theta`: ``R[1,2] = -theta_x``,
-    ``R[2,0] = -theta_y``, ``R[0,1] = -theta_z``.
-    """
-    if not free:
-        return [("rx", (1, 2)), ("ry", (2, 0)), ("rz", (0, 1))]
-    if free == {2}:
-        return [("rx", (1, 2)), ("ry", (0, 2))]
-    if free == {0, 2}:
-        return [("ry", (2, 0))]
-    if free == {0, 1, 2}:
-        return []
-    raise ModelError(f"cut joint of kind {joint.kind.value} is not supported as a loop closure",
-                     item=f"joints.{joint.name}", fix="choose another joint to cut (reorder the joints)")
 
 
 def _sym(name: str) -> str:

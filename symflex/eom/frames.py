@@ -40,6 +40,9 @@ from dataclasses import dataclass
 
 import sympy
 
+from symflex.errors import ModelError
+from symflex.model import Joint
+
 Matrix = sympy.Matrix
 
 
@@ -167,3 +170,21 @@ class FrameState:
         for step in steps:
             state = state.advance(step, y, yd)
         return state
+
+
+def rotation_conditions(joint: Joint, free: frozenset[int]):
+    """Entries of the relative rotation that vanish when the joint's rotations are met.
+
+    Near the identity :math:`R \\approx I + \\tilde\\theta`: ``R[1,2] = -theta_x``,
+    ``R[2,0] = -theta_y``, ``R[0,1] = -theta_z``.
+    """
+    if not free:
+        return [("rx", (1, 2)), ("ry", (2, 0)), ("rz", (0, 1))]
+    if free == {2}:
+        return [("rx", (1, 2)), ("ry", (0, 2))]
+    if free == {0, 2}:
+        return [("ry", (2, 0))]
+    if free == {0, 1, 2}:
+        return []
+    raise ModelError(f"cut joint of kind {joint.kind.value} is not supported as a loop closure",
+                     item=f"joints.{joint.name}", fix="choose another joint to cut (reorder the joints)")

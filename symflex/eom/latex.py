@@ -42,7 +42,9 @@ from sympy.printing.latex import LatexPrinter
 from sympy.simplify.fu import TR10i
 
 from symflex.eom.bodyterms import BodySymbols, InertiaOrder, body_terms, vex
+from symflex.eom.frames import rotation_conditions
 from symflex.model import FlexibleBeam, Ground, Motion, RigidBody
+from symflex.model.system import expression
 
 #: Expressions with more tree nodes than this are not simplified for display.
 RAW_NODES = 1500
@@ -946,8 +948,6 @@ def _point_name(body: str, point: str) -> str:
 
 def _loads(ctx: _Context) -> str:
     r"""Springs (:math:`Q_s`) and applied forces (:math:`f_{a,b}`, :math:`L_b^T f_{a,b} = J_P^T F`)."""
-    from symflex.model.system import expression
-
     system = ctx.system
     out = [r"\subsection*{4\quad Springs and applied loads}"]
     if not system.springs and not system.forces:
@@ -1009,8 +1009,6 @@ def _joint_side(ctx: _Context, body: str, point: str, frame: str | None) -> tupl
 
 
 def _constraints(ctx: _Context) -> str:
-    from symflex.eom.derive import _rotation_conditions
-
     eom, system = ctx.eom, ctx.system
     out = [r"\subsection*{6\quad Constraints $g(y, t) = 0$}"]
     if not eom.g.shape[0]:
@@ -1042,7 +1040,7 @@ def _constraints(ctx: _Context) -> str:
             if label[0] == "t":
                 block = rf"e_{label[1]}\T d_{{{J}}}"
             else:
-                (a, b), = [ij for lab, ij in _rotation_conditions(joint, joint.kind.free_rotations)
+                (a, b), = [ij for lab, ij in rotation_conditions(joint, joint.kind.free_rotations)
                            if lab == label]
                 block = rf"(R_{{{J}}})_{{{_AXES[a]}{_AXES[b]}}}"
             lines.append(rf"g_{{{i + 1}}} &= {block} \quad \text{{({_tt(name)})}}")

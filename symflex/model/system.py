@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import dataclasses
 from dataclasses import dataclass, field
 from typing import Iterable
 
@@ -16,15 +17,25 @@ from symflex.model.elements import (Body, Driver, FlexibleBeam, Force, Ground, J
 INTEGRATORS = ("idas", "dopri5")
 
 
+#: Default step limit per output interval (IDAS's ``max_num_steps``; see :data:`SimulationSettings.max_steps`).
+DEFAULT_MAX_STEPS = 100000
+
+
 @dataclass(frozen=True)
 class SimulationSettings:
-    """Integrator settings a model file may carry (all optional)."""
+    """Integrator settings a model file may carry (all optional).
+
+    ``max_steps`` is the step limit per output interval; an interval longer
+    than 1/200 of the run counts as several (see :func:`symflex.simulate.simulate`),
+    so a coarse output grid does not shrink the budget of a long run.
+    """
 
     t_end: float = 1.0
     n_out: int = 201
     reltol: float = 1e-8
     abstol: float = 1e-10
     integrator: str = "idas"   # one of INTEGRATORS (see symflex.simulate.simulate)
+    max_steps: int = DEFAULT_MAX_STEPS
 
 
 @dataclass(frozen=True)
@@ -117,6 +128,21 @@ class System:
     def parameter_values(self) -> dict[str, float]:
         """Named parameters as a dict."""
         return dict(self.parameters)
+
+    def nonconservative_items(self) -> tuple[str, ...]:
+        """The items whose forces do work that is neither in the energy :math:`T + V` nor the drivers'.
+
+        Spring dampers (``damping != 0``), the modal damping of beams with
+        elastic modes (``damping_ratio > 0``) and the applied forces (their
+        potential, if any, is not in :math:`V`). Empty: the energy changes
+        only by the work of the driver reactions
+        (:attr:`symflex.simulate.Trajectory.energy_drift_rel`).
+        """
+        items = [f"springs.{s.name}.damping" for s in self.springs if s.damping != 0]
+        items += [f"bodies.{b.name}.modes.damping_ratio" for b in self.flexible_bodies
+                  if b.modes.damping_ratio > 0 and any(n for _, n in b.modes.counts)]
+        items += [f"forces.{f.name}" for f in self.forces]
+        return tuple(items)
 
     def joints_of(self, body: str) -> tuple[Joint, ...]:
         """Joints attached to ``body`` (as parent or child)."""
@@ -244,3 +270,27 @@ def _check_expression(text: str, parameters: tuple[tuple[str, float], ...], item
 def expression(text: str, parameters: dict[str, sympy.Symbol], t: sympy.Symbol, item: str = "expression") -> sympy.Expr:
     """Parse a driver/force expression into sympy with the given symbols (whitelist parser, no eval)."""
     return parse_expression(text, parameters, item=item, t=t)
+
+
+def with_modes(system: System, n: int | None) -> System:
+    """``system`` with every requested deformation kind of every beam set to ``n`` modes.
+
+    ``None`` leaves the counts as they are.
+
+    Raises
+    ------
+    ModelError
+        For a negative or non-integer ``n``.
+    """
+    if n is None:
+        return system
+    if isinstance(n, bool) or int(n) != n or n < 0:
+        raise ModelError(f"modes={n!r}: the number of modes must be a whole number >= 0", source=system.source,
+                         item="--modes", fix="give 0 or more")
+    bodies = []
+    for b in system.bodies:
+        if isinstance(b, FlexibleBeam):
+            counts = tuple((kind, int(n)) for kind, _ in b.modes.counts)
+            b = dataclasses.replace(b, modes=dataclasses.replace(b.modes, counts=counts))
+        bodies.append(b)
+    return dataclasses.replace(system, bodies=tuple(bodies))

@@ -71,6 +71,12 @@ class CasadiModel:
         Extra post-processing expressions of ``y, yd, t, p`` (e.g. absolute
         positions of material points), each a column; sampled into the
         trajectory.
+    nonconservative : tuple of str, optional
+        The items whose forces in ``h`` do work that ``energy`` does not
+        contain (dampers, applied forces; see
+        :meth:`symflex.model.System.nonconservative_items`). Empty: ``energy``
+        changes only by the work of the constraint reactions, and the
+        trajectory's energy balance applies.
     constraint_names : tuple of str, optional
         One name per entry of ``g`` (e.g. ``"coupler_rocker.tx"``), used in
         error messages; empty when not known.
@@ -89,6 +95,7 @@ class CasadiModel:
     coordinate_names: tuple[str, ...]
     outputs: Mapping[str, casadi.SX] = field(default_factory=dict)
     constraint_names: tuple[str, ...] = ()
+    nonconservative: tuple[str, ...] = ()
 
     @property
     def ny(self) -> int:
@@ -189,7 +196,7 @@ def validate_model(model: CasadiModel) -> CasadiModel:
     return CasadiModel(
         name=model.name, y=y, yd=yd, t=t, p=p, p_values=p_values, M=M, h=h, g=g,
         energy=energy, coordinate_names=names, outputs=outputs,
-        constraint_names=constraint_names,
+        constraint_names=constraint_names, nonconservative=tuple(str(k) for k in model.nonconservative),
     )
 
 
@@ -273,6 +280,7 @@ def casadi_model(eom: EquationsOfMotion, name: str | None = None,
         coordinate_names=eom.coordinate_names,
         outputs=outputs,
         constraint_names=tuple(eom.constraint_names),
+        nonconservative=eom.system.nonconservative_items(),
     )
 
 

@@ -169,7 +169,8 @@ def run_model(model: CasadiModel, system: System, *, t_end: float | None = None,
         index-1 form when IDAS fails with GGL), ``"ggl"`` or ``"baumgarte"``.
     **options
         Further keywords of :func:`~symflex.simulate.run.simulate` (``y0``,
-        ``fixed``, ``compiled``, ``project``, ... replace the system's values).
+        ``fixed``, ``compiled``, ``project``, ``max_num_steps`` (default the
+        model's ``[simulation] max_steps``), ... replace the system's values).
 
     Returns
     -------
@@ -187,7 +188,7 @@ def run_model(model: CasadiModel, system: System, *, t_end: float | None = None,
         raise SimulationError(f"unknown integrator {integrator!r}", source=system.source, item="integrator",
                               fix=f"use one of: {', '.join(INTEGRATORS)}")
     choice = FormulationChoice.from_word(formulation)
-    kw = {**initial_conditions(system, model), **options}
+    kw = {"max_num_steps": sim.max_steps, **initial_conditions(system, model), **options}
     kw.update(n_out=sim.n_out if n_out is None else n_out, reltol=sim.reltol if reltol is None else reltol,
               abstol=sim.abstol if abstol is None else abstol)
     t_end = sim.t_end if t_end is None else t_end

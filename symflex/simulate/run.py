@@ -14,8 +14,11 @@ from symflex.simulate.formulation import Formulation
 from symflex.simulate.initial import Selection, Values, consistent_initial_values
 from symflex.simulate.integrate import integrate_dae
 from symflex.numeric.model import CasadiModel
+from symflex.simulate.limits import check_memory, doubles_per_sample, run_memory_bytes, sample_bytes
 from symflex.simulate.projection import project_samples, projection_functions
-from symflex.simulate.sampling import post_function, residual_function, residuals, sample
+from symflex.simulate.sampling import (constraint_power, constraint_power_function, is_rheonomic,
+                                      multiplier_function, multipliers, post_function, residual_function, residuals,
+                                      sample)
 from symflex.simulate.trajectory import Trajectory
 
 __all__ = ["simulate", "summary", "DEFAULT_FORMULATION"]
@@ -44,6 +47,39 @@ def _grid(t_end: float | None, t0: float, n_out: int, t_grid: Sequence[float] | 
     if int(n_out) < 2:
         raise SimulationError(f"n_out={n_out} must be at least 2", item="n_out", fix="ask for 2 or more output times")
     return np.linspace(t0, float(t_end), int(n_out))
+
+
+#: A run is integrated on at least this many intervals (the model file's default n_out - 1):
+#: longer output intervals are split evenly (:func:`integration_grid`), so the step limit
+#: per interval gives a long run with a coarse output grid the budget of a fine one. Without
+#: it, t_end = 100 s with n_out = 3 on the flexible double pendulum (3 modes) failed after
+#: max_steps = 1e5 steps in the first 50 s interval (it takes 5.8e5 steps over the 100 s).
+MIN_INTERVALS = 200
+
+
+def integration_grid(grid: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """The grid the integrator runs on: ``grid`` with its long intervals split evenly.
+
+    An interval of length :math:`\\Delta_i` is split into
+    :math:`\\lceil \\Delta_i N / (t_{end} - t_0) \\rceil` equal parts, :math:`N` =
+    :data:`MIN_INTERVALS`; a grid whose intervals are all at most
+    :math:`(t_{end} - t_0)/N` (e.g. ``n_out >= 201`` equally spaced) is returned unchanged.
+
+    Returns
+    -------
+    fine : numpy.ndarray
+        The integration grid (contains every time of ``grid`` exactly).
+    rows : numpy.ndarray of int
+        ``fine[rows] == grid``.
+    """
+    span = float(grid[-1] - grid[0])
+    # The tolerance keeps n_out = 201 (200 intervals of span/200 up to round-off) unsplit.
+    parts = np.maximum(1, np.ceil(np.diff(grid) * (MIN_INTERVALS / span) - 1e-9)).astype(int)
+    rows = np.concatenate([[0], np.cumsum(parts)])
+    if rows[-1] == grid.size - 1:
+        return grid, rows
+    pieces = [grid[:1]] + [np.linspace(a, b, k + 1)[1:] for a, b, k in zip(grid[:-1], grid[1:], parts)]
+    return np.concatenate(pieces), rows
 
 
 def simulate(
@@ -106,8 +142,12 @@ def simulate(
     reltol, abstol : float
         Integrator tolerances.
     max_num_steps : int
-        Step limit per output interval (IDAS); ``dopri5`` allows
-        ``max_num_steps * (n_out - 1)`` steps over the whole run.
+        Step limit per output interval (the model file's ``[simulation]
+        max_steps``). An output interval longer than :math:`(t_{end} - t_0)/200`
+        counts as several (:func:`integration_grid`: IDAS integrates on the
+        split grid), so a run has at least ``200 * max_num_steps`` steps;
+        ``dopri5`` allows ``max_num_steps`` times the number of (split)
+        intervals over the whole run.
     formulation : Formulation or str
         ``"ggl"`` (default, smallest drift) or ``"baumgarte"`` (IDAS only).
     baumgarte : (alpha, beta)
@@ -124,7 +164,10 @@ def simulate(
     integrator_options : mapping, optional
         Further IDAS options, passed through to ``casadi.integrator``; for
         ``dopri5``: ``h0`` (first step), ``hmax`` (largest step),
-        ``proj_tol`` (default 1e-12), ``proj_maxit`` (default 8).
+        ``proj_tol`` (default 1e-12), ``proj_maxit`` (default 8),
+        ``stop_stiff`` (default True: stop with an error naming IDAS as soon
+        as the stiffness test detects stiffness; False: run on and report it
+        in ``stats["stiff"]``).
     compiled : bool
         Let IDAS call the DAE and its Jacobian as compiled C (gcc, built once
         per model and cached, see :mod:`symflex.simulate.compiled`) instead of
@@ -156,7 +199,10 @@ def simulate(
         the whole loop in compiled C (always compiled; ``compiled`` and
         ``formulation`` do not apply). For non-stiff models: its step is
         bounded by the highest modal frequency (:math:`h \\lesssim 3.3/\\omega_{max}`);
-        ``stats["stiff"]`` reports when its stiffness test fired. With
+        when its stiffness test detects stiffness (15 steps at the stability
+        boundary) it stops with a :class:`SimulationError` naming IDAS
+        (``integrator_options={"stop_stiff": False}`` runs on and sets
+        ``stats["stiff"]``). With
         ``project`` (default on closed loops) every accepted step and every
         output sample is projected onto the constraints in C.
 
@@ -178,6 +224,11 @@ def simulate(
     setup = model_setup(model)
     model = setup.model
     formulation = Formulation.from_word(formulation)
+    if integrator not in INTEGRATORS:
+        raise SimulationError(f"unknown integrator {integrator!r}", item="integrator",
+                              fix=f"use one of: {', '.join(INTEGRATORS)}")
+    # Before the grid is even allocated: n_out = 1e8 killed the machine at 23.5 GB.
+    _check_run_memory(model, integrator, n_out if t_grid is None else np.size(t_grid))
     if t_grid is not None:
         t0 = float(np.asarray(t_grid, dtype=float).reshape(-1)[0])
     grid = _grid(t_end, float(t0), n_out, t_grid)
@@ -189,9 +240,6 @@ def simulate(
         raise SimulationError(f"has {p.size} entries for {model.np} parameters", item="p_values",
                               fix="give one value per parameter")
 
-    if integrator not in INTEGRATORS:
-        raise SimulationError(f"unknown integrator {integrator!r}", item="integrator",
-                              fix=f"use one of: {', '.join(INTEGRATORS)}")
     # dopri5's library holds the constraint functions too: its assembly calls them without CasADi.
     solver = setup.explicit_solver() if integrator == "dopri5" else setup.solver
     iv = consistent_initial_values(model, y0, yd0, fixed=fixed, fixed_speeds=fixed_speeds, t0=grid[0],
@@ -199,9 +247,13 @@ def simulate(
                                    accelerations=integrator == "idas")
     # Projection only means something with constraints; default on when there are some.
     project = bool(model.ng) if project is None else bool(project) and bool(model.ng)
+    if int(max_num_steps) < 1:
+        raise SimulationError(f"max_steps={max_num_steps} must be at least 1", item="max_steps",
+                              fix="give the step limit per output interval, e.g. 100000")
+    fine, rows = integration_grid(grid)
     if integrator == "dopri5":
         return _simulate_dopri5(setup, iv, grid, p, start, reltol=reltol, abstol=abstol,
-                                max_num_steps=max_num_steps, baumgarte=baumgarte,
+                                max_steps=int(max_num_steps) * (fine.size - 1), baumgarte=baumgarte,
                                 options=integrator_options, project=project)
     dae_setup = setup.dae(formulation, baumgarte)
     dae = dae_setup.dae
@@ -216,13 +268,14 @@ def simulate(
         return state(solver.solve(x[:ny], x[ny:], t, p, tol=1e-13))
 
     x0, z0 = state(iv)
-    res = integrate_dae(dae, x0, z0, grid, p, reltol=reltol, abstol=abstol, max_num_steps=max_num_steps,
+    res = integrate_dae(dae, x0, z0, fine, p, reltol=reltol, abstol=abstol, max_num_steps=max_num_steps,
                         n_chunks=n_chunks, options=integrator_options, name=model.name,
                         restart=restart if model.ng else None, algebraic_abstol=algebraic_abstol,
                         oracle=dae_setup.oracle() if compiled else None, reuse=dae_setup.reuse[bool(compiled)])
 
-    Y, YD = res.x[:, :ny], res.x[:, ny:]
-    lam = res.z[:, dae.lam_slice]
+    X, Z = (res.x, res.z) if fine is grid else (res.x[rows], res.z[rows])
+    Y, YD = X[:, :ny], X[:, ny:]
+    lam = Z[:, dae.lam_slice]
     extra: dict = {}
     raw: dict = {}
     n = grid.size
@@ -234,8 +287,12 @@ def simulate(
         Y, YD = proj.y, proj.yd
         extra = {"projection_iterations": proj.iterations, "projection_max_dy": proj.max_dy,
                  "projection_max_dyd": proj.max_dyd, "projection_converged": proj.converged}
+    if model.ng:
+        # From the (projected) samples themselves: IDAS's interpolated multipliers can be far off.
+        lam = multipliers(setup.mapped("kkt", n, lambda: multiplier_function(model)), Y, YD, grid, p)
     samples = sample(model, setup.mapped("post", n, lambda: post_function(model)), Y, YD, grid, p)
     return Trajectory(
+        constraint_power=_power(setup, Y, grid, p, lam), nonconservative=model.nonconservative,
         name=model.name, coordinate_names=model.coordinate_names, t=grid, y=Y, yd=YD, lam=lam,
         position_residual=samples["g"], velocity_residual=samples["gdot"], energy=samples["energy"],
         kinetic=samples["kinetic"], outputs=samples["outputs"],
@@ -245,11 +302,37 @@ def simulate(
     )
 
 
-_DOPRI5_OPTIONS = ("h0", "hmax", "proj_tol", "proj_maxit")
+def _power(setup, Y: np.ndarray, grid: np.ndarray, p: np.ndarray, lam: np.ndarray) -> np.ndarray:
+    """The drivers' power at the samples (:func:`~symflex.simulate.sampling.constraint_power`); empty without drivers."""
+    model = setup.model
+    if not is_rheonomic(model):
+        return np.empty(0)
+    f = setup.mapped("power", grid.size, lambda: constraint_power_function(model))
+    return constraint_power(f, Y, grid, p, lam)
+
+
+def _check_run_memory(model: CasadiModel, integrator: str, n_samples) -> None:
+    """Refuse a run whose samples would not fit in memory (see :mod:`symflex.simulate.limits`)."""
+    try:
+        n = int(n_samples)
+    except (TypeError, ValueError, OverflowError):
+        return  # _grid reports a malformed n_out
+    if n < 2:
+        return
+    # The integration grid has at most MIN_INTERVALS more times than the output grid.
+    check_memory(run_memory_bytes(model, n + MIN_INTERVALS, integrator=integrator), item="n_out",
+                 per_sample=sample_bytes(model, integrator=integrator), n_samples=n,
+                 what=f"{n} output times of {doubles_per_sample(model, integrator=integrator)} "
+                      f"doubles each ({model.ny} coordinates, {model.ng} constraints, {model.np} parameters, "
+                      f"{sum(int(v.numel()) for v in model.outputs.values())} sampled outputs) with {integrator}")
+
+
+_DOPRI5_OPTIONS = ("h0", "hmax", "proj_tol", "proj_maxit", "stop_stiff")
+_DOPRI5_TYPES = {"proj_maxit": int, "stop_stiff": bool}
 
 
 def _simulate_dopri5(setup, iv, grid: np.ndarray, p: np.ndarray, start: float, *, reltol: float, abstol: float,
-                     max_num_steps: int, baumgarte: tuple[float, float], options: Mapping[str, Any] | None,
+                     max_steps: int, baumgarte: tuple[float, float], options: Mapping[str, Any] | None,
                      project: bool) -> Trajectory:
     """The ``integrator="dopri5"`` branch of :func:`simulate`: one call into the compiled library."""
     model = setup.model
@@ -260,8 +343,8 @@ def _simulate_dopri5(setup, iv, grid: np.ndarray, p: np.ndarray, start: float, *
                               fix=f"use only {', '.join(_DOPRI5_OPTIONS)}")
     lib = setup.explicit()
     res = lib.run(np.concatenate([iv.y, iv.yd]), grid, p, rtol=reltol, atol=abstol, baumgarte=baumgarte,
-                  max_steps=int(max_num_steps) * (grid.size - 1), project=project,
-                  **{k: float(v) if k != "proj_maxit" else int(v) for k, v in options.items()})
+                  max_steps=max_steps, project=project,
+                  **{k: _DOPRI5_TYPES.get(k, float)(v) for k, v in options.items()})
     ny = model.ny
     Y, YD = res.x[:, :ny], res.x[:, ny:]
     st = res.stats
@@ -272,6 +355,7 @@ def _simulate_dopri5(setup, iv, grid: np.ndarray, p: np.ndarray, start: float, *
              "stiff": bool(st["stiff"]), "integrator": "dopri5"}
     samples = lib.sample(res.x, grid, p)
     return Trajectory(
+        constraint_power=_power(setup, Y, grid, p, res.lam), nonconservative=model.nonconservative,
         name=model.name, coordinate_names=model.coordinate_names, t=grid, y=Y, yd=YD, lam=res.lam,
         position_residual=samples["g"], velocity_residual=samples["gdot"], energy=samples["energy"],
         kinetic=samples["kinetic"], outputs=samples["outputs"], stats=stats,
@@ -291,10 +375,15 @@ def summary(traj: Trajectory) -> dict:
         newton_iters, error_test_fails, newton_conv_fails, chunks, wall_s,
         max_constraint_residual, max_velocity_residual,
         max_constraint_residual_raw, max_velocity_residual_raw, projected,
-        energy_drift_rel, final`` where the residuals are those of the
-        (projected, when ``projected``) samples and the ``_raw`` ones those of
-        IDAS's interpolated samples before the projection; ``final`` maps
-        ``y`` and ``yd`` to ``{name: value}`` and ``lam`` to a list.
+        energy_drift_rel, energy_drift_note, driver_work, driver_work_quadrature,
+        final`` where the residuals are those of the (projected, when
+        ``projected``) samples and the ``_raw`` ones those of IDAS's
+        interpolated samples before the projection; ``energy_drift_rel`` is the
+        relative drift of the energy balance :math:`E - E_0 - W` with
+        :math:`W` the drivers' work (``driver_work`` at ``t_end``; ``None``
+        with ``energy_drift_note`` saying why when dampers or applied forces
+        act, see :attr:`Trajectory.energy_drift_rel`); ``final`` maps ``y``
+        and ``yd`` to ``{name: value}`` and ``lam`` to a list.
     """
     s = traj.stats
 
@@ -320,6 +409,9 @@ def summary(traj: Trajectory) -> dict:
         "max_velocity_residual_raw": traj.max_velocity_residual_raw,
         "projected": bool(traj.projected),
         "energy_drift_rel": traj.energy_drift_rel,
+        "energy_drift_note": traj.energy_drift_note,
+        "driver_work": float(traj.constraint_work[-1]),
+        "driver_work_quadrature": traj.constraint_work_quadrature,
         "final": {
             "y": {n: float(v) for n, v in zip(traj.coordinate_names, traj.y[-1])},
             "yd": {n: float(v) for n, v in zip(traj.coordinate_names, traj.yd[-1])},
