@@ -150,7 +150,7 @@ def test_environment_cap(capsys, monkeypatch):
 
 def test_study_n_out_is_refused_before_any_run(tmp_path, sixteen_gib):
     from symflex.studies.comparison import run_study
-    from symflex.studies.seed import study
+    from symflex.studies.heckmann2010 import study
 
     st = study("double-pendulum", (1, 2))
     huge = dataclasses.replace(st, scenario=dataclasses.replace(st.scenario, n_out=100_000_000))
