@@ -1,0 +1,118 @@
+"""One model, three backends: the helper of tests/test_loads_physics.py.
+
+A :class:`Bench` derives a :class:`~symflex.model.System` once and runs it
+through
+
+* ``"idas"``: :func:`symflex.simulate.simulate` (IDAS on CasADi),
+* ``"dopri5"``: ``simulate(..., integrator="dopri5")`` (the compiled C loop,
+  in-process through ctypes),
+* ``"c_export"``: the files ``symflex generate`` writes
+  (:func:`symflex.commands.generate.render`), compiled with
+  ``examples/c_driver/simulate.c`` into a stand-alone program and run as a
+  subprocess; its states are read back from its ``%.17g`` output,
+
+so a load that one backend drops or mis-signs shows up as a disagreement with
+the test's independent answer on that backend alone.
+"""
+
+from __future__ import annotations
+
+import shutil
+import subprocess
+from dataclasses import dataclass, field
+from pathlib import Path
+
+import numpy as np
+
+from symflex.commands.derive import Prepared
+from symflex.commands.generate import render
+from symflex.eom import derive
+from symflex.model import System
+from symflex.numeric.model import casadi_model
+from symflex.simulate import simulate
+
+ROOT = Path(__file__).resolve().parents[1]
+SIMULATE_C = ROOT / "examples" / "c_driver" / "simulate.c"
+BACKENDS = ("idas", "dopri5", "c_export")
+HAVE_GCC = shutil.which("gcc") is not None
+
+
+@dataclass(frozen=True)
+class Run:
+    """States of one backend on the output grid: ``t`` (n,), ``y`` and ``yd`` (n, ny)."""
+
+    backend: str
+    t: np.ndarray
+    y: np.ndarray
+    yd: np.ndarray
+
+
+@dataclass
+class Bench:
+    """A system derived once, with its exported C simulator built on first use.
+
+    Attributes
+    ----------
+    system : System
+    eom : symflex.eom.EquationsOfMotion
+    model : symflex.simulate.CasadiModel
+    workdir : Path
+        Where the exported C files and the program go.
+    """
+
+    system: System
+    eom: object
+    model: object
+    workdir: Path
+    _exe: Path | None = field(default=None, repr=False)
+
+    @classmethod
+    def of(cls, system: System, workdir: Path) -> "Bench":
+        eom = derive(system)
+        return cls(system, eom, casadi_model(eom), Path(workdir))
+
+    @property
+    def p(self) -> dict:
+        """Parameter symbol -> value, to evaluate the sympy equations numerically."""
+        return dict(zip(self.eom.p, (float(v) for v in self.eom.p_values)))
+
+    def exported_simulator(self) -> Path:
+        """Write what ``symflex generate`` writes and build ``examples/c_driver/simulate.c`` against it."""
+        if self._exe is None:
+            name = self.model.name
+            out = self.workdir / name
+            out.mkdir(parents=True, exist_ok=True)
+            for fname, data in render(Prepared(self.system, self.eom, self.model, 0.0, 0.0)).items():
+                (out / fname).write_bytes(data)
+            exe = out / f"sim_{name}"
+            cmd = ["gcc", "-O2", "-Wall", f"-I{out}", "-include", f"{name}_simulate.h", "-include",
+                   f"{name}_data.h", f"-DMODEL={name}", f"-DMODEL_UP={name.upper()}", str(SIMULATE_C),
+                   str(out / f"{name}_simulate.c"), str(out / f"{name}_sim.c"), str(out / "sfx_dopri5.c"),
+                   "-o", str(exe), "-lm"]
+            build = subprocess.run(cmd, capture_output=True, text=True)
+            assert build.returncode == 0, build.stderr
+            self._exe = exe
+        return self._exe
+
+    def run(self, backend: str, t_end: float, n_out: int, y0, yd0, rtol: float = 1e-11) -> Run:
+        """Integrate from the state ``(y0, yd0)`` (taken as it is) to ``t_end`` on ``n_out`` equal samples.
+
+        ``abstol`` is ``rtol / 100`` on every backend (what the exported
+        program uses).
+        """
+        ny = self.model.ny
+        y0 = np.asarray(y0, float).reshape(ny)
+        yd0 = np.asarray(yd0, float).reshape(ny)
+        if backend in ("idas", "dopri5"):
+            traj = simulate(self.model, t_end, y0=y0, yd0=yd0, fixed=range(ny), fixed_speeds=range(ny),
+                            n_out=n_out, reltol=rtol, abstol=rtol * 1e-2, integrator=backend)
+            return Run(backend, traj.t, traj.y, traj.yd)
+        assert backend == "c_export", backend
+        exe = self.exported_simulator()
+        res = subprocess.run([str(exe), repr(float(t_end)), str(int(n_out)), repr(float(rtol)),
+                              *(repr(float(v)) for v in np.concatenate([y0, yd0]))],
+                             capture_output=True, text=True)
+        assert res.returncode == 0, res.stderr
+        rows = np.array([line.split() for line in res.stdout.splitlines()], float)
+        assert rows.shape == (n_out, 1 + 2 * ny), rows.shape
+        return Run(backend, rows[:, 0], rows[:, 1:1 + ny], rows[:, 1 + ny:])

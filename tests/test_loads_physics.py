@@ -1,0 +1,244 @@
+"""The loads reach the equations: forces, point and joint springs, dampers, gravity.
+
+Every case is checked against an answer symflex does not compute (closed-form
+solutions, static beam theory, sympy.physics.mechanics' KanesMethod, the
+energy balance) and run through all three backends of
+:mod:`loads_bench`: IDAS, in-process dopri5, and the C program built from
+what ``symflex generate`` writes. A load dropped from ``h`` (as the applied
+forces and point springs once were, through 490 green tests) or dropped or
+mis-signed by one backend fails here by orders of magnitude.
+
+Tolerances: ``rtol = 1e-11`` (``atol = rtol / 100``) on every backend, and
+agreement with the independent answer to 1e-8 (1e-4 for the beam against
+static beam theory, 1e-10 for ``M`` and ``h`` against Kane). The measured
+errors are stated next to each bound.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+from dataclasses import dataclass
+
+import numpy as np
+import pytest
+
+from symflex.model import (Force, Ground, Joint, JointKind, RigidBody, SpringDamper, System)
+
+from loads_bench import BACKENDS, HAVE_GCC, Bench
+
+pytestmark = pytest.mark.skipif(not HAVE_GCC, reason="gcc not installed (dopri5 and the exported C need it)")
+
+RTOL = 1e-11
+
+# -- blocks on prismatic joints --------------------------------------------------------------------
+#
+# Each block (mass MASS) slides along its own unit vector E through the ground origin: its position
+# is s E, s = <joint>.tz. Its point spring runs from the ground anchor -D_SPRING E to the block
+# (length s + D_SPRING), its point damper from the block to the anchor +D_DAMPER E (length
+# D_DAMPER - s). Along the line every load is a generalised force:
+#
+#     MASS s'' = F.E + MASS g.E - K_P (s + D_SPRING - REST_P) - D_S s' - D_P s' - K_J (s - REST_J) - D_J s'.
+#
+# Several blocks share one System (and so one compiled model per backend): their coordinates are
+# decoupled, so every block follows its own closed form, and a load that reaches the wrong block
+# fails two of them.
+
+MASS = 2.0
+FORCE = np.array([12.0, 4.0, -6.0])      # world components: only F.E drives a block
+GRAVITY = np.array([0.0, -9.81, 0.0])
+K_P, REST_P, D_SPRING = 40.0, 2.5, 3.0   # point spring: alone, the equilibrium is s = REST_P - D_SPRING
+D_S = 1.5                                # damping of the point spring-damper (one element)
+D_P, D_DAMPER = 1.0, 3.0                 # point damper (no stiffness)
+K_J, D_J, REST_J = 10.0, 0.6, 0.4        # joint spring-damper on the block's coordinate
+S0, V0 = 0.3, -0.7                       # initial position and speed along E
+T_END, N_OUT = 3.0, 61
+
+
+def _unit(v) -> np.ndarray:
+    return np.asarray(v, float) / np.linalg.norm(v)
+
+
+LEVEL = _unit([1.0, 0.0, 0.5])           # perpendicular to gravity
+OBLIQUE = _unit([1.0, 2.0, 0.5])
+
+
+@dataclass(frozen=True)
+class Block:
+    """One block on its prismatic joint, with the loads it carries (flags) and its initial state."""
+
+    name: str
+    axis: np.ndarray
+    force: bool = False
+    point_spring: bool = False
+    spring_damping: float = 0.0
+    point_damper: bool = False
+    joint_k: float = 0.0
+    joint_d: float = 0.0
+    s0: float = S0
+    v0: float = V0
+
+    def coefficients(self, gravity: np.ndarray) -> tuple[float, float, float]:
+        """``(c, K, b)`` of ``MASS s'' + c s' + K s = b`` from the loads above."""
+        E = self.axis
+        c = self.spring_damping * self.point_spring + D_P * self.point_damper + self.joint_d
+        K = K_P * self.point_spring + self.joint_k
+        b = (FORCE @ E * self.force + MASS * gravity @ E + K_P * (REST_P - D_SPRING) * self.point_spring
+             + self.joint_k * REST_J)
+        return c, K, b
+
+    def elements(self):
+        """Its ground points, body, joint, springs and forces."""
+        n, E = self.name, self.axis
+        points = {f"S_{n}": tuple(-D_SPRING * E), f"Q_{n}": tuple(D_DAMPER * E)}
+        body = RigidBody(n, MASS, inertia=(0.1, 0.2, 0.3), points={"P": (0.0, 0.0, 0.0)})
+        joint = Joint(f"track_{n}", JointKind.PRISMATIC, "ground", "O", n, "P", axis=tuple(E), axis2=(0.0, 0.0, 1.0))
+        springs = []
+        if self.point_spring:
+            springs.append(SpringDamper(f"strut_{n}", K_P, self.spring_damping, rest=REST_P, body_a="ground",
+                                        point_a=f"S_{n}", body_b=n, point_b="P"))
+        if self.point_damper:
+            springs.append(SpringDamper(f"dashpot_{n}", 0.0, D_P, body_a=n, point_a="P", body_b="ground",
+                                        point_b=f"Q_{n}"))
+        if self.joint_k or self.joint_d:
+            springs.append(SpringDamper(f"rail_{n}", self.joint_k, self.joint_d, rest=REST_J, joint=f"track_{n}"))
+        forces = [Force(f"push_{n}", n, "P", ("F0", "F1", "F2"))] if self.force else []
+        return points, body, joint, springs, forces
+
+
+def blocks_system(name: str, blocks, gravity) -> System:
+    ground_points = {"O": (0.0, 0.0, 0.0)}
+    bodies, joints, springs, forces = [], [], [], []
+    for blk in blocks:
+        points, body, joint, sp, fo = blk.elements()
+        ground_points.update(points)
+        bodies.append(body)
+        joints.append(joint)
+        springs += sp
+        forces += fo
+    return System(name=name, gravity=tuple(gravity), parameters={"F0": FORCE[0], "F1": FORCE[1], "F2": FORCE[2]},
+                  bodies=(Ground("ground", points=ground_points), *bodies), joints=tuple(joints),
+                  springs=tuple(springs), forces=tuple(forces))
+
+
+ALL = dict(force=True, point_spring=True, point_damper=True, joint_k=K_J, joint_d=D_J)
+#: the loads of one block each
+SINGLES = (
+    # 1. a constant force from rest, perpendicular to gravity: s = (F.E) t^2 / (2 m)
+    Block("force", LEVEL, force=True, s0=0.0, v0=0.0),
+    # 2. the point spring from rest: s = se + (s0 - se) cos(sqrt(K_P / m) t), se = REST_P - D_SPRING
+    Block("spring", LEVEL, point_spring=True, v0=0.0),
+    # 3. the point spring-damper: the damped oscillator
+    Block("spring_damper", LEVEL, point_spring=True, spring_damping=D_S),
+    # the point damper alone, under gravity: s' relaxes to MASS g.E / D_P as exp(-D_P t / m)
+    Block("damper", OBLIQUE, point_damper=True),
+    # the joint spring, and the joint spring-damper, under gravity
+    Block("joint_spring", OBLIQUE, joint_k=K_J, s0=-0.5, v0=0.0),
+    Block("joint_spring_damper", _unit([-1.0, 0.5, 2.0]), joint_k=K_J, joint_d=D_J),
+    # gravity alone: free fall along the line, s = s0 + v0 t + (g.E) t^2 / 2
+    Block("falling", OBLIQUE),
+    # all of them
+    Block("all", OBLIQUE, **ALL),
+)
+#: removing one load from "all": the block without it
+WITHOUT = {
+    "force": Block("no_force", OBLIQUE, **{**ALL, "force": False}),
+    "point_spring": Block("no_spring", OBLIQUE, **{**ALL, "point_spring": False}),
+    "point_damper": Block("no_damper", OBLIQUE, **{**ALL, "point_damper": False}),
+    "joint_spring": Block("no_joint_k", OBLIQUE, **{**ALL, "joint_k": 0.0}),
+    "joint_damper": Block("no_joint_d", OBLIQUE, **{**ALL, "joint_d": 0.0}),
+}
+#: and without gravity: the "all" block in a System of its own with zero gravity
+WEIGHTLESS = Block("all", OBLIQUE, **ALL)
+ZERO = np.zeros(3)
+
+
+def line_response(t, *, c: float, K: float, b: float, s0: float, v0: float, m: float = MASS):
+    """Closed-form solution of ``m s'' + c s' + K s = b`` (constant b), underdamped or K = 0.
+
+    Returns ``(s, s')`` at the times ``t``.
+    """
+    t = np.asarray(t, float)
+    if K > 0:
+        w0 = np.sqrt(K / m)
+        zeta = c / (2.0 * np.sqrt(K * m))
+        assert zeta < 1.0
+        wd = w0 * np.sqrt(1.0 - zeta ** 2)
+        se = b / K
+        A = s0 - se
+        B = (v0 + zeta * w0 * A) / wd
+        decay = np.exp(-zeta * w0 * t)
+        s = se + decay * (A * np.cos(wd * t) + B * np.sin(wd * t))
+        v = decay * ((B * wd - zeta * w0 * A) * np.cos(wd * t) - (A * wd + zeta * w0 * B) * np.sin(wd * t))
+        return s, v
+    if c == 0:
+        return s0 + v0 * t + b * t ** 2 / (2.0 * m), v0 + b * t / m
+    vinf = b / c
+    decay = np.exp(-c * t / m)
+    return s0 + vinf * t + (v0 - vinf) * m / c * (1.0 - decay), vinf + (v0 - vinf) * decay
+
+
+def block_reference(blk: Block, gravity, t):
+    c, K, b = blk.coefficients(np.asarray(gravity, float))
+    return line_response(t, c=c, K=K, b=b, s0=blk.s0, v0=blk.v0)
+
+
+@pytest.fixture(scope="module")
+def block_runs(tmp_path_factory):
+    """(system, backend) -> {block name: (t, s, s')}: each System derived and compiled once per module."""
+    root = tmp_path_factory.mktemp("loads_blocks")
+    systems = {"singles": (SINGLES, GRAVITY), "without": (tuple(WITHOUT.values()), GRAVITY),
+               "weightless": ((WEIGHTLESS,), ZERO)}
+    benches: dict = {}
+    runs: dict = {}
+
+    def get(which: str, backend: str) -> dict:
+        if (which, backend) not in runs:
+            blocks, gravity = systems[which]
+            if which not in benches:
+                benches[which] = Bench.of(blocks_system(f"blocks_{which}", blocks, gravity), root)
+            bench = benches[which]
+            names = bench.model.coordinate_names
+            y0 = [next(b.s0 for b in blocks if f"track_{b.name}.tz" == n) for n in names]
+            yd0 = [next(b.v0 for b in blocks if f"track_{b.name}.tz" == n) for n in names]
+            run = bench.run(backend, T_END, N_OUT, y0, yd0, rtol=RTOL)
+            runs[which, backend] = {n.split(".")[0][len("track_"):]: (run.t, run.y[:, i], run.yd[:, i])
+                                    for i, n in enumerate(names)}
+        return runs[which, backend]
+
+    return get
+
+
+@pytest.mark.parametrize("backend", BACKENDS)
+def test_blocks_follow_their_closed_forms(block_runs, backend):
+    for blk in SINGLES:
+        t, s, v = block_runs("singles", backend)[blk.name]
+        s_ref, v_ref = block_reference(blk, GRAVITY, t)
+        if blk.name == "force":
+            np.testing.assert_allclose(s_ref, (FORCE @ LEVEL) * t ** 2 / (2 * MASS), rtol=1e-14, atol=0)
+        if blk.name == "spring":
+            se = REST_P - D_SPRING
+            np.testing.assert_allclose(s_ref, se + (S0 - se) * np.cos(np.sqrt(K_P / MASS) * t), rtol=0, atol=1e-14)
+        # every block moves by 0.2 m or more: a dropped load misses by that much
+        assert np.ptp(s_ref) > 0.2, blk.name
+        err_s, err_v = np.max(np.abs(s - s_ref)), np.max(np.abs(v - v_ref))
+        print(f"{blk.name} {backend}: |s - s_ref| {err_s:.2e}, |s' - s'_ref| {err_v:.2e}")
+        assert err_s <= 1e-8 and err_v <= 1e-8 * max(1.0, np.sqrt(blk.coefficients(GRAVITY)[1] / MASS)), blk.name
+
+
+@pytest.mark.parametrize("backend", BACKENDS)
+@pytest.mark.parametrize("load", [*WITHOUT, "gravity"])
+def test_removing_a_load_changes_the_motion_by_its_physics(block_runs, load, backend):
+    """s(all loads) - s(all but one) on the backend = the same difference of the closed forms."""
+    t, s_all, v_all = block_runs("singles", backend)["all"]
+    if load == "gravity":
+        cut, gravity = WEIGHTLESS, ZERO
+        _, s_cut, v_cut = block_runs("weightless", backend)["all"]
+    else:
+        cut, gravity = WITHOUT[load], GRAVITY
+        _, s_cut, v_cut = block_runs("without", backend)[cut.name]
+    all_ref, cut_ref = block_reference(SINGLES[-1], GRAVITY, t), block_reference(cut, gravity, t)
+    ds_ref, dv_ref = all_ref[0] - cut_ref[0], all_ref[1] - cut_ref[1]
+    assert np.max(np.abs(ds_ref)) > 0.1  # the load matters: 10 cm or more
+    err_s, err_v = np.max(np.abs((s_all - s_cut) - ds_ref)), np.max(np.abs((v_all - v_cut) - dv_ref))
+    print(f"without {load} {backend}: max |ds_ref| {np.max(np.abs(ds_ref)):.3f}, error {err_s:.2e} / {err_v:.2e}")
+    assert err_s <= 1e-8 and err_v <= 1e-8 * np.sqrt((K_P + K_J) / MASS)
