@@ -28,7 +28,8 @@ from symflex.commands.derive import Prepared
 from symflex.commands.generate import render
 from symflex.eom import derive
 from symflex.model import System
-from symflex.numeric.model import casadi_model
+from symflex.numeric.codegen import compile_shared, load_external
+from symflex.numeric.model import casadi_model, model_functions
 from symflex.simulate import simulate
 
 ROOT = Path(__file__).resolve().parents[1]
@@ -65,6 +66,7 @@ class Bench:
     model: object
     workdir: Path
     _exe: Path | None = field(default=None, repr=False)
+    _functions: dict | None = field(default=None, repr=False)
 
     @classmethod
     def of(cls, system: System, workdir: Path) -> "Bench":
@@ -76,14 +78,31 @@ class Bench:
         """Parameter symbol -> value, to evaluate the sympy equations numerically."""
         return dict(zip(self.eom.p, (float(v) for v in self.eom.p_values)))
 
-    def exported_simulator(self) -> Path:
-        """Write what ``symflex generate`` writes and build ``examples/c_driver/simulate.c`` against it."""
-        if self._exe is None:
-            name = self.model.name
-            out = self.workdir / name
-            out.mkdir(parents=True, exist_ok=True)
+    def exported(self) -> Path:
+        """The directory holding what ``symflex generate`` writes for the model (written once)."""
+        out = self.workdir / self.model.name
+        if not out.is_dir():
+            out.mkdir(parents=True)
             for fname, data in render(Prepared(self.system, self.eom, self.model, 0.0, 0.0)).items():
                 (out / fname).write_bytes(data)
+        return out
+
+    def exported_functions(self) -> dict:
+        """The exported ``<name>_M``, ``<name>_h``, ... compiled from ``<name>.c`` and loaded back (casadi.external)."""
+        if self._functions is None:
+            name = self.model.name
+            out = self.exported()
+            so = out / f"{name}.so"
+            compile_shared(out / f"{name}.c", so)
+            self._functions = {f.name()[len(name) + 1:]: load_external(f.name(), so)
+                               for f in model_functions(self.model)}
+        return self._functions
+
+    def exported_simulator(self) -> Path:
+        """Build ``examples/c_driver/simulate.c`` against the exported files."""
+        if self._exe is None:
+            name = self.model.name
+            out = self.exported()
             exe = out / f"sim_{name}"
             cmd = ["gcc", "-O2", "-Wall", f"-I{out}", "-include", f"{name}_simulate.h", "-include",
                    f"{name}_data.h", f"-DMODEL={name}", f"-DMODEL_UP={name.upper()}", str(SIMULATE_C),

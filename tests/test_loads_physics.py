@@ -306,3 +306,155 @@ def test_slow_tip_force_gives_the_static_cantilever_deflection(cantilever, backe
     assert np.max(np.abs(u[-6:] / static - 1)) <= 1e-4
     # and it got there by bending in the force's direction, from zero
     assert u[0] == 0.0 and np.all(u[1:] > 0)
+
+
+# -- a rigid double pendulum with every load, against sympy.physics.mechanics ---------------------
+#
+# Two rigid links on revolute joints about z, under gravity (-y), with a time-dependent force at the
+# tip T of link 2 (with an out-of-plane component that the joints carry), a constant-plus-harmonic
+# force at a point C of link 1, a spring-damper on the elbow, a damper on the shoulder and a
+# point spring-damper from a ground anchor S to T. Kane's method with the same coordinates
+# (q1 = shoulder.rz, absolute; q2 = elbow.rz, relative) and speeds u = q' gives
+# M_K(q) u' = f_K(q, u, t), which must be symflex's M and h.
+
+DP = dict(m1=1.3, m2=0.8, L1=1.0, L2=0.8, c1=(0.45, 0.05), c2=(0.35, -0.04), C=(0.5, 0.1),
+          I1=(0.01, 0.09, 0.11), I2=(0.005, 0.05, 0.06), g=9.81, S=(0.6, -2.4),
+          k_e=6.0, d_e=0.3, rest_e=0.4, d_s=0.15, k_t=25.0, d_t=0.4, rest_t=1.2, F0=2.0, F1=1.5, w=3.0)
+DP_FORCES = {"tip": ("F0*sin(w*t)", "F1*cos(2*t) - 0.5", "3*t"), "mid": ("2*cos(3*t)", "1.5", "0")}
+DP_Y0, DP_YD0 = (-0.6, 0.9), (0.5, -1.0)
+DP_T_END, DP_N_OUT = 2.0, 41
+
+
+def double_pendulum_system() -> System:
+    d = DP
+    return System(
+        name="loaded_double_pendulum", gravity=(0.0, -d["g"], 0.0),
+        parameters={"F0": d["F0"], "F1": d["F1"], "w": d["w"]},
+        bodies=(Ground("ground", points={"O": (0.0, 0.0, 0.0), "S": (*d["S"], 0.0)}),
+                RigidBody("link1", d["m1"], com=(*d["c1"], 0.0), inertia=d["I1"],
+                          points={"A": (0.0, 0.0, 0.0), "B": (d["L1"], 0.0, 0.0), "C": (*d["C"], 0.0)}),
+                RigidBody("link2", d["m2"], com=(*d["c2"], 0.0), inertia=d["I2"],
+                          points={"A": (0.0, 0.0, 0.0), "T": (d["L2"], 0.0, 0.0)})),
+        joints=(Joint("shoulder", JointKind.REVOLUTE, "ground", "O", "link1", "A"),
+                Joint("elbow", JointKind.REVOLUTE, "link1", "B", "link2", "A")),
+        springs=(SpringDamper("elbow_sd", d["k_e"], d["d_e"], rest=d["rest_e"], joint="elbow"),
+                 SpringDamper("shoulder_d", 0.0, d["d_s"], joint="shoulder"),
+                 SpringDamper("tether", d["k_t"], d["d_t"], rest=d["rest_t"], body_a="ground", point_a="S",
+                              body_b="link2", point_b="T")),
+        forces=(Force("tip", "link2", "T", DP_FORCES["tip"]), Force("mid", "link1", "C", DP_FORCES["mid"])))
+
+
+def kane_double_pendulum():
+    """``(M_K(q), f_K(q, u, t))`` as numeric functions, from sympy.physics.mechanics.KanesMethod."""
+    import sympy as sp
+    from sympy.physics import mechanics as me
+
+    d = DP
+    q1, q2, u1, u2 = me.dynamicsymbols("q1 q2 u1 u2")
+    t = me.dynamicsymbols._t
+    N = me.ReferenceFrame("N")
+    A = N.orientnew("A", "Axis", [q1, N.z])
+    B = A.orientnew("B", "Axis", [q2, A.z])
+    A.set_ang_vel(N, u1 * N.z)
+    B.set_ang_vel(A, u2 * A.z)
+    O = me.Point("O")
+    O.set_vel(N, 0)
+    S = O.locatenew("S", d["S"][0] * N.x + d["S"][1] * N.y)
+    G1 = O.locatenew("G1", d["c1"][0] * A.x + d["c1"][1] * A.y)
+    C = O.locatenew("C", d["C"][0] * A.x + d["C"][1] * A.y)
+    E = O.locatenew("E", d["L1"] * A.x)
+    for P in (G1, C, E):
+        P.v2pt_theory(O, N, A)
+    G2 = E.locatenew("G2", d["c2"][0] * B.x + d["c2"][1] * B.y)
+    T = E.locatenew("T", d["L2"] * B.x)
+    for P in (G2, T):
+        P.v2pt_theory(E, N, B)
+    link1 = me.RigidBody("link1", G1, A, d["m1"], (me.inertia(A, *d["I1"]), G1))
+    link2 = me.RigidBody("link2", G2, B, d["m2"], (me.inertia(B, *d["I2"]), G2))
+    F0, F1, w = d["F0"], d["F1"], d["w"]
+    tip = F0 * sp.sin(w * t) * N.x + (F1 * sp.cos(2 * t) - 0.5) * N.y + 3 * t * N.z
+    mid = 2 * sp.cos(3 * t) * N.x + 1.5 * N.y
+    tau_e = -d["k_e"] * (q2 - d["rest_e"]) - d["d_e"] * u2
+    tau_s = -d["d_s"] * u1
+    rel = T.pos_from(S)
+    length = rel.magnitude()
+    e = rel / length
+    tension = d["k_t"] * (length - d["rest_t"]) + d["d_t"] * T.vel(N).dot(e)
+    loads = [(G1, -d["m1"] * d["g"] * N.y), (G2, -d["m2"] * d["g"] * N.y), (T, tip), (C, mid),
+             (B, tau_e * N.z), (A, -tau_e * N.z + tau_s * N.z), (T, -tension * e)]
+    kane = me.KanesMethod(N, q_ind=[q1, q2], u_ind=[u1, u2], kd_eqs=[q1.diff(t) - u1, q2.diff(t) - u2])
+    kane.kanes_equations([link1, link2], loads)
+    x = [q1, q2, u1, u2, t]
+    return sp.lambdify(x, kane.mass_matrix, "numpy"), sp.lambdify(x, kane.forcing, "numpy")
+
+
+@pytest.fixture(scope="module")
+def double_pendulum(tmp_path_factory):
+    bench = Bench.of(double_pendulum_system(), tmp_path_factory.mktemp("loads_dp"))
+    assert bench.model.coordinate_names == ("shoulder.rz", "elbow.rz")
+    return bench
+
+
+@pytest.fixture(scope="module")
+def kane():
+    return kane_double_pendulum()
+
+
+def _kane_rhs(kane):
+    M_K, f_K = kane
+
+    def rhs(t, x):
+        M = np.asarray(M_K(*x, t), float)
+        return np.concatenate([x[2:], np.linalg.solve(M, np.asarray(f_K(*x, t), float).ravel())])
+
+    return rhs
+
+
+@pytest.mark.parametrize("source", ["casadi", "c_export"])
+def test_double_pendulum_M_and_h_equal_kanes(double_pendulum, kane, source):
+    """On 20 random states and times: symflex's M and h (CasADi, or the exported C) = Kane's M_K, f_K."""
+    M_K, f_K = kane
+    cm = double_pendulum.model
+    if source == "casadi":
+        fM = casadi.Function("M", [cm.y, cm.t, cm.p], [cm.M])
+        fh = casadi.Function("h", [cm.y, cm.yd, cm.t, cm.p], [cm.h])
+    else:
+        fns = double_pendulum.exported_functions()
+        fM, fh = fns["M"], fns["h"]
+    rng = np.random.default_rng(5)
+    worst_M = worst_h = 0.0
+    for _ in range(20):
+        q, u, t = rng.uniform(-np.pi, np.pi, 2), rng.uniform(-3.0, 3.0, 2), float(rng.uniform(0.0, 2.0))
+        M_ref = np.asarray(M_K(*q, *u, t), float)
+        h_ref = np.asarray(f_K(*q, *u, t), float).ravel()
+        M = np.array(fM(q, t, cm.p_values))
+        h = np.array(fh(q, u, t, cm.p_values)).ravel()
+        worst_M = max(worst_M, np.max(np.abs(M - M_ref)) / np.max(np.abs(M_ref)))
+        worst_h = max(worst_h, np.max(np.abs(h - h_ref)) / np.max(np.abs(h_ref)))
+    # Measured: 5.7e-16 (M) and 3.7e-15 (h) relative to the largest entry, on both.
+    print(f"{source}: M {worst_M:.1e}, h {worst_h:.1e}")
+    assert worst_M <= 1e-10 and worst_h <= 1e-10
+
+
+@pytest.fixture(scope="module")
+def kane_trajectory(kane):
+    from scipy.integrate import solve_ivp
+
+    t = np.linspace(0.0, DP_T_END, DP_N_OUT)
+    sol = solve_ivp(_kane_rhs(kane), (0.0, DP_T_END), [*DP_Y0, *DP_YD0], method="DOP853", t_eval=t,
+                    rtol=1e-13, atol=1e-13)
+    assert sol.success
+    return t, sol.y.T
+
+
+@pytest.mark.parametrize("backend", BACKENDS)
+def test_double_pendulum_trajectory_equals_kanes(double_pendulum, kane_trajectory, backend):
+    t_ref, x_ref = kane_trajectory
+    run = double_pendulum.run(backend, DP_T_END, DP_N_OUT, DP_Y0, DP_YD0, rtol=1e-12)
+    np.testing.assert_allclose(run.t, t_ref, rtol=1e-14, atol=1e-14)
+    err_y = np.max(np.abs(run.y - x_ref[:, :2]))
+    err_yd = np.max(np.abs(run.yd - x_ref[:, 2:])) / np.max(np.abs(x_ref[:, 2:]))
+    print(f"{backend}: |y - y_K| {err_y:.2e} rad, |yd - yd_K| / max|yd_K| {err_yd:.2e}")
+    # Measured 2.0e-11 / 1.6e-11 (IDAS), 3.1e-13 / 5.2e-13 (dopri5 and the exported C).
+    assert np.ptp(x_ref[:, 0]) > 0.5  # it does swing
+    assert err_y <= 1e-8 and err_yd <= 1e-8
