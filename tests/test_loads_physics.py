@@ -458,3 +458,152 @@ def test_double_pendulum_trajectory_equals_kanes(double_pendulum, kane_trajector
     # Measured 2.0e-11 / 1.6e-11 (IDAS), 3.1e-13 / 5.2e-13 (dopri5 and the exported C).
     assert np.ptp(x_ref[:, 0]) > 0.5  # it does swing
     assert err_y <= 1e-8 and err_yd <= 1e-8
+
+
+# -- energy balance: E(t) - E(0) = work of the applied forces - dissipation -----------------------
+#
+# The double pendulum above, and the same with link 1 a flexible beam (3 pinned-free bending modes,
+# modal damping) carrying the second force at its midpoint M and a second point spring-damper from
+# a ground anchor S2 to M. E is symflex's energy (1/2 yd^T M yd + gravity + springs + strain); the
+# power of the loads comes from this file's own planar kinematics of the force and spring points
+# (for the beam: its mode shapes at the nodes, Phi, Psi, as data):
+#
+#     dE/dt = F_tip . v_T + F_mid . v_C - d_e q2'^2 - d_s q1'^2 - sum d l'^2 - eta'^T D_e eta'.
+#
+# Integrated by Romberg's method over 2^12 + 1 samples; every term is 0.1 J or more, so a load
+# missing from h (or from one backend) misses the balance by 1e7 times the tolerance or more.
+
+FLEX = dict(EI=5.0, rhoA=2.7, zeta=0.02, modes=3, S2=(0.5, 1.2), k_b=15.0, d_b=0.3, rest_b=0.8)
+EB_T_END, EB_N_OUT = 2.0, 2 ** 12 + 1
+
+
+def flexible_double_pendulum_system() -> System:
+    rigid = double_pendulum_system()
+    d, f = DP, FLEX
+    beam = FlexibleBeam("link1", d["L1"], BeamSection(rhoA=f["rhoA"], EIz=f["EI"]),
+                        points={"A": 0.0, "M": d["L1"] / 2, "B": d["L1"]},
+                        modes=ModeRequest(counts=((DeformationKind.BENDING_Y, f["modes"]),), damping_ratio=f["zeta"]))
+    ground = Ground("ground", points={"O": (0.0, 0.0, 0.0), "S": (*d["S"], 0.0), "S2": (*f["S2"], 0.0)})
+    brace = SpringDamper("brace", f["k_b"], f["d_b"], rest=f["rest_b"], body_a="ground", point_a="S2",
+                         body_b="link1", point_b="M")
+    return dataclasses.replace(
+        rigid, name="loaded_flexible_pendulum", bodies=(ground, beam, rigid.bodies[2]),
+        springs=(*rigid.springs, brace),
+        forces=(rigid.forces[0], Force("mid", "link1", "M", DP_FORCES["mid"])))
+
+
+def applied_forces(t) -> dict:
+    """World components (planar x, y) of the two forces at the times t, from DP_FORCES written out."""
+    d = DP
+    return {"tip": np.stack([d["F0"] * np.sin(d["w"] * t), d["F1"] * np.cos(2 * t) - 0.5], axis=-1),
+            "mid": np.stack([2 * np.cos(3 * t), np.full_like(t, 1.5)], axis=-1)}
+
+
+def planar_velocities(bench: Bench, mid: str):
+    """Numeric ``(y, yd) -> {point: (r, v)}`` of the points T (link 2 tip) and ``link1.<mid>``.
+
+    Link 1's frame follows the shoulder angle and, for a beam, turns back by the section rotation
+    at its joint node A (the joint angle is measured between the sections): A_1 = R(q1 - psi_A),
+    r_1 = -A_1 (c_A + Phi_A eta); link 2 turns with the section at B: A_2 = A_1 R(psi_B + q2).
+    """
+    import sympy as sp
+
+    ny = bench.model.ny
+    y, yd = sp.Matrix(sp.symbols(f"y0:{ny}")), sp.Matrix(sp.symbols(f"v0:{ny}"))
+    eta = y[2:, :]
+
+    def R(a):
+        return sp.Matrix([[sp.cos(a), -sp.sin(a)], [sp.sin(a), sp.cos(a)]])
+
+    flexible = ny > 2
+    if flexible:
+        def node(point):
+            c, Phi, Psi = (np.array(m.subs(bench.p), float) for m in bench.eom.bodies["link1"].nodes[point])
+            # planar bending only: u_y and theta_z alone
+            assert not Phi[[0, 2]].any() and not Psi[:2].any()
+            return c.ravel()[:2], sp.Matrix(Phi[:2]) * eta, (sp.Matrix(Psi[2:3]) * eta)[0]
+
+        cA, uA, psiA = node("A")
+        A1 = R(y[0] - psiA)
+        r1 = -A1 * (sp.Matrix(cA) + uA)
+
+        def on_link1(point):
+            c, u, psi = node(point)
+            return r1 + A1 * (sp.Matrix(c) + u), psi
+    else:
+        A1 = R(y[0])
+        body = bench.system.body("link1")
+
+        def on_link1(point):
+            return A1 * sp.Matrix(body.point(point)[:2]), 0
+
+    rB, psiB = on_link1("B")
+    T = rB + A1 * R(psiB + y[1]) * sp.Matrix([DP["L2"], 0])
+    P = on_link1(mid)[0]
+    args = [*y, *yd]
+    out = {}
+    for name, r in (("T", T), (mid, P)):
+        r_fn, v_fn = sp.lambdify(args, list(r), "numpy"), sp.lambdify(args, list(r.jacobian(y) * yd), "numpy")
+
+        def along(Y, V, r_fn=r_fn, v_fn=v_fn):
+            """Positions and velocities (n, 2) along a trajectory's samples."""
+            cols = [*Y.T, *V.T]
+            return tuple(np.stack(np.broadcast_arrays(*fn(*cols), cols[0]))[:2].T for fn in (r_fn, v_fn))
+
+        out[name] = along
+    return out
+
+
+@pytest.fixture(scope="module")
+def flexible_pendulum(tmp_path_factory):
+    bench = Bench.of(flexible_double_pendulum_system(), tmp_path_factory.mktemp("loads_fdp"))
+    assert bench.model.coordinate_names == ("shoulder.rz", "elbow.rz", "link1.eta1", "link1.eta2", "link1.eta3")
+    return bench
+
+
+@pytest.fixture(scope="module")
+def energy_cases(double_pendulum, flexible_pendulum):
+    """which -> (bench, the point of the mid force, its kinematics), built once."""
+    return {"rigid": (double_pendulum, "C", planar_velocities(double_pendulum, "C")),
+            "flexible": (flexible_pendulum, "M", planar_velocities(flexible_pendulum, "M"))}
+
+
+@pytest.mark.parametrize("backend", BACKENDS)
+@pytest.mark.parametrize("which", ["rigid", "flexible"])
+def test_energy_balance_with_forces_and_dampers(energy_cases, which, backend):
+    from scipy.integrate import romb
+
+    bench, mid, kin = energy_cases[which]
+    cm = bench.model
+    y0 = np.zeros(cm.ny)
+    y0[:2] = DP_Y0
+    yd0 = np.zeros(cm.ny)
+    yd0[:2] = DP_YD0
+    run = bench.run(backend, EB_T_END, EB_N_OUT, y0, yd0, rtol=1e-12)
+    t, Y, V = run.t, run.y, run.yd
+    energy = (bench.exported_functions()["energy"] if backend == "c_export"
+              else casadi.Function("E", [cm.y, cm.yd, cm.t, cm.p], [cm.energy]))
+    E = np.array(energy.map(t.size)(Y.T, V.T, t, cm.p_values)).ravel()
+    F = applied_forces(t)
+    rT, vT = kin["T"](Y, V)
+    rP, vP = kin[mid](Y, V)
+    d, f = DP, FLEX
+    terms = {"work tip": np.sum(F["tip"] * vT, axis=1), "work mid": np.sum(F["mid"] * vP, axis=1),
+             "elbow damper": -d["d_e"] * V[:, 1] ** 2, "shoulder damper": -d["d_s"] * V[:, 0] ** 2}
+    eT = (rT - np.array(d["S"])) / np.linalg.norm(rT - np.array(d["S"]), axis=1)[:, None]
+    terms["tether damper"] = -d["d_t"] * np.sum(eT * vT, axis=1) ** 2
+    if which == "flexible":
+        eP = (rP - np.array(f["S2"])) / np.linalg.norm(rP - np.array(f["S2"]), axis=1)[:, None]
+        terms["brace damper"] = -f["d_b"] * np.sum(eP * vP, axis=1) ** 2
+        De = np.array(bench.eom.bodies["link1"].De.subs(bench.p), float)
+        terms["modal damping"] = -np.einsum("ni,ij,nj->n", V[:, 2:], De, V[:, 2:])
+    dt = t[1] - t[0]
+    # the balance at t_end / 4, t_end / 2 and t_end (2^k + 1 samples each, for Romberg)
+    for n in (2 ** 10 + 1, 2 ** 11 + 1, 2 ** 12 + 1):
+        parts = {k: romb(p[:n], dt) for k, p in terms.items()}
+        balance = E[n - 1] - E[0] - sum(parts.values())
+        scale = sum(abs(v) for v in parts.values())
+        print(f"{which} {backend} t={t[n - 1]:.2f}: dE {E[n - 1] - E[0]:+.4f}, "
+              + ", ".join(f"{k} {v:+.4f}" for k, v in parts.items()) + f"; imbalance {balance:.2e}")
+        assert abs(balance) <= 1e-8 * scale
+    assert all(abs(v) >= 0.1 for v in parts.values()), parts
