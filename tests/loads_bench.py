@@ -61,12 +61,17 @@ class Bench:
         Where the exported C files and the program go.
     """
 
-    system: System
-    eom: object
-    model: object
-    workdir: Path
+    # repr=False: a failing test's report shows its arguments, and the repr of the sympy
+    # equations of a flexible model takes minutes
+    system: System = field(repr=False)
+    eom: object = field(repr=False)
+    model: object = field(repr=False)
+    workdir: Path = field(repr=False)
     _exe: Path | None = field(default=None, repr=False)
     _functions: dict | None = field(default=None, repr=False)
+
+    def __repr__(self) -> str:
+        return f"Bench({self.system.name!r}, ny={self.model.ny})"
 
     @classmethod
     def of(cls, system: System, workdir: Path) -> "Bench":
