@@ -8,10 +8,12 @@ what ``symflex generate`` writes. A load dropped from ``h`` (as the applied
 forces and point springs once were, through 490 green tests) or dropped or
 mis-signed by one backend fails here by orders of magnitude.
 
-Tolerances: ``rtol = 1e-11`` (``atol = rtol / 100``) on every backend, and
-agreement with the independent answer to 1e-8 (1e-4 for the beam against
-static beam theory, 1e-10 for ``M`` and ``h`` against Kane). The measured
-errors are stated next to each bound.
+Tolerances: the integrators at ``rtol`` 1e-10 to 1e-12 (``atol = rtol / 100``,
+what the exported program uses), and agreement with the independent answer
+to 1e-8 (1e-4 for the beam against static beam theory, 1e-10 for ``M`` and
+``h`` against Kane). The measured errors are stated next to each bound; with
+any one load left out of ``h`` (or mis-signed) 29 to 32 of the module's tests
+fail, with modal damping left out 6.
 """
 
 from __future__ import annotations
@@ -24,7 +26,7 @@ import numpy as np
 import pytest
 
 from symflex.model import (BeamSection, DeformationKind, FlexibleBeam, Force, Ground, Joint, JointKind, ModeRequest,
-                           RigidBody, SpringDamper, System)
+                           RigidBody, SpringDamper, System, load_model)
 
 from loads_bench import BACKENDS, HAVE_GCC, Bench
 
@@ -141,6 +143,7 @@ SINGLES = (
     # all of them
     Block("all", OBLIQUE, **ALL),
 )
+ALL_BLOCK = SINGLES[-1]
 #: removing one load from "all": the block without it
 WITHOUT = {
     "force": Block("no_force", OBLIQUE, **{**ALL, "force": False}),
@@ -224,6 +227,8 @@ def test_blocks_follow_their_closed_forms(block_runs, backend):
         assert np.ptp(s_ref) > 0.2, blk.name
         err_s, err_v = np.max(np.abs(s - s_ref)), np.max(np.abs(v - v_ref))
         print(f"{blk.name} {backend}: |s - s_ref| {err_s:.2e}, |s' - s'_ref| {err_v:.2e}")
+        # Measured at most 4.6e-10 m / 1.8e-9 m/s (IDAS, the undamped spring), 1.2e-11 / 4.9e-11
+        # (dopri5 and the exported C).
         assert err_s <= 1e-8 and err_v <= 1e-8 * max(1.0, np.sqrt(blk.coefficients(GRAVITY)[1] / MASS)), blk.name
 
 
@@ -238,11 +243,13 @@ def test_removing_a_load_changes_the_motion_by_its_physics(block_runs, load, bac
     else:
         cut, gravity = WITHOUT[load], GRAVITY
         _, s_cut, v_cut = block_runs("without", backend)[cut.name]
-    all_ref, cut_ref = block_reference(SINGLES[-1], GRAVITY, t), block_reference(cut, gravity, t)
+    all_ref, cut_ref = block_reference(ALL_BLOCK, GRAVITY, t), block_reference(cut, gravity, t)
     ds_ref, dv_ref = all_ref[0] - cut_ref[0], all_ref[1] - cut_ref[1]
     assert np.max(np.abs(ds_ref)) > 0.1  # the load matters: 10 cm or more
     err_s, err_v = np.max(np.abs((s_all - s_cut) - ds_ref)), np.max(np.abs((v_all - v_cut) - dv_ref))
     print(f"without {load} {backend}: max |ds_ref| {np.max(np.abs(ds_ref)):.3f}, error {err_s:.2e} / {err_v:.2e}")
+    # Measured: the loads move the block by 0.14 m (joint damper) to 1.08 m (point spring); the
+    # differences agree to 4.9e-10 m / 2.6e-9 m/s (IDAS), 8.3e-12 / 4.0e-11 (dopri5, exported C).
     assert err_s <= 1e-8 and err_v <= 1e-8 * np.sqrt((K_P + K_J) / MASS)
 
 
@@ -388,6 +395,87 @@ def kane_double_pendulum():
     return sp.lambdify(x, kane.mass_matrix, "numpy"), sp.lambdify(x, kane.forcing, "numpy")
 
 
+LOADED_DOUBLE_PENDULUM_TOML = """
+name = "loaded_double_pendulum"
+gravity = [0.0, -9.81, 0.0]
+
+[parameters]
+F0 = 2.0
+F1 = 1.5
+w = 3.0
+
+[[bodies]]
+name = "ground"
+type = "ground"
+points = { O = [0.0, 0.0, 0.0], S = [0.6, -2.4, 0.0] }
+
+[[bodies]]
+name = "link1"
+mass = 1.3
+com = [0.45, 0.05, 0.0]
+inertia = [0.01, 0.09, 0.11]
+points = { A = [0.0, 0.0, 0.0], B = [1.0, 0.0, 0.0], C = [0.5, 0.1, 0.0] }
+
+[[bodies]]
+name = "link2"
+mass = 0.8
+com = [0.35, -0.04, 0.0]
+inertia = [0.005, 0.05, 0.06]
+points = { A = [0.0, 0.0, 0.0], T = [0.8, 0.0, 0.0] }
+
+[[joints]]
+name = "shoulder"
+kind = "revolute"
+parent = "ground.O"
+child = "link1.A"
+
+[[joints]]
+name = "elbow"
+kind = "revolute"
+parent = "link1.B"
+child = "link2.A"
+
+[[springs]]
+name = "elbow_sd"
+joint = "elbow"
+stiffness = 6.0
+damping = 0.3
+rest = 0.4
+
+[[springs]]
+name = "shoulder_d"
+joint = "shoulder"
+damping = 0.15
+
+[[springs]]
+name = "tether"
+a = "ground.S"
+b = "link2.T"
+stiffness = 25.0
+damping = 0.4
+rest = 1.2
+
+[[forces]]
+name = "tip"
+at = "link2.T"
+components = ["F0*sin(w*t)", "F1*cos(2*t) - 0.5", "3*t"]
+
+[[forces]]
+name = "mid"
+at = "link1.C"
+components = ["2*cos(3*t)", "1.5", "0"]
+"""
+
+
+def test_model_file_carries_the_same_loads(tmp_path):
+    """The TOML form of the loaded double pendulum builds the System the tests above derive."""
+    path = tmp_path / "loaded_double_pendulum.toml"
+    path.write_text(LOADED_DOUBLE_PENDULUM_TOML)
+    system = load_model(path)
+    assert system == double_pendulum_system()
+    assert len(system.springs) == 3 and len(system.forces) == 2
+
+
 @pytest.fixture(scope="module")
 def double_pendulum(tmp_path_factory):
     bench = Bench.of(double_pendulum_system(), tmp_path_factory.mktemp("loads_dp"))
@@ -471,7 +559,7 @@ def test_double_pendulum_trajectory_equals_kanes(double_pendulum, kane_trajector
 #     dE/dt = F_tip . v_T + F_mid . v_C - d_e q2'^2 - d_s q1'^2 - sum d l'^2 - eta'^T D_e eta'.
 #
 # Integrated by Romberg's method over 2^12 + 1 samples; every term is 0.1 J or more, so a load
-# missing from h (or from one backend) misses the balance by 1e7 times the tolerance or more.
+# missing from h (or from one backend) misses the balance by 1e6 times the tolerance or more.
 
 FLEX = dict(EI=5.0, rhoA=2.7, zeta=0.02, modes=3, S2=(0.5, 1.2), k_b=15.0, d_b=0.3, rest_b=0.8)
 EB_T_END, EB_N_OUT = 2.0, 2 ** 12 + 1
@@ -603,6 +691,8 @@ def test_energy_balance_with_forces_and_dampers(energy_cases, which, backend):
         parts = {k: romb(p[:n], dt) for k, p in terms.items()}
         balance = E[n - 1] - E[0] - sum(parts.values())
         scale = sum(abs(v) for v in parts.values())
+        # Measured imbalance at most 3.8e-10 J (IDAS, rigid), 5.6e-12 (dopri5 and C, rigid), 2e-14
+        # (dopri5 and C, flexible) against sums of the terms of 12-23 J.
         print(f"{which} {backend} t={t[n - 1]:.2f}: dE {E[n - 1] - E[0]:+.4f}, "
               + ", ".join(f"{k} {v:+.4f}" for k, v in parts.items()) + f"; imbalance {balance:.2e}")
         assert abs(balance) <= 1e-8 * scale
