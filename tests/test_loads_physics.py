@@ -253,16 +253,19 @@ def test_removing_a_load_changes_the_motion_by_its_physics(block_runs, load, bac
     assert err_s <= 1e-8 and err_v <= 1e-8 * np.sqrt((K_P + K_J) / MASS)
 
 
-# -- a force on a flexible cantilever's tip ---------------------------------------------------------
+# -- a force on a flexible cantilever's tip, and a cantilever's own weight ----------------------------
 #
-# A beam clamped to the ground by a fixed joint (the rule gives clamped-free modes), its tip force
-# ramped up over two periods of the first mode and then held; modal damping (ratio 0.5) lets the
-# transient die out. The tip deflection then is the static one of Euler-Bernoulli theory,
-# F L^3 / (3 EI), up to the truncation of the mode series: with 10 modes
-# sum_i phi_i(L)^2 / (beta_i^4 EI) misses 4.1e-5 of it.
+# Two beams clamped to the ground by fixed joints (the rule gives clamped-free modes), in one
+# System. The first bends in the x-y plane under a tip force in y, ramped up over two periods of
+# its first mode and then held; the second bends in the x-z plane under gravity (along -z, which
+# the first cannot feel: it has no x-z modes). Modal damping (ratio 0.5) lets the transients die
+# out. The tip deflections then are the static ones of Euler-Bernoulli theory, F L^3 / (3 EI) and
+# -rhoA g L^4 / (8 EI), up to the truncation of the mode series: with 10 modes
+# sum_i phi_i(L)^2 / (beta_i^4 EI) misses 4.1e-5 of the first.
 
 BEAM_L, BEAM_EI, BEAM_RHOA = 1.0, 1.0, 1.0
-TIP_F = 0.3
+TIP_F = 0.3                               # static tip deflection 0.1
+BEAM_G = 0.4                              # static tip deflection -0.05
 BEAM_MODES, BEAM_ZETA = 10, 0.5
 OMEGA1 = 1.8751040687 ** 2 * np.sqrt(BEAM_EI / BEAM_RHOA) / BEAM_L ** 2   # first clamped-free frequency
 RAMP = 2 * (2 * np.pi / OMEGA1)
@@ -270,12 +273,18 @@ BEAM_T_END = 12.0
 
 
 def cantilever_system() -> System:
-    beam = FlexibleBeam("beam", BEAM_L, BeamSection(rhoA=BEAM_RHOA, EIz=BEAM_EI), points={"A": 0.0, "B": BEAM_L},
-                        modes=ModeRequest(counts=((DeformationKind.BENDING_Y, BEAM_MODES),), damping_ratio=BEAM_ZETA))
-    return System(name="cantilever", parameters={"F0": TIP_F, "Tr": RAMP},
-                  bodies=(Ground("ground", points={"O": (0.0, 0.0, 0.0)}), beam),
-                  joints=(Joint("clamp", JointKind.FIXED, "ground", "O", "beam", "A"),),
-                  forces=(Force("tip", "beam", "B", ("0", "where(t < Tr, F0*t/Tr, F0)", "0")),))
+    section = BeamSection(rhoA=BEAM_RHOA, EIz=BEAM_EI, EIy=BEAM_EI)
+
+    def beam(name, kind):
+        return FlexibleBeam(name, BEAM_L, section, points={"A": 0.0, "B": BEAM_L},
+                            modes=ModeRequest(counts=((kind, BEAM_MODES),), damping_ratio=BEAM_ZETA))
+
+    return System(name="cantilevers", gravity=(0.0, 0.0, -BEAM_G), parameters={"F0": TIP_F, "Tr": RAMP},
+                  bodies=(Ground("ground", points={"O": (0.0, 0.0, 0.0), "O2": (0.0, 0.0, 3.0)}),
+                          beam("pushed", DeformationKind.BENDING_Y), beam("heavy", DeformationKind.BENDING_Z)),
+                  joints=(Joint("clamp", JointKind.FIXED, "ground", "O", "pushed", "A"),
+                          Joint("clamp2", JointKind.FIXED, "ground", "O2", "heavy", "A")),
+                  forces=(Force("tip", "pushed", "B", ("0", "where(t < Tr, F0*t/Tr, F0)", "0")),))
 
 
 @pytest.fixture(scope="module")
@@ -284,35 +293,38 @@ def cantilever(tmp_path_factory):
 
 
 def test_cantilever_has_clamped_free_modes(cantilever):
-    """The rule's modes: omega_1 = 1.8751^2 sqrt(EI / rhoA) / L^2 from M and K = -dh/dy at rest."""
+    """The rule's modes: omega_1 = 1.8751^2 sqrt(EI / rhoA) / L^2 from M and K = -dh/dy at rest, twice."""
     cm = cantilever.model
     zero = np.zeros(cm.ny)
     M = np.array(casadi.Function("M", [cm.y, cm.t, cm.p], [cm.M])(zero, 0.0, cm.p_values))
     K = -np.array(casadi.Function("K", [cm.y, cm.yd, cm.t, cm.p], [casadi.jacobian(cm.h, cm.y)])(
         zero, zero, 0.0, cm.p_values))
     omega = np.sqrt(np.sort(np.linalg.eigvals(np.linalg.solve(M, K)).real))
-    assert omega.size == BEAM_MODES
-    # clamped-free beta_2 L, beta_3 L: 4.694091, 7.854757
-    np.testing.assert_allclose(omega[:3] / OMEGA1, [1.0, (4.6940911 / 1.8751041) ** 2, (7.8547574 / 1.8751041) ** 2],
-                               rtol=1e-6)
+    assert omega.size == 2 * BEAM_MODES
+    # clamped-free beta_2 L, beta_3 L: 4.694091, 7.854757; each frequency twice (two equal beams)
+    ratios = [1.0, (4.6940911 / 1.8751041) ** 2, (7.8547574 / 1.8751041) ** 2]
+    np.testing.assert_allclose(omega[:6] / OMEGA1, np.repeat(ratios, 2), rtol=1e-6)
 
 
 @pytest.mark.parametrize("backend", BACKENDS)
-def test_slow_tip_force_gives_the_static_cantilever_deflection(cantilever, backend):
-    _, Phi, _ = cantilever.eom.bodies["beam"].nodes["B"]
-    tip = np.array(Phi.subs(cantilever.p), float)[1]   # u_y(L) = tip . eta
+def test_slow_tip_force_and_own_weight_give_the_static_cantilever_deflections(cantilever, backend):
+    eom = cantilever.eom
     ny = cantilever.model.ny
     run = cantilever.run(backend, BEAM_T_END, 25, np.zeros(ny), np.zeros(ny), rtol=1e-10)
-    u = run.y @ tip
-    static = TIP_F * BEAM_L ** 3 / (3 * BEAM_EI)
-    # Measured on all three backends: u(t_end) / static - 1 = -4.088e-5 (the 10-mode truncation is
-    # -4.086e-5); over the last quarter of the run the deflection stays within 4.1e-5 of static.
-    rel = u[-1] / static - 1
-    print(f"{backend}: u(t_end) / (F L^3 / 3 EI) - 1 = {rel:.3e}")
-    assert abs(rel) <= 1e-4
-    assert np.max(np.abs(u[-6:] / static - 1)) <= 1e-4
-    # and it got there by bending in the force's direction, from zero
-    assert u[0] == 0.0 and np.all(u[1:] > 0)
+    expected = {"pushed": (1, TIP_F * BEAM_L ** 3 / (3 * BEAM_EI)),
+                "heavy": (2, -BEAM_RHOA * BEAM_G * BEAM_L ** 4 / (8 * BEAM_EI))}
+    for body, (axis, static) in expected.items():
+        _, Phi, _ = eom.bodies[body].nodes["B"]
+        tip = np.array(Phi.subs(cantilever.p), float)[axis]   # u(L) along the load = tip . eta
+        u = run.y[:, eom.eta_slices[body]] @ tip
+        rel = u[-1] / static - 1
+        print(f"{body} {backend}: u(t_end) / static - 1 = {rel:.3e}")
+        # Measured on all three backends: the tip force -4.088e-5 (the 10-mode truncation is
+        # -4.086e-5), the weight -5.0e-7; over the last quarter of the run within 4.1e-5.
+        assert abs(rel) <= 1e-4
+        assert np.max(np.abs(u[-6:] / static - 1)) <= 1e-4
+        # and it got there by bending in the load's direction, from zero
+        assert u[0] == 0.0 and np.all(u[1:] * np.sign(static) > 0)
 
 
 # -- a rigid double pendulum with every load, against sympy.physics.mechanics ---------------------
