@@ -331,14 +331,15 @@ def test_slow_tip_force_and_own_weight_give_the_static_cantilever_deflections(ca
 #
 # Two rigid links on revolute joints about z, under gravity (-y), with a time-dependent force at the
 # tip T of link 2 (with an out-of-plane component that the joints carry), a constant-plus-harmonic
-# force at a point C of link 1, a spring-damper on the elbow, a damper on the shoulder and a
-# point spring-damper from a ground anchor S to T. Kane's method with the same coordinates
+# force at a point C of link 1, a spring-damper on the elbow, a damper on the shoulder, a
+# point spring-damper from a ground anchor S to T and one between C and T (both ends moving). Kane's method with the same coordinates
 # (q1 = shoulder.rz, absolute; q2 = elbow.rz, relative) and speeds u = q' gives
 # M_K(q) u' = f_K(q, u, t), which must be symflex's M and h.
 
 DP = dict(m1=1.3, m2=0.8, L1=1.0, L2=0.8, c1=(0.45, 0.05), c2=(0.35, -0.04), C=(0.5, 0.1),
           I1=(0.01, 0.09, 0.11), I2=(0.005, 0.05, 0.06), g=9.81, S=(0.6, -2.4),
-          k_e=6.0, d_e=0.3, rest_e=0.4, d_s=0.15, k_t=25.0, d_t=0.4, rest_t=1.2, F0=2.0, F1=1.5, w=3.0)
+          k_e=6.0, d_e=0.3, rest_e=0.4, d_s=0.15, k_t=25.0, d_t=0.4, rest_t=1.2, k_c=8.0, d_c=0.6, rest_c=0.5,
+          F0=2.0, F1=1.5, w=3.0)
 DP_FORCES = {"tip": ("F0*sin(w*t)", "F1*cos(2*t) - 0.5", "3*t"), "mid": ("2*cos(3*t)", "1.5", "0")}
 DP_Y0, DP_YD0 = (-0.6, 0.9), (0.5, -1.0)
 DP_T_END, DP_N_OUT = 2.0, 41
@@ -359,6 +360,8 @@ def double_pendulum_system() -> System:
         springs=(SpringDamper("elbow_sd", d["k_e"], d["d_e"], rest=d["rest_e"], joint="elbow"),
                  SpringDamper("shoulder_d", 0.0, d["d_s"], joint="shoulder"),
                  SpringDamper("tether", d["k_t"], d["d_t"], rest=d["rest_t"], body_a="ground", point_a="S",
+                              body_b="link2", point_b="T"),
+                 SpringDamper("coupler", d["k_c"], d["d_c"], rest=d["rest_c"], body_a="link1", point_a="C",
                               body_b="link2", point_b="T")),
         forces=(Force("tip", "link2", "T", DP_FORCES["tip"]), Force("mid", "link1", "C", DP_FORCES["mid"])))
 
@@ -399,8 +402,13 @@ def kane_double_pendulum():
     length = rel.magnitude()
     e = rel / length
     tension = d["k_t"] * (length - d["rest_t"]) + d["d_t"] * T.vel(N).dot(e)
+    rel_c = T.pos_from(C)  # the coupler, between two moving points: equal and opposite forces
+    length_c = rel_c.magnitude()
+    e_c = rel_c / length_c
+    tension_c = d["k_c"] * (length_c - d["rest_c"]) + d["d_c"] * (T.vel(N) - C.vel(N)).dot(e_c)
     loads = [(G1, -d["m1"] * d["g"] * N.y), (G2, -d["m2"] * d["g"] * N.y), (T, tip), (C, mid),
-             (B, tau_e * N.z), (A, -tau_e * N.z + tau_s * N.z), (T, -tension * e)]
+             (B, tau_e * N.z), (A, -tau_e * N.z + tau_s * N.z), (T, -tension * e),
+             (T, -tension_c * e_c), (C, tension_c * e_c)]
     kane = me.KanesMethod(N, q_ind=[q1, q2], u_ind=[u1, u2], kd_eqs=[q1.diff(t) - u1, q2.diff(t) - u2])
     kane.kanes_equations([link1, link2], loads)
     x = [q1, q2, u1, u2, t]
@@ -467,6 +475,14 @@ stiffness = 25.0
 damping = 0.4
 rest = 1.2
 
+[[springs]]
+name = "coupler"
+a = "link1.C"
+b = "link2.T"
+stiffness = 8.0
+damping = 0.6
+rest = 0.5
+
 [[forces]]
 name = "tip"
 at = "link2.T"
@@ -485,7 +501,7 @@ def test_model_file_carries_the_same_loads(tmp_path):
     path.write_text(LOADED_DOUBLE_PENDULUM_TOML)
     system = load_model(path)
     assert system == double_pendulum_system()
-    assert len(system.springs) == 3 and len(system.forces) == 2
+    assert len(system.springs) == 4 and len(system.forces) == 2
 
 
 @pytest.fixture(scope="module")
@@ -531,7 +547,7 @@ def test_double_pendulum_M_and_h_equal_kanes(double_pendulum, kane, source):
         h = np.array(fh(q, u, t, cm.p_values)).ravel()
         worst_M = max(worst_M, np.max(np.abs(M - M_ref)) / np.max(np.abs(M_ref)))
         worst_h = max(worst_h, np.max(np.abs(h - h_ref)) / np.max(np.abs(h_ref)))
-    # Measured: 5.7e-16 (M) and 3.7e-15 (h) relative to the largest entry, on both.
+    # Measured: 5.7e-16 (M) and 4.0e-15 (h) relative to the largest entry, on both.
     print(f"{source}: M {worst_M:.1e}, h {worst_h:.1e}")
     assert worst_M <= 1e-10 and worst_h <= 1e-10
 
@@ -555,7 +571,7 @@ def test_double_pendulum_trajectory_equals_kanes(double_pendulum, kane_trajector
     err_y = np.max(np.abs(run.y - x_ref[:, :2]))
     err_yd = np.max(np.abs(run.yd - x_ref[:, 2:])) / np.max(np.abs(x_ref[:, 2:]))
     print(f"{backend}: |y - y_K| {err_y:.2e} rad, |yd - yd_K| / max|yd_K| {err_yd:.2e}")
-    # Measured 2.0e-11 / 1.6e-11 (IDAS), 3.1e-13 / 5.2e-13 (dopri5 and the exported C).
+    # Measured 3.0e-11 / 4.1e-11 (IDAS), 6.0e-13 / 1.1e-12 (dopri5 and the exported C).
     assert np.ptp(x_ref[:, 0]) > 0.5  # it does swing
     assert err_y <= 1e-8 and err_yd <= 1e-8
 
@@ -563,15 +579,18 @@ def test_double_pendulum_trajectory_equals_kanes(double_pendulum, kane_trajector
 # -- energy balance: E(t) - E(0) = work of the applied forces - dissipation -----------------------
 #
 # The double pendulum above, and the same with link 1 a flexible beam (3 pinned-free bending modes,
-# modal damping) carrying the second force at its midpoint M and a second point spring-damper from
-# a ground anchor S2 to M. E is symflex's energy (1/2 yd^T M yd + gravity + springs + strain); the
+# modal damping) carrying the second force and the coupler's end at its midpoint M, and a third
+# point spring-damper (the brace) from a ground anchor S2 to M. E is symflex's energy (1/2 yd^T M yd + gravity + springs + strain); the
 # power of the loads comes from this file's own planar kinematics of the force and spring points
 # (for the beam: its mode shapes at the nodes, Phi, Psi, as data):
 #
-#     dE/dt = F_tip . v_T + F_mid . v_C - d_e q2'^2 - d_s q1'^2 - sum d l'^2 - eta'^T D_e eta'.
+#     dE/dt = F_tip . v_T + F_mid . v_C - d_e q2'^2 - d_s q1'^2 - sum d l'^2 - eta'^T D_e eta'
 #
-# Integrated by Romberg's method over 2^12 + 1 samples; every term is 0.1 J or more, so a load
-# missing from h (or from one backend) misses the balance by 1e6 times the tolerance or more.
+# (the sum over the point dampers: tether, coupler, and on the beam the brace).
+#
+# Integrated by Romberg's method over 2^12 + 1 samples and checked at t_end / 4, t_end / 2 and
+# t_end, to 1e-8 of the sum of the terms' magnitudes (at most 2.2e-7 J); every term reaches 0.1 J,
+# so a load missing from h (or from one backend) misses the balance by 4e5 times that or more.
 
 FLEX = dict(EI=5.0, rhoA=2.7, zeta=0.02, modes=3, S2=(0.5, 1.2), k_b=15.0, d_b=0.3, rest_b=0.8)
 EB_T_END, EB_N_OUT = 2.0, 2 ** 12 + 1
@@ -586,9 +605,11 @@ def flexible_double_pendulum_system() -> System:
     ground = Ground("ground", points={"O": (0.0, 0.0, 0.0), "S": (*d["S"], 0.0), "S2": (*f["S2"], 0.0)})
     brace = SpringDamper("brace", f["k_b"], f["d_b"], rest=f["rest_b"], body_a="ground", point_a="S2",
                          body_b="link1", point_b="M")
+    # the coupler runs from the beam's midpoint M
+    springs = tuple(dataclasses.replace(sp, point_a="M") if sp.name == "coupler" else sp for sp in rigid.springs)
     return dataclasses.replace(
         rigid, name="loaded_flexible_pendulum", bodies=(ground, beam, rigid.bodies[2]),
-        springs=(*rigid.springs, brace),
+        springs=(*springs, brace),
         forces=(rigid.forces[0], Force("mid", "link1", "M", DP_FORCES["mid"])))
 
 
@@ -692,6 +713,8 @@ def test_energy_balance_with_forces_and_dampers(energy_cases, which, backend):
              "elbow damper": -d["d_e"] * V[:, 1] ** 2, "shoulder damper": -d["d_s"] * V[:, 0] ** 2}
     eT = (rT - np.array(d["S"])) / np.linalg.norm(rT - np.array(d["S"]), axis=1)[:, None]
     terms["tether damper"] = -d["d_t"] * np.sum(eT * vT, axis=1) ** 2
+    eC = (rT - rP) / np.linalg.norm(rT - rP, axis=1)[:, None]
+    terms["coupler damper"] = -d["d_c"] * np.sum(eC * (vT - vP), axis=1) ** 2
     if which == "flexible":
         eP = (rP - np.array(f["S2"])) / np.linalg.norm(rP - np.array(f["S2"]), axis=1)[:, None]
         terms["brace damper"] = -f["d_b"] * np.sum(eP * vP, axis=1) ** 2
@@ -703,8 +726,9 @@ def test_energy_balance_with_forces_and_dampers(energy_cases, which, backend):
         parts = {k: romb(p[:n], dt) for k, p in terms.items()}
         balance = E[n - 1] - E[0] - sum(parts.values())
         scale = sum(abs(v) for v in parts.values())
-        # Measured imbalance at most 3.8e-10 J (IDAS, rigid), 5.6e-12 (dopri5 and C, rigid), 2e-14
-        # (dopri5 and C, flexible) against sums of the terms of 12-23 J.
+        # Measured imbalance at most 1.7e-10 J (IDAS, rigid), 9e-12 (IDAS, flexible), 6.1e-12
+        # (dopri5 and C, rigid), 1.4e-13 (dopri5 and C, flexible) against sums of the terms of
+        # 11.7-21.7 J.
         print(f"{which} {backend} t={t[n - 1]:.2f}: dE {E[n - 1] - E[0]:+.4f}, "
               + ", ".join(f"{k} {v:+.4f}" for k, v in parts.items()) + f"; imbalance {balance:.2e}")
         assert abs(balance) <= 1e-8 * scale
