@@ -153,7 +153,7 @@ WITHOUT = {
     "joint_damper": Block("no_joint_d", OBLIQUE, **{**ALL, "joint_d": 0.0}),
 }
 #: and without gravity: the "all" block in a System of its own with zero gravity
-WEIGHTLESS = Block("all", OBLIQUE, **ALL)
+WEIGHTLESS = ALL_BLOCK
 ZERO = np.zeros(3)
 
 
@@ -669,7 +669,8 @@ def planar_velocities(bench: Bench, mid: str):
         def along(Y, V, r_fn=r_fn, v_fn=v_fn):
             """Positions and velocities (n, 2) along a trajectory's samples."""
             cols = [*Y.T, *V.T]
-            return tuple(np.stack(np.broadcast_arrays(*fn(*cols), cols[0]))[:2].T for fn in (r_fn, v_fn))
+            # a constant entry (e.g. 0) comes back as a scalar: broadcast it to the samples
+            return tuple(np.column_stack([np.broadcast_to(c, Y.shape[:1]) for c in fn(*cols)]) for fn in (r_fn, v_fn))
 
         out[name] = along
     return out
