@@ -24,12 +24,11 @@ from pathlib import Path
 
 import numpy as np
 
-from symflex.commands.derive import Prepared
+from symflex.build import Built, build
 from symflex.commands.generate import render
-from symflex.eom import derive
 from symflex.model import System
 from symflex.numeric.codegen import compile_shared, load_external
-from symflex.numeric.model import casadi_model, model_functions
+from symflex.numeric.model import model_functions
 from symflex.simulate import simulate
 
 ROOT = Path(__file__).resolve().parents[1]
@@ -67,7 +66,8 @@ class Bench:
     eom: object = field(repr=False)
     model: object = field(repr=False)
     workdir: Path = field(repr=False)
-    _exe: Path | None = field(default=None, repr=False)
+    built: Built | None = field(default=None, repr=False)
+    _exe: dict | None = field(default=None, repr=False)
     _functions: dict | None = field(default=None, repr=False)
 
     def __repr__(self) -> str:
@@ -75,8 +75,8 @@ class Bench:
 
     @classmethod
     def of(cls, system: System, workdir: Path) -> "Bench":
-        eom = derive(system)
-        return cls(system, eom, casadi_model(eom), Path(workdir))
+        built = build(system)   # the chain every command uses
+        return cls(system, built.eom, built.model, Path(workdir), built)
 
     @property
     def p(self) -> dict:
@@ -88,7 +88,7 @@ class Bench:
         out = self.workdir / self.model.name
         if not out.is_dir():
             out.mkdir(parents=True)
-            for fname, data in render(Prepared(self.system, self.eom, self.model, 0.0, 0.0)).items():
+            for fname, data in render(self.built).items():
                 (out / fname).write_bytes(data)
         return out
 
@@ -103,36 +103,46 @@ class Bench:
                                for f in model_functions(self.model)}
         return self._functions
 
-    def exported_simulator(self) -> Path:
-        """Build ``examples/c_driver/simulate.c`` against the exported files."""
+    def exported_simulator(self, stop_stiff: bool = True) -> Path:
+        """Build ``examples/c_driver/simulate.c`` against the exported files (``-DSFX_STOP_STIFF=0``
+        for a program that runs on after the stiffness test fires)."""
         if self._exe is None:
+            self._exe = {}
+        if stop_stiff not in self._exe:
             name = self.model.name
             out = self.exported()
-            exe = out / f"sim_{name}"
-            cmd = ["gcc", "-O2", "-Wall", f"-I{out}", "-include", f"{name}_simulate.h", "-include",
+            exe = out / f"sim_{name}{'' if stop_stiff else '_run_on'}"
+            cmd = ["gcc", "-O2", "-Wall", f"-DSFX_STOP_STIFF={int(stop_stiff)}", f"-I{out}", "-include",
+                   f"{name}_simulate.h", "-include",
                    f"{name}_data.h", f"-DMODEL={name}", f"-DMODEL_UP={name.upper()}", str(SIMULATE_C),
                    str(out / f"{name}_simulate.c"), str(out / f"{name}_sim.c"), str(out / "sfx_dopri5.c"),
                    "-o", str(exe), "-lm"]
             build = subprocess.run(cmd, capture_output=True, text=True)
             assert build.returncode == 0, build.stderr
-            self._exe = exe
-        return self._exe
+            self._exe[stop_stiff] = exe
+        return self._exe[stop_stiff]
 
-    def run(self, backend: str, t_end: float, n_out: int, y0, yd0, rtol: float = 1e-11) -> Run:
+    def run(self, backend: str, t_end: float, n_out: int, y0, yd0, rtol: float = 1e-11,
+            stop_stiff: bool = True) -> Run:
         """Integrate from the state ``(y0, yd0)`` (taken as it is) to ``t_end`` on ``n_out`` equal samples.
 
         ``abstol`` is ``rtol / 100`` on every backend (what the exported
-        program uses).
+        program uses). ``stop_stiff=False`` lets dopri5 (and the exported
+        program) run on after its stiffness test fires: for a load test on a
+        model that is stiff for an explicit method, where the answer, not the
+        integrator's efficiency, is under test.
         """
         ny = self.model.ny
         y0 = np.asarray(y0, float).reshape(ny)
         yd0 = np.asarray(yd0, float).reshape(ny)
         if backend in ("idas", "dopri5"):
+            options = {"stop_stiff": False} if backend == "dopri5" and not stop_stiff else None
             traj = simulate(self.model, t_end, y0=y0, yd0=yd0, fixed=range(ny), fixed_speeds=range(ny),
-                            n_out=n_out, reltol=rtol, abstol=rtol * 1e-2, integrator=backend)
+                            n_out=n_out, reltol=rtol, abstol=rtol * 1e-2, integrator=backend,
+                            integrator_options=options)
             return Run(backend, traj.t, traj.y, traj.yd)
         assert backend == "c_export", backend
-        exe = self.exported_simulator()
+        exe = self.exported_simulator(stop_stiff)
         res = subprocess.run([str(exe), repr(float(t_end)), str(int(n_out)), repr(float(rtol)),
                               *(repr(float(v)) for v in np.concatenate([y0, yd0]))],
                              capture_output=True, text=True)

@@ -310,7 +310,9 @@ def test_cantilever_has_clamped_free_modes(cantilever):
 def test_slow_tip_force_and_own_weight_give_the_static_cantilever_deflections(cantilever, backend):
     eom = cantilever.eom
     ny = cantilever.model.ny
-    run = cantilever.run(backend, BEAM_T_END, 25, np.zeros(ny), np.zeros(ny), rtol=1e-10)
+    # 10 damped modes over 12 s are stiff for an explicit method (its step is bound by stability at
+    # omega_10 ~ 890 rad/s): dopri5 runs on past its stiffness test here, the answer is under test
+    run = cantilever.run(backend, BEAM_T_END, 25, np.zeros(ny), np.zeros(ny), rtol=1e-10, stop_stiff=False)
     expected = {"pushed": (1, TIP_F * BEAM_L ** 3 / (3 * BEAM_EI)),
                 "heavy": (2, -BEAM_RHOA * BEAM_G * BEAM_L ** 4 / (8 * BEAM_EI))}
     for body, (axis, static) in expected.items():

@@ -21,6 +21,10 @@
 #include <stdio.h>
 #include <stdlib.h>
 
+#ifndef SFX_STOP_STIFF
+#define SFX_STOP_STIFF 1 /* stop at the stiffness test's verdict (the library's default) */
+#endif
+
 #ifndef MODEL
 #error "compile with -DMODEL=<name> and -include <name>_simulate.h -include <name>_data.h"
 #endif
@@ -56,8 +60,9 @@ int main(int argc, char** argv) {
   for (long j = 0; j < n_out; ++j) grid[j] = (double)j * step;
   grid[n_out - 1] = t_end;
   /* rtol, atol = rtol / 100, no step limit but 10^7, projection to 1e-12 in at most 8 Newton steps,
-   * stop when the stiffness test detects stiffness (status SFX_STIFF: use IDAS) */
-  sfx_options opt = {rtol, 1e-2 * rtol, 0.0, 0.0, 10000000L, 1, 1, 1e-12, 8, 1};
+   * stop when the stiffness test detects stiffness (status SFX_STIFF: use IDAS; build with
+   * -DSFX_STOP_STIFF=0 to run on regardless) */
+  sfx_options opt = {rtol, 1e-2 * rtol, 0.0, 0.0, 10000000L, 1, 1, 1e-12, 8, SFX_STOP_STIFF};
   sfx_stats stats;
   /* RAW = NULL: the residuals of the samples before their projection are not needed here. */
   int status = SIMULATE(x0, CAT(MODEL, _p_default), ab, grid, n_out, &opt, X, LAM, NULL, work, w, iw, &stats);
