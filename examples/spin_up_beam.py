@@ -28,10 +28,8 @@ from pathlib import Path
 
 import numpy as np
 
-from symflex.eom import derive
+from symflex.build import build
 from symflex.model import DeformationKind, load_model
-from symflex.numeric.model import casadi_model
-from symflex.pipeline import flexible_invariants
 from symflex.errors import SimulationError
 from symflex.simulate import simulate
 
@@ -57,10 +55,11 @@ def tip_history(system, t_end: float, n_out: int = 401, segment: float = 1.0, bo
     ten beam lengths) or the integrator fails: the unstiffened beam diverges,
     and there is nothing to learn from it past that point.
     """
-    inv = flexible_invariants(system)
     beam = system.body("beam")
     bound = 10.0 * beam.length if bound is None else bound
-    cm = casadi_model(derive(system, inv), samples={"beam": inv["beam"].shape_samples([beam.length])})
+    # the one chain, sampling the beam at its two ends (the tip is the last sample)
+    built = build(system, samples=2)
+    cm = built.model
     names = cm.coordinate_names
     ts, tips = [np.zeros(1)], [np.zeros(1)]
     y0, yd0, t0 = None, None, 0.0
@@ -74,7 +73,7 @@ def tip_history(system, t_end: float, n_out: int = 401, segment: float = 1.0, bo
                           n_out=per_segment, reltol=1e-8, abstol=1e-10)
         except SimulationError:
             break
-        tip = tr.outputs["beam.u"][:, 1]
+        tip = tr.outputs["beam.u"][:, 4]   # (u_x, u_y, u_z) at x = 0, then at x = L
         ts.append(tr.t[1:])
         tips.append(tip[1:])
         y0 = dict(zip(names, tr.y[-1]))
@@ -84,7 +83,7 @@ def tip_history(system, t_end: float, n_out: int = 401, segment: float = 1.0, bo
         fixed, fixed_speeds = etas, etas
         if np.abs(tip).max() > bound:
             break
-    return np.concatenate(ts), np.concatenate(tips), float(inv["beam"].omega[0])
+    return np.concatenate(ts), np.concatenate(tips), float(built.bodies["beam"].omega[0])
 
 
 def _atomic_png(fig, path: Path) -> None:

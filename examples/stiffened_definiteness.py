@@ -13,10 +13,9 @@ import sys, time, json, warnings
 import numpy as np, casadi
 from symflex.studies import heckmann2010
 from symflex.studies.runner import Variant, variant_system, variant_modeset, _beam
-from symflex.eom import derive
+from symflex.build import build
 from symflex.flex.stiffening import StiffeningForm, with_form
 from symflex.pipeline import beam_body_data
-from symflex.numeric.model import casadi_model
 from symflex.errors import SimulationError
 from symflex.simulate import simulate
 from symflex.simulate.from_system import initial_conditions
@@ -34,8 +33,7 @@ def run(study_name: str, n: int, form: StiffeningForm = StiffeningForm.EXACT, bc
     t0 = time.perf_counter()
     with warnings.catch_warnings():
         warnings.simplefilter("ignore")
-        eom = derive(sysv, invariants=inv)
-    cm = casadi_model(eom)
+        cm = build(sysv, bodies=inv).model
     t1 = time.perf_counter()
     sc = st.scenario
     kw = initial_conditions(sysv, cm)
