@@ -13,7 +13,8 @@ Public API::
     model_setup, clear                    # per-model reuse of the setup (cache.py)
 """
 
-from symflex.simulate.formulation import Formulation, build_dae, constraint_kinematics, dae_functions
+from symflex.simulate.constraints import constraint_kinematics
+from symflex.simulate.formulation import Formulation, build_dae, dae_functions
 from symflex.simulate.initial import InitialValues, consistent_initial_values
 from symflex.simulate.integrate import IntegrationResult, integrate_dae
 from symflex.numeric.model import CasadiModel, validate_model

@@ -11,7 +11,7 @@ first-order system :math:`x = (y, \dot y)`,
     \begin{bmatrix} h \\ -\gamma - 2\alpha\,\dot g - \beta^2 g \end{bmatrix}
 
 (:math:`M \ddot y = h` on a tree; :math:`\gamma`, :math:`\dot g` as in
-:class:`~symflex.simulate.formulation.ConstraintKinematics`), generates it
+:class:`~symflex.simulate.constraints.ConstraintKinematics`), generates it
 and, on closed loops, one Newton step of the minimum-norm projection in the
 kinetic-energy metric and the velocity projection,
 
@@ -57,8 +57,7 @@ from symflex.atomic import write_files_atomically
 from symflex.errors import SimulationError
 from symflex.numeric.codegen import compile_shared, optimisation_flags, render_c
 from symflex.simulate.compiled import cache_directory, cached_library
-from symflex.simulate.formulation import constraint_kinematics
-from symflex.simulate.initial import consistency_functions
+from symflex.simulate.constraints import constraint_kinematics, position_velocity_functions
 from symflex.numeric.model import CasadiModel
 from symflex.simulate.sampling import flat_sizes, post_flat_function, split_flat
 
@@ -286,12 +285,12 @@ def _check_argument_arrays(functions: list[casadi.Function]) -> None:
 
 
 def constraint_functions(model: CasadiModel, prefix: str = PREFIX) -> list[casadi.Function]:
-    """:func:`~symflex.simulate.initial.consistency_functions` named for the library (none for a tree).
+    """:func:`~symflex.simulate.constraints.position_velocity_functions` named for the library (none for a tree).
 
     Compiled into the library so that the assembly of a closed loop at ``t0``
     calls them through ``ctypes``.
     """
-    return list(consistency_functions(model, prefix)) if model.ng else []
+    return list(position_velocity_functions(model, prefix)) if model.ng else []
 
 
 def library_functions(model: CasadiModel, prefix: str = PREFIX) -> list[casadi.Function]:

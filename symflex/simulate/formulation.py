@@ -34,8 +34,9 @@ import casadi
 
 from symflex.errors import SimulationError
 from symflex.numeric.model import CasadiModel, validate_model
+from symflex.simulate.constraints import constraint_kinematics
 
-__all__ = ["Formulation", "ConstraintKinematics", "Dae", "constraint_kinematics", "build_dae", "dae_functions"]
+__all__ = ["Formulation", "Dae", "build_dae", "dae_functions"]
 
 
 class Formulation(enum.Enum):
@@ -70,38 +71,6 @@ class Formulation(enum.Enum):
             raise SimulationError(
                 f"unknown formulation {word!r}", item="formulation", fix=f"use one of: {words}"
             ) from None
-
-
-@dataclass(frozen=True)
-class ConstraintKinematics:
-    """Constraint terms obtained by AD from ``g(y, t, p)``.
-
-    .. math::
-
-        G = \\partial g / \\partial y, \\quad g_t = \\partial g / \\partial t, \\quad
-        \\dot g = G \\dot y + g_t, \\quad
-        \\gamma = \\frac{\\partial \\dot g}{\\partial y} \\dot y + \\frac{\\partial \\dot g}{\\partial t}
-
-    so that :math:`\\ddot g = G \\ddot y + \\gamma`.
-    """
-
-    g: casadi.SX
-    G: casadi.SX
-    g_t: casadi.SX
-    gdot: casadi.SX
-    gamma: casadi.SX
-
-
-def constraint_kinematics(model: CasadiModel) -> ConstraintKinematics:
-    """Differentiate the constraints of ``model`` (see :class:`ConstraintKinematics`)."""
-    g = model.g
-    G = casadi.jacobian(g, model.y)
-    g_t = casadi.jacobian(g, model.t)
-    gdot = casadi.mtimes(G, model.yd) + g_t
-    # jtimes gives the directional derivative d(gdot)/dy * yd without forming
-    # the full (ng x ny) Jacobian of gdot.
-    gamma = casadi.jtimes(gdot, model.y, model.yd) + casadi.jacobian(gdot, model.t)
-    return ConstraintKinematics(g=g, G=G, g_t=g_t, gdot=gdot, gamma=gamma)
 
 
 @dataclass(frozen=True)

@@ -41,10 +41,10 @@ import numpy as np
 
 from symflex.errors import SimulationError
 from symflex.simulate.assembly import assemble, dependent_rows
-from symflex.simulate.formulation import constraint_kinematics
+from symflex.simulate.constraints import dynamics_function, position_velocity_functions
 from symflex.numeric.model import CasadiModel, validate_model
 
-__all__ = ["InitialValues", "ConsistencySolver", "consistency_functions", "consistent_initial_values",
+__all__ = ["InitialValues", "ConsistencySolver", "consistent_initial_values",
            "resolve_indices", "angle_indices", "elastic_indices"]
 
 Values = Union[None, Sequence[float], np.ndarray, Mapping[str, float]]
@@ -252,19 +252,6 @@ def consistent_initial_values(
                         elastic=elastic_indices(model, elastic), accelerations=accelerations)
 
 
-def consistency_functions(model: CasadiModel, prefix: str = "") -> tuple[casadi.Function, casadi.Function]:
-    """``<prefix>pos(y, yd, t, p) -> (g, G)`` and ``<prefix>vel(y, yd, t, p) -> (gdot, G)``.
-
-    What the assembly and the velocity correction evaluate. The outputs are
-    dense, so that the same functions compiled to C (the dopri5 library,
-    :mod:`symflex.simulate.explicit`) fill plain arrays.
-    """
-    kin = constraint_kinematics(model)
-    args = [model.y, model.yd, model.t, model.p]
-    g, gdot, G = (casadi.densify(e) for e in (kin.g, kin.gdot, kin.G))
-    return (casadi.Function(f"{prefix}pos", args, [g, G]), casadi.Function(f"{prefix}vel", args, [gdot, G]))
-
-
 class ConsistencySolver:
     """Numeric functions of one model for making states consistent.
 
@@ -280,10 +267,8 @@ class ConsistencySolver:
 
     def __init__(self, model: CasadiModel):
         self.model = model
-        kin = constraint_kinematics(model)
-        args = [model.y, model.yd, model.t, model.p]
-        self._pos, self._vel = consistency_functions(model)
-        self._dyn = casadi.Function("dyn", args, [model.M, model.h, kin.G, kin.gamma])
+        self._pos, self._vel = position_velocity_functions(model)
+        self._dyn = dynamics_function(model)
 
     def with_evaluators(self, pos, vel) -> "ConsistencySolver":
         """A copy that evaluates ``(g, G)`` and ``(gdot, G)`` with the given callables.

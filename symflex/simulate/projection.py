@@ -29,7 +29,7 @@ from dataclasses import dataclass
 import casadi
 import numpy as np
 
-from symflex.simulate.formulation import constraint_kinematics
+from symflex.simulate.constraints import projection_functions
 from symflex.numeric.model import CasadiModel
 
 __all__ = ["ProjectedSamples", "project_samples", "projection_functions"]
@@ -64,14 +64,6 @@ def _batched(f: casadi.Function, *args: np.ndarray) -> list[np.ndarray]:
     out = f(*args)
     out = (out,) if f.n_out() == 1 else out  # casadi returns a bare matrix for one output
     return [np.asarray(o, dtype=float) for o in out]
-
-
-def projection_functions(model: CasadiModel) -> tuple[casadi.Function, casadi.Function]:
-    """``proj_pos(y, t, p) -> (g, G, M)`` and ``proj_vel(y, yd, t, p) -> gdot`` of ``model`` (one sample each)."""
-    kin = constraint_kinematics(model)
-    pos = casadi.Function("proj_pos", [model.y, model.t, model.p], [kin.g, kin.G, model.M])
-    vel = casadi.Function("proj_vel", [model.y, model.yd, model.t, model.p], [kin.gdot])
-    return pos, vel
 
 
 def _correction(M: np.ndarray, G: np.ndarray, r: np.ndarray) -> np.ndarray:

@@ -15,9 +15,10 @@ from symflex.simulate.initial import Selection, Values, consistent_initial_value
 from symflex.simulate.integrate import integrate_dae
 from symflex.numeric.model import CasadiModel
 from symflex.simulate.limits import check_memory, doubles_per_sample, run_memory_bytes, sample_bytes
-from symflex.simulate.projection import project_samples, projection_functions
+from symflex.simulate.constraints import projection_functions, residual_function
+from symflex.simulate.projection import project_samples
 from symflex.simulate.sampling import (constraint_power, constraint_power_function, is_rheonomic,
-                                      multiplier_function, multipliers, post_function, residual_function, residuals,
+                                      multiplier_function, multipliers, post_function, residuals,
                                       sample)
 from symflex.simulate.trajectory import Trajectory
 

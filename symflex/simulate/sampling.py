@@ -18,21 +18,15 @@ from __future__ import annotations
 import casadi
 import numpy as np
 
-from symflex.simulate.formulation import constraint_kinematics
+from symflex.simulate.constraints import constraint_kinematics
 from symflex.numeric.model import CasadiModel
 
-__all__ = ["residual_function", "residuals", "post_function", "sample", "post_flat_function", "flat_sizes", "split_flat",
+__all__ = ["residuals", "post_function", "sample", "post_flat_function", "flat_sizes", "split_flat",
            "is_rheonomic", "constraint_power_function", "constraint_power", "multiplier_function", "multipliers"]
 
 
-def residual_function(model: CasadiModel) -> casadi.Function:
-    """``residuals(y, yd, t, p) -> (g, gdot)``."""
-    kin = constraint_kinematics(model)
-    return casadi.Function("residuals", [model.y, model.yd, model.t, model.p], [kin.g, kin.gdot])
-
-
 def residuals(f: casadi.Function, Y: np.ndarray, YD: np.ndarray, t: np.ndarray, p: np.ndarray) -> dict:
-    """:math:`\\max_i|g_i|` and :math:`\\max_i|\\dot g_i|` at every output time (``f``: :func:`residual_function` mapped)."""
+    """:math:`\\max_i|g_i|` and :math:`\\max_i|\\dot g_i|` at every output time (``f``: :func:`symflex.simulate.constraints.residual_function` mapped)."""
     n = t.size
     g, gdot = (np.asarray(o, dtype=float).reshape(-1, n)
                for o in f(Y.T, YD.T, t.reshape(1, -1), np.tile(p.reshape(-1, 1), (1, n))))
