@@ -116,6 +116,22 @@ def test_generate_is_deterministic_and_check_works(capsys, tmp_path):
     assert code == 1 and "double_pendulum.c" in err
 
 
+def test_generate_check_takes_round_off_of_the_parameters(capsys, tmp_path):
+    """``--check`` passes data whose last digits another CPU's LAPACK changed, not a changed parameter."""
+    out = tmp_path / "dp"
+    assert run(capsys, "generate", DP, "--out", str(out))[0] == 0
+    data = out / "double_pendulum_data.h"
+    text = data.read_text()
+    lines = [ln for ln in text.splitlines() if ln.endswith("*/") and "link1_F_1_1" in ln]
+    assert len(lines) == 1
+    value = float(lines[0].split(",")[0])
+    for factor, code in ((1 + 4e-16, 0), (1 + 1e-9, 1)):
+        data.write_text(text.replace(lines[0], f"  {'%.17g' % (value * factor):>24}, /* link1_F_1_1 */"))
+        assert data.read_text() != text
+        result, _, err = run(capsys, "generate", DP, "--out", str(out), "--check")
+        assert result == code and (code == 0) == ("double_pendulum_data.h" not in err)
+
+
 def test_modes_model_form_and_bc_form(capsys):
     code, out, _ = run(capsys, "modes", SC, "--json")
     doc = json.loads(out)

@@ -12,8 +12,10 @@ import pytest
 
 from symflex.commands.derive import prepare
 from symflex.commands.generate import render
-from symflex.numeric.codegen import check_reproducible, compile_shared, load_external
+from symflex.numeric.codegen import (SERIALIZED_SUFFIX, casadi_banner_version, compile_shared, differing_files,
+                                     load_external)
 from symflex.numeric.model import model_functions
+from symflex.simulate.explicit import explicit_functions
 
 ROOT = Path(__file__).resolve().parents[1]
 MODELS = ("double_pendulum", "slider_crank")
@@ -25,32 +27,69 @@ def prepared(request):
     return request.param, prepare(str(ROOT / "examples" / f"{request.param}.toml"))
 
 
+def written_by_casadi(fname: str, data: bytes) -> bool:
+    """A file whose text is CasADi's (its code shape may change with CasADi's version)."""
+    return fname.endswith(SERIALIZED_SUFFIX) or casadi_banner_version(data) is not None
+
+
 def test_regeneration_reproduces_generated_dir(prepared):
+    """generated/ is what ``symflex generate`` writes, by the rule of ``--check``.
+
+    The text exactly, the floating literals (LAPACK's parameters) to 1e-12
+    relative. CasADi's files are compared so only under the CasADi version
+    that wrote them (their banner); under another one
+    test_compiles_with_wall_and_evaluates_as_the_fresh_functions
+    compares them by
+    evaluation instead.
+    """
     name, prep = prepared
     out = ROOT / "generated" / name
-    assert check_reproducible(model_functions(prep.model), out, name) == []
     files = render(prep)
     assert sorted(p.name for p in out.iterdir()) == sorted(files)
-    for fname, data in files.items():
-        assert (out / fname).read_bytes() == data, f"{fname} differs: rerun symflex generate"
+    writer = casadi_banner_version((out / f"{name}.c").read_bytes())
+    assert writer is not None
+    if writer != casadi.__version__:
+        files = {f: data for f, data in files.items() if not written_by_casadi(f, data)}
+        assert f"{name}_data.h" in files and "sfx_dopri5.c" in files
+    assert differing_files(files, out) == [], "rerun symflex generate"
+
+
+def _random_arguments(f: casadi.Function, p: np.ndarray, rng: np.random.Generator) -> dict:
+    """Inputs of ``f`` by name: the default parameters, t = 0.3, the rest uniform in [-1, 1]."""
+    args = {}
+    for i in range(f.n_in()):
+        args[f.name_in(i)] = p if f.name_in(i) == "p" else 0.3 if f.name_in(i) == "t" else \
+            rng.uniform(-1, 1, f.numel_in(i))
+    return args
+
+
+def _assert_same_values(got: dict, ref: dict, label: str) -> None:
+    for key, b in ref.items():
+        a, b = np.asarray(casadi.DM(got[key])), np.asarray(casadi.DM(b))
+        assert a.shape == b.shape, f"{label}: {key}"
+        np.testing.assert_allclose(a, b, rtol=1e-12, atol=1e-12 * max(1.0, np.abs(b).max(initial=0.0)),
+                                   err_msg=f"{label}: {key}")
 
 
 @needs_gcc
-def test_compiles_with_wall_and_loads_back(prepared, tmp_path):
+def test_compiles_with_wall_and_evaluates_as_the_fresh_functions(prepared, tmp_path):
+    """Every function of generated/, compiled from its C (-Wall clean) and loaded from its .casadi file,
+    gives the values of the function derived now at random inputs: the check under any CasADi version."""
     name, prep = prepared
-    so = tmp_path / f"{name}.so"
-    result = compile_shared(ROOT / "generated" / name / f"{name}.c", so, warnings_as_errors=True)
-    assert result.warnings == []
-    rng = np.random.default_rng(4)
-    y, yd, t = rng.uniform(-1, 1, prep.model.ny), rng.uniform(-1, 1, prep.model.ny), 0.3
+    out = ROOT / "generated" / name
+    rng = np.random.default_rng(7)
     p = prep.model.p_values
-    for f in model_functions(prep.model):
-        ext = load_external(f.name(), so)
-        args = {"y": y, "yd": yd, "t": t, "p": p}
-        ins = [args[f.name_in(i)] for i in range(f.n_in())]
-        for a, b in zip(ext(*ins) if f.n_out() > 1 else [ext(*ins)], f(*ins) if f.n_out() > 1 else [f(*ins)]):
-            a, b = np.asarray(casadi.DM(a)), np.asarray(casadi.DM(b))
-            assert np.allclose(a, b, rtol=1e-12, atol=1e-12 * max(1.0, np.abs(b).max()))
+    sources = {f"{name}.c": model_functions(prep.model), f"{name}_sim.c": explicit_functions(prep.model, f"{name}_")}
+    for source, functions in sources.items():
+        result = compile_shared(out / source, tmp_path / source.replace(".c", ".so"), warnings_as_errors=True)
+        assert result.warnings == []
+        so = result.so_path
+        for f in functions:
+            args = _random_arguments(f, p, rng)
+            ref = f(**args)
+            _assert_same_values(load_external(f.name(), so)(**args), ref, f"{source}: {f.name()}")
+            _assert_same_values(casadi.Function.load(str(out / (f.name() + SERIALIZED_SUFFIX)))(**args), ref,
+                                f"{f.name()}{SERIALIZED_SUFFIX}")
 
 
 @needs_gcc

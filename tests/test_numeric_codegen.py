@@ -25,9 +25,12 @@ from symflex import atomic as _atomic
 from symflex.numeric.codegen import (
     check_reproducible,
     compile_shared,
+    differing_files,
     generate_c,
     load_external,
     render_c,
+    same_generated,
+    same_text,
 )
 
 needs_gcc = pytest.mark.skipif(shutil.which("gcc") is None, reason="gcc not installed")
@@ -218,6 +221,80 @@ def test_check_reproducible(model, tmp_path):
     other = [ca.Function("mass_matrix", [x], [x * 2], ["y"], ["M"])] + list(functions[1:])
     generate_c(functions, tmp_path, "model")
     assert "model.c" in check_reproducible(other, tmp_path, "model")
+
+
+def _ulps(value: float, n: int) -> str:
+    """``value`` moved by n units in the last place, written as %.17g does."""
+    for _ in range(abs(n)):
+        value = float(np.nextafter(value, np.inf if n > 0 else -np.inf))
+    return "%.17g" % value
+
+
+DATA = """/* sizes and defaults, 3.8.2 */
+#define M_NP 3
+static const double m_p[3] = {{
+{a:>24}, /* link1_F_1_1 */
+{b:>24}, /* link1_K_0_0 */
+{c:>24}, /* link2_m */
+}};
+a0=(a1-{d});
+"""
+
+
+def _data(a="-0.60853983470021156", b="4402.2419913169733", c="1", d="2.5000000000000000e-01",
+          replace: tuple[str, str] = ("", "")) -> bytes:
+    """A data header and a line of code with the literals a-d, and one text replacement."""
+    return DATA.format(a=a, b=b, c=c, d=d).replace(*replace).encode()
+
+
+def test_same_text_takes_round_off_in_floating_literals_only():
+    ref = _data()
+    # what another CPU's LAPACK kernel writes: a few ulps off, the padding of the column changed
+    assert same_text(ref, _data(a=_ulps(-0.60853983470021156, 3), b=_ulps(4402.2419913169733, -2),
+                                c="1.0000000000000002", d="2.5000000000000006e-01"))
+    assert _data(b=_ulps(4402.2419913169733, -2)) != ref
+    assert same_text(_data(c="0"), _data(c="1e-17")) and same_text(_data(c="-1e-17"), _data(c="2e-17"))
+    # a real change of a value, of an integer (a size), of text or of an identifier's digit is seen
+    assert not same_text(ref, _data(a="-0.60853983530021156"))       # 1e-9 relative
+    assert not same_text(_data(c="0"), _data(c="1e-13"))
+    assert not same_text(ref, _data(c="2"))
+    assert not same_text(ref, _data(replace=("M_NP 3", "M_NP 4")))
+    assert not same_text(ref, _data(replace=("link1_F", "link2_F")))
+    assert not same_text(ref, _data(replace=("a1-", "a2-")))
+    assert not same_text(ref, _data(replace=("3.8.2", "3.8.3")))     # a dotted version is text
+    assert not same_text(ref, _data(d="2.5e-01 + 1"))                # one literal more
+    assert not same_text(ref, _data(replace=("= {", "= {,")))
+
+
+def test_serialised_functions_are_compared_by_their_code(tmp_path):
+    x = ca.SX.sym("x", 2)
+
+    def saved(expr) -> bytes:
+        path = tmp_path / "f.casadi"
+        ca.Function("f", [x], [expr], ["x"], ["y"]).save(str(path))
+        return path.read_bytes()
+
+    third = 1.0 / 3.0
+    ref = saved(x * third)
+    near = saved(x * float(np.nextafter(third, 1.0)))
+    assert near != ref and same_generated("f.casadi", ref, near)
+    assert not same_generated("f.casadi", ref, saved(x * third * (1 + 1e-9)))
+    assert not same_generated("f.casadi", ref, saved(x + third))
+    assert not same_generated("f.casadi", ref, b"not a serialised function")
+
+
+def test_check_reproducible_takes_round_off_of_a_constant(model, tmp_path):
+    """A last-digit change of a floating constant in the C is reproduced; a change of the constant is not."""
+    _, _, functions = model
+    generate_c(functions, tmp_path, "model")
+    c_file = tmp_path / "model.c"
+    source = c_file.read_bytes()
+    assert b"-7.8539816339744828e-01" in source         # -pi/4 of g
+    c_file.write_bytes(source.replace(b"-7.8539816339744828e-01", b"-7.8539816339744839e-01"))
+    assert check_reproducible(functions, tmp_path, "model") == []
+    assert differing_files(render_c(functions, "model"), tmp_path) == []
+    c_file.write_bytes(source.replace(b"-7.8539816339744828e-01", b"-7.8539816339e-01"))
+    assert check_reproducible(functions, tmp_path, "model") == ["model.c"]
 
 
 # --------------------------------------------------------------------------

@@ -17,8 +17,11 @@ Writes to ``DIR``, all files or none (atomic):
   ``simulate(..., integrator="dopri5")`` runs (see ``examples/c_driver``).
 
 The output depends only on the model file (and ``--modes``, ``--bake``), byte
-for byte; ``--check`` compares with what is in ``DIR`` instead of writing
-(exit 1 when anything differs). The C compiles with ``gcc -O2 -Wall`` and loads
+for byte on one machine; ``--check`` compares with what is in ``DIR`` instead
+of writing (exit 1 when anything differs), by the rule of
+:func:`symflex.numeric.codegen.differing_files`: the text exactly, the floating
+literals (which LAPACK kernels of other CPUs change in the last bits) to a
+relative 1e-12. The C compiles with ``gcc -O2 -Wall`` and loads
 back with ``casadi.external``.
 """
 
@@ -35,7 +38,7 @@ import casadi
 from symflex.commands.derive import Prepared, prepare
 from symflex.errors import SymflexError
 from symflex.atomic import write_files_atomically
-from symflex.numeric.codegen import render_c
+from symflex.numeric.codegen import differing_files, render_c
 from symflex.numeric.model import model_functions
 from symflex.simulate.explicit import render_export
 
@@ -93,8 +96,7 @@ def run(args: argparse.Namespace) -> int:
     render_s = time.perf_counter() - start
     out = Path(args.out)
     if args.check:
-        differ = sorted(f for f, data in files.items()
-                        if not (out / f).is_file() or (out / f).read_bytes() != data)
+        differ = differing_files(files, out)
         for f in differ:
             print(f"differs: {out / f}", file=sys.stderr)
         return 1 if differ else 0
