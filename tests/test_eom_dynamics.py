@@ -9,7 +9,7 @@ from pathlib import Path
 import numpy as np
 
 from symflex.boundary import BoundaryWarning
-from symflex.commands.derive import prepare, with_modes
+from symflex.commands.derive import with_modes
 from symflex.eom import derive
 from symflex.model import DeformationKind, load_model
 from symflex.numeric.model import casadi_model
@@ -78,9 +78,9 @@ def test_clamped_beam_oscillates_at_first_clamped_free_frequency(tmp_path):
     assert abs(period - T) / T < 1e-4
 
 
-def test_slider_crank_supported_modes_meets_constraints_over_two_revolutions():
+def test_slider_crank_supported_modes_meets_constraints_over_two_revolutions(example):
     from symflex.commands.simulate import FormulationChoice, run_simulation
-    prep = prepare(str(ROOT / "examples" / "slider_crank.toml"))
+    prep = example("slider_crank")
     omega = dict(prep.system.parameters)["Omega"]
     t_end = 2 * 2 * np.pi / omega
     traj, _ = run_simulation(prep, t_end, 401, 1e-8, 1e-10, FormulationChoice.AUTO)

@@ -25,7 +25,6 @@ import pytest
 import sympy as sp
 
 from symflex.boundary import choose
-from symflex.commands.derive import prepare
 from symflex.flex.analytic import gauss_panels
 from symflex.numeric.codegen import compile_shared, generate_c, load_external
 from symflex.numeric.model import model_functions
@@ -48,12 +47,13 @@ def _close(a, b, tol):
 
 @pytest.mark.skipif(shutil.which("gcc") is None, reason="gcc not installed")
 @pytest.mark.parametrize("name", ["double_pendulum", "slider_crank"])
-def test_sympy_equals_sx_equals_c(name, tmp_path):
-    prep = prepare(str(ROOT / "examples" / f"{name}.toml"))
+def test_sympy_equals_sx_equals_c(name, tmp_path, example):
+    prep = example(name)
     eom, cm = prep.eom, prep.model
     args = [list(eom.y), list(eom.yd), eom.t, list(eom.p)]
-    lam = {"M": sp.lambdify(args, eom.M, "numpy"), "h": sp.lambdify(args, eom.h, "numpy"),
-           "g": sp.lambdify(args, eom.g, "numpy"), "energy": sp.lambdify(args, eom.energy, "numpy")}
+    # cse: the printed code keeps sympy's shared subexpressions (M of the double pendulum is a tree
+    # of 150k operations written out; lambdify took ~25 s on it and on the energy, with cse ~3 s)
+    lam = {key: sp.lambdify(args, getattr(eom, key), "numpy", cse=True) for key in ("M", "h", "g", "energy")}
     fns = model_functions(cm)
     code = generate_c(fns, tmp_path, name)
     so = compile_shared(code.c_path, tmp_path / f"{name}_routes.so").so_path
@@ -123,8 +123,8 @@ def lagrangian_route(system, ny):
     return ca.Function("M", [y], [M]), ca.Function("h", [y, yd], [h])
 
 
-def test_lagrangian_of_ritz_field_equals_derived_equations():
-    prep = prepare(str(ROOT / "examples" / "double_pendulum.toml"))
+def test_lagrangian_of_ritz_field_equals_derived_equations(example):
+    prep = example("double_pendulum")
     cm = prep.model
     fM, fh = lagrangian_route(prep.system, cm.ny)
     dM = ca.Function("dM", [cm.y, cm.t, cm.p], [cm.M])

@@ -10,7 +10,6 @@ import casadi
 import numpy as np
 import pytest
 
-from symflex.commands.derive import prepare
 from symflex.commands.generate import render
 from symflex.numeric.codegen import (SERIALIZED_SUFFIX, casadi_banner_version, compile_shared, differing_files,
                                      load_external)
@@ -22,9 +21,9 @@ MODELS = ("double_pendulum", "slider_crank")
 needs_gcc = pytest.mark.skipif(shutil.which("gcc") is None, reason="gcc not installed")
 
 
-@pytest.fixture(scope="module", params=MODELS)
-def prepared(request):
-    return request.param, prepare(str(ROOT / "examples" / f"{request.param}.toml"))
+@pytest.fixture(params=MODELS)
+def prepared(request, example):
+    return request.param, example(request.param)
 
 
 def written_by_casadi(fname: str, data: bytes) -> bool:
@@ -71,6 +70,16 @@ def _assert_same_values(got: dict, ref: dict, label: str) -> None:
                                    err_msg=f"{label}: {key}")
 
 
+def _load_serialized(path: Path, source: Path) -> casadi.Function:
+    """``casadi.Function.load``, failing with the two versions when this CasADi cannot read the file
+    (3.8.1 reads serialisation versions up to 8, 3.8.2 writes 9)."""
+    try:
+        return casadi.Function.load(str(path))
+    except RuntimeError as exc:
+        pytest.fail(f"{path.name}, written by CasADi {casadi_banner_version(source.read_bytes())}, does not load "
+                    f"in the installed CasADi {casadi.__version__}: {str(exc).strip().splitlines()[-1]}")
+
+
 @needs_gcc
 def test_compiles_with_wall_and_evaluates_as_the_fresh_functions(prepared, tmp_path):
     """Every function of generated/, compiled from its C (-Wall clean) and loaded from its .casadi file,
@@ -80,22 +89,24 @@ def test_compiles_with_wall_and_evaluates_as_the_fresh_functions(prepared, tmp_p
     rng = np.random.default_rng(7)
     p = prep.model.p_values
     sources = {f"{name}.c": model_functions(prep.model), f"{name}_sim.c": explicit_functions(prep.model, f"{name}_")}
+    cases = []
     for source, functions in sources.items():
         result = compile_shared(out / source, tmp_path / source.replace(".c", ".so"), warnings_as_errors=True)
         assert result.warnings == []
-        so = result.so_path
         for f in functions:
             args = _random_arguments(f, p, rng)
             ref = f(**args)
-            _assert_same_values(load_external(f.name(), so)(**args), ref, f"{source}: {f.name()}")
-            _assert_same_values(casadi.Function.load(str(out / (f.name() + SERIALIZED_SUFFIX)))(**args), ref,
-                                f"{f.name()}{SERIALIZED_SUFFIX}")
+            _assert_same_values(load_external(f.name(), result.so_path)(**args), ref, f"{source}: {f.name()}")
+            cases.append((f.name(), out / source, args, ref))
+    for fname, source, args, ref in cases:   # after all the C: an older CasADi reads no newer .casadi file
+        path = out / (fname + SERIALIZED_SUFFIX)
+        _assert_same_values(_load_serialized(path, source)(**args), ref, path.name)
 
 
 @needs_gcc
 @pytest.mark.parametrize("name", MODELS)
-def test_c_driver_matches_casadi(name, tmp_path):
-    prep = prepare(str(ROOT / "examples" / f"{name}.toml"))
+def test_c_driver_matches_casadi(name, tmp_path, example):
+    prep = example(name)
     exe = tmp_path / f"driver_{name}"
     subprocess.run(["make", "-s", "-C", str(ROOT / "examples" / "c_driver"), f"MODEL={name}",
                     f"DIR={ROOT / 'generated' / name}", f"driver_{name}"], check=True)
@@ -133,7 +144,7 @@ def test_c_driver_rejects_bad_arguments(tmp_path):
 
 @needs_gcc
 @pytest.mark.parametrize("name", MODELS)
-def test_c_simulation_matches_python_dopri5(name, tmp_path):
+def test_c_simulation_matches_python_dopri5(name, tmp_path, example):
     """examples/c_driver/simulate.c over the generated integrator = simulate(integrator="dopri5").
 
     The same C (sfx_dopri5.c and the generated right-hand side and
@@ -143,7 +154,7 @@ def test_c_simulation_matches_python_dopri5(name, tmp_path):
     from symflex.simulate import consistent_initial_values, simulate
     from symflex.simulate.from_system import initial_conditions
 
-    prep = prepare(str(ROOT / "examples" / f"{name}.toml"))
+    prep = example(name)
     cm = prep.model
     folder = ROOT / "examples" / "c_driver"
     subprocess.run(["make", "-s", "-C", str(folder), f"MODEL={name}", f"DIR={ROOT / 'generated' / name}",

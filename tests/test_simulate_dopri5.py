@@ -19,8 +19,7 @@ from symflex.simulate import CasadiModel, simulate, summary
 from symflex.simulate import cache
 from symflex.simulate.trajectory import Trajectory
 
-from test_simulate_ode import blow_up, oscillator
-from test_simulate_pendulum import GRAV, L, MASS, THETA0, pendulum, upward_crossings
+from _models import GRAV, L, MASS, THETA0, blow_up, oscillator, pendulum, upward_crossings
 
 OMEGA = np.sqrt(6.0 / 1.5)  # the oscillator's sqrt(k / m)
 EXAMPLES = Path(__file__).resolve().parents[1] / "examples"

@@ -9,23 +9,7 @@ import pytest
 from symflex.errors import ModelError, SimulationError
 from symflex.simulate import CasadiModel, simulate, summary
 
-
-def oscillator(mass=1.5, stiffness=6.0) -> CasadiModel:
-    y, v, t, p = ca.SX.sym("y", 1), ca.SX.sym("yd", 1), ca.SX.sym("t"), ca.SX.sym("p", 2)
-    return CasadiModel(
-        name="oscillator", y=y, yd=v, t=t, p=p, p_values=np.array([mass, stiffness]),
-        M=ca.reshape(p[0], 1, 1), h=-p[1] * y, g=ca.SX(0, 1),
-        energy=0.5 * p[0] * v**2 + 0.5 * p[1] * y**2, coordinate_names=("u",),
-    )
-
-
-def blow_up() -> CasadiModel:
-    """u'' = 2 u^3 with u(0) = u'(0) = 1 has u = 1/(1 - t): infinite at t = 1."""
-    y, v, t = ca.SX.sym("y", 1), ca.SX.sym("yd", 1), ca.SX.sym("t")
-    return CasadiModel(
-        name="blowup", y=y, yd=v, t=t, p=ca.SX(0, 1), p_values=np.zeros(0), M=ca.SX.eye(1),
-        h=2 * y**3, g=ca.SX(0, 1), energy=0.5 * v**2 - 0.5 * y**4, coordinate_names=("u",),
-    )
+from _models import blow_up, oscillator
 
 
 def test_harmonic_oscillator_matches_cosine():

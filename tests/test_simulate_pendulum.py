@@ -1,42 +1,12 @@
 """Planar pendulum in Cartesian coordinates: an index-3 DAE with one constraint."""
 
-import casadi as ca
 import numpy as np
 import pytest
 from scipy.special import ellipk
 
-from symflex.simulate import CasadiModel, Formulation, simulate, summary
+from symflex.simulate import Formulation, simulate, summary
 
-L, MASS, GRAV = 1.3, 2.0, 9.81
-THETA0 = 1.2  # large amplitude: the period differs from 2 pi sqrt(L/g) by ~10 %
-
-
-def pendulum() -> CasadiModel:
-    """Point mass on a massless rod, x^2 + y^2 - L^2 = 0, gravity along -y."""
-    y, v, t, p = ca.SX.sym("y", 2), ca.SX.sym("yd", 2), ca.SX.sym("t"), ca.SX.sym("p", 3)
-    length, m, grav = p[0], p[1], p[2]
-    return CasadiModel(
-        name="pendulum", y=y, yd=v, t=t, p=p, p_values=np.array([L, MASS, GRAV]),
-        M=m * ca.SX.eye(2), h=ca.vertcat(0, -m * grav), g=ca.vertcat(y[0] ** 2 + y[1] ** 2 - length**2),
-        energy=0.5 * m * ca.dot(v, v) + m * grav * y[1], coordinate_names=("x", "y"),
-        outputs={"r": ca.sqrt(y[0] ** 2 + y[1] ** 2)},
-    )
-
-
-def upward_crossings(t, x, xd):
-    """Times where x crosses 0 upwards, by cubic Hermite interpolation of the samples."""
-    times = []
-    for i in np.nonzero((x[:-1] < 0) & (x[1:] >= 0))[0]:
-        h = t[i + 1] - t[i]
-        # Hermite basis in s in [0, 1]; a few Newton steps on the cubic.
-        def cubic(s):
-            h00, h10, h01, h11 = 2*s**3 - 3*s**2 + 1, s**3 - 2*s**2 + s, -2*s**3 + 3*s**2, s**3 - s**2
-            return h00 * x[i] + h10 * h * xd[i] + h01 * x[i + 1] + h11 * h * xd[i + 1]
-        s = -x[i] / (x[i + 1] - x[i])
-        for _ in range(20):
-            s -= cubic(s) / ((cubic(s + 1e-7) - cubic(s - 1e-7)) / 2e-7)
-        times.append(t[i] + s * h)
-    return np.array(times)
+from _models import GRAV, L, MASS, THETA0, pendulum, upward_crossings
 
 
 @pytest.fixture(scope="module")

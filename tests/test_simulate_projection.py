@@ -7,7 +7,7 @@ import pytest
 from symflex.model import load_model
 from symflex.simulate import (constraint_kinematics, project_samples, simulate, simulate_system, summary,
                               validate_model)
-from test_simulate_slider_crank import OMEGA, R, ROD, exact_x, slider_crank
+from _models import OMEGA, R, ROD, exact_x, slider_crank
 
 TWO_REVOLUTIONS = 2 * 2 * np.pi / OMEGA
 

@@ -1,52 +1,12 @@
 """Rigid slider crank in relative joint coordinates with a cut joint."""
 
-import casadi as ca
 import numpy as np
 import pytest
 
 from symflex.errors import SimulationError
-from symflex.simulate import CasadiModel, consistent_initial_values, simulate
+from symflex.simulate import consistent_initial_values, simulate
 
-R, ROD, OMEGA = 0.15, 0.45, 2 * np.pi  # crank, rod [m]; crank speed [rad/s]
-P_VALUES = np.array([R, ROD, 1.0, 2.0, 0.5, 9.81, OMEGA])  # r, l, m1, m2, m3, g, w
-
-
-def slider_crank(driven: bool) -> CasadiModel:
-    """Crank (phi1 from ground), rod (phi2 relative to the crank), slider x on the ground x axis.
-
-    The tree is ground-crank-rod and ground-slider; the revolute joint
-    between rod tip and slider is cut, giving two loop constraints. With
-    ``driven`` a third constraint phi1 - w t = 0 drives the crank.
-    Uniform bars; M and h from the Lagrangian by AD.
-    """
-    q, qd, t, p = ca.SX.sym("q", 3), ca.SX.sym("qd", 3), ca.SX.sym("t"), ca.SX.sym("p", 7)
-    r, l, m1, m2, m3, grav, w = (p[i] for i in range(7))
-    phi1, phi2, s = q[0], q[1], q[2]
-    a2 = phi1 + phi2
-    tip = ca.vertcat(r * ca.cos(phi1), r * ca.sin(phi1))
-    c1 = tip / 2
-    c2 = tip + l / 2 * ca.vertcat(ca.cos(a2), ca.sin(a2))
-    c3 = ca.vertcat(s, 0)
-    J1, J2, J3 = (ca.jacobian(c, q) for c in (c1, c2, c3))
-    e1 = ca.DM([[1, 0, 0]])
-    e2 = ca.DM([[1, 1, 0]])
-    M = (m1 * J1.T @ J1 + m1 * r**2 / 12 * e1.T @ e1 + m2 * J2.T @ J2 + m2 * l**2 / 12 * e2.T @ e2
-         + m3 * J3.T @ J3)
-    T = 0.5 * ca.mtimes([qd.T, M, qd])
-    V = grav * (m1 * c1[1] + m2 * c2[1])
-    # Lagrange: M qdd + dM/dt qd - dT/dq = -dV/dq.
-    h = -ca.jtimes(M @ qd, q, qd) + ca.gradient(T, q) - ca.gradient(V, q)
-    g = [r * ca.cos(phi1) + l * ca.cos(a2) - s, r * ca.sin(phi1) + l * ca.sin(a2)]
-    if driven:
-        g.append(phi1 - w * t)
-    return CasadiModel(
-        name="slider_crank", y=q, yd=qd, t=t, p=p, p_values=P_VALUES.copy(), M=M, h=h, g=ca.vertcat(*g),
-        energy=T + V, coordinate_names=("phi1", "phi2", "x"), outputs={"tip": tip},
-    )
-
-
-def exact_x(phi):
-    return R * np.cos(phi) + np.sqrt(ROD**2 - R**2 * np.sin(phi) ** 2)
+from _models import OMEGA, P_VALUES, R, ROD, exact_x, slider_crank
 
 
 @pytest.fixture(scope="module")

@@ -6,7 +6,7 @@ import pytest
 
 from symflex.simulate import (Formulation, Trajectory, consistent_initial_values, dae_functions, simulate,
                               validate_model)
-from test_simulate_pendulum import L, THETA0, pendulum
+from _models import L, THETA0, pendulum
 
 
 @pytest.fixture(scope="module")
