@@ -43,15 +43,18 @@ def _sympy_value(expr, eom, y, yd, t):
 
 
 @needs_gcc
-@pytest.mark.parametrize("example", ["double_pendulum", "slider_crank"])
-def test_example_sympy_sx_and_c_agree(example, tmp_path):
-    eom, model, functions, gen = _generate(example, tmp_path)
-    result = compile_shared(gen.c_path, tmp_path / f"{example}.so")
+@pytest.mark.parametrize("name", ["double_pendulum", "slider_crank"])
+def test_example_sympy_sx_and_c_agree(name, tmp_path, example):
+    prep = example(name)      # derive(load_model(...)) and casadi_model, as _generate, shared with other tests
+    eom, model = prep.eom, prep.model
+    functions = model_functions(model)
+    gen = generate_c(functions, tmp_path, name)
+    result = compile_shared(gen.c_path, tmp_path / f"{name}.so")
     assert result.diagnostics == ""  # -Wall clean on real equations
     by_name = {f.name(): f for f in functions}
-    sym = {f"{example}_M": eom.M, f"{example}_h": eom.h, f"{example}_energy": eom.energy}
+    sym = {f"{name}_M": eom.M, f"{name}_h": eom.h, f"{name}_energy": eom.energy}
     if eom.g.shape[0]:
-        sym[f"{example}_g"] = eom.g
+        sym[f"{name}_g"] = eom.g
     rng = np.random.default_rng(5)
     for _ in range(3):
         y = rng.uniform(-1, 1, model.ny)
