@@ -142,14 +142,22 @@ def test_c_driver_rejects_bad_arguments(tmp_path):
         exe.unlink()
 
 
+def _p_default(data_h: str, name: str) -> np.ndarray:
+    """The array ``<name>_p_default`` of a data header, one ``%.17g`` value per line."""
+    block = data_h.split(f"{name}_p_default[", 1)[1].split("{", 1)[1].split("};", 1)[0]
+    return np.array([float(line.split(",")[0]) for line in block.strip().splitlines()])
+
+
 @needs_gcc
 @pytest.mark.parametrize("name", MODELS)
 def test_c_simulation_matches_python_dopri5(name, tmp_path, example):
     """examples/c_driver/simulate.c over the generated integrator = simulate(integrator="dopri5").
 
     The same C (sfx_dopri5.c and the generated right-hand side and
-    projections) runs in both, built by two compiler runs; on the slider
-    crank the initial state is made consistent in Python first.
+    projections) runs in both, built by two compiler runs, on the same
+    inputs: the parameters of the checked-in data header (which the C
+    program uses; this machine's LAPACK may differ in their last bits). On
+    the slider crank the initial state is made consistent in Python first.
     """
     from symflex.simulate import consistent_initial_values, simulate
     from symflex.simulate.from_system import initial_conditions
@@ -169,8 +177,10 @@ def test_c_simulation_matches_python_dopri5(name, tmp_path, example):
     run = subprocess.run([str(exe), repr(t_end), str(n_out), repr(rtol), *(repr(float(v)) for v in x0)],
                          capture_output=True, text=True, check=True)
     rows = np.array([ln.split() for ln in run.stdout.splitlines()], float)
+    p_default = _p_default((ROOT / "generated" / name / f"{name}_data.h").read_text(), name)
+    np.testing.assert_allclose(p_default, cm.p_values, rtol=1e-12)
     traj = simulate(cm, t_end, y0=iv.y, yd0=iv.yd, fixed=range(cm.ny), fixed_speeds=range(cm.ny), n_out=n_out,
-                    reltol=rtol, abstol=rtol * 1e-2, integrator="dopri5")
+                    reltol=rtol, abstol=rtol * 1e-2, integrator="dopri5", p_values=p_default)
     assert rows.shape == (n_out, 1 + 2 * cm.ny)
     assert np.array_equal(rows[:, 0], traj.t)
     steps = int(run.stderr.split()[1])
