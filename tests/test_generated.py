@@ -36,10 +36,10 @@ def test_regeneration_reproduces_generated_dir(prepared):
 
     The text exactly, the floating literals (LAPACK's parameters) to 1e-12
     relative. CasADi's files are compared so only under the CasADi version
-    that wrote them (their banner); under another one
-    test_compiles_with_wall_and_evaluates_as_the_fresh_functions
-    compares them by
-    evaluation instead.
+    that wrote them (their banner: another version writes other code); under
+    another one test_compiles_with_wall_and_evaluates_as_the_fresh_functions
+    compares their functions by evaluation instead, and the C-driver tests
+    compile against their headers.
     """
     name, prep = prepared
     out = ROOT / "generated" / name
@@ -83,7 +83,8 @@ def _load_serialized(path: Path, source: Path) -> casadi.Function:
 @needs_gcc
 def test_compiles_with_wall_and_evaluates_as_the_fresh_functions(prepared, tmp_path):
     """Every function of generated/, compiled from its C (-Wall clean) and loaded from its .casadi file,
-    gives the values of the function derived now at random inputs: the check under any CasADi version."""
+    gives the values of the function derived now at random inputs (1e-12): the check under any CasADi
+    version (but an older CasADi cannot read a newer one's .casadi files: that fails, naming both)."""
     name, prep = prepared
     out = ROOT / "generated" / name
     rng = np.random.default_rng(7)
