@@ -22,7 +22,9 @@ Two properties matter for checked-in generated code:
   :data:`LITERAL_RTOL` (and :data:`LITERAL_ATOL` for values that are ~0);
   a serialised function is compared through the C code CasADi renders from
   it.  ``check_reproducible``, ``symflex generate --check`` and the tests of
-  ``generated/`` all use this one rule (:func:`differing_files`).
+  ``generated/`` all use this one rule (:func:`differing_files`).  Numbers
+  baked into sympy expressions are another matter: sympy orders and
+  simplifies terms by their values, so there the code's shape may change too.
 * **Atomicity.**  Everything is rendered in memory first; files are written
   only when all of them could be produced, through
   :func:`symflex.atomic.write_files_atomically`.
