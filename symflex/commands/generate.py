@@ -24,8 +24,8 @@ literals (which LAPACK kernels of other CPUs change in the last bits) to a
 relative 1e-12. With ``--bake`` the numbers are inside the expressions, where
 sympy orders and simplifies terms by their values (a factor 1 that comes out as
 1.0000000000000002 stays), so the shape of baked code itself may differ between
-CPUs: ``--check`` of baked code holds on the kind of machine that wrote it. The C compiles with ``gcc -O2 -Wall`` and loads
-back with ``casadi.external``.
+CPUs: ``--check`` of baked code holds on the kind of machine that wrote it.
+The C compiles with ``gcc -O2 -Wall`` and loads back with ``casadi.external``.
 """
 
 from __future__ import annotations
