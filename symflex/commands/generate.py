@@ -17,9 +17,15 @@ Writes to ``DIR``, all files or none (atomic):
   ``simulate(..., integrator="dopri5")`` runs (see ``examples/c_driver``).
 
 The output depends only on the model file (and ``--modes``, ``--bake``), byte
-for byte; ``--check`` compares with what is in ``DIR`` instead of writing
-(exit 1 when anything differs). The C compiles with ``gcc -O2 -Wall`` and loads
-back with ``casadi.external``.
+for byte on one machine; ``--check`` compares with what is in ``DIR`` instead
+of writing (exit 1 when anything differs), by the rule of
+:func:`symflex.numeric.codegen.differing_files`: the text exactly, the floating
+literals (which LAPACK kernels of other CPUs change in the last bits) to a
+relative 1e-12. With ``--bake`` the numbers are inside the expressions, where
+sympy orders and simplifies terms by their values (a factor 1 that comes out as
+1.0000000000000002 stays), so the shape of baked code itself may differ between
+CPUs: ``--check`` of baked code holds on the kind of machine that wrote it.
+The C compiles with ``gcc -O2 -Wall`` and loads back with ``casadi.external``.
 """
 
 from __future__ import annotations
@@ -38,7 +44,7 @@ from symflex.eom import DeriveOptions
 from symflex.model import load_model
 from symflex.errors import SymflexError
 from symflex.atomic import write_files_atomically
-from symflex.numeric.codegen import render_c
+from symflex.numeric.codegen import differing_files, render_c
 from symflex.numeric.model import model_functions
 from symflex.simulate.explicit import render_export
 
@@ -97,8 +103,7 @@ def run(args: argparse.Namespace) -> int:
     render_s = time.perf_counter() - start
     out = Path(args.out)
     if args.check:
-        differ = sorted(f for f, data in files.items()
-                        if not (out / f).is_file() or (out / f).read_bytes() != data)
+        differ = differing_files(files, out)
         for f in differ:
             print(f"differs: {out / f}", file=sys.stderr)
         return 1 if differ else 0
