@@ -1,4 +1,4 @@
-r"""Part 4: symflex's converged examples against Exudyn's nonlinear ANCF beams.
+r"""Part 5: symflex's converged examples against Exudyn's nonlinear ANCF beams.
 
 symflex (floating frame, Ritz field linear in the modal coordinates, ``n``
 modes by the BC rule; converged in time at ``reltol = 1e-10``) and Exudyn
@@ -58,23 +58,47 @@ def with_stiffening(system, body: str):
     return dataclasses.replace(system, bodies=bodies)
 
 
-def symflex_points(system, body: str, xs, n_out: int, formulation: str | None = None):
-    """symflex's absolute positions of the material points ``xs`` of ``body``: (t, (n_t, len(xs), 2))."""
-    from symflex.eom import derive
-    from symflex.numeric.model import casadi_model
-    from symflex.pipeline import flexible_invariants
-    from symflex.simulate import simulate
-    from symflex.simulate.from_system import initial_conditions
+def symflex_points(system, body: str, samples: int, n_out: int, *, modes: int | None = None,
+                   formulation: str = "auto"):
+    """symflex's run of ``system`` (IDAS at :data:`REF_TOL`) sampled at ``samples`` points of ``body``.
 
-    inv = flexible_invariants(system)
-    eom = derive(system, inv)
-    cm = casadi_model(eom, samples={body: inv[body].shape_samples(np.asarray(xs, float))})
-    kwargs = initial_conditions(system, cm)
-    if formulation:
-        kwargs["formulation"] = formulation
-    traj = simulate(cm, system.simulation.t_end, n_out=n_out, reltol=REF_TOL, abstol=REF_TOL * 1e-2, **kwargs)
-    pts = np.asarray(traj.outputs[f"{body}.r"]).reshape(len(traj.t), len(xs), 3)[:, :, :2]
-    return np.asarray(traj.t), pts
+    Returns
+    -------
+    (Built, t (n_t,), points (n_t, samples, 2), deformation (n_t, samples, 3), eta (n_t, n))
+        Absolute positions in the plane, and the deformation ``u`` in the
+        body's frame (output ``"<body>.u"``), at ``x = 0, L/(samples-1), ..., L``.
+    """
+    from symflex.build import build
+    from symflex.simulate import run_model
+
+    built = build(system, modes=modes, samples=samples)
+    traj, _ = run_model(built.model, built.system, n_out=n_out, reltol=REF_TOL, abstol=REF_TOL * 1e-2,
+                        integrator="idas", formulation=formulation)
+    n_t = len(traj.t)
+    pts = np.asarray(traj.outputs[f"{body}.r"]).reshape(n_t, samples, 3)[:, :, :2]
+    u = np.asarray(traj.outputs[f"{body}.u"]).reshape(n_t, samples, 3)
+    eta = np.asarray(traj.y)[:, built.eom.eta_slices[body]]
+    return built, np.asarray(traj.t), pts, u, eta
+
+
+def pin_tangent_deflection(data, length: float, u, eta):
+    r"""The tip's deflection from the centre line's tangent at the pin, in the body's frame.
+
+    With the slope :math:`s = \Psi_z(0)\,\eta` at the pin (the rotation shape
+    of the joint node ``A``) and, for a stiffened beam, the foreshortening's
+    axial strain there, :math:`-\tfrac12 s^2` (:math:`G'(0) = \Psi_z\Psi_z^T`
+    at the anchor), the tangent is :math:`t_0 = (1 - \tfrac12 s^2, s)` (without
+    stiffening :math:`(1, s)`: the linear field) and
+
+    .. math:: d = t_0 \times (L e_x + u(L) - u(0)) / |t_0| ;
+
+    a cross product of two vectors in the frame, so the frame's rotation
+    drops out.
+    """
+    s = eta @ np.asarray(data.nodes["A"].Psi[2], float)
+    t0 = np.column_stack([1.0 - 0.5 * s ** 2 if data.stiffening is not None else np.ones_like(s), s])
+    chord = np.column_stack([length + u[:, -1, 0] - u[:, 0, 0], u[:, -1, 1] - u[:, 0, 1]])
+    return _cross(t0, chord) / np.linalg.norm(t0, axis=1)
 
 
 def rod_axial_force(sc, t, pts):
@@ -154,13 +178,9 @@ def slider_crank_measures(t, pts=None, run=None):
     return chord_deflection(pts[:, 0], pts[:, 1], pts[:, 2])
 
 
-def pendulum_measures(t, pts=None, run=None, delta=None):
-    """(tip position, tip deflection from the pin tangent, mid-point chord deflection)."""
-    if run is not None:
-        A, M, B, t0 = _on(t, run, "A"), _on(t, run, "mid"), _on(t, run, "B"), _on(t, run, "slope0")
-    else:
-        A, Ad, M, B = pts[:, 0], pts[:, 1], pts[:, 2], pts[:, 3]
-        t0 = (Ad - A) / delta     # curvature is zero at the pin (no moment): O(delta^2) error
+def pendulum_measures(t, run):
+    """(tip position, tip deflection from the pin tangent, mid-point chord deflection) of an Exudyn run."""
+    A, M, B, t0 = _on(t, run, "A"), _on(t, run, "mid"), _on(t, run, "B"), _on(t, run, "slope0")
     return B, tangent_deflection(A, t0, B), chord_deflection(A, M, B)
 
 
@@ -170,91 +190,101 @@ def _exudyn_convergence(fn, system, meshes, steps, n_out):
             "fine_half_steps": fn(system, meshes[1], steps // 2, n_out)}
 
 
-def run(quick: bool, modes: int | None = None) -> dict:
-    """The accuracy rows of both examples (see the module docstring)."""
+def _row(model, quantity, modes, stiff, elements, symflex_max, diff, mesh_diff, step_diff, wmax, length, N, P_E, EA):
+    mx, rms = diff
+    return {"model": model, "quantity": quantity, "modes": modes, "stiffening": stiff, "exudyn_elements": elements,
+            "symflex_max": symflex_max, "max_diff": mx, "rms_diff": rms, "rel_max_diff": mx / wmax,
+            "exudyn_mesh_diff": mesh_diff, "exudyn_step_diff": step_diff,
+            "bound_geometric": wmax * (wmax / length) ** 2, "bound_axial_force_rel": N / P_E,
+            "bound_axial_force": wmax * N / P_E, "axial_stretch": N * length / EA}
+
+
+# ANCF meshes (coarse, fine): 16 and 32 elements agree to 1.2e-6 m (32 and 64: 2.1e-7 m) except on the
+# pendulum's tip deflection from the pin tangent, 3.1e-5 m (5.6e-6 m); below the differences measured.
+MESHES = (16, 32)
+N_OUT = 201
+
+
+def slider_crank_rows(modes: int, quick: bool) -> tuple[list[dict], dict]:
+    """The rod's mid-point deflection from the chord, without and with stiffening, against ANCF."""
     from symflex.model import load_model
-    from symflex.build import with_modes
 
-    modes = modes or (6 if quick else 8)
-    # 16 vs 32 ANCF elements agree to 1.2e-6 m (32 vs 64, which runs since the Newton tolerance of
-    # exudyn_models is 1e-6: 2.1e-7 m) except the pendulum's tip deflection from the pin tangent,
-    # 3.1e-5 m (5.6e-6 m); below the differences measured (benchmarks/accuracy_study.py).
-    meshes = (16, 32)
-    n_out = 201
-    rows, exudyn_info = [], {}
-
-    # --- slider crank -------------------------------------------------------------------------
     sc = load_model(EXAMPLES / "slider_crank.toml")
     rod = sc.body("rod")
     L = rod.length
-    ex = _exudyn_convergence(exudyn_models.slider_crank, sc, meshes, 4000 if quick else 8400, n_out)
+    ex = _exudyn_convergence(exudyn_models.slider_crank, sc, MESHES, 4000 if quick else 8400, N_OUT)
+    rows = []
     for stiff in (False, True):
-        system = with_modes(sc, modes)
-        if stiff:
-            system = with_stiffening(system, "rod")
-        t, pts = symflex_points(system, "rod", [0.0, L / 2, L], n_out, formulation="baumgarte")
-        # Axial force of the rod: its largest value over x and t from the rigid-body loads of this
-        # motion (:func:`rod_axial_force`; the earlier estimate, slider plus half the rod at the crank
-        # pin's acceleration, 217 N, was half of the actual 431 N peak).
+        system = with_stiffening(sc, "rod") if stiff else sc
+        built, t, pts, _, _ = symflex_points(system, "rod", 3, N_OUT, modes=modes, formulation="baumgarte")
+        # The rod's largest axial force over x and t from the rigid-body loads of this motion.
         N = float(np.abs(rod_axial_force(sc, t, pts)).max())
         d_sf = slider_crank_measures(t, pts)
         d_ex = slider_crank_measures(t, run=ex["fine"])
         wmax = float(np.max(np.abs(d_sf)))
-        mx, rms = _stats(d_sf, d_ex)
-        rows.append({
-            "model": "slider_crank", "quantity": "rod mid-point deflection from the chord", "modes": modes,
-            "stiffening": stiff, "exudyn_elements": meshes[1], "symflex_max": wmax,
-            "max_diff": mx, "rms_diff": rms, "rel_max_diff": mx / wmax,
-            "exudyn_mesh_diff": _stats(d_ex, slider_crank_measures(t, run=ex["coarse"]))[0],
-            "exudyn_step_diff": _stats(d_ex, slider_crank_measures(t, run=ex["fine_half_steps"]))[0],
-            "bound_geometric": wmax * (wmax / L) ** 2,
-            "bound_axial_force_rel": N / _euler_load(rod), "bound_axial_force": wmax * N / _euler_load(rod),
-            "axial_stretch": N * L / rod.section.EA,
-        })
-    exudyn_info["slider_crank"] = {k: {"n_el": v.n_el, "n_steps": v.n_steps, "wall_s": v.wall_s}
-                                   for k, v in ex.items()}
+        rows.append(_row("slider_crank", "rod mid-point deflection from the chord", modes, stiff, MESHES[1], wmax,
+                         _stats(d_sf, d_ex), _stats(d_ex, slider_crank_measures(t, run=ex["coarse"]))[0],
+                         _stats(d_ex, slider_crank_measures(t, run=ex["fine_half_steps"]))[0], wmax, L, N,
+                         _euler_load(rod), rod.section.EA))
+    return rows, {k: {"n_el": v.n_el, "n_steps": v.n_steps, "wall_s": v.wall_s} for k, v in ex.items()}
 
-    # --- double pendulum ----------------------------------------------------------------------
+
+def double_pendulum_rows(modes: int, quick: bool) -> tuple[list[dict], dict]:
+    """Link 1's tip position, tip deflection from the pin tangent and mid-point deflection against ANCF."""
+    from symflex.model import load_model
+
     dp = load_model(EXAMPLES / "double_pendulum.toml")
-    b = {x.name: x for x in dp.bodies}
-    link1, link2 = b["link1"], b["link2"]
+    link1, link2 = dp.body("link1"), dp.body("link2")
     L = link1.length
     g = float(np.linalg.norm(dp.gravity))
-    ex = _exudyn_convergence(exudyn_models.double_pendulum, dp, meshes, 4000 if quick else 8000, n_out)
-    delta = 1e-4 * L
+    ex = _exudyn_convergence(exudyn_models.double_pendulum, dp, MESHES, 4000 if quick else 8000, N_OUT)
+    rows = []
     for stiff in (False, True):
-        system = with_modes(dp, modes)
-        if stiff:
-            system = with_stiffening(system, "link1")
-        t, pts = symflex_points(system, "link1", [0.0, delta, L / 2, L], n_out)
-        tip_sf, dt_sf, dm_sf = pendulum_measures(t, pts, delta=delta)
-        tip_ex, dt_ex, dm_ex = pendulum_measures(t, run=ex["fine"])
-        _, dt_c, dm_c = pendulum_measures(t, run=ex["coarse"])
-        tip_h, dt_h, dm_h = pendulum_measures(t, run=ex["fine_half_steps"])
-        # Axial force of link 1, rigid estimate from the symflex motion: centrifugal load of the
+        system = with_stiffening(dp, "link1") if stiff else dp
+        built, t, pts, u, eta = symflex_points(system, "link1", 3, N_OUT, modes=modes)
+        A, mid, tip = pts[:, 0], pts[:, 1], pts[:, 2]
+        sf = (tip, pin_tangent_deflection(built.bodies["link1"], L, u, eta), chord_deflection(A, mid, tip))
+        fine, coarse, half = (pendulum_measures(t, ex[k]) for k in ("fine", "coarse", "fine_half_steps"))
+        # Axial force of link 1, a rigid estimate from the symflex motion: centrifugal load of the
         # link (half its mass at its speed) and of link 2 at the tip, plus their weight.
-        A = pts[:, 0]
-        ang = np.unwrap(np.arctan2(pts[:, 3, 1] - A[:, 1], pts[:, 3, 0] - A[:, 0]))
-        wdot = np.gradient(ang, t)
+        wdot = np.gradient(np.unwrap(np.arctan2(tip[:, 1] - A[:, 1], tip[:, 0] - A[:, 0])), t)
         N = float(np.max((0.5 * link1.section.rhoA * L + link2.mass) * wdot ** 2 * L
                          + (link1.section.rhoA * L + link2.mass) * g))
-        pe = _euler_load(link1)
-        for quantity, a, bb, c, hh in (("link1 tip position", tip_sf, tip_ex, None, tip_h),
-                                       ("link1 tip deflection from the pin tangent", dt_sf, dt_ex, dt_c, dt_h),
-                                       ("link1 mid-point deflection from the chord", dm_sf, dm_ex, dm_c, dm_h)):
-            wmax = float(np.max(np.abs(dt_sf if c is None else a)))
-            mx, rms = _stats(a, bb)
-            rows.append({
-                "model": "double_pendulum", "quantity": quantity, "modes": modes, "stiffening": stiff,
-                "exudyn_elements": meshes[1], "symflex_max": float(np.max(np.abs(a))) if c is not None else None,
-                "max_diff": mx, "rms_diff": rms, "rel_max_diff": mx / wmax,
-                "exudyn_mesh_diff": _stats(bb, pendulum_measures(t, run=ex["coarse"])[0])[0] if c is None
-                else _stats(bb, c)[0],
-                "exudyn_step_diff": _stats(bb, hh)[0],
-                "bound_geometric": wmax * (wmax / L) ** 2,
-                "bound_axial_force_rel": N / pe, "bound_axial_force": wmax * N / pe,
-                "axial_stretch": N * L / link1.section.EA,
-            })
-    exudyn_info["double_pendulum"] = {k: {"n_el": v.n_el, "n_steps": v.n_steps, "wall_s": v.wall_s}
-                                      for k, v in ex.items()}
-    return {"rows": rows, "exudyn": exudyn_info, "symflex_reltol": REF_TOL}
+        d_tip_max = float(np.max(np.abs(sf[1])))
+        for k, quantity in enumerate(("link1 tip position", "link1 tip deflection from the pin tangent",
+                                      "link1 mid-point deflection from the chord")):
+            # The tip position's relative difference is taken against the tip's deflection.
+            own_max = None if k == 0 else float(np.max(np.abs(sf[k])))
+            rows.append(_row("double_pendulum", quantity, modes, stiff, MESHES[1], own_max, _stats(sf[k], fine[k]),
+                             _stats(fine[k], coarse[k])[0], _stats(fine[k], half[k])[0], own_max or d_tip_max, L,
+                             N, _euler_load(link1), link1.section.EA))
+    return rows, {k: {"n_el": v.n_el, "n_steps": v.n_steps, "wall_s": v.wall_s} for k, v in ex.items()}
+
+
+def run(quick: bool, modes: int | None = None) -> dict:
+    """The accuracy rows of both examples (see the module docstring); skipped without Exudyn."""
+    from simulation import exudyn_missing
+
+    reason = exudyn_missing()
+    if reason:
+        return {"skipped": reason}
+    modes = modes or (6 if quick else 8)
+    sc_rows, sc_runs = slider_crank_rows(modes, quick)
+    dp_rows, dp_runs = double_pendulum_rows(modes, quick)
+    return {"rows": sc_rows + dp_rows, "exudyn": {"slider_crank": sc_runs, "double_pendulum": dp_runs},
+            "symflex_reltol": REF_TOL}
+
+
+def _g(v, fmt="{:.3g}") -> str:
+    return "-" if v is None else fmt.format(v)
+
+
+def markdown(rows: list[dict]) -> list[str]:
+    """The accuracy table: differences to ANCF with the ANCF's own mesh and step differences."""
+    out = ["| model | quantity | modes | stiffening | symflex max [m] | max diff [m] | max diff / max "
+           "| ANCF mesh diff [m] | ANCF step diff [m] | N/P_E |", "|" + "---|" * 10]
+    for a in rows:
+        out.append(f"| {a['model']} | {a['quantity']} | {a['modes']} | {a['stiffening']} | {_g(a['symflex_max'])} | "
+                   f"{_g(a['max_diff'])} | {_g(a['rel_max_diff'])} | {_g(a['exudyn_mesh_diff'])} | "
+                   f"{_g(a['exudyn_step_diff'])} | {_g(a['bound_axial_force_rel'])} |")
+    return out

@@ -79,8 +79,8 @@ def _settings(exu, t_end, n_steps, n_out, sparse):
     # double pendulum starts at rest, so the reference residual is small), and so does 1e-7
     # on the pendulum's 32-element mesh at 8000 steps (t = 0.01): Exudyn's adaptive step then
     # cut the step and every later sensor sample lay 1.5e-5 s off the output grid. 1e-6 converges
-    # on every mesh (16, 32, 64 elements) and moves the other runs of parts 2 and 4 by < 1e-6 m
-    # (< 6e-8 m from 1000 steps on; benchmarks/accuracy_study.py).
+    # on every mesh (16, 32, 64 elements) and moves the other runs of the simulation and accuracy
+    # parts by < 1e-6 m (< 6e-8 m from 1000 steps on; docs/benchmark_notes.md).
     ti.newton.relativeTolerance = 1e-6
     ti.newton.absoluteTolerance = 1e-10
     ti.adaptiveStep = False

@@ -1,4 +1,4 @@
-r"""Part 2b: symflex's two compiled integrators against the mode count.
+r"""Part 4: symflex's two compiled integrators against the mode count.
 
 ``integrator="dopri5"`` (explicit Dormand-Prince, the loop in C) is stable
 only for steps :math:`h \lesssim 3.3/\omega_\text{max}`, where
@@ -8,8 +8,10 @@ per body :math:`\omega_\text{max}` grows like :math:`n^2` (bending), so
 there is a mode count above which IDAS is the faster choice. This part finds
 it on both example models.
 
-For each model and mode count ``n``: a converged IDAS reference
-(``reltol = 1e-11``, the tracked point of part 2), then for each integrator
+For each model and mode count ``n`` (built by :func:`simulation.build_case`
+with ``modes=n``, run through ``run_model``): a converged compiled-IDAS
+reference (``reltol = 1e-11``, the tracked point of part 2), then for each
+integrator
 the fastest run of a tolerance ladder whose error is at most ``TARGET``;
 reported: wall time (median), error, steps, :math:`\omega_\text{max}`,
 :math:`h_\text{stab} = 3.3/\omega_\text{max}` and whether dopri5's stiffness
@@ -23,71 +25,55 @@ import time
 import numpy as np
 
 from _env import median_time
-from simulation import EXAMPLES, error, fastest_at
+from simulation import build_case, error, fastest_at, symflex_run, tracked
 
 TARGET = 1e-6
+REFERENCE_TOL = 1e-11
 LADDERS = {"dopri5": (1e-2, 1e-3, 1e-4, 1e-5, 1e-6, 1e-7, 1e-8),
            "idas": (1e-4, 1e-5, 1e-6, 1e-7, 1e-8, 1e-9, 1e-10)}
 MODE_COUNTS = (1, 2, 3, 5, 8, 12)
 
 
-def build(name: str, n: int):
-    """The example with ``n`` modes per beam: (model, simulate kwargs, tracked key, t_end, omega_max)."""
-    from symflex.eom import derive
-    from symflex.model import load_model
-    from symflex.numeric.model import casadi_model
-    from symflex.pipeline import flexible_invariants
-    from symflex.build import with_modes
-    from symflex.simulate.from_system import initial_conditions
+def omega_max(case) -> float:
+    """The highest modal frequency of the case's tracked (flexible) body, rad/s."""
+    omega = case.built.bodies[case.body].omega
+    return float(np.max(omega)) if len(omega) else 0.0
 
-    system = with_modes(load_model(EXAMPLES / f"{name}.toml"), n)
-    inv = flexible_invariants(system)
-    body, x = ("link1", 1.0) if name == "double_pendulum" else ("rod", 0.5 * 0.304)
-    cm = casadi_model(derive(system, inv), samples={body: inv[body].shape_samples(np.array([x]))})
-    extra = {} if name == "double_pendulum" else {"baumgarte": (10.0, 10.0)}
-    t_end = 1.0 if name == "double_pendulum" else system.simulation.t_end
-    omega_max = float(np.max(inv[body].omega)) if len(inv[body].omega) else 0.0
-    return cm, {**initial_conditions(system, cm), **extra}, f"{body}.r", t_end, omega_max
+
+def _ladder(case, integrator: str, ref, repeat: int) -> list[dict]:
+    from symflex.errors import SimulationError
+
+    runs = []
+    for i, tol in enumerate(LADDERS[integrator]):
+        try:
+            if i == 0:
+                symflex_run(case, tol, True, integrator)   # the one-time gcc build (cached), not timed
+            wall, (traj, pts) = median_time(lambda: symflex_run(case, tol, True, integrator), repeat)
+        except SimulationError as exc:
+            runs.append({"tol": tol, "wall_s": None, "err": None, "failed": str(exc)})
+            continue
+        runs.append({"tol": tol, "wall_s": wall, "err": error(pts, ref), "steps": int(traj.stats.get("nsteps", 0)),
+                     "stiff": traj.stats.get("stiff")})
+    return runs
 
 
 def run(quick: bool, repeat: int) -> list[dict]:
     """Rows ``{model, n, omega_max, h_stab, integrator, tol, wall_s, err, steps, stiff}`` (fastest at TARGET)."""
-    from symflex.errors import SimulationError
-    from symflex.simulate import simulate
-
     counts = MODE_COUNTS[::2] if quick else MODE_COUNTS
     rows = []
     for name in ("double_pendulum", "slider_crank"):
         for n in counts:
             t0 = time.perf_counter()
-            cm, kw, key, t_end, omega_max = build(name, n)
+            case = build_case(name, modes=n)
             build_s = time.perf_counter() - t0
-            form = {"formulation": "baumgarte"} if name == "slider_crank" else {}
-
-            def sim(tol, integrator, **more):
-                opts = form if integrator == "idas" else {}
-                return simulate(cm, t_end, n_out=201, reltol=tol, abstol=tol * 1e-2, compiled=True,
-                                integrator=integrator, **kw, **opts, **more)
-
-            ref = sim(1e-11, "idas").outputs[key][:, :3]
-            for integrator, ladder in LADDERS.items():
-                runs = []
-                for i, tol in enumerate(ladder):
-                    try:
-                        if i == 0:
-                            sim(tol, integrator)  # the one-time gcc build (cached), not timed
-                        wall, traj = median_time(lambda: sim(tol, integrator), repeat)
-                    except SimulationError as exc:
-                        runs.append({"tol": tol, "wall_s": None, "err": None, "failed": str(exc)})
-                        continue
-                    runs.append({"tol": tol, "wall_s": wall, "err": error(traj.outputs[key][:, :3], ref),
-                                 "steps": int(traj.stats.get("nsteps", 0)), "stiff": traj.stats.get("stiff")})
-                best = fastest_at(runs, TARGET)
-                rows.append({"model": name, "n": n, "ny": cm.ny, "omega_max": omega_max,
-                             "h_stab": 3.3 / omega_max if omega_max else None, "t_end": t_end,
-                             "integrator": integrator, "build_s": build_s,
-                             **({k: best[k] for k in ("tol", "wall_s", "err", "steps", "stiff")} if best else
-                                {"tol": None, "wall_s": None, "err": None, "steps": None, "stiff": None}),
+            ref = tracked(case, symflex_run(case, REFERENCE_TOL, True, "idas")[0])
+            w = omega_max(case)
+            for integrator in LADDERS:
+                runs = _ladder(case, integrator, ref, repeat)
+                best = fastest_at(runs, TARGET) or {}
+                rows.append({"model": name, "n": n, "ny": case.built.model.ny, "omega_max": w,
+                             "h_stab": 3.3 / w if w else None, "t_end": case.t_end, "integrator": integrator,
+                             "build_s": build_s, **{k: best.get(k) for k in ("tol", "wall_s", "err", "steps", "stiff")},
                              "ladder": runs})
     return rows
 
@@ -107,3 +93,18 @@ def summary_rows(rows: list[dict]) -> list[dict]:
         a, b = e.get("idas_s"), e.get("dopri5_s")
         e["ratio"] = a / b if a and b else None
     return list(out.values())
+
+
+def _g(v, fmt="{:.3g}") -> str:
+    return "-" if v is None else fmt.format(v)
+
+
+def markdown(summary: list[dict]) -> list[str]:
+    """The table: per model and mode count, both integrators' fastest runs at TARGET and IDAS / dopri5."""
+    out = ["| model | modes | omega_max [rad/s] | h_stab [s] | dopri5 s | dopri5 steps | stiffness test fired "
+           "| IDAS s | IDAS steps | IDAS / dopri5 |", "|" + "---|" * 10]
+    for e in summary:
+        out.append(f"| {e['model']} | {e['n']} | {_g(e['omega_max'])} | {_g(e['h_stab'])} | {_g(e.get('dopri5_s'))} | "
+                   f"{e.get('dopri5_steps') or '-'} | {e.get('stiff', '-')} | {_g(e.get('idas_s'))} | "
+                   f"{e.get('idas_steps') or '-'} | {_g(e.get('ratio'))} |")
+    return out

@@ -1,4 +1,4 @@
-r"""Part 5: peak resident memory, symflex against its peers.
+r"""Part 6: peak resident memory, symflex against its peers.
 
 Every case runs in a fresh Python process (``python benchmarks/memory.py
 --child SPEC``), so no case inherits another's heap or caches. Its peak
@@ -20,10 +20,11 @@ modules the case imports (measured the same way), so
 
 for the raw peaks and for the net ones (> 1: symflex uses less).
 
-Cases: part 1's pipeline (derive + CasADi + generate + gcc at the default level) on the
-N-link chain against Kane + PyDy (Cython) on the rigid chain; part 2's
-settings at the 1e-4 target (symflex compiled C and VM, each with its
-derivation, against that target's fastest peer).
+Cases: part 1's pipeline (build + CasADi + generate + gcc at the default
+flags) on the N-link chain against Kane + PyDy (Cython) on the rigid chain;
+part 2's settings at the 1e-4 target (symflex compiled IDAS and IDAS over
+the VM, each with its derivation, against both Exudyn peers at the step
+count that meets the target).
 """
 
 from __future__ import annotations
@@ -38,21 +39,20 @@ from pathlib import Path
 
 HERE = Path(__file__).resolve().parent
 
-# Part 1: the chain sizes (n = 4 modes, the goal's) at which memory is measured.
+# Part 1: the chain sizes (n = 4 modes) at which memory is measured.
 DERIVATION_N = (2, 5, 10)
 DERIVATION_n = 4
-# Part 2 at the 1e-4 target: symflex's tolerance and that target's fastest peer with its step count
-# (the equal-accuracy rows of the last part-2 run: both runs are under 1e-4 there).
-SIMULATION = {
-    "double_pendulum": {"tol": 1e-4, "peer": "exudyn_ffrf", "steps": 1000},
-    "slider_crank": {"tol": 1e-4, "peer": "exudyn_ancf", "steps": 1000},
-}
+# Part 2 at the 1e-4 target: symflex's compiled IDAS and IDAS over the VM at reltol 1e-4 (both under 1e-4
+# there), against each Exudyn peer at the step count that meets 1e-4 (part 2's ladders).
+SIMULATION_TOL = 1e-4
+SIMULATION_PEERS = {"double_pendulum": {"exudyn_ffrf": 1000, "exudyn_ancf": 1000},
+                    "slider_crank": {"exudyn_ffrf": 800, "exudyn_ancf": 1000}}
 PEER_LABELS = {"kane_pydy": "sympy.mechanics Kane + PyDy cython",
                "exudyn_ffrf": "Exudyn FFRF (ObjectFFRFreducedOrder, symflex's 3 modes)",
                "exudyn_ancf": "Exudyn ANCF (ObjectANCFCable2D, 16 el.)"}
 
-SYMFLEX_IMPORTS = ("numpy", "scipy", "sympy", "casadi", "symflex.eom", "symflex.numeric.model",
-                   "symflex.numeric.codegen", "symflex.simulate", "symflex.pipeline")
+SYMFLEX_IMPORTS = ("numpy", "scipy", "sympy", "casadi", "symflex.build", "symflex.numeric.codegen",
+                   "symflex.simulate")
 # What each case kind imports (the baseline of the case imports exactly these).
 IMPORTS = {
     "symflex_derivation": SYMFLEX_IMPORTS,
@@ -69,7 +69,7 @@ def _case(spec: dict, workdir: Path) -> None:
     if kind == "symflex_derivation":
         import derivation
 
-        derivation.symflex_pipeline(spec["N"], spec["n"], workdir, levels=("auto",), eval_m=False)
+        derivation.symflex_pipeline(spec["N"], spec["n"], workdir, time_calls=False)
     elif kind == "kane_pydy":
         import derivation
 
@@ -81,20 +81,22 @@ def _case(spec: dict, workdir: Path) -> None:
         simulation.symflex_run(case, spec["tol"], compiled=spec["compiled"])
     elif kind == "exudyn_ffrf":
         import exudyn_ffrf
+        import simulation
 
         from symflex.model import load_model
         from symflex.pipeline import flexible_invariants
 
+        # The peer needs symflex's mode set of the body only (its BodyData), not symflex's equations.
         system = load_model(HERE.parent / "examples" / f"{spec['model']}.toml")
-        exudyn_ffrf.double_pendulum(system, flexible_invariants(system)["link1"], spec["steps"], 201)
+        body = simulation.TRACKED[spec["model"]][0]
+        getattr(exudyn_ffrf, spec["model"])(system, flexible_invariants(system)[body], spec["steps"], 201)
     elif kind == "exudyn_ancf":
         import exudyn_models
 
         from symflex.model import load_model
 
         system = load_model(HERE.parent / "examples" / f"{spec['model']}.toml")
-        fn = exudyn_models.double_pendulum if spec["model"] == "double_pendulum" else exudyn_models.slider_crank
-        fn(system, 16, spec["steps"], 201)
+        getattr(exudyn_models, spec["model"])(system, 16, spec["steps"], 201)
     elif kind != "baseline":
         raise ValueError(f"unknown memory case kind {kind!r}")
 
@@ -112,6 +114,8 @@ def child_main(spec_json: str) -> int:
         importlib.import_module(mod)
     t0 = time.perf_counter()
     with tempfile.TemporaryDirectory(prefix="symflex-mem-") as tmp:
+        # An empty library cache: a compiled case runs gcc, as a first run does.
+        os.environ["SYMFLEX_CACHE"] = str(Path(tmp) / "cache")
         _case(spec, Path(tmp))
     wall = time.perf_counter() - t0
     kib = lambda who: resource.getrusage(who).ru_maxrss  # Linux: KiB
@@ -123,7 +127,7 @@ def child_main(spec_json: str) -> int:
 # Runs one case and prints its wait4 peak. It exists because a child's ru_maxrss starts at the
 # resident size of the process that spawned it (Linux records the pre-exec address space's
 # high-water mark): spawned from the benchmark process, which can hold hundreds of MiB after
-# parts 1-4, every case would read at least that. This launcher is a bare interpreter (a few MiB),
+# the other parts, every case would read at least that. This launcher is a bare interpreter (a few MiB),
 # so the cases it spawns start from its size, far below any case's imports.
 LAUNCHER = r"""
 import json, os, subprocess, sys
@@ -152,25 +156,27 @@ def peak(spec: dict) -> dict:
     return {"peak_MiB": launched["maxrss_KiB"] / 1024, **report}
 
 
-def _available(kind: str) -> bool:
+def _missing(kind: str) -> str | None:
+    """Why a peer kind cannot run here (None: it can)."""
     import importlib.util
 
     need = {"kane_pydy": "pydy", "exudyn_ffrf": "exudyn", "exudyn_ancf": "exudyn"}.get(kind)
-    return need is None or importlib.util.find_spec(need) is not None
+    return None if need is None or importlib.util.find_spec(need) is not None else f"{need} not installed"
 
 
-def plan(derivation_N=DERIVATION_N, n=DERIVATION_n, simulation=SIMULATION) -> list[dict]:
+def plan(derivation_N=DERIVATION_N, n=DERIVATION_n, peers=SIMULATION_PEERS, tol=SIMULATION_TOL) -> list[dict]:
     """The (symflex spec(s), peer spec) pairs of the run."""
     pairs = []
     for N in derivation_N:
         pairs.append({"part": "derivation", "case": f"chain N={N} n={n}",
                       "symflex": [("symflex", {"kind": "symflex_derivation", "N": N, "n": n})],
                       "peer": {"kind": "kane_pydy", "N": N}})
-    for model, s in simulation.items():
-        sf = [(label, {"kind": "symflex_simulation", "model": model, "tol": s["tol"], "compiled": c})
+    for model, by_peer in peers.items():
+        sf = [(label, {"kind": "symflex_simulation", "model": model, "tol": tol, "compiled": c})
               for label, c in (("symflex compiled", True), ("symflex VM", False))]
-        pairs.append({"part": "simulation", "case": f"{model} tol {s['tol']:.0e}", "symflex": sf,
-                      "peer": {"kind": s["peer"], "model": model, "steps": s["steps"]}})
+        for peer, steps in by_peer.items():
+            pairs.append({"part": "simulation", "case": f"{model} tol {tol:.0e}", "symflex": sf,
+                          "peer": {"kind": peer, "model": model, "steps": steps}})
     return pairs
 
 
@@ -178,18 +184,23 @@ def run(pairs: list[dict] | None = None) -> list[dict]:
     """One row per symflex variant and case: raw and net peaks of symflex and the peer, ratios."""
     pairs = plan() if pairs is None else pairs
     baselines: dict[tuple, float] = {}
+    done: dict[str, dict] = {}
 
     def measured(spec):
-        imports = IMPORTS[spec["kind"]]
-        if imports not in baselines:
-            baselines[imports] = peak({"kind": "baseline", "imports": list(imports)})["peak_MiB"]
-        m = peak({**spec, "imports": list(imports)})
-        return {**m, "baseline_MiB": baselines[imports], "net_MiB": m["peak_MiB"] - baselines[imports]}
+        key = json.dumps(spec, sort_keys=True)
+        if key not in done:       # a symflex case shared by several peers is measured once
+            imports = IMPORTS[spec["kind"]]
+            if imports not in baselines:
+                baselines[imports] = peak({"kind": "baseline", "imports": list(imports)})["peak_MiB"]
+            m = peak({**spec, "imports": list(imports)})
+            done[key] = {**m, "baseline_MiB": baselines[imports], "net_MiB": m["peak_MiB"] - baselines[imports]}
+        return done[key]
 
     rows = []
     for pair in pairs:
         peer_kind = pair["peer"]["kind"]
-        pr = measured(pair["peer"]) if _available(peer_kind) else None
+        skipped = _missing(peer_kind)
+        pr = None if skipped else measured(pair["peer"])
         for label, spec in pair["symflex"]:
             sf = measured(spec)
             ratio = lambda key: (pr[key] / sf[key]) if pr and sf[key] > 0 else None
@@ -197,7 +208,8 @@ def run(pairs: list[dict] | None = None) -> list[dict]:
                          "symflex_MiB": sf["peak_MiB"], "symflex_baseline_MiB": sf["baseline_MiB"],
                          "symflex_net_MiB": sf["net_MiB"], "symflex_self_MiB": sf["self_MiB"],
                          "symflex_children_MiB": sf["children_MiB"], "symflex_wall_s": sf["wall_s"],
-                         "peer": PEER_LABELS[peer_kind] + ("" if pr else " (not installed)"),
+                         "peer": PEER_LABELS[peer_kind], "peer_skipped": skipped,
+                         "peer_steps": pair["peer"].get("steps"),
                          "peer_MiB": pr["peak_MiB"] if pr else None,
                          "peer_baseline_MiB": pr["baseline_MiB"] if pr else None,
                          "peer_net_MiB": pr["net_MiB"] if pr else None,
@@ -206,6 +218,23 @@ def run(pairs: list[dict] | None = None) -> list[dict]:
                          "peer_wall_s": pr["wall_s"] if pr else None,
                          "ratio": ratio("peak_MiB"), "ratio_net": ratio("net_MiB")})
     return rows
+
+
+def _g(v, fmt="{:.0f}") -> str:
+    return "-" if v is None else fmt.format(v)
+
+
+def markdown(rows: list[dict]) -> list[str]:
+    """The memory table: peaks and net peaks in MiB, ratios peer / symflex."""
+    out = ["| part | case | symflex | symflex peak MiB | net MiB | peer | peer peak MiB | net MiB "
+           "| peer / symflex peak | peer / symflex net |", "|" + "---|" * 10]
+    for m in rows:
+        peer = m["peer"] + (f", {m['peer_steps']} steps" if m.get("peer_steps") else "") \
+            + (f" ({m['peer_skipped']})" if m.get("peer_skipped") else "")
+        out.append(f"| {m['part']} | {m['case']} | {m['symflex']} | {_g(m['symflex_MiB'])} | "
+                   f"{_g(m['symflex_net_MiB'])} | {peer} | {_g(m['peer_MiB'])} | {_g(m['peer_net_MiB'])} | "
+                   f"{_g(m['ratio'], '{:.3g}')} | {_g(m['ratio_net'], '{:.3g}')} |")
+    return out
 
 
 if __name__ == "__main__":

@@ -1,19 +1,20 @@
 r"""Part 2: simulation speed at equal accuracy.
 
-Both models of the examples (double pendulum: flexible first link, 3
-pinned-free modes; slider crank: flexible rod, 3 pinned-pinned modes, crank
-driven at 150 rad/s) are integrated
+Both examples (double pendulum: flexible first link, 3 pinned-free modes;
+slider crank: flexible rod, 3 pinned-pinned modes, crank driven at
+150 rad/s), built once by :func:`symflex.build.build`, are integrated
 
-* by symflex: ``simulate`` (IDAS over the CasADi SX functions, and with
-  ``compiled=True`` over the compiled C of the DAE and its Jacobian, the
-  one-time gcc build excluded; the slider crank in the Baumgarte index-1
-  form), and ``simulate(integrator="dopri5")`` (Dormand-Prince 5(4), the
-  whole loop in compiled C, :mod:`symflex.simulate.explicit`),
+* by symflex through :func:`symflex.simulate.run_model`: IDAS over CasADi's
+  SX virtual machine (``symflex``), IDAS over the compiled C of the DAE and
+  its Jacobian (``symflex compiled``; the slider crank in Baumgarte's
+  index-1 form) and Dormand-Prince 5(4) with the whole loop in compiled C
+  (``symflex dopri5``, :mod:`symflex.simulate.explicit`); the one-time gcc
+  builds are excluded (run once before the ladders, cached);
 * by Exudyn: the ANCF models of :mod:`exudyn_models` (16 elements, a
-  ladder of constant step sizes; error against Exudyn's own converged run),
-  and ``ObjectFFRFreducedOrder`` carrying symflex's own 3 modes on both
-  models (:mod:`exudyn_ffrf`; the same reduced model, so its error is
-  against symflex's converged reference, as symflex's own),
+  ladder of constant step counts; error against Exudyn's own converged run),
+  and ``ObjectFFRFreducedOrder`` carrying symflex's own 3 modes
+  (:mod:`exudyn_ffrf`; the same reduced model, so its error is against
+  symflex's converged reference, as symflex's own);
 * by sympy ``lambdify`` of the same ``eom.M, eom.h`` (and ``G``,
   :math:`\gamma` for the slider crank) with scipy ``solve_ivp`` (DOP853 and
   LSODA), as the ODE
@@ -24,11 +25,14 @@ driven at 150 rad/s) are integrated
       \begin{bmatrix} \ddot y \\ -\lambda \end{bmatrix} =
       \begin{bmatrix} h \\ -\gamma - 2\alpha\dot g - \beta^2 g \end{bmatrix}
 
-at a ladder of tolerances. The error of a run is the largest distance over
-the output grid of a tracked material point (the tip of link 1, the rod's
-mid-point) from a converged symflex reference (``reltol = 1e-12``). At a
-target error each code's fastest run with an error at or below the target is
-compared; ``ratio = peer_s / symflex_s`` (> 1: symflex faster).
+at a ladder of tolerances (Exudyn: step counts). The error of a run is the
+largest distance over the 201 output times of a tracked material point (the
+tip of link 1 over 1 s, the rod's mid-point over two revolutions) from a
+converged symflex reference (IDAS, ``reltol`` 1e-12 / 1e-11). At a target
+error each code's fastest run with an error at or below the target is
+compared; ``ratio = peer_s / symflex_s`` (> 1: symflex faster), where
+symflex_s is the faster of the two compiled integrators; ``ratio_idas`` and
+``ratio_vm`` compare with IDAS compiled and IDAS over the VM.
 """
 
 from __future__ import annotations
@@ -48,76 +52,86 @@ DOPRI5_TOLERANCES = (1e-2, 1e-3) + TOLERANCES
 # The symflex variants of the ladder: key -> (compiled, integrator).
 SYMFLEX_VARIANTS = {"symflex": (False, "idas"), "symflex compiled": (True, "idas"),
                     "symflex dopri5": (True, "dopri5")}
+# Baumgarte rates (alpha, beta) of the index-1 forms: symflex's default, given to the lambdify peer too.
 BAUMGARTE = (10.0, 10.0)
+# Per example: the body carrying the tracked point, the equally spaced samples of that body that
+# become the output "<body>.r" (build's ``samples``), the index of the tracked one among them,
+# and IDAS's formulation (the closed loop in Baumgarte's index-1 form).
+TRACKED = {"double_pendulum": ("link1", 2, 1, "ggl"),     # x = 0, L: the tip of the flexible link
+           "slider_crank": ("rod", 3, 1, "baumgarte")}    # x = 0, L/2, L: the rod's mid-point
+# reltol of the converged reference. Slider crank 1e-11: the reference moves by 4.5e-11 m between
+# 1e-10 and 1e-11.
+REFERENCE_TOL = {"double_pendulum": 1e-12, "slider_crank": 1e-11}
+N_OUT = 201
 
 
 @dataclass
 class Case:
-    """One benchmark model: equations, numeric model and what to track."""
+    """One benchmark model: the chain's stages, what to track, the run settings."""
 
     name: str
-    eom: object
-    cm: object
+    built: object       # symflex.build.Built
     body: str           # body carrying the tracked point
-    samples: tuple      # (x, Phi) of the tracked point
+    index: int          # the tracked point among the samples of "<body>.r"
+    formulation: str    # IDAS's formulation
     ref_tol: float      # reltol of the converged reference
     t_end: float
     n_out: int
-    sim_kwargs: dict
     x0: np.ndarray | None = None  # consistent initial (y, yd) of the reference run
 
+    @property
+    def x(self) -> float:
+        """Axis position of the tracked point."""
+        _, samples, index, _ = TRACKED[self.name]
+        return self.built.system.body(self.body).length * index / (samples - 1)
 
-def build_case(name: str) -> Case:
-    """Load the example, derive it and sample the tracked point.
+    @property
+    def shape(self) -> tuple:
+        """``(x, Phi[, G])`` of the tracked point (``BodyData.shape_samples``)."""
+        return self.built.bodies[self.body].shape_samples(np.array([self.x]))
 
-    Initial values from :func:`symflex.simulate.from_system.initial_conditions`:
-    the modal coordinates and speeds are held (the flexible body starts
-    undeformed and at rest), only the rigid coordinates and speeds are made
-    consistent; on the slider crank the driver sets the crank's angle and speed.
+
+def build_case(name: str, modes: int | None = None) -> Case:
+    """The example through :func:`symflex.build.build`, with the tracked body sampled.
+
+    ``modes`` overrides the model's mode count of every beam. The runs start
+    from :func:`symflex.simulate.from_system.initial_conditions` (through
+    ``run_model``): the modal coordinates and speeds are held (the flexible
+    body starts undeformed and at rest), only the rigid coordinates and
+    speeds are made consistent; on the slider crank the driver sets the
+    crank's angle and speed.
     """
-    from symflex.eom import derive
+    from symflex.build import build
     from symflex.model import load_model
-    from symflex.numeric.model import casadi_model
-    from symflex.pipeline import flexible_invariants
-    from symflex.simulate.from_system import initial_conditions
 
-    system = load_model(EXAMPLES / f"{name}.toml")
-    inv = flexible_invariants(system)
-    eom = derive(system, inv)
-    if name == "double_pendulum":
-        body, x = "link1", 1.0                    # tip of the flexible link
-        extra = {}
-        t_end, ref_tol = 1.0, 1e-12
-    else:
-        body, x = "rod", 0.5 * 0.304              # mid-point of the rod
-        extra = {"formulation": "baumgarte", "baumgarte": BAUMGARTE}
-        # 1e-11: IDAS's error test failed at reltol 1e-12 on this closed loop in earlier versions (it runs now,
-        # tests/test_simulate_dopri5.py); the reference changes by 4.5e-11 m between 1e-10 and 1e-11.
-        t_end, ref_tol = system.simulation.t_end, 1e-11
-    xs, Phi = inv[body].shape_samples(np.array([x]))
-    cm = casadi_model(eom, samples={body: (xs, Phi)})
-    kwargs = {**initial_conditions(system, cm), **extra}
-    return Case(name, eom, cm, body, (xs, Phi), ref_tol, t_end, 201, kwargs)
+    body, samples, index, formulation = TRACKED[name]
+    built = build(load_model(EXAMPLES / f"{name}.toml"), modes=modes, samples=samples)
+    # The double pendulum's 1 s; the slider crank's two revolutions of the model file.
+    t_end = 1.0 if name == "double_pendulum" else built.system.simulation.t_end
+    return Case(name, built, body, index, formulation, REFERENCE_TOL[name], t_end, N_OUT)
+
+
+def tracked(case: Case, traj) -> np.ndarray:
+    """The tracked point's absolute position over the output grid, (n_t, 3)."""
+    return np.asarray(traj.outputs[f"{case.body}.r"])[:, 3 * case.index:3 * case.index + 3]
 
 
 def symflex_run(case: Case, tol: float, compiled: bool = False, integrator: str = "idas"):
-    """One symflex simulation; returns (trajectory, tracked point (n_t, 3)).
+    """One symflex simulation through ``run_model``; returns (trajectory, tracked point (n_t, 3)).
 
     ``compiled=True``: IDAS over the compiled C of the DAE and its Jacobian
     (built once per model and cached; :func:`run` calls it once before
     timing, so the timings exclude the one-time gcc run).
     ``integrator="dopri5"``: Dormand-Prince 5(4) with the whole loop in
-    compiled C (the index-1 ODE with the same Baumgarte rates, every step
-    projected on the slider crank; ``formulation`` does not apply).
+    compiled C (the index-1 ODE with Baumgarte's terms, every step projected
+    on the slider crank's loop).
     """
-    from symflex.simulate import simulate
+    from symflex.simulate import run_model
 
-    kwargs = dict(case.sim_kwargs)
-    if integrator != "idas":
-        kwargs.pop("formulation", None)
-    traj = simulate(case.cm, case.t_end, n_out=case.n_out, reltol=tol, abstol=tol * 1e-2, compiled=compiled,
-                    integrator=integrator, **kwargs)
-    return traj, traj.outputs[f"{case.body}.r"][:, :3]
+    form = {"formulation": case.formulation} if integrator == "idas" else {}
+    traj, _ = run_model(case.built.model, case.built.system, t_end=case.t_end, n_out=case.n_out, reltol=tol,
+                        abstol=tol * 1e-2, integrator=integrator, compiled=compiled, **form)
+    return traj, tracked(case, traj)
 
 
 class LambdifyModel:
@@ -128,7 +142,7 @@ class LambdifyModel:
 
         from symflex.numeric.model import material_points
 
-        eom = case.eom
+        eom = case.built.eom
         y, yd, t, p = list(eom.y), list(eom.yd), eom.t, list(eom.p)
         args = (y, yd, t, p)
         self.p = np.asarray(eom.p_values, float)
@@ -145,7 +159,7 @@ class LambdifyModel:
             self.rhs_c = sm.lambdify(args, -gamma - 2 * BAUMGARTE[0] * gdot - BAUMGARTE[1] ** 2 * eom.g,
                                      "numpy", cse=True)
         # The tracked material point from the same shape samples as symflex's output.
-        expr = material_points(eom, {case.body: case.samples})[case.body]
+        expr = material_points(eom, {case.body: case.shape})[case.body]
         self.point = sm.lambdify(args, expr[:3, 0], "numpy")
 
     def rhs(self, t, x):
@@ -186,89 +200,105 @@ def fastest_at(runs: list[dict], target: float) -> dict | None:
     return min(ok, key=lambda r: r["wall_s"]) if ok else None
 
 
-def run(quick: bool, repeat: int) -> dict:
-    """Tolerance ladders of every code on both models and the equal-accuracy rows."""
+def _symflex_ladder(case: Case, key: str, tols, ref, repeat: int) -> list[dict]:
+    """One symflex variant's runs over ``tols``: wall time (median), error, counts."""
     from symflex.errors import SimulationError
     from symflex.simulate.run import summary
 
-    names = ("double_pendulum", "slider_crank")
+    compiled, integrator = SYMFLEX_VARIANTS[key]
+    out = []
+    for tol in tols:
+        try:
+            wall, (traj, pts) = median_time(lambda: symflex_run(case, tol, compiled, integrator), repeat)
+        except SimulationError as exc:
+            out.append({"tol": tol, "wall_s": None, "err": None, "failed": str(exc)})
+            continue
+        s = summary(traj)
+        run_ = {"tol": tol, "wall_s": wall, "err": error(pts, ref), "n_res": s["rhs_evals"],
+                "n_jac": s["jac_evals"], "steps": s["steps"]}
+        if integrator == "dopri5":
+            run_["stats"] = {k: v for k, v in traj.stats.items() if k.startswith("dopri5_")}
+            run_["stiff"] = bool(traj.stats.get("stiff"))
+        out.append(run_)
+    return out
+
+
+def _lambdify_ladder(lm: LambdifyModel, case: Case, x0, tols, method: str, ref, repeat: int) -> list[dict]:
+    out = []
+    for tol in tols:
+        wall, res = median_time(lambda: lambdify_run(lm, case, x0, tol, method), repeat)
+        out.append({"tol": tol, "wall_s": wall, "err": None if res is None else error(res[1], ref),
+                    "n_rhs": None if res is None else res[0]})
+    return out
+
+
+def _row(name: str, target: float, ladder: dict, peer_keys: list[str]) -> dict:
+    """The equal-accuracy row of one peer group at ``target``: fastest runs with error <= target."""
+    def pick(keys):
+        found = [(k, fastest_at(ladder[k], target)) for k in keys if k in ladder]
+        found = [(k, r) for k, r in found if r is not None]
+        return min(found, key=lambda kr: kr[1]["wall_s"]) if found else (None, None)
+
+    sf_key, sf = pick(["symflex compiled", "symflex dopri5"])   # the faster compiled integrator
+    idas, vm = fastest_at(ladder["symflex compiled"], target), fastest_at(ladder["symflex"], target)
+    peer, pr = pick(peer_keys)
+    field = lambda r, k: r[k] if r else None
+    ratio = lambda r: pr["wall_s"] / r["wall_s"] if (r and pr) else None
+    return {"model": name, "target_err": target,
+            "symflex_integrator": {"symflex compiled": "idas", "symflex dopri5": "dopri5"}.get(sf_key),
+            "symflex_s": field(sf, "wall_s"), "symflex_err": field(sf, "err"), "symflex_tol": field(sf, "tol"),
+            "symflex_idas_s": field(idas, "wall_s"), "symflex_idas_err": field(idas, "err"),
+            "symflex_idas_tol": field(idas, "tol"),
+            "symflex_vm_s": field(vm, "wall_s"), "symflex_vm_err": field(vm, "err"), "symflex_vm_tol": field(vm, "tol"),
+            "peer": peer or peer_keys[0], "peer_s": field(pr, "wall_s"), "peer_err": field(pr, "err"),
+            "peer_tol": field(pr, "tol"), "ratio": ratio(sf), "ratio_idas": ratio(idas), "ratio_vm": ratio(vm)}
+
+
+TARGETS = (1e-4, 1e-6)
+
+
+def run(quick: bool, repeat: int) -> dict:
+    """Tolerance ladders of every code on both models and the equal-accuracy rows.
+
+    Quick: every other tolerance and step count, DOP853 only.
+    """
     tols = TOLERANCES[::2] if quick else TOLERANCES
+    dopri5_tols = DOPRI5_TOLERANCES[::2] if quick else DOPRI5_TOLERANCES
     methods = ("DOP853",) if quick else ("DOP853", "LSODA")
-    rows, ladders, symflex_best, compile_s, exudyn_ref = [], {}, {}, {}, {}
-    for name in names:
+    exudyn_skip = exudyn_missing()
+    rows, ladders, cases, compile_s, exudyn_ref = [], {}, {}, {}, {}
+    for name in ("double_pendulum", "slider_crank"):
         case = build_case(name)
         ref_traj, ref = symflex_run(case, case.ref_tol)
-        x0 = np.concatenate([ref_traj.y[0], ref_traj.yd[0]])
-        lm = LambdifyModel(case)
-        ladder = {key: [] for key in SYMFLEX_VARIANTS}
+        case.x0 = np.concatenate([ref_traj.y[0], ref_traj.yd[0]])
         for integrator in ("idas", "dopri5"):
             t0 = time.perf_counter()
-            symflex_run(case, tols[0], True, integrator)   # one-time gcc build (cached)
+            symflex_run(case, tols[0], True, integrator)   # the one-time gcc build (cached), not in the ladders
             compile_s[f"{name} {integrator}"] = time.perf_counter() - t0
-        for key, (compiled, integrator) in SYMFLEX_VARIANTS.items():
-            key_tols = (DOPRI5_TOLERANCES[::2] if quick else DOPRI5_TOLERANCES) if integrator == "dopri5" else tols
-            for tol in key_tols:
-                try:
-                    wall, (traj, pts) = median_time(lambda: symflex_run(case, tol, compiled, integrator), repeat)
-                except SimulationError as exc:
-                    ladder[key].append({"tol": tol, "wall_s": None, "err": None, "failed": str(exc)})
-                    continue
-                s = summary(traj)
-                ladder[key].append({"tol": tol, "wall_s": wall, "err": error(pts, ref),
-                                    "n_res": s["rhs_evals"], "n_jac": s["jac_evals"], "steps": s["steps"],
-                                    **({"stats": {k: v for k, v in traj.stats.items() if k.startswith("dopri5_")},
-                                        "stiff": bool(traj.stats.get("stiff"))} if integrator == "dopri5" else {})})
+        ladder = {key: _symflex_ladder(case, key, dopri5_tols if key == "symflex dopri5" else tols, ref, repeat)
+                  for key in SYMFLEX_VARIANTS}
+        lm = LambdifyModel(case)
         for method in methods:
-            key = f"lambdify+solve_ivp {method}"
-            ladder[key] = []
-            for tol in tols:
-                t0 = time.perf_counter()
-                out = lambdify_run(lm, case, x0, tol, method)
-                wall = time.perf_counter() - t0
-                if out is None:
-                    ladder[key].append({"tol": tol, "wall_s": wall, "err": None, "n_rhs": None})
-                    continue
-                ladder[key].append({"tol": tol, "wall_s": wall, "err": error(out[1], ref), "n_rhs": out[0]})
-        if exudyn_available():
-            ladder[EXUDYN_PEER], exudyn_ref[name] = exudyn_ladder(name, quick, repeat)
-            if name in EXUDYN_FFRF_STEPS:
-                ladder[EXUDYN_FFRF_PEER] = exudyn_ffrf_ladder(name, ref, quick, repeat)
-        ladders[name] = ladder
-        lambdify_keys = [k for k in ladder if k.startswith("lambdify")]
-        for target in (1e-4, 1e-6):
-            # symflex's headline: the faster of its compiled integrators at the target.
-            best = [(k, fastest_at(ladder[k], target)) for k in ("symflex compiled", "symflex dopri5")]
-            best = [(k, r) for k, r in best if r is not None]
-            sf_key, sf = min(best, key=lambda kr: kr[1]["wall_s"]) if best else (None, None)
-            idas = fastest_at(ladder["symflex compiled"], target)
-            vm = fastest_at(ladder["symflex"], target)
-            groups = [lambdify_keys] + [[k] for k in (EXUDYN_PEER, EXUDYN_FFRF_PEER) if k in ladder]
-            for keys in groups:
-                peers = [(k, fastest_at(ladder[k], target)) for k in keys]
-                peers = [(k, r) for k, r in peers if r is not None]
-                peer, pr = min(peers, key=lambda kr: kr[1]["wall_s"]) if peers else (keys[0], None)
-                rows.append({"model": name, "target_err": target,
-                             "symflex_s": sf["wall_s"] if sf else None, "symflex_err": sf["err"] if sf else None,
-                             "symflex_tol": sf["tol"] if sf else None,
-                             "symflex_integrator": {"symflex compiled": "idas", "symflex dopri5": "dopri5"}.get(sf_key),
-                             "symflex_idas_s": idas["wall_s"] if idas else None,
-                             "symflex_idas_err": idas["err"] if idas else None,
-                             "symflex_idas_tol": idas["tol"] if idas else None,
-                             "symflex_vm_s": vm["wall_s"] if vm else None, "symflex_vm_err": vm["err"] if vm else None,
-                             "symflex_vm_tol": vm["tol"] if vm else None,
-                             "peer": peer, "peer_s": pr["wall_s"] if pr else None,
-                             "peer_err": pr["err"] if pr else None, "peer_tol": pr["tol"] if pr else None,
-                             "ratio": (pr["wall_s"] / sf["wall_s"]) if (sf and pr) else None,
-                             "ratio_vm": (pr["wall_s"] / vm["wall_s"]) if (vm and pr) else None,
-                             "ratio_idas": (pr["wall_s"] / idas["wall_s"]) if (idas and pr) else None})
-        case.x0 = x0
-        symflex_best[name] = (case, ladder)
-    return {"rows": rows, "ladders": ladders,
-            "reference_tol": {k: c.ref_tol for k, (c, _) in symflex_best.items()},
+            ladder[f"lambdify+solve_ivp {method}"] = _lambdify_ladder(lm, case, case.x0, tols, method, ref, repeat)
+        if exudyn_skip is None:
+            ladder[EXUDYN_PEER], exudyn_ref[name] = exudyn_ladder(case, quick, repeat)
+            ladder[EXUDYN_FFRF_PEER] = exudyn_ffrf_ladder(case, ref, quick, repeat)
+        ladders[name], cases[name] = ladder, case
+        groups = [[f"lambdify+solve_ivp {m}" for m in methods], [EXUDYN_PEER], [EXUDYN_FFRF_PEER]]
+        rows += [_row(name, target, ladder, keys) for target in TARGETS for keys in groups]
+    return {"rows": rows, "ladders": ladders, "reference_tol": {k: c.ref_tol for k, c in cases.items()},
             "symflex_compile_s": compile_s, "exudyn_reference": exudyn_ref,
-            "exudyn": EXUDYN_NOTE if exudyn_available() else "Exudyn not installed: peer not measured",
-            "exudyn_ffrf": EXUDYN_FFRF_NOTE if exudyn_available() else None,
-            "_cases": symflex_best}
+            "skipped": {EXUDYN_PEER: exudyn_skip, EXUDYN_FFRF_PEER: exudyn_skip} if exudyn_skip else {},
+            "_cases": cases}
+
+
+def exudyn_missing() -> str | None:
+    """Why the Exudyn peers cannot run here (None: they can)."""
+    try:
+        import exudyn  # noqa: F401
+    except ImportError as exc:
+        return f"exudyn not installed ({exc}); pip install -e .[bench]"
+    return None
 
 
 EXUDYN_PEER = "Exudyn ANCF (ObjectANCFCable2D, 16 el.)"
@@ -278,99 +308,73 @@ EXUDYN_ELEMENTS = 16
 # 250 or 500 steps they drift off it by up to 3 ms and the "error" is mostly that time shift).
 EXUDYN_STEPS = {"double_pendulum": ((200, 400, 1000, 2000, 4000, 8000, 16000), 64000),
                 "slider_crank": ((400, 1000, 2000, 4000, 8000), 32000)}
+# Exudyn's name of the tracked point (link 1 tip, rod mid-point) in exudyn_models / exudyn_ffrf.
+EXUDYN_POINT = {"double_pendulum": "B", "slider_crank": "mid"}
 
 
-def exudyn_available() -> bool:
-    try:
-        import exudyn  # noqa: F401
-    except ImportError:
-        return False
-    return True
+def exudyn_ladder(case: Case, quick: bool, repeat: int):
+    """Exudyn's ANCF step ladder on the case's model; error of each run against Exudyn's own converged run.
 
-
-def exudyn_ladder(name: str, quick: bool, repeat: int):
-    """Exudyn's step ladder on ``name``; error of each run against Exudyn's own converged run.
-
-    The ANCF model is not symflex's reduced model (part 4 measures that
-    difference), so its equal-accuracy error is taken against its own
-    converged solution (same mesh, 4x the finest ladder step count), as symflex's is
-    against its own: both measure the integration error of the model each
-    code solves. Tracked point as for symflex (link 1 tip, rod mid-point).
+    The ANCF model is not symflex's reduced model (the accuracy part measures
+    that difference), so its equal-accuracy error is taken against its own
+    converged solution (same mesh, 4x the finest ladder step count), as
+    symflex's is against its own: both measure the integration error of the
+    model each code solves. Timed: the whole call (model set-up and solve).
     """
     import exudyn_models
-    from symflex.model import load_model
 
-    system = load_model(EXAMPLES / f"{name}.toml")
-    fn = exudyn_models.double_pendulum if name == "double_pendulum" else exudyn_models.slider_crank
-    key = "B" if name == "double_pendulum" else "mid"
-    steps, ref_steps = EXUDYN_STEPS[name]
+    system = case.built.system
+    fn = getattr(exudyn_models, case.name)
+    key = EXUDYN_POINT[case.name]
+    steps, ref_steps = EXUDYN_STEPS[case.name]
     if quick:
         steps = steps[1::2]
-    ref = fn(system, EXUDYN_ELEMENTS, ref_steps, 201).points[key]
+    ref = fn(system, EXUDYN_ELEMENTS, ref_steps, case.n_out).points[key]
     out = []
     for n in steps:
-        wall, res = median_time(lambda: fn(system, EXUDYN_ELEMENTS, n, 201), repeat)
-        out.append({"tol": 1.0 / n, "n_steps": n, "wall_s": wall,
-                    "err": float(np.max(np.linalg.norm(res.points[key] - ref, axis=1)))})
+        wall, res = median_time(lambda: fn(system, EXUDYN_ELEMENTS, n, case.n_out), repeat)
+        out.append({"tol": 1.0 / n, "n_steps": n, "wall_s": wall, "err": error(res.points[key], ref)})
     return out, {"n_el": EXUDYN_ELEMENTS, "n_steps": ref_steps}
 
 
 EXUDYN_FFRF_PEER = "Exudyn FFRF (ObjectFFRFreducedOrder, symflex's 3 modes)"
 # Constant-step ladders of generalised-alpha on the FFRF models (the reduced bodies have omega_3 = 449 rad/s,
-# 7351 rad/s). Slider crank: 400 .. 12800 steps give 2.3e-4 .. 2.6e-7 m (6400: 1.03e-6), multiples of 200 so
-# that the 201 outputs fall on steps.
-# (multiples of 200, see EXUDYN_STEPS; 6600 because 6400 misses 1e-6 by 3 % on the slider crank)
+# 7351 rad/s), multiples of 200 as EXUDYN_STEPS; 6600 because 6400 misses 1e-6 by 3 % on the slider crank.
 EXUDYN_FFRF_STEPS = {"double_pendulum": (400, 1000, 2000, 4000, 8000, 16000),
                      "slider_crank": (400, 800, 1600, 3200, 6600, 12800)}
-# Model function, flexible body and tracked point (symflex's tracked point: link 1 tip, rod mid-point).
-EXUDYN_FFRF_MODELS = {"double_pendulum": ("double_pendulum", "link1", "B"),
-                      "slider_crank": ("slider_crank", "rod", "mid")}
 
 
-def exudyn_ffrf_ladder(name: str, ref, quick: bool, repeat: int) -> list[dict]:
+def exudyn_ffrf_ladder(case: Case, ref, quick: bool, repeat: int) -> list[dict]:
     """Exudyn's ``ObjectFFRFreducedOrder`` with symflex's modes; error against symflex's converged run.
 
     The body carries the same mode set, modal mass and stiffness as symflex's
-    (:mod:`exudyn_ffrf`), so both codes solve the same equations of motion and
-    the error of each run is taken against the same reference ``ref`` (the
-    tracked point of symflex at its reference tolerance: link 1's tip, the
-    rod's mid-point). Timed: the whole call (the model is built in each, as
-    for the ANCF ladder).
+    (:mod:`exudyn_ffrf`, from the case's ``BodyData``), so both codes solve
+    the same equations of motion and the error of each run is taken against
+    the same reference ``ref`` (symflex's tracked point at its reference
+    tolerance). Timed: the whole call (model set-up and solve).
     """
     import exudyn_ffrf
-    from symflex.model import load_model
-    from symflex.pipeline import flexible_invariants
 
-    system = load_model(EXAMPLES / f"{name}.toml")
-    fn, body, key = EXUDYN_FFRF_MODELS[name]
-    fn = getattr(exudyn_ffrf, fn)
-    inertia = flexible_invariants(system)[body]
-    steps = EXUDYN_FFRF_STEPS[name][1::2] if quick else EXUDYN_FFRF_STEPS[name]
+    system, data = case.built.system, case.built.bodies[case.body]
+    fn, key = getattr(exudyn_ffrf, case.name), EXUDYN_POINT[case.name]
+    steps = EXUDYN_FFRF_STEPS[case.name][1::2] if quick else EXUDYN_FFRF_STEPS[case.name]
     out = []
     for n in steps:
-        wall, res = median_time(lambda: fn(system, inertia, n, 201), repeat)
+        wall, res = median_time(lambda: fn(system, data, n, case.n_out), repeat)
         out.append({"tol": 1.0 / n, "n_steps": n, "wall_s": wall, "err": error(res.points[key], ref[:, :2])})
     return out
 
 
-EXUDYN_NOTE = (
-    "Exudyn peer: ObjectANCFCable2D, 16 elements, generalised-alpha at constant steps; a different model "
-    "(nonlinear FE: finite rotations, axial stretch, 64-68 nodal DOF) than symflex's 3-mode reduced body, so its "
-    "error is against its own converged run (64000 / 32000 steps), symflex's against its own (reltol 1e-12 / 1e-11); "
-    "the model difference itself is part 4. ObjectFFRFreducedOrder with symflex's own 3 modes (both models): next "
-    "note."
-)
+def _g(v, fmt="{:.3g}") -> str:
+    return "-" if v is None else fmt.format(v)
 
-EXUDYN_FFRF_NOTE = (
-    "Exudyn FFRF peer (both models): ObjectFFRFreducedOrder on a lumped stand-in mesh of the flexible body "
-    "(double pendulum: link1, 3 pinned-free modes, frame tangent at the pin; slider crank: rod, 3 pinned-pinned "
-    "modes, frame the chord) of 40 Gauss-Legendre stations with masses rhoA*w_i plus massless end stations (and "
-    "the rod's mid-point), each doubled at z = +-1 mm; mode basis symflex's Phi(x_i), K = M Phi diag(omega^2) "
-    "Phi^T M, so the modal mass is I and the modal stiffness diag(omega^2) as symflex's; planar by "
-    "CoordinateConstraints on the frame's z, e1, e2, pins ObjectJointRevolute2D on MarkerSuperElementPosition; "
-    "double pendulum gravity as nodal loads; slider crank: crank, drive and slider as the ANCF model's, the rod "
-    "starting undeformed with the loop's rigid-body speeds; generalised-alpha at constant steps. The same reduced "
-    "model as symflex's, so its error is against symflex's converged reference; it converges to it at second "
-    "order (double pendulum link-1 tip, 16000 steps: 2.2e-7 m; slider crank rod mid-point, 6400 steps: 1.0e-6 m, "
-    "12800: 2.6e-7 m)."
-)
+
+def markdown(rows: list[dict]) -> list[str]:
+    """The equal-accuracy table: symflex's times and the peer's, the ratios peer / symflex."""
+    out = ["| model | target err [m] | peer | peer s | symflex s (integrator) | peer / symflex "
+           "| peer / symflex IDAS | peer / symflex IDAS VM |", "|" + "---|" * 8]
+    for r in rows:
+        sf = f"{_g(r['symflex_s'])} ({r['symflex_integrator']})" if r["symflex_s"] else "-"
+        out.append(f"| {r['model']} | {r['target_err']:.0e} | {r['peer']} | {_g(r['peer_s'])} | {sf} | "
+                   f"{_g(r['ratio'])} | {_g(r['ratio_idas'])} | {_g(r['ratio_vm'])} |")
+    return out

@@ -1,7 +1,10 @@
-"""Smoke test of the benchmarks: the modules import, part 1's cheapest case runs.
+"""Smoke test of the benchmark suite: the parts run end to end on their smallest cases.
 
-No timing is asserted (the machine is shared); the test checks that the
-pipeline runs end to end and that the JSON has the keys the issue names.
+No timing is asserted (the machine is shared); the tests check that every
+part builds through the one chain, that the C timing harness times the
+function it was given with the inputs it was given, that the measures the
+parts compare are the right physical quantities, and that the JSON and
+Markdown carry what the README reads.
 """
 
 from __future__ import annotations
@@ -11,6 +14,7 @@ import math
 import sys
 from pathlib import Path
 
+import numpy as np
 import pytest
 
 BENCH = Path(__file__).resolve().parents[1] / "benchmarks"
@@ -18,44 +22,52 @@ sys.path.insert(0, str(BENCH))
 
 import run as bench_run  # noqa: E402  (benchmarks/run.py; sets BLAS threads via _env)
 
-# The issue's keys of a derivation row.
-DERIVATION_KEYS = {"N", "n", "symflex_s", "peer", "peer_s", "ratio"}
 TINY = {"N_sweep": (1,), "n_fixed": 1, "n_sweep": ()}
 
 
 @pytest.fixture(scope="module")
 def tiny_result():
-    """Part 1 on one flexible link with one mode (both gcc levels), through run.measure and JSON."""
+    """The derivation part on one flexible link with one mode, through run.measure and JSON."""
     result = bench_run.measure(True, 1, {"derivation"}, derivation_sweeps=TINY)
     return json.loads(json.dumps(result, default=float))
 
 
-def test_benchmark_modules_import():
+def test_benchmark_modules_import_and_no_research_scripts_are_left():
     import accuracy  # noqa: F401  (imports exudyn_models, which imports exudyn lazily)
+    import ctiming  # noqa: F401
     import derivation  # noqa: F401
     import integrators  # noqa: F401
+    import memory  # noqa: F401
     import overhead  # noqa: F401
     import simulation  # noqa: F401
 
-    import memory  # noqa: F401
+    assert bench_run.PARTS == ("derivation", "simulation", "overhead", "integrators", "accuracy", "memory")
+    assert set(bench_run.RUNNERS) == set(bench_run.PARTS)
+    assert not [p.name for p in BENCH.glob("*.py") if p.stem in ("accuracy_study", "compile_levels", "energy_from_m")]
 
-    assert set(bench_run.PARTS) == {"derivation", "simulation", "overhead", "integrators", "accuracy", "memory"}
+
+def test_no_copy_of_the_chain_in_the_benchmarks():
+    """Models come from symflex.build.build only: no benchmark derives or converts on its own."""
+    for path in BENCH.glob("*.py"):
+        text = path.read_text()
+        for stage in ("import derive", "casadi_model(", "derive(system"):
+            assert stage not in text, (path.name, stage)
 
 
-def test_derivation_row_has_the_issue_keys(tiny_result):
-    rows = tiny_result["derivation"]
-    assert len(rows) == 1
-    row = rows[0]
-    assert DERIVATION_KEYS <= set(row)
+def test_derivation_row_sums_its_stages(tiny_result):
+    (row,) = tiny_result["derivation"]
     assert (row["N"], row["n"], row["ny"]) == (1, 1, 2)
-    for key in ("symflex_s", "peer_s", "ratio", "compile_O2_s", "compile_O1_s", "M_eval_O2_s", "M_eval_O1_s"):
+    for key in ("symflex_s", "peer_s", "ratio", "compile_s", "M_call_s", "h_call_s", "energy_call_s",
+                "symflex_rigid_s", "ratio_rigid"):
         assert math.isfinite(row[key]) and row[key] > 0, key
-    # The total is the sum of its stages at the default level.
-    stages = row["derive_s"] + row["casadi_s"] + row["generate_s"] + row["compile_O2_s"]
-    assert row["symflex_s"] == pytest.approx(stages, rel=1e-9)
-    assert row["ratio"] == pytest.approx(row["peer_s"] / row["symflex_s"], rel=1e-9)
-    assert row["M_nodes"] > 0 and row["h_nodes"] > 0
+    stages = row["derive_s"] + row["casadi_s"] + row["generate_s"] + row["compile_s"]
+    assert row["symflex_s"] == pytest.approx(stages, rel=1e-12)
+    assert row["ratio"] == pytest.approx(row["peer_s"] / row["symflex_s"], rel=1e-12)
+    assert row["ratio_rigid"] == pytest.approx(row["peer_s"] / row["symflex_rigid_s"], rel=1e-12)
+    # A 125-statement source is far below the threshold of the large-function flags.
+    assert row["flags"].startswith("-O2") and row["M_nodes"] > 0 and row["h_nodes"] > 0
     assert tiny_result["environment"]["threads"]["OPENBLAS_NUM_THREADS"] == "1"
+    assert tiny_result["failed"] == {} and set(tiny_result["part_s"]) == {"derivation"}
 
 
 def test_markdown_renders_the_derivation_table(tiny_result):
@@ -64,32 +76,85 @@ def test_markdown_renders_the_derivation_table(tiny_result):
     assert "| 1 | 1 | 2 |" in text
 
 
-def test_compiled_mass_matrix_evaluates_in_the_c_loop(tmp_path):
-    """The C timing loop finds the exported M and returns a positive time per call."""
-    import derivation
+def test_ctiming_evaluates_the_given_function_at_the_given_inputs(tmp_path):
+    """The harness reads exactly the function's nonzeros and calls what it was given."""
+    import casadi as ca
+    import ctiming
 
-    row = derivation.symflex_pipeline(1, 1, tmp_path, levels=("O1",))
-    assert set(row) >= {"compile_O1_s", "M_eval_O1_s", "symflex_O1_s"}
-    assert "compile_O2_s" not in row
-    assert 0.0 < row["M_eval_O1_s"] < 1e-3
+    x, p = ca.SX.sym("x", 3), ca.SX.sym("p")
+    f = ca.Function("sfx_probe", [x, p], [(x[0] + 10 * x[1] + 100 * x[2]) * p])
+    library = ctiming.compile_functions([f], tmp_path, "probe")
+    t = ctiming.time_call(library, "sfx_probe", [[1.0, 2.0, 3.0], 4.0], batch_s=1e-4, batches=3)
+    # (1 + 20 + 300) * 4: every input read, in order.
+    assert t.value == 1284.0
+    assert 0.0 < t.min_s <= t.median_s and t.calls >= 1 and t.calls & (t.calls - 1) == 0 and t.batches == 3
+    with pytest.raises(RuntimeError, match="fewer values"):
+        ctiming.time_call(library, "sfx_probe", [[1.0, 2.0, 3.0]], batch_s=1e-4, batches=1)
+    with pytest.raises(RuntimeError, match="more values"):
+        ctiming.time_call(library, "sfx_probe", [[1.0, 2.0, 3.0], 4.0, 5.0], batch_s=1e-4, batches=1)
+    with pytest.raises(RuntimeError, match="no symbol"):
+        ctiming.time_call(library, "sfx_absent", [], batch_s=1e-4, batches=1)
 
 
-def test_dopri5_evaluation_costs_and_mode_sweep_rows():
-    """Part 3's C loop times the dopri5 functions; part 2b builds a 1-mode model and summarises rows."""
+def test_one_mode_slider_crank_case_tracks_the_rod_mid_point_and_times_dopri5():
+    """The case built by the one chain: analytic first frequency, tracked point, dopri5 costs, summary."""
     import integrators
-    import numpy as np
     import overhead
+    import simulation
 
-    cm, kw, key, t_end, omega_max = integrators.build("slider_crank", 1)
-    assert key == "rod.r" and t_end == pytest.approx(0.084)
+    case = simulation.build_case("slider_crank", modes=1)
+    assert case.body == "rod" and case.x == pytest.approx(0.152) and case.t_end == pytest.approx(0.084)
     # One pinned-pinned mode: omega_1 = (pi / L)^2 sqrt(EI / rhoA).
-    assert omega_max == pytest.approx((math.pi / 0.304) ** 2 * math.sqrt(11.7 / 0.2), rel=1e-9)
-    cost = overhead.dopri5_costs(cm, np.zeros(2 * cm.ny), n_loop=20000)
-    assert all(0.0 < cost[k] < 1e-4 for k in ("t_ode_s", "t_post_s", "t_Mh_s", "t_pos_s", "t_vel_s"))
+    assert integrators.omega_max(case) == pytest.approx((math.pi / 0.304) ** 2 * math.sqrt(11.7 / 0.2), rel=1e-9)
+    case.t_end = 1e-3
+    traj, point = simulation.symflex_run(case, 1e-8, compiled=True, integrator="dopri5")
+    # At t = 0 the loop lies straight along +x (crank pin at 0.152 m): the rod's mid-point at 0.304 m.
+    assert point[0] == pytest.approx([0.152 + 0.152, 0.0, 0.0], abs=1e-12)
+    # The crank turns at 150 rad/s: its pin, the rod's end A, is sample 0 of the output.
+    pin = np.asarray(traj.outputs["rod.r"])[:, :2]
+    assert pin == pytest.approx(np.c_[0.152 * np.cos(150 * traj.t), 0.152 * np.sin(150 * traj.t)], abs=1e-8)
+    x0 = np.concatenate([traj.y[0], traj.yd[0]])
+    cost = overhead.dopri5_costs(case.built.model, x0)
+    assert all(0.0 < cost[k] < 1e-3 for k in ("t_ode_s", "t_post_s", "t_Mh_s", "t_pos_s", "t_vel_s"))
     rows = [{"model": "m", "n": 1, "ny": 3, "omega_max": 10.0, "h_stab": 0.33, "integrator": i, "wall_s": w,
              "steps": 5, "tol": 1e-3, "stiff": False} for i, w in (("dopri5", 0.5), ("idas", 2.0))]
     (entry,) = integrators.summary_rows(rows)
     assert entry["ratio"] == pytest.approx(4.0) and entry["stiff"] is False
+
+
+@pytest.mark.parametrize("stiff", [False, True])
+def test_pin_tangent_deflection_matches_the_sampled_field(stiff):
+    """The tip's deflection from the pin tangent, from the node's rotation shape, against the field itself.
+
+    Independent answer: the deformed centre line r(x) = (x, 0) + u(x) from
+    ``BodyData.shape_samples`` (with the foreshortening when stiffened), its
+    tangent at the pin by the second-order one-sided difference over 1e-5 m.
+    """
+    import accuracy
+    from symflex.build import build
+    from symflex.model import load_model
+
+    system = load_model(BENCH.parent / "examples" / "double_pendulum.toml")
+    if stiff:
+        system = accuracy.with_stiffening(system, "link1")
+    data = build(system, modes=4).bodies["link1"]
+    L = system.body("link1").length
+    eta = np.random.default_rng(1).normal(scale=0.01, size=(5, data.n))
+
+    def field(x):
+        sample = data.shape_samples(np.asarray(x, float))
+        u = np.einsum("iak,tk->tia", sample[1], eta)
+        if stiff:
+            u[:, :, 0] -= 0.5 * np.einsum("tk,ikl,tl->ti", eta, sample[2], eta)
+        return u
+
+    u = field([0.0, L / 2, L])
+    got = accuracy.pin_tangent_deflection(data, L, u, eta)
+    h = 1e-5
+    r0, rh, r2h, rL = (np.array([x, 0.0]) + field([x])[:, 0, :2] for x in (0.0, h, 2 * h, L))
+    want = accuracy.tangent_deflection(r0, (4 * rh - 3 * r0 - r2h) / (2 * h), rL)
+    assert np.max(np.abs(want)) > 1e-3        # the test sees a deflection
+    assert got == pytest.approx(want, abs=1e-9)
 
 
 def test_pydy_peer_generates_code(tiny_result):
@@ -101,7 +166,6 @@ def test_pydy_peer_generates_code(tiny_result):
 def test_exudyn_peer_runs_the_double_pendulum():
     pytest.importorskip("exudyn")
     import exudyn_models
-    import numpy as np
 
     from symflex.model import load_model
 
@@ -123,24 +187,18 @@ def test_exudyn_ffrf_with_symflex_modes_matches_symflex():
     """
     pytest.importorskip("exudyn")
     import exudyn_ffrf
-    import numpy as np
+    import simulation
 
-    from symflex.model import load_model
-    from symflex.pipeline import flexible_invariants
-    from symflex.build import with_modes
-    from symflex.simulate.from_system import simulate_system
-
-    system = with_modes(load_model(BENCH.parent / "examples" / "double_pendulum.toml"), 3)
-    ref = simulate_system(system, reltol=1e-10, abstol=1e-12, n_out=201, samples=2)
-    tip = ref.trajectory.outputs["link1.r"][:, 3:5]           # samples at x = 0 and x = L
-    link1, inv = system.body("link1"), flexible_invariants(system)["link1"]
-    x, m, Phi = exudyn_ffrf.stand_in_mesh(inv, link1.length, link1.section.rhoA, 40)
+    case = simulation.build_case("double_pendulum")
+    _, tip = simulation.symflex_run(case, 1e-10)
+    system, data = case.built.system, case.built.bodies["link1"]
+    link1 = system.body("link1")
+    x, m, Phi = exudyn_ffrf.stand_in_mesh(data, link1.length, link1.section.rhoA, 40)
     assert np.einsum("i,iak,ial->kl", m, Phi, Phi) == pytest.approx(np.eye(3), abs=1e-10)
-    res = exudyn_ffrf.double_pendulum(system, inv, 2000)
+    res = exudyn_ffrf.double_pendulum(system, data, 2000)
     assert res.points["A"] == pytest.approx(np.zeros_like(res.points["A"]), abs=1e-9)
-    err = np.max(np.linalg.norm(res.points["B"] - tip, axis=1))
+    err = np.max(np.linalg.norm(res.points["B"] - tip[:, :2], axis=1))
     assert err < 3e-5, err
-
 
 
 def test_exudyn_ffrf_slider_crank_converges_to_symflex():
@@ -157,17 +215,12 @@ def test_exudyn_ffrf_slider_crank_converges_to_symflex():
     """
     pytest.importorskip("exudyn")
     import exudyn_ffrf
-    import numpy as np
     import simulation
-
-    from symflex.model import load_model
-    from symflex.pipeline import flexible_invariants
 
     case = simulation.build_case("slider_crank")
     _, ref = simulation.symflex_run(case, case.ref_tol)
-    system = load_model(BENCH.parent / "examples" / "slider_crank.toml")
-    inv = flexible_invariants(system)["rod"]
-    coarse, fine = (exudyn_ffrf.slider_crank(system, inv, n) for n in (400, 800))
+    system, data = case.built.system, case.built.bodies["rod"]
+    coarse, fine = (exudyn_ffrf.slider_crank(system, data, n) for n in (400, 800))
     assert fine.t == pytest.approx(np.linspace(0.0, case.t_end, case.n_out), abs=1e-12)
     # The rod's end A rides on the driven crank pin, its end B on the track y = 0.
     r, omega = 0.152, 150.0
@@ -177,6 +230,7 @@ def test_exudyn_ffrf_slider_crank_converges_to_symflex():
     err = [float(np.max(np.linalg.norm(res.points["mid"] - ref[:, :2], axis=1))) for res in (coarse, fine)]
     assert err[1] < 7e-5, err
     assert 3.5 < err[0] / err[1] < 4.5, err
+
 
 def test_memory_part_measures_a_fresh_process_per_case():
     """One tiny chain (1 link, 1 mode) against Kane + PyDy, through run.measure, JSON and Markdown."""
@@ -195,3 +249,14 @@ def test_memory_part_measures_a_fresh_process_per_case():
     assert row["ratio_net"] == pytest.approx(row["peer_net_MiB"] / row["symflex_net_MiB"], rel=1e-12)
     text = bench_run.markdown(result)
     assert "### Peak memory" in text and "| derivation | chain N=1 n=1 | symflex |" in text
+
+
+def test_a_failing_part_is_recorded_and_the_run_goes_on(monkeypatch):
+    """A part that raises is kept in ``failed`` with its error; the run does not stop."""
+    def broken(out, quick, repeat, options):
+        raise ValueError("measured nothing")
+
+    monkeypatch.setitem(bench_run.RUNNERS, "integrators", broken)
+    result = bench_run.measure(True, 1, {"integrators"})
+    assert result["failed"] == {"integrators": "ValueError: measured nothing"}
+    assert "integrators" not in result and "Failed: integrators" in bench_run.markdown(result)
