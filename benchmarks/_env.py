@@ -1,4 +1,4 @@
-"""Benchmark process environment: single-threaded BLAS, versions, timing helper.
+"""Benchmark process environment: single-threaded BLAS, versions, timing helpers.
 
 Imported first by :mod:`run` so that the thread variables are set before
 numpy is imported anywhere in the process.
@@ -13,6 +13,7 @@ for _var in THREAD_VARS:
     os.environ[_var] = "1"
 
 import platform  # noqa: E402
+import resource  # noqa: E402
 import statistics  # noqa: E402
 import subprocess  # noqa: E402
 import time  # noqa: E402
@@ -22,7 +23,7 @@ from importlib import metadata  # noqa: E402
 def environment() -> dict:
     """Versions, threads and machine of this run (recorded in the JSON)."""
     versions = {}
-    for pkg in ("symflex", "sympy", "casadi", "numpy", "scipy", "pydy", "exudyn"):
+    for pkg in ("symflex", "sympy", "casadi", "numpy", "scipy", "pydy", "cython", "exudyn"):
         try:
             versions[pkg] = metadata.version(pkg)
         except metadata.PackageNotFoundError:
@@ -41,15 +42,30 @@ def environment() -> dict:
     }
 
 
-def median_time(fn, repeat: int) -> tuple[float, object]:
-    """Median wall time of ``repeat`` calls of ``fn()`` and the last result.
+def median_times(fn, repeat: int) -> tuple[float, float, object]:
+    """Median wall time and median CPU time of ``repeat`` calls of ``fn()``, and the last result.
 
-    The median, not the minimum, because the machine is shared: it is robust
-    to a slow outlier without rewarding a lucky run.
+    Wall time: ``time.perf_counter``. CPU time: ``time.process_time``, the CPU
+    time of this process (all its threads; the benchmarks' calls run in this
+    process on one thread: BLAS, Exudyn and CasADi single-threaded): on a
+    machine shared with other work the time the process spends descheduled
+    does not count, so it is the figure the parts compare. The median, not
+    the minimum: robust to a slow outlier without rewarding a lucky run.
     """
-    times, result = [], None
+    walls, cpus, result = [], [], None
     for _ in range(max(1, int(repeat))):
-        t0 = time.perf_counter()
+        w0, c0 = time.perf_counter(), time.process_time()
         result = fn()
-        times.append(time.perf_counter() - t0)
-    return statistics.median(times), result
+        cpus.append(time.process_time() - c0)
+        walls.append(time.perf_counter() - w0)
+    return statistics.median(walls), statistics.median(cpus), result
+
+
+def cpu_seconds() -> float:
+    """CPU seconds (user + system) used so far by this process and its waited-for children.
+
+    The children are the compilers the pipelines run (gcc, PyDy's Cython
+    build): their CPU time counts once they have finished.
+    """
+    me, kids = resource.getrusage(resource.RUSAGE_SELF), resource.getrusage(resource.RUSAGE_CHILDREN)
+    return me.ru_utime + me.ru_stime + kids.ru_utime + kids.ru_stime

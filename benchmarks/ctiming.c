@@ -10,7 +10,9 @@
 
    Method: one call, then warm-up batches of n = 1, 2, 4, ... calls until one batch takes at
    least BATCH_S (caches, branch predictors and the CPU clock settle while n is found); then
-   BATCHES batches of that n calls, each timed with clock_gettime(CLOCK_MONOTONIC). Prints
+   BATCHES batches of that n calls. The clock is the calling thread's CPU time
+   (clock_gettime(CLOCK_THREAD_CPUTIME_ID)): on a machine shared with other work the time this
+   process spends descheduled does not count, so the figure is the cost of the evaluation. Prints
    "median min n value": the median and the smallest batch time divided by n, n, and the first
    nonzero of the first output (what the call computed, for checking the inputs).
 
@@ -31,7 +33,7 @@ typedef casadi_int (*count_t)(void);
 
 static double now(void) {
   struct timespec ts;
-  clock_gettime(CLOCK_MONOTONIC, &ts);
+  clock_gettime(CLOCK_THREAD_CPUTIME_ID, &ts);
   return ts.tv_sec + 1e-9 * ts.tv_nsec;
 }
 

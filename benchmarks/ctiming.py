@@ -14,13 +14,17 @@ same way:
   the function once, then runs warm-up batches of :math:`n = 1, 2, 4, \dots`
   calls until one batch lasts at least ``batch_s`` (default 0.02 s);
 * it then times ``batches`` (default 7) batches of those :math:`n` calls
-  with ``clock_gettime(CLOCK_MONOTONIC)``;
+  on the calling thread's CPU clock, ``clock_gettime(CLOCK_THREAD_CPUTIME_ID)``:
 
 .. math:: t_\text{call} = \operatorname{median}_b \frac{T_b}{n}
           \quad(\text{also reported: } \min_b T_b / n).
 
-The median, not the minimum, is the figure the parts use: on a shared
-machine it is robust to a slow batch without rewarding a lucky one.
+CPU time, not wall time: on a machine shared with other work the time the
+process spends descheduled would otherwise inflate every batch (a 20 ms
+batch is preempted often at a load of 10 on 2 cores, a 1 ms simulation
+rarely), and what the parts want is the cost of the evaluation itself. The
+median, not the minimum: robust to a slow batch (caches flushed by other
+processes) without rewarding a lucky one.
 """
 
 from __future__ import annotations

@@ -13,14 +13,20 @@ library,
   picks by default (``flags``: -O2, or ``-O1 -ftree-vectorize`` for a source
   whose longest function exceeds ``LARGE_FUNCTION_STATEMENTS``),
 
-``symflex_s`` their sum; and the cost of one call of the compiled ``M``,
+``symflex_s`` their sum (wall seconds, the stages as ``Built.seconds`` and
+``time.perf_counter`` give them) and ``symflex_cpu_s`` the CPU seconds of the
+whole pipeline, gcc's included (:func:`_env.cpu_seconds`); and the cost of
+one call of the compiled ``M``,
 ``h`` and ``energy`` (:mod:`ctiming`; every coordinate and speed 0.3, the
 model's parameter values). The same chain without modes (rigid bars,
 ``symflex_rigid_s``) is the like-for-like case for the peer: Kane's method
 of ``sympy.physics.mechanics`` on the rigid N-link pendulum, then PyDy's
 code generation of its ODE right-hand side (Cython, C compiled; without
-Cython, ``lambdify``). ``ratio = peer_s / symflex_s`` and ``ratio_rigid =
-peer_s / symflex_rigid_s`` (> 1: symflex faster).
+Cython, ``lambdify``), timed the same way (``peer_s``, ``peer_cpu_s``).
+``ratio = peer_cpu_s / symflex_cpu_s`` and ``ratio_rigid = peer_cpu_s /
+symflex_rigid_cpu_s`` (> 1: symflex faster): CPU time, so that other work on
+a shared machine does not enter the ratio; ``ratio_wall`` is ``ratio`` in
+wall time.
 
 The growth exponents are least-squares slopes of
 
@@ -34,10 +40,12 @@ from __future__ import annotations
 
 import tempfile
 import time
+import warnings
 from pathlib import Path
 
 import numpy as np
 
+from _env import cpu_seconds
 from chain import flexible_chain
 from ctiming import time_call
 
@@ -55,11 +63,16 @@ def call_inputs(function, model) -> list:
 
 def symflex_pipeline(N: int, n: int, workdir: Path, *, time_calls: bool = True) -> dict:
     """Build, convert, generate and compile one chain; stage times in seconds, sizes, call costs."""
+    from symflex.boundary import BoundaryWarning
     from symflex.build import build
     from symflex.numeric.codegen import compile_shared, default_flags, largest_function_statements, generate_c
     from symflex.numeric.model import model_functions
 
-    built = build(flexible_chain(N, n))
+    c0 = cpu_seconds()
+    with warnings.catch_warnings():
+        if n == 0:   # every link a rigid bar, as intended: the rule's note on each is no news here
+            warnings.simplefilter("ignore", BoundaryWarning)
+        built = build(flexible_chain(N, n))
     stem = built.model.name
     t0 = time.perf_counter()
     fns = model_functions(built.model)
@@ -69,6 +82,7 @@ def symflex_pipeline(N: int, n: int, workdir: Path, *, time_calls: bool = True) 
     library = workdir / stem / f"{stem}.so"
     compile_shared(code.c_path, library)
     t3 = time.perf_counter()
+    cpu = cpu_seconds() - c0
     source = code.c_path.read_bytes()
     M, h = fns[0], fns[1]
     row = {
@@ -80,6 +94,7 @@ def symflex_pipeline(N: int, n: int, workdir: Path, *, time_calls: bool = True) 
         "longest_function_statements": largest_function_statements(source),
     }
     row["symflex_s"] = row["derive_s"] + row["casadi_s"] + row["generate_s"] + row["compile_s"]
+    row["symflex_cpu_s"] = cpu
     if time_calls:
         for fn, f in zip(TIMED, fns):
             row[f"{fn}_call_s"] = time_call(library, f.name(), call_inputs(f, built.model)).median_s
@@ -138,11 +153,13 @@ def peer_label() -> tuple[str, str | None]:
 def peer_pipeline(N: int, workdir: Path) -> dict:
     """Kane's method, then PyDy's code generation of the ODE right-hand side (C compiled with Cython)."""
     label, _ = peer_label()
+    c0 = cpu_seconds()
     t0 = time.perf_counter()
     kane, q, u, constants = kane_pendulum(N)
     t1 = time.perf_counter()
     row = {"N": N, "peer": label, "kane_s": t1 - t0, "pydy_s": None, "peer_s": t1 - t0}
     if "PyDy" not in label:
+        row["peer_cpu_s"] = cpu_seconds() - c0
         return row
     import pydy.codegen.ode_function_generators as gen
 
@@ -153,6 +170,7 @@ def peer_pipeline(N: int, workdir: Path) -> dict:
                               **kwargs)
     row["pydy_s"] = time.perf_counter() - t2
     row["peer_s"] = (t1 - t0) + row["pydy_s"]
+    row["peer_cpu_s"] = cpu_seconds() - c0
     return row
 
 
@@ -165,10 +183,15 @@ def growth_exponent(x, y, least: float = 2) -> float | None:
     return float(np.polyfit(np.log(x[keep]), np.log(y[keep]), 1)[0])
 
 
-def _median_row(samples: list[dict]) -> dict:
-    """The first sample with every timing (``*_s``) replaced by the median over the samples."""
-    return {k: (float(np.median([s[k] for s in samples])) if k.endswith("_s") and v is not None else v)
-            for k, v in samples[0].items()}
+def _median_row(samples: list[dict], key: str) -> dict:
+    """The sample whose ``key`` is the median (the lower one of an even count): one whole run."""
+    return sorted(samples, key=lambda r: r[key])[(len(samples) - 1) // 2]
+
+
+def _against(sf: dict, pr: dict) -> dict:
+    """The peer's columns of a row: its times, ``ratio`` (CPU) and ``ratio_wall``."""
+    return {"peer": pr["peer"], "peer_s": pr["peer_s"], "peer_cpu_s": pr["peer_cpu_s"],
+            "ratio": pr["peer_cpu_s"] / sf["symflex_cpu_s"], "ratio_wall": pr["peer_s"] / sf["symflex_s"]}
 
 
 PLANS = {"full": {"n_fixed": 4, "N_sweep": tuple(range(1, 11)), "N_fixed": 3, "n_sweep": tuple(range(1, 9))},
@@ -180,8 +203,8 @@ def run(quick: bool, repeat: int, sweeps: dict | None = None) -> dict:
 
     Sweeps: N = 1..10 at n = 4 modes, and n = 1..8 at N = 3 (quick: N = 1, 2, 3
     at n = 2, n = 1, 2, 4 at N = 2). The peer is measured at every N of the N
-    sweep. Cases up to N = 4 are medians of ``repeat`` runs, larger ones run
-    once. ``sweeps`` overrides the plan (keys ``n_fixed, N_sweep, N_fixed,
+    sweep. Cases up to N = 4 are run ``repeat`` times and the run with the
+    median CPU time is kept; larger ones run once. ``sweeps`` overrides the plan (keys ``n_fixed, N_sweep, N_fixed,
     n_sweep``).
     """
     plan = {**PLANS["quick" if quick else "full"], **(sweeps or {})}
@@ -191,27 +214,27 @@ def run(quick: bool, repeat: int, sweeps: dict | None = None) -> dict:
         work = Path(tmp)
         for N in plan["N_sweep"]:
             reps = repeat if N <= 4 else 1
-            sf = _median_row([symflex_pipeline(N, n_fixed, work) for _ in range(reps)])
-            rigid = _median_row([symflex_pipeline(N, 0, work, time_calls=False) for _ in range(reps)])
-            pr = peers[N] = _median_row([peer_pipeline(N, work) for _ in range(reps)])
-            rows.append({**sf, "symflex_rigid_s": rigid["symflex_s"], "peer": pr["peer"], "peer_s": pr["peer_s"],
-                         "kane_s": pr["kane_s"], "pydy_s": pr["pydy_s"], "ratio": pr["peer_s"] / sf["symflex_s"],
-                         "ratio_rigid": pr["peer_s"] / rigid["symflex_s"]})
+            sf = _median_row([symflex_pipeline(N, n_fixed, work) for _ in range(reps)], "symflex_cpu_s")
+            rigid = _median_row([symflex_pipeline(N, 0, work, time_calls=False) for _ in range(reps)], "symflex_cpu_s")
+            pr = peers[N] = _median_row([peer_pipeline(N, work) for _ in range(reps)], "peer_cpu_s")
+            rows.append({**sf, **_against(sf, pr), "symflex_rigid_s": rigid["symflex_s"],
+                         "symflex_rigid_cpu_s": rigid["symflex_cpu_s"], "kane_s": pr["kane_s"], "pydy_s": pr["pydy_s"],
+                         "ratio_rigid": pr["peer_cpu_s"] / rigid["symflex_cpu_s"]})
         for n in plan["n_sweep"]:
             if N_fixed == n_fixed and any(r["N"] == N_fixed for r in rows) and n == n_fixed:
                 continue   # the N sweep has this case
             sf = symflex_pipeline(N_fixed, n, work)
             pr = peers.get(N_fixed) or peer_pipeline(N_fixed, work)
-            n_rows.append({**sf, "peer": pr["peer"], "peer_s": pr["peer_s"], "ratio": pr["peer_s"] / sf["symflex_s"]})
+            n_rows.append({**sf, **_against(sf, pr)})
     n_line = sorted([r for r in rows + n_rows if r["N"] == N_fixed], key=lambda r: r["n"])
     Ns = [r["N"] for r in rows]
     growth = {"n_fixed": n_fixed, "N_fixed": N_fixed}
-    for key in ("symflex_s", "derive_s", "casadi_s", "generate_s", "compile_s", "M_call_s", "M_nodes",
-                "symflex_rigid_s", "peer_s"):
+    for key in ("symflex_s", "symflex_cpu_s", "derive_s", "casadi_s", "generate_s", "compile_s", "M_call_s",
+                "M_nodes", "symflex_rigid_cpu_s", "peer_cpu_s"):
         series = [r[key] for r in rows]
         growth[f"{key}_in_N"] = growth_exponent(Ns, series)
         growth[f"{key}_in_N_tail"] = growth_exponent(Ns, series, least=5)
-    for key in ("symflex_s", "M_nodes"):
+    for key in ("symflex_s", "symflex_cpu_s", "M_nodes"):
         growth[f"{key}_in_n"] = growth_exponent([r["n"] for r in n_line], [r[key] for r in n_line])
     return {"rows": rows + n_rows, "growth": growth, "peer_note": peer_label()[1]}
 
@@ -223,21 +246,22 @@ def _g(v, fmt="{:.3g}") -> str:
 def markdown(rows: list[dict], growth: dict) -> list[str]:
     """The part's tables: one row per chain, then the growth exponents."""
     us = lambda v: None if v is None else 1e6 * v
-    out = ["| N | n | ny | derive s | CasADi s | generate s | gcc s | gcc flags | symflex s | M / h / energy us "
-           "| peer s | peer / symflex | symflex rigid s | peer / symflex rigid |", "|" + "---|" * 14]
+    out = ["| N | n | ny | derive s | CasADi s | generate s | gcc s | gcc flags | total s | total CPU s "
+           "| M / h / energy us | peer CPU s | peer / symflex | symflex rigid CPU s | peer / symflex rigid |",
+           "|" + "---|" * 15]
     for r in rows:
         flags = r["flags"].split(" -Wall")[0]
         calls = " / ".join(_g(us(r.get(f"{fn}_call_s"))) for fn in TIMED)
         out.append(f"| {r['N']} | {r['n']} | {r['ny']} | {_g(r['derive_s'])} | {_g(r['casadi_s'])} | "
-                   f"{_g(r['generate_s'])} | {_g(r['compile_s'])} | {flags} | {_g(r['symflex_s'])} | {calls} | "
-                   f"{_g(r['peer_s'])} | {_g(r['ratio'])} | {_g(r.get('symflex_rigid_s'))} | "
-                   f"{_g(r.get('ratio_rigid'))} |")
+                   f"{_g(r['generate_s'])} | {_g(r['compile_s'])} | {flags} | {_g(r['symflex_s'])} | "
+                   f"{_g(r['symflex_cpu_s'])} | {calls} | {_g(r['peer_cpu_s'])} | {_g(r['ratio'])} | "
+                   f"{_g(r.get('symflex_rigid_cpu_s'))} | {_g(r.get('ratio_rigid'))} |")
     e = lambda k: "N^" + _g(growth.get(k), "{:.2f}")
-    out += ["", f"Growth in N at n = {growth['n_fixed']} (fit over N >= 2 / N >= 5): total "
-            f"{e('symflex_s_in_N')} / {e('symflex_s_in_N_tail')}; derive {e('derive_s_in_N')}, CasADi "
-            f"{e('casadi_s_in_N')}, generate {e('generate_s_in_N')}, gcc {e('compile_s_in_N')} / "
-            f"{e('compile_s_in_N_tail')}; M call {e('M_call_s_in_N')}, M nodes {e('M_nodes_in_N')}; "
-            f"symflex rigid {e('symflex_rigid_s_in_N')}; peer {e('peer_s_in_N')}. "
-            f"Growth in n at N = {growth['N_fixed']}: total n^{_g(growth.get('symflex_s_in_n'), '{:.2f}')}, "
-            f"M nodes n^{_g(growth.get('M_nodes_in_n'), '{:.2f}')}."]
+    out += ["", f"Growth in N at n = {growth['n_fixed']} (fit over N >= 2 / N >= 5): total CPU "
+            f"{e('symflex_cpu_s_in_N')} / {e('symflex_cpu_s_in_N_tail')}, wall {e('symflex_s_in_N')} / "
+            f"{e('symflex_s_in_N_tail')}; derive {e('derive_s_in_N')}, CasADi {e('casadi_s_in_N')}, generate "
+            f"{e('generate_s_in_N')}, gcc {e('compile_s_in_N')} / {e('compile_s_in_N_tail')}; M call "
+            f"{e('M_call_s_in_N')}, M nodes {e('M_nodes_in_N')}; symflex rigid {e('symflex_rigid_cpu_s_in_N')}; "
+            f"peer {e('peer_cpu_s_in_N')}. Growth in n at N = {growth['N_fixed']}: total CPU "
+            f"n^{_g(growth.get('symflex_cpu_s_in_n'), '{:.2f}')}, M nodes n^{_g(growth.get('M_nodes_in_n'), '{:.2f}')}."]
     return out

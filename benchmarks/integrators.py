@@ -13,7 +13,7 @@ with ``modes=n``, run through ``run_model``): a converged compiled-IDAS
 reference (``reltol = 1e-11``, the tracked point of part 2), then for each
 integrator
 the fastest run of a tolerance ladder whose error is at most ``TARGET``;
-reported: wall time (median), error, steps, :math:`\omega_\text{max}`,
+reported: CPU and wall time (medians, :func:`_env.median_times`), error, steps, :math:`\omega_\text{max}`,
 :math:`h_\text{stab} = 3.3/\omega_\text{max}` and whether dopri5's stiffness
 test fired.
 """
@@ -24,7 +24,7 @@ import time
 
 import numpy as np
 
-from _env import median_time
+from _env import median_times
 from simulation import build_case, error, fastest_at, symflex_run, tracked
 
 TARGET = 1e-6
@@ -48,17 +48,17 @@ def _ladder(case, integrator: str, ref, repeat: int) -> list[dict]:
         try:
             if i == 0:
                 symflex_run(case, tol, True, integrator)   # the one-time gcc build (cached), not timed
-            wall, (traj, pts) = median_time(lambda: symflex_run(case, tol, True, integrator), repeat)
+            wall, cpu, (traj, pts) = median_times(lambda: symflex_run(case, tol, True, integrator), repeat)
         except SimulationError as exc:
-            runs.append({"tol": tol, "wall_s": None, "err": None, "failed": str(exc)})
+            runs.append({"tol": tol, "wall_s": None, "cpu_s": None, "err": None, "failed": str(exc)})
             continue
-        runs.append({"tol": tol, "wall_s": wall, "err": error(pts, ref), "steps": int(traj.stats.get("nsteps", 0)),
-                     "stiff": traj.stats.get("stiff")})
+        runs.append({"tol": tol, "wall_s": wall, "cpu_s": cpu, "err": error(pts, ref),
+                     "steps": int(traj.stats.get("nsteps", 0)), "stiff": traj.stats.get("stiff")})
     return runs
 
 
 def run(quick: bool, repeat: int) -> list[dict]:
-    """Rows ``{model, n, omega_max, h_stab, integrator, tol, wall_s, err, steps, stiff}`` (fastest at TARGET)."""
+    """Rows ``{model, n, omega_max, h_stab, integrator, tol, wall_s, cpu_s, err, steps, stiff}`` (fastest at TARGET)."""
     counts = MODE_COUNTS[::2] if quick else MODE_COUNTS
     rows = []
     for name in ("double_pendulum", "slider_crank"):
@@ -73,18 +73,19 @@ def run(quick: bool, repeat: int) -> list[dict]:
                 best = fastest_at(runs, TARGET) or {}
                 rows.append({"model": name, "n": n, "ny": case.built.model.ny, "omega_max": w,
                              "h_stab": 3.3 / w if w else None, "t_end": case.t_end, "integrator": integrator,
-                             "build_s": build_s, **{k: best.get(k) for k in ("tol", "wall_s", "err", "steps", "stiff")},
+                             "build_s": build_s, **{k: best.get(k) for k in ("tol", "wall_s", "cpu_s", "err", "steps", "stiff")},
                              "ladder": runs})
     return rows
 
 
 def summary_rows(rows: list[dict]) -> list[dict]:
-    """One row per (model, n): both integrators' best times and ``idas_s / dopri5_s``."""
+    """One row per (model, n): both integrators' best CPU times and ``ratio = idas_s / dopri5_s``."""
     out = {}
     for r in rows:
         entry = out.setdefault((r["model"], r["n"]), {"model": r["model"], "n": r["n"], "ny": r["ny"],
                                                       "omega_max": r["omega_max"], "h_stab": r["h_stab"]})
-        entry[f"{r['integrator']}_s"] = r["wall_s"]
+        entry[f"{r['integrator']}_s"] = r["cpu_s"]
+        entry[f"{r['integrator']}_wall_s"] = r["wall_s"]
         entry[f"{r['integrator']}_steps"] = r["steps"]
         entry[f"{r['integrator']}_tol"] = r["tol"]
         if r["integrator"] == "dopri5":
@@ -101,8 +102,8 @@ def _g(v, fmt="{:.3g}") -> str:
 
 def markdown(summary: list[dict]) -> list[str]:
     """The table: per model and mode count, both integrators' fastest runs at TARGET and IDAS / dopri5."""
-    out = ["| model | modes | omega_max [rad/s] | h_stab [s] | dopri5 s | dopri5 steps | stiffness test fired "
-           "| IDAS s | IDAS steps | IDAS / dopri5 |", "|" + "---|" * 10]
+    out = ["| model | modes | omega_max [rad/s] | h_stab [s] | dopri5 CPU s | dopri5 steps | stiffness test fired "
+           "| IDAS CPU s | IDAS steps | IDAS / dopri5 |", "|" + "---|" * 10]
     for e in summary:
         out.append(f"| {e['model']} | {e['n']} | {_g(e['omega_max'])} | {_g(e['h_stab'])} | {_g(e.get('dopri5_s'))} | "
                    f"{e.get('dopri5_steps') or '-'} | {e.get('stiff', '-')} | {_g(e.get('idas_s'))} | "

@@ -28,19 +28,26 @@ projection steps ``proj_pos`` / ``proj_vel`` and the output function
     T_\text{limit} = n_\text{ode}\,t_\text{ode} + n_\text{pos}\,t_\text{pos}
     + n_\text{vel}\,t_\text{vel} + n_\text{out}\,t_\text{post},
 
-against the wall time of the whole ``run_model`` call (``ratio``) and of the
-C call alone (``ratio_c``: the library's ``run`` through ``ctypes``, no
-Python argument handling, no consistent initial values; median of 5 calls).
+against the whole ``run_model`` call (``ratio``) and the C call alone
+(``ratio_c``: the library's ``run`` through ``ctypes``, no Python argument
+handling, no consistent initial values).
+
+Both sides are CPU time of this process: the evaluation costs from
+:mod:`ctiming` (the thread's CPU clock), the runs' from part 2's ladders and
+the C call's here (:func:`_env.median_times`, median of :data:`REPEAT`
+calls). So the ratios do not depend much on how loaded the machine is; the
+wall times of the same runs are kept as ``wall_s``.
 """
 
 from __future__ import annotations
 
 import numpy as np
 
-from _env import median_time
+from _env import median_times
 from ctiming import time_functions
 
 CJ = 1e3   # IDAS's c_j in the timed iteration matrix: its value does not change the work
+REPEAT = 5
 
 
 def evaluation_costs(model, formulation: str, x0: np.ndarray) -> dict:
@@ -104,14 +111,15 @@ def dopri5_rows(simulation: dict, targets=(1e-4, 1e-6)) -> list[dict]:
                 + st["dopri5_n_proj_vel"] * cost["t_vel_s"]
             limit = limit_c + grid.size * cost["t_post_s"]
             tol = run_["tol"]
-            c_s, _ = median_time(lambda: lib.run(case.x0, grid, model.p_values, rtol=tol, atol=tol * 1e-2,
-                                                 baumgarte=BAUMGARTE, project=bool(model.ng)), 5)
+            cpu_s = run_["cpu_s"]
+            _, c_s, _ = median_times(lambda: lib.run(case.x0, grid, model.p_values, rtol=tol, atol=tol * 1e-2,
+                                                     baumgarte=BAUMGARTE, project=bool(model.ng)), REPEAT)
             rows.append({"model": name, "symflex": "dopri5", "target_err": target, "tol": tol,
-                         "symflex_s": run_["wall_s"], "c_call_s": c_s, "steps": run_["steps"],
-                         "n_res": n_ode, "n_jac": 0, "n_proj_pos": st["dopri5_n_proj_pos"],
+                         "wall_s": run_["wall_s"], "symflex_cpu_s": cpu_s, "c_call_cpu_s": c_s,
+                         "steps": run_["steps"], "n_res": n_ode, "n_jac": 0, "n_proj_pos": st["dopri5_n_proj_pos"],
                          "n_proj_vel": st["dopri5_n_proj_vel"], "n_out": grid.size, **cost,
                          "t_res_s": cost["t_ode_s"], "t_jac_s": 0.0,
-                         "eval_limit_s": limit, "eval_limit_c_s": limit_c, "ratio": run_["wall_s"] / limit,
+                         "eval_limit_s": limit, "eval_limit_c_s": limit_c, "ratio": cpu_s / limit,
                          "ratio_c": c_s / limit_c})
     return rows
 
@@ -135,11 +143,13 @@ def run(simulation: dict) -> list[dict]:
                 continue
             if cost is None:
                 cost = evaluation_costs(case.built.model, case.formulation, case.x0)
+            compiled = key.endswith("compiled")
+            cpu_s = run_["cpu_s"]
             limit = run_["n_res"] * cost["t_res_s"] + run_["n_jac"] * cost["t_jac_s"]
-            rows.append({"model": name, "symflex": "IDAS compiled" if key.endswith("compiled") else "IDAS VM",
-                         "target_err": 1e-6, "tol": run_["tol"], "symflex_s": run_["wall_s"],
+            rows.append({"model": name, "symflex": "IDAS compiled" if compiled else "IDAS VM",
+                         "target_err": 1e-6, "tol": run_["tol"], "wall_s": run_["wall_s"], "symflex_cpu_s": cpu_s,
                          "n_res": run_["n_res"], "n_jac": run_["n_jac"], "steps": run_.get("steps"), **cost,
-                         "eval_limit_s": limit, "ratio": run_["wall_s"] / limit})
+                         "eval_limit_s": limit, "ratio": cpu_s / limit})
     return rows + dopri5_rows(simulation)
 
 
@@ -148,12 +158,12 @@ def _g(v, fmt="{:.3g}") -> str:
 
 
 def markdown(rows: list[dict]) -> list[str]:
-    """The overhead table: wall time over the evaluation limit."""
-    out = ["| model | integrator | target err [m] | tol | steps | evaluations | limit ms | wall ms "
-           "| wall / limit | C call ms | C call / C limit |", "|" + "---|" * 11]
+    """The overhead table: CPU time of the call over the evaluation limit."""
+    out = ["| model | integrator | target err [m] | tol | steps | evaluations | limit ms | call ms "
+           "| call / limit | C call ms | C call / C limit |", "|" + "---|" * 11]
     for r in rows:
-        c_ms = r.get("c_call_s")
+        c_ms = r.get("c_call_cpu_s")
         out.append(f"| {r['model']} | {r['symflex']} | {r['target_err']:.0e} | {r['tol']:.0e} | {r.get('steps', '-')} "
-                   f"| {r['n_res'] + r['n_jac']} | {_g(1e3 * r['eval_limit_s'])} | {_g(1e3 * r['symflex_s'])} | "
-                   f"{_g(r['ratio'])} | {_g(1e3 * c_ms if c_ms else None)} | {_g(r.get('ratio_c'))} |")
+                   f"| {r['n_res'] + r['n_jac']} | {_g(1e3 * r['eval_limit_s'])} | {_g(1e3 * r['symflex_cpu_s'])} "
+                   f"| {_g(r['ratio'])} | {_g(1e3 * c_ms if c_ms else None)} | {_g(r.get('ratio_c'))} |")
     return out

@@ -23,10 +23,12 @@ status is 1.
 from __future__ import annotations
 
 import argparse
+import contextlib
 import datetime
 import json
 import os
 import sys
+import tempfile
 import time
 import traceback
 
@@ -90,6 +92,20 @@ def _memory(out, quick, repeat, options):
     out["memory"] = memory.run(options.get("memory_pairs"))
 
 
+@contextlib.contextmanager
+def _environ(name: str, value: str):
+    """``os.environ[name] = value`` for the duration of the block."""
+    old = os.environ.get(name)
+    os.environ[name] = value
+    try:
+        yield
+    finally:
+        if old is None:
+            os.environ.pop(name, None)
+        else:
+            os.environ[name] = old
+
+
 RUNNERS = {"derivation": _derivation, "simulation": _simulation, "overhead": _overhead,
            "integrators": _integrators, "accuracy": _accuracy, "memory": _memory}
 
@@ -111,14 +127,17 @@ def measure(quick: bool, repeat: int, parts, derivation_sweeps: dict | None = No
            "part_s": {}, "skipped": {}, "failed": {}}
     options = {"derivation_sweeps": derivation_sweeps, "memory_pairs": memory_pairs}
     start = time.perf_counter()
-    for part in out["parts"]:
-        t0 = time.perf_counter()
-        try:
-            RUNNERS[part](out, quick, repeat, options)
-        except Exception as exc:   # record and go on: one broken part must not lose the others' results
-            out["failed"][part] = f"{type(exc).__name__}: {exc}"
-            traceback.print_exc(file=sys.stderr)
-        out["part_s"][part] = time.perf_counter() - t0
+    with tempfile.TemporaryDirectory(prefix="symflex-bench-cache-") as cache, _environ("SYMFLEX_CACHE", cache):
+        # An empty library cache: the one-time gcc builds of the compiled integrators are measured, and no
+        # library of an earlier checkout is run.
+        for part in out["parts"]:
+            t0 = time.perf_counter()
+            try:
+                RUNNERS[part](out, quick, repeat, options)
+            except Exception as exc:   # record and go on: one broken part must not lose the others' results
+                out["failed"][part] = f"{type(exc).__name__}: {exc}"
+                traceback.print_exc(file=sys.stderr)
+            out["part_s"][part] = time.perf_counter() - t0
     out["wall_s"] = time.perf_counter() - start
     with open("/proc/loadavg") as fh:
         out["load_average_at_end"] = [float(v) for v in fh.read().split()[:3]]

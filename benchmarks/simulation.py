@@ -30,9 +30,11 @@ largest distance over the 201 output times of a tracked material point (the
 tip of link 1 over 1 s, the rod's mid-point over two revolutions) from a
 converged symflex reference (IDAS, ``reltol`` 1e-12 / 1e-11). At a target
 error each code's fastest run with an error at or below the target is
-compared; ``ratio = peer_s / symflex_s`` (> 1: symflex faster), where
-symflex_s is the faster of the two compiled integrators; ``ratio_idas`` and
-``ratio_vm`` compare with IDAS compiled and IDAS over the VM.
+compared by CPU time (:func:`_env.median_times`, the median of ``repeat``
+calls; wall times are kept too): ``ratio = peer_s / symflex_s`` (> 1:
+symflex faster), where symflex_s is the faster of the two compiled
+integrators; ``ratio_idas`` and ``ratio_vm`` compare with IDAS compiled and
+IDAS over the VM, ``ratio_wall`` is ``ratio`` in wall time.
 """
 
 from __future__ import annotations
@@ -43,7 +45,7 @@ from pathlib import Path
 
 import numpy as np
 
-from _env import median_time
+from _env import median_times
 
 EXAMPLES = Path(__file__).resolve().parents[1] / "examples"
 TOLERANCES = (1e-4, 1e-5, 1e-6, 1e-7, 1e-8, 1e-9, 1e-10)
@@ -195,9 +197,9 @@ def error(points, ref) -> float:
 
 
 def fastest_at(runs: list[dict], target: float) -> dict | None:
-    """The fastest run whose error is at or below ``target``."""
+    """The fastest run (least CPU time) whose error is at or below ``target``."""
     ok = [r for r in runs if r.get("err") is not None and r["err"] <= target]
-    return min(ok, key=lambda r: r["wall_s"]) if ok else None
+    return min(ok, key=lambda r: r["cpu_s"]) if ok else None
 
 
 def _symflex_ladder(case: Case, key: str, tols, ref, repeat: int) -> list[dict]:
@@ -209,12 +211,12 @@ def _symflex_ladder(case: Case, key: str, tols, ref, repeat: int) -> list[dict]:
     out = []
     for tol in tols:
         try:
-            wall, (traj, pts) = median_time(lambda: symflex_run(case, tol, compiled, integrator), repeat)
+            wall, cpu, (traj, pts) = median_times(lambda: symflex_run(case, tol, compiled, integrator), repeat)
         except SimulationError as exc:
-            out.append({"tol": tol, "wall_s": None, "err": None, "failed": str(exc)})
+            out.append({"tol": tol, "wall_s": None, "cpu_s": None, "err": None, "failed": str(exc)})
             continue
         s = summary(traj)
-        run_ = {"tol": tol, "wall_s": wall, "err": error(pts, ref), "n_res": s["rhs_evals"],
+        run_ = {"tol": tol, "wall_s": wall, "cpu_s": cpu, "err": error(pts, ref), "n_res": s["rhs_evals"],
                 "n_jac": s["jac_evals"], "steps": s["steps"]}
         if integrator == "dopri5":
             run_["stats"] = {k: v for k, v in traj.stats.items() if k.startswith("dopri5_")}
@@ -226,32 +228,35 @@ def _symflex_ladder(case: Case, key: str, tols, ref, repeat: int) -> list[dict]:
 def _lambdify_ladder(lm: LambdifyModel, case: Case, x0, tols, method: str, ref, repeat: int) -> list[dict]:
     out = []
     for tol in tols:
-        wall, res = median_time(lambda: lambdify_run(lm, case, x0, tol, method), repeat)
-        out.append({"tol": tol, "wall_s": wall, "err": None if res is None else error(res[1], ref),
+        wall, cpu, res = median_times(lambda: lambdify_run(lm, case, x0, tol, method), repeat)
+        out.append({"tol": tol, "wall_s": wall, "cpu_s": cpu, "err": None if res is None else error(res[1], ref),
                     "n_rhs": None if res is None else res[0]})
     return out
 
 
 def _row(name: str, target: float, ladder: dict, peer_keys: list[str]) -> dict:
-    """The equal-accuracy row of one peer group at ``target``: fastest runs with error <= target."""
+    """The equal-accuracy row of one peer group at ``target``: fastest runs with error <= target.
+
+    Times are CPU seconds (``*_s``; wall seconds in ``*_wall_s``), ratios peer / symflex of them.
+    """
     def pick(keys):
         found = [(k, fastest_at(ladder[k], target)) for k in keys if k in ladder]
         found = [(k, r) for k, r in found if r is not None]
-        return min(found, key=lambda kr: kr[1]["wall_s"]) if found else (None, None)
+        return min(found, key=lambda kr: kr[1]["cpu_s"]) if found else (None, None)
 
     sf_key, sf = pick(["symflex compiled", "symflex dopri5"])   # the faster compiled integrator
     idas, vm = fastest_at(ladder["symflex compiled"], target), fastest_at(ladder["symflex"], target)
     peer, pr = pick(peer_keys)
     field = lambda r, k: r[k] if r else None
-    ratio = lambda r: pr["wall_s"] / r["wall_s"] if (r and pr) else None
-    return {"model": name, "target_err": target,
-            "symflex_integrator": {"symflex compiled": "idas", "symflex dopri5": "dopri5"}.get(sf_key),
-            "symflex_s": field(sf, "wall_s"), "symflex_err": field(sf, "err"), "symflex_tol": field(sf, "tol"),
-            "symflex_idas_s": field(idas, "wall_s"), "symflex_idas_err": field(idas, "err"),
-            "symflex_idas_tol": field(idas, "tol"),
-            "symflex_vm_s": field(vm, "wall_s"), "symflex_vm_err": field(vm, "err"), "symflex_vm_tol": field(vm, "tol"),
-            "peer": peer or peer_keys[0], "peer_s": field(pr, "wall_s"), "peer_err": field(pr, "err"),
-            "peer_tol": field(pr, "tol"), "ratio": ratio(sf), "ratio_idas": ratio(idas), "ratio_vm": ratio(vm)}
+    ratio = lambda r: pr["cpu_s"] / r["cpu_s"] if (r and pr) else None
+    row = {"model": name, "target_err": target,
+           "symflex_integrator": {"symflex compiled": "idas", "symflex dopri5": "dopri5"}.get(sf_key),
+           "peer": peer or peer_keys[0], "ratio": ratio(sf), "ratio_idas": ratio(idas), "ratio_vm": ratio(vm),
+           "ratio_wall": pr["wall_s"] / sf["wall_s"] if (sf and pr) else None}
+    for prefix, r in (("symflex", sf), ("symflex_idas", idas), ("symflex_vm", vm), ("peer", pr)):
+        row.update({f"{prefix}_s": field(r, "cpu_s"), f"{prefix}_wall_s": field(r, "wall_s"),
+                    f"{prefix}_err": field(r, "err"), f"{prefix}_tol": field(r, "tol")})
+    return row
 
 
 TARGETS = (1e-4, 1e-6)
@@ -332,8 +337,8 @@ def exudyn_ladder(case: Case, quick: bool, repeat: int):
     ref = fn(system, EXUDYN_ELEMENTS, ref_steps, case.n_out).points[key]
     out = []
     for n in steps:
-        wall, res = median_time(lambda: fn(system, EXUDYN_ELEMENTS, n, case.n_out), repeat)
-        out.append({"tol": 1.0 / n, "n_steps": n, "wall_s": wall, "err": error(res.points[key], ref)})
+        wall, cpu, res = median_times(lambda: fn(system, EXUDYN_ELEMENTS, n, case.n_out), repeat)
+        out.append({"tol": 1.0 / n, "n_steps": n, "wall_s": wall, "cpu_s": cpu, "err": error(res.points[key], ref)})
     return out, {"n_el": EXUDYN_ELEMENTS, "n_steps": ref_steps}
 
 
@@ -360,8 +365,9 @@ def exudyn_ffrf_ladder(case: Case, ref, quick: bool, repeat: int) -> list[dict]:
     steps = EXUDYN_FFRF_STEPS[case.name][1::2] if quick else EXUDYN_FFRF_STEPS[case.name]
     out = []
     for n in steps:
-        wall, res = median_time(lambda: fn(system, data, n, case.n_out), repeat)
-        out.append({"tol": 1.0 / n, "n_steps": n, "wall_s": wall, "err": error(res.points[key], ref[:, :2])})
+        wall, cpu, res = median_times(lambda: fn(system, data, n, case.n_out), repeat)
+        out.append({"tol": 1.0 / n, "n_steps": n, "wall_s": wall, "cpu_s": cpu,
+                    "err": error(res.points[key], ref[:, :2])})
     return out
 
 
@@ -370,11 +376,11 @@ def _g(v, fmt="{:.3g}") -> str:
 
 
 def markdown(rows: list[dict]) -> list[str]:
-    """The equal-accuracy table: symflex's times and the peer's, the ratios peer / symflex."""
+    """The equal-accuracy table: CPU seconds of symflex and of the peer, the ratios peer / symflex."""
     out = ["| model | target err [m] | peer | peer s | symflex s (integrator) | peer / symflex "
-           "| peer / symflex IDAS | peer / symflex IDAS VM |", "|" + "---|" * 8]
+           "| peer / symflex IDAS | peer / symflex IDAS VM | wall-time ratio |", "|" + "---|" * 9]
     for r in rows:
         sf = f"{_g(r['symflex_s'])} ({r['symflex_integrator']})" if r["symflex_s"] else "-"
         out.append(f"| {r['model']} | {r['target_err']:.0e} | {r['peer']} | {_g(r['peer_s'])} | {sf} | "
-                   f"{_g(r['ratio'])} | {_g(r['ratio_idas'])} | {_g(r['ratio_vm'])} |")
+                   f"{_g(r['ratio'])} | {_g(r['ratio_idas'])} | {_g(r['ratio_vm'])} | {_g(r['ratio_wall'])} |")
     return out

@@ -57,13 +57,14 @@ def test_no_copy_of_the_chain_in_the_benchmarks():
 def test_derivation_row_sums_its_stages(tiny_result):
     (row,) = tiny_result["derivation"]
     assert (row["N"], row["n"], row["ny"]) == (1, 1, 2)
-    for key in ("symflex_s", "peer_s", "ratio", "compile_s", "M_call_s", "h_call_s", "energy_call_s",
-                "symflex_rigid_s", "ratio_rigid"):
+    for key in ("symflex_s", "symflex_cpu_s", "peer_s", "peer_cpu_s", "ratio", "ratio_wall", "compile_s",
+                "M_call_s", "h_call_s", "energy_call_s", "symflex_rigid_cpu_s", "ratio_rigid"):
         assert math.isfinite(row[key]) and row[key] > 0, key
     stages = row["derive_s"] + row["casadi_s"] + row["generate_s"] + row["compile_s"]
     assert row["symflex_s"] == pytest.approx(stages, rel=1e-12)
-    assert row["ratio"] == pytest.approx(row["peer_s"] / row["symflex_s"], rel=1e-12)
-    assert row["ratio_rigid"] == pytest.approx(row["peer_s"] / row["symflex_rigid_s"], rel=1e-12)
+    assert row["ratio"] == pytest.approx(row["peer_cpu_s"] / row["symflex_cpu_s"], rel=1e-12)
+    assert row["ratio_wall"] == pytest.approx(row["peer_s"] / row["symflex_s"], rel=1e-12)
+    assert row["ratio_rigid"] == pytest.approx(row["peer_cpu_s"] / row["symflex_rigid_cpu_s"], rel=1e-12)
     # A 125-statement source is far below the threshold of the large-function flags.
     assert row["flags"].startswith("-O2") and row["M_nodes"] > 0 and row["h_nodes"] > 0
     assert tiny_result["environment"]["threads"]["OPENBLAS_NUM_THREADS"] == "1"
@@ -116,8 +117,8 @@ def test_one_mode_slider_crank_case_tracks_the_rod_mid_point_and_times_dopri5():
     x0 = np.concatenate([traj.y[0], traj.yd[0]])
     cost = overhead.dopri5_costs(case.built.model, x0)
     assert all(0.0 < cost[k] < 1e-3 for k in ("t_ode_s", "t_post_s", "t_Mh_s", "t_pos_s", "t_vel_s"))
-    rows = [{"model": "m", "n": 1, "ny": 3, "omega_max": 10.0, "h_stab": 0.33, "integrator": i, "wall_s": w,
-             "steps": 5, "tol": 1e-3, "stiff": False} for i, w in (("dopri5", 0.5), ("idas", 2.0))]
+    rows = [{"model": "m", "n": 1, "ny": 3, "omega_max": 10.0, "h_stab": 0.33, "integrator": i, "cpu_s": c,
+             "wall_s": 2 * c, "steps": 5, "tol": 1e-3, "stiff": False} for i, c in (("dopri5", 0.5), ("idas", 2.0))]
     (entry,) = integrators.summary_rows(rows)
     assert entry["ratio"] == pytest.approx(4.0) and entry["stiff"] is False
 

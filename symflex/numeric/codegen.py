@@ -28,8 +28,8 @@ than :data:`LARGE_FUNCTION_STATEMENTS` statements, then ``-O1
 matrix of a large model) grows about as the square of its length (register
 allocation and the data-flow passes over its ~1000 simultaneously live
 values), and above the threshold -O2 takes 2.5-3x as long as -O1; the
-measurements behind the threshold are in ``benchmarks/README.md`` (chain derivation)
-and ``benchmarks/compile_levels.py``.
+measurements behind the threshold are in ``docs/benchmark_notes.md`` ("The
+optimisation level").
 """
 
 from __future__ import annotations
@@ -75,7 +75,7 @@ DEFAULT_FLAGS: tuple[str, ...] = ("-O2", "-Wall", "-fPIC", "-shared")
 LARGE_FUNCTION_FLAGS: tuple[str, ...] = ("-O1", "-ftree-vectorize")
 
 #: Statements (semicolons) in the longest function above which :data:`LARGE_FUNCTION_FLAGS`
-#: replace -O2. Measured with gcc 12.2 on the flexible chain (benchmarks/README.md, "chain derivation"; 2 cores
+#: replace -O2. Measured with gcc 12.2 on the flexible chain (docs/benchmark_notes.md; 2 cores
 #: at load ~2): up to N = 8 links (15.5k statements in M) -O1 saves 10-40 % of gcc's time (N = 8:
 #: 4.2 vs 4.7 s) while M runs up to 30 % slower; from N = 9 (19.3k) on, -O1 compiles 2.3-2.5x
 #: faster (N = 9: 3.1 vs 7.2 s, N = 10, 23.7k: 3.9 vs 9.8 s) for an M 16-17 % slower per call.
