@@ -84,6 +84,7 @@ def _settings(exu, t_end, n_steps, n_out, sparse):
     ti.newton.relativeTolerance = 1e-6
     ti.newton.absoluteTolerance = 1e-10
     ti.adaptiveStep = False
+    s.parallel.numberOfThreads = 1      # Exudyn's default, stated: the benchmarks compare one thread each
     s.solutionSettings.writeSolutionToFile = False
     s.solutionSettings.sensorsWritePeriod = t_end / (n_out - 1)
     s.displayStatistics = False
