@@ -261,3 +261,20 @@ def test_a_failing_part_is_recorded_and_the_run_goes_on(monkeypatch):
     result = bench_run.measure(True, 1, {"integrators"})
     assert result["failed"] == {"integrators": "ValueError: measured nothing"}
     assert "integrators" not in result and "Failed: integrators" in bench_run.markdown(result)
+
+
+def test_a_missing_peer_is_recorded_as_skipped(monkeypatch):
+    """Without Exudyn the accuracy part is skipped with the reason; without PyDy the peer is Kane alone."""
+    import importlib.util
+
+    import derivation
+    import simulation
+
+    monkeypatch.setattr(simulation, "exudyn_missing", lambda: "exudyn not installed (test)")
+    result = bench_run.measure(True, 1, {"accuracy"})
+    assert result["failed"] == {} and result["skipped"] == {"accuracy": "exudyn not installed (test)"}
+    assert "accuracy" not in result and "Skipped: accuracy: exudyn not installed (test)." in bench_run.markdown(result)
+    real = importlib.util.find_spec
+    monkeypatch.setattr(importlib.util, "find_spec", lambda name, *a: None if name == "pydy" else real(name, *a))
+    label, why = derivation.peer_label()
+    assert label == "sympy.mechanics Kane" and "pydy not installed" in why
