@@ -203,7 +203,7 @@ def fastest_at(runs: list[dict], target: float) -> dict | None:
 
 
 def _symflex_ladder(case: Case, key: str, tols, ref, repeat: int) -> list[dict]:
-    """One symflex variant's runs over ``tols``: wall time (median), error, counts."""
+    """One symflex variant's runs over ``tols``: wall and CPU time (medians), error, counts."""
     from symflex.errors import SimulationError
     from symflex.simulate.run import summary
 
