@@ -87,7 +87,7 @@ from symflex.topology import Topology, analyse
 from symflex.planar import check_declared_planar
 
 __all__ = ["AxialBC", "BendingBC", "BodyBoundary", "BoundaryChoice", "BoundaryWarning", "EndCondition",
-           "ReferenceFrame", "Rule", "choose", "parse_bc"]
+           "ReferenceFrame", "Rule", "choose", "joint_condition", "parse_bc"]
 
 _TOL = 1e-9
 _RIGID_MODES = {DeformationKind.AXIAL: 1, DeformationKind.BENDING_Y: 2, DeformationKind.BENDING_Z: 2,
@@ -387,15 +387,8 @@ def _rule_end(system: System, role, body: FlexibleBeam, point: str, joints: list
         return EndCondition(point, joint_label, kind, free_bc,
                             f"{r.proposal}: joint {names} {why} -> free", x=x, rule=r)
 
-    # Constrained subspaces of all counted joints at the point, in the body frame.
-    constrained = {"t": [], "r": []}
-    for _, j in active:
-        frame = j.frame(on_child=(j.child == body.name))
-        constrained["t"] += [frame[:, a] for a in range(3) if a not in j.kind.free_translations]
-        constrained["r"] += [frame[:, a] for a in range(3) if a not in j.kind.free_rotations]
     fixed, freed = [], []
-    for motion, axis in _directions(kind):
-        state = _in_span(constrained[motion], axis)
+    for motion, axis, state in _joint_states([j for _, j in active], body.name, kind):
         name = _direction_name(motion, axis)
         if state is None:
             who = ", ".join(f"{j.name!r} ({j.kind.value})" for _, j in active)
@@ -418,6 +411,51 @@ def _rule_end(system: System, role, body: FlexibleBeam, point: str, joints: list
         reason += " (" + ", ".join(repr(j.name) for j in others) + " at the same point give no condition)"
     rule = Rule.LOOP_JOINT if proposal == "Proposal II" else Rule.ROOT_JOINT
     return EndCondition(point, joint_label, kind, bc, reason, x=x, rule=rule)
+
+
+def _joint_states(joints: list[Joint], body: str, kind: DeformationKind) -> list[tuple[str, int, bool | None]]:
+    """Per body direction the kind moves: (motion, axis, constrained by the joints / free / oblique: None).
+
+    The joints' constrained subspaces are added, in the body frame.
+    """
+    constrained = {"t": [], "r": []}
+    for j in joints:
+        frame = j.frame(on_child=(j.child == body))
+        constrained["t"] += [frame[:, a] for a in range(3) if a not in j.kind.free_translations]
+        constrained["r"] += [frame[:, a] for a in range(3) if a not in j.kind.free_rotations]
+    return [(motion, axis, _in_span(constrained[motion], axis)) for motion, axis in _directions(kind)]
+
+
+def joint_condition(system: System, body: FlexibleBeam, point: str, kind: DeformationKind) -> BC | None:
+    """The condition of ``kind`` that the joints at ``point`` give by their DOF, whatever their role.
+
+    The rule uses it for a counted joint (root or loop side); a study asks it
+    of every joint to know which conditions a joint admits there (e.g. a
+    revolute joint constrains ``u_y`` and frees ``theta_z``: pinned).
+
+    Returns
+    -------
+    BendingBC or AxialBC, or None
+        None where no joint attaches at ``point``.
+
+    Raises
+    ------
+    ModelError
+        For a joint axis oblique to the beam (neither constrained nor free).
+    """
+    joints = [j for j in system.joints_of(body.name) if _point_on(j, body.name) == point]
+    if not joints:
+        return None
+    fixed = set()
+    for motion, axis, state in _joint_states(joints, body.name, kind):
+        if state is None:
+            raise ModelError(f"the joints at point {point!r} are oblique to beam {body.name!r}: "
+                             f"{_direction_name(motion, axis)} is neither constrained nor free",
+                             source=system.source, item=f"bodies.{body.name}.points.{point}",
+                             fix="align the joint axes with the beam's body axes")
+        if state:
+            fixed.add(motion)
+    return _bc_from(kind, fixed)
 
 
 @dataclass(frozen=True)

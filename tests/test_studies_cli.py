@@ -55,7 +55,7 @@ def test_json_keys_and_files(monkeypatch, capsys, tmp_path):
     doc = json.loads(capsys.readouterr().out)
     assert [d["study"] for d in doc] == ["double-pendulum"]
     d = doc[0]
-    assert {"study", "tables", "reference", "modes_for_5pct"} <= set(d)
+    assert {"study", "tables", "reference", "modes_needed"} <= set(d)
     assert set(d["tables"]) == {"A", "B", "C"}
     assert d["tables"]["A"]["n"] == [1, 2] and len(d["tables"]["B"]["V"]) == 2
     for name in ("report.md", "double-pendulum.json", "double-pendulum.csv", "double-pendulum_V.png",
@@ -71,7 +71,7 @@ def _result(A, B, C, rel_rule, rel_other):
     ev = {"tables": {"A": tab(A), "B": tab(B), "C": tab(C)},
           "reference": {"bc": "pinned-free", "n": 12, "check_n": 16, "rel_check": 1e-4},
           "errors": {"pinned-free": err(rel_rule), "clamped-free": err(rel_other)},
-          "modes_for_5pct": {"pinned-free": 2, "clamped-free": None}}
+          "modes_needed": {"pinned-free": 2, "clamped-free": None}}
     return {"linear": ev}
 
 

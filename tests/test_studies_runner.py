@@ -116,7 +116,7 @@ def test_small_study_tables_layout(small_study):
     assert ev["tables"]["A"]["V"][1] != ev["tables"]["B"]["V"][1]
     ref = ev["reference"]
     assert ref["n"] == 3 and ref["check_n"] == 4 and ref["rel_check"] < 0.05
-    assert set(ev["modes_for_5pct"]) == {"pinned-free", "clamped-free"}
+    assert set(ev["modes_needed"]) == {"pinned-free", "clamped-free"}
     assert ev["errors"]["pinned-free"]["omega1"] > 0
     assert res["runs"]["computed"] == res["runs"]["total"] == 6
 

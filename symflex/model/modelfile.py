@@ -14,10 +14,10 @@ from symflex.errors import ModelError
 from symflex.model.elements import (BeamSection, Driver, FlexibleBeam, Force, Ground, Joint,
                                     ModeRequest, RigidBody, SpringDamper)
 from symflex.model.kinds import DeformationKind, JointKind
-from symflex.model.system import INTEGRATORS, SimulationSettings, System
+from symflex.model.system import INTEGRATORS, PublishedTables, SimulationSettings, StudySettings, System, study_value
 
 _TOP_KEYS = {"name", "gravity", "parameters", "bodies", "joints", "drivers", "springs", "forces",
-             "initial", "initial_speeds", "fixed_initial", "planar", "simulation", "description"}
+             "initial", "initial_speeds", "fixed_initial", "planar", "simulation", "study", "description"}
 _BODY_KEYS = {
     "ground": {"name", "type", "points"},
     "rigid": {"name", "type", "mass", "com", "inertia", "points"},
@@ -27,6 +27,9 @@ _BODY_KEYS = {
 _MODE_KEYS = {"fem_elements", "damping_ratio", "stiffening", "override"} | {k.value for k in DeformationKind}
 _JOINT_KEYS = {"name", "kind", "parent", "child", "axis", "axis2", "child_axis", "child_axis2"}
 _SIM_KEYS = {"t_end", "n_out", "reltol", "abstol", "integrator"}
+_STUDY_KEYS = {"name", "body", "sets", "other", "modes", "t_end", "n_out", "threshold", "stiffening", "probe",
+               "reference", "frame", "angle_rate", "published"}
+_PUBLISHED_KEYS = {"label", "threshold", "A", "B", "C"}
 
 
 def load_model(path: str | Path) -> System:
@@ -141,6 +144,7 @@ def system_from_dict(data: dict[str, Any], *, source: str = "api", default_name:
         fixed_initial=tuple(data["fixed_initial"]) if "fixed_initial" in data else None,
         planar=_flag(data.get("planar"), "planar"),
         simulation=SimulationSettings(**{k: _simulation_value(k, v) for k, v in sim.items()}),
+        study=_study(data["study"]) if "study" in data else None,
         source=source,
     )
 
@@ -294,6 +298,34 @@ def _simulation_value(key: str, value):
             raise ModelError(f"unknown integrator {value!r}", item=item, fix=f"use one of: {', '.join(INTEGRATORS)}")
         return value
     return _number(value, item)
+
+
+def _study(table) -> StudySettings:
+    """The ``[study]`` table: every key checked by :func:`symflex.model.system.study_value`."""
+    _check_keys(table, _STUDY_KEYS, "study")
+    values = {k: study_value(k, v) for k, v in table.items() if k != "published"}
+    if "published" in table:
+        values["published"] = _published(table["published"])
+    return StudySettings(**values)
+
+
+def _published(table) -> PublishedTables:
+    """``[study.published]``: label, threshold and tables A, B, C (V in 1e-4 m^2 s)."""
+    item = "study.published"
+    _check_keys(table, _PUBLISHED_KEYS, item)
+    label = table.get("label", "published")
+    if not isinstance(label, str) or not label.strip():
+        raise ModelError(f"expected a non-empty string, got {label!r}", item=f"{item}.label",
+                         fix='write label = "Author year"')
+    tables = []
+    for key in ("A", "B", "C"):
+        if key in table:
+            values = table[key]
+            if not isinstance(values, list) or not values:
+                raise ModelError("expected a list of numbers", item=f"{item}.{key}", fix=f"write {key} = [10.5, 10.6]")
+            tables.append((key, tuple(_number(v, f"{item}.{key}") for v in values)))
+    threshold = _number(table["threshold"], f"{item}.threshold") if "threshold" in table else None
+    return PublishedTables(label=label.strip(), threshold=threshold, tables=tuple(tables))
 
 
 def _flag(value, item: str) -> bool | None:

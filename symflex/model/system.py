@@ -27,6 +27,186 @@ class SimulationSettings:
     integrator: str = "idas"   # one of INTEGRATORS (see symflex.simulate.simulate)
 
 
+#: Common frames a study may measure deformations in (``[study] frame``; symflex.studies.metrics.CommonFrame).
+STUDY_FRAMES = ("chord", "pinned-mean", "tangent", "mean")
+
+#: Largest mode count a study compares, and largest reference count.
+MAX_STUDY_MODES = 20
+MAX_REFERENCE_MODES = 40
+
+
+@dataclass(frozen=True)
+class PublishedTables:
+    """Published values of tables A, B, C to print beside a study's (``[study.published]``).
+
+    Parameters
+    ----------
+    label : str
+        Who published them, e.g. ``"Heckmann 2010"``.
+    threshold : float or None
+        The publication's V of the threshold, in 1e-4 m^2 s.
+    tables : tuple of (str, tuple of float)
+        ``("A", (V_1, V_2, ...))`` ... in 1e-4 m^2 s.
+    """
+
+    label: str = "published"
+    threshold: float | None = None
+    tables: tuple[tuple[str, tuple[float, ...]], ...] = ()
+
+
+@dataclass(frozen=True)
+class StudySettings:
+    """A boundary-condition comparison study of the model (``[study]``; ``symflex study MODEL.toml``).
+
+    Every field is optional; ``None`` or ``()`` means the study's default
+    (docs/studies.md). The command line overrides each one.
+
+    Parameters
+    ----------
+    name : str or None
+        Name of the study's files and headings (default: the model's name).
+    body : tuple of str
+        The flexible bodies to study (default: every one, in turn).
+    sets : tuple of str
+        Mode sets ``"<at x=0>-<at x=L>"`` to compare (default: every admissible set, the rule's first).
+    other : str or None
+        The set of tables A, B, C compared with the rule's (default: free-free, or clamped-free where
+        the rule gives free-free).
+    modes : tuple of int
+        Mode counts compared, ``1..N``.
+    t_end : float or None
+        Simulated time (default: ``[simulation] t_end``).
+    n_out : int or None
+        Output times of each run (default: ``[simulation] n_out``).
+    threshold : float
+        Relative error that counts as accurate enough (0.05: 5 %).
+    stiffening : bool
+        Also compare with geometric stiffening.
+    probe : float, str or None
+        Point whose deflection is plotted: a fraction of the length or a point name of the body.
+    reference : (int, int)
+        Mode counts of the reference (the rule's set) and of its convergence check.
+    frame : str or None
+        Common frame of the deformations (one of :data:`STUDY_FRAMES`; default: from the body's role).
+    angle_rate : float, str or None
+        Plot over the angle ``angle_rate * t`` (a number in rad/s or a parameter name) instead of time.
+    published : PublishedTables or None
+    """
+
+    name: str | None = None
+    body: tuple[str, ...] = ()
+    sets: tuple[str, ...] = ()
+    other: str | None = None
+    modes: tuple[int, ...] = tuple(range(1, 8))
+    t_end: float | None = None
+    n_out: int | None = None
+    threshold: float = 0.05
+    stiffening: bool = True
+    probe: float | str | None = None
+    reference: tuple[int, int] = (12, 16)
+    frame: str | None = None
+    angle_rate: float | str | None = None
+    published: PublishedTables | None = None
+
+
+def mode_range(value, item: str = "study.modes") -> tuple[int, ...]:
+    """Mode counts ``1..N`` from ``"1-N"``, ``"N"`` or the whole number ``N``.
+
+    Raises
+    ------
+    ModelError
+        Unless the range starts at 1 and ends at 1 to :data:`MAX_STUDY_MODES`
+        (tables B and C compare with one mode).
+    """
+    if isinstance(value, int) and not isinstance(value, bool):
+        nums = [1, value]
+    else:
+        parts = str(value).split("-")
+        try:
+            nums = [int(p) for p in parts]
+        except ValueError:
+            nums = []
+        if len(nums) == 1:
+            nums = [1, nums[0]]
+    if len(nums) != 2 or nums[0] != 1 or not 1 <= nums[1] <= MAX_STUDY_MODES:
+        raise ModelError(f"{value!r} is not a range 1-N with N from 1 to {MAX_STUDY_MODES} (tables B and C "
+                         "compare with one mode, so the range starts at 1)", item=item, fix="give e.g. 1-7")
+    return tuple(range(1, nums[1] + 1))
+
+
+def study_value(key: str, value, item: str | None = None):
+    """One ``[study]`` value (or the command-line flag that overrides it), checked and normalised.
+
+    Raises
+    ------
+    ModelError
+        Naming ``item`` (default ``study.<key>``), what is wrong and how to fix it.
+    """
+    item = item or f"study.{key}"
+    if key == "modes":
+        return mode_range(value, item)
+    if key in ("name", "other", "frame"):
+        if not isinstance(value, str) or not value.strip():
+            raise ModelError(f"expected a non-empty string, got {value!r}", item=item, fix=f'write {key} = "..."')
+        value = value.strip()
+        if key == "frame" and value not in STUDY_FRAMES:
+            raise ModelError(f"unknown common frame {value!r}", item=item, fix="use one of: " + ", ".join(STUDY_FRAMES))
+        return value
+    if key in ("body", "sets"):
+        words = [value] if isinstance(value, str) else value
+        if not isinstance(words, (list, tuple)) or not words or not all(isinstance(w, str) and w.strip()
+                                                                         for w in words):
+            raise ModelError(f"expected a name or a list of names, got {value!r}", item=item,
+                             fix=f'write {key} = "..." or {key} = ["...", "..."]')
+        return tuple(dict.fromkeys(w.strip() for w in words))
+    if key == "threshold":
+        x = _study_number(value, item)
+        if not 0.0 < x < 1.0:
+            raise ModelError(f"threshold {x:g} is not a relative error between 0 and 1", item=item,
+                             fix="give e.g. 0.05 for 5 %")
+        return x
+    if key == "t_end":
+        x = _study_number(value, item)
+        if not x > 0.0:
+            raise ModelError(f"t_end {x:g} must be positive", item=item, fix="give the simulated time in seconds")
+        return x
+    if key == "n_out":
+        if isinstance(value, bool) or not isinstance(value, int) or value < 5:
+            raise ModelError(f"n_out {value!r} must be a whole number of at least 5", item=item,
+                             fix="give e.g. 1001 output times")
+        return value
+    if key == "stiffening":
+        if not isinstance(value, bool):
+            raise ModelError(f"expected true or false, got {value!r}", item=item, fix="write stiffening = true or false")
+        return value
+    if key == "probe":
+        if isinstance(value, str) and value.strip():
+            return value.strip()
+        x = _study_number(value, item)
+        if not 0.0 <= x <= 1.0:
+            raise ModelError(f"probe {x:g} is not a fraction of the length", item=item,
+                             fix="give a number from 0 to 1, or the name of a point of the body")
+        return x
+    if key == "reference":
+        if (not isinstance(value, (list, tuple)) or len(value) != 2
+                or not all(isinstance(v, int) and not isinstance(v, bool) for v in value)
+                or value[0] == value[1] or not all(1 <= v <= MAX_REFERENCE_MODES for v in value)):
+            raise ModelError(f"reference {value!r} is not two different mode counts from 1 to {MAX_REFERENCE_MODES}",
+                             item=item, fix="give the reference's count and its check's, e.g. [12, 16]")
+        return (int(value[0]), int(value[1]))
+    if key == "angle_rate":
+        if isinstance(value, str) and value.strip():
+            return value.strip()
+        return _study_number(value, item)
+    raise ModelError(f"unknown key {key!r}", item=item, fix="see docs/model_file.md, [study]")
+
+
+def _study_number(value, item: str) -> float:
+    if isinstance(value, bool) or not isinstance(value, (int, float)) or value != value or abs(value) == float("inf"):
+        raise ModelError(f"expected a number, got {value!r}", item=item, fix="write a finite number")
+    return float(value)
+
+
 @dataclass(frozen=True)
 class System:
     """A multibody system as the user described it.
@@ -51,6 +231,9 @@ class System:
     planar : bool or None
         Force (True/False) or let symflex detect (None) a planar model.
     simulation : SimulationSettings
+    study : StudySettings or None
+        The model file's ``[study]`` table (``symflex study``); no part of the
+        equations or of a simulation.
     source : str
         The model file, or ``"api"``; used in error messages.
     """
@@ -68,6 +251,7 @@ class System:
     fixed_initial: tuple[str, ...] | None = None
     planar: bool | None = None
     simulation: SimulationSettings = field(default_factory=SimulationSettings)
+    study: StudySettings | None = None
     source: str = field(default="api", compare=False)  # where it came from is not part of the model
 
     def __post_init__(self):

@@ -38,10 +38,13 @@ class ComparisonStudy:
     ----------
     name : str
     system : System
+        The model the runs simulate (the other flexible bodies as the study holds them).
     body : str
         The flexible body.
-    rule_bc, other_bc : str
-        The two mode sets of tables A, B, C (``"left-right"`` words).
+    rule_bc : str
+        The rule's mode set (``"left-right"`` words): the reference, and the rule side of tables A, B, C.
+    other_bc : str or None
+        The other mode set of tables A, B, C (None: no tables, when no other set is admissible).
     bcs : tuple of str
         Every mode set compared with the reference (includes the two above).
     scenario : Scenario
@@ -50,6 +53,9 @@ class ComparisonStudy:
         Two mode counts of the rule's set: the reference and its check.
     frame : CommonFrame
         The common frame for deformations.
+    frame_x : (float, float or None)
+        Axis positions the common frame is built from: its origin :math:`x_0` and, for the chord,
+        the second point :math:`x_1` (None: the far end, ``x = L``).
     stiffening : tuple of bool
         Stiffening settings to run (each gives its own tables).
     threshold : float
@@ -59,25 +65,35 @@ class ComparisonStudy:
     abscissa_speed : float or None
         Plot over ``speed * t`` (crank angle) instead of time.
     published_tables : dict
-        Heckmann's (2010) published tables (for the report), ``{"A": [...], ...}`` in 1e-4 m^2 s.
+        Published tables (for the report), ``{"A": [...], ...}`` in 1e-4 m^2 s.
+    published_threshold : float or None
+        The publication's V of the threshold, in 1e-4 m^2 s.
+    published_label : str
+        Who published them.
+    reference_tol : float or None
+        Largest relative difference of the reference and its check that counts as converged
+        (None: a tenth of ``threshold``); beyond it the study refuses to report.
     """
 
     name: str
     system: System
     body: str
     rule_bc: str
-    other_bc: str
+    other_bc: str | None
     bcs: tuple[str, ...]
     scenario: Scenario
     modes: tuple[int, ...] = tuple(range(1, 8))
     reference_n: tuple[int, int] = (12, 16)
     frame: CommonFrame = CommonFrame.CHORD
+    frame_x: tuple[float, float | None] = (0.0, None)
     stiffening: tuple[bool, ...] = (False,)
     threshold: float = 0.05
     probe: float = 0.5
     abscissa_speed: float | None = None
     published_tables: dict = field(default_factory=dict)
     published_threshold: float | None = None
+    published_label: str = "published"
+    reference_tol: float | None = None
 
     def __post_init__(self):
         if not self.modes or min(self.modes) < 1:
@@ -85,13 +101,23 @@ class ComparisonStudy:
                              fix="give e.g. --modes 1-7")
         if 1 not in self.modes:
             raise StudyError("tables B and C need the 1-mode runs", item="modes", fix="start the range at 1")
-        if self.rule_bc not in self.bcs or self.other_bc not in self.bcs:
+        if self.rule_bc not in self.bcs or (self.other_bc is not None and self.other_bc not in self.bcs):
             raise StudyError("bcs must contain rule_bc and other_bc", item="bcs")
 
     def variants(self, stiffening: bool) -> list[Variant]:
         vs = [Variant(self.body, bc, n, stiffening) for bc in self.bcs for n in self.modes]
         vs += [Variant(self.body, self.rule_bc, n, stiffening) for n in self.reference_n]
         return vs
+
+    def frame_points(self, length: float) -> tuple[float, float]:
+        """:math:`(x_0, x_1)` of the common frame."""
+        x0, x1 = self.frame_x
+        return float(x0), float(length if x1 is None else x1)
+
+    @property
+    def tolerance(self) -> float:
+        """The reference's convergence tolerance (``reference_tol``, default a tenth of the threshold)."""
+        return self.threshold / 10.0 if self.reference_tol is None else self.reference_tol
 
 
 @dataclass
@@ -101,9 +127,11 @@ class _Fields:
 
 
 def _fields(study: ComparisonStudy, res: RunResult, x: np.ndarray, wx: np.ndarray) -> _Fields:
-    pts = res.points(study.system, np.concatenate([x, [0.0, res.length]]))
+    x0, x1 = study.frame_points(res.length)
+    pts = res.points(study.system, np.concatenate([x, [x0, x1]]))
     body, first, last = pts[:, :-2], pts[:, -2], pts[:, -1]
-    d = common_frame_deformation(body, x, first, last, study.frame, weights=wx)
+    tangent = res.tangent(study.system, x0) if study.frame is CommonFrame.TANGENT else None
+    d = common_frame_deformation(body, x, first, last, study.frame, weights=wx, origin_x=x0, tangent=tangent)
     return _Fields(body, d)
 
 
@@ -111,14 +139,23 @@ def _series(study: ComparisonStudy, res: RunResult) -> np.ndarray:
     """Transverse deflection of the probe point in the common frame over time."""
     x, wx = axis_rule(res.length)
     xp = study.probe * res.length
-    pts = res.points(study.system, np.concatenate([x, [xp, 0.0, res.length]]))
+    x0, x1 = study.frame_points(res.length)
+    pts = res.points(study.system, np.concatenate([x, [xp, x0, x1]]))
+    tangent = res.tangent(study.system, x0) if study.frame is CommonFrame.TANGENT else None
     d = common_frame_deformation(pts[:, :-2], np.concatenate([x, [xp]]), pts[:, -2], pts[:, -1], study.frame,
-                                 weights=np.concatenate([wx, [0.0]]))
+                                 weights=np.concatenate([wx, [0.0]]), origin_x=x0, tangent=tangent)
     return d[:, -1, 1]
 
 
 def evaluate(study: ComparisonStudy, results: dict[Variant, RunResult], stiffening: bool) -> dict:
-    """Tables A, B, C, errors against the reference, modes for the threshold, checks."""
+    """Tables A, B, C, errors against the reference, modes for the threshold, ranking, checks.
+
+    Raises
+    ------
+    StudyError
+        When the reference run failed, or the reference and its check differ by more than
+        :attr:`ComparisonStudy.tolerance` (the message says which count would do).
+    """
     def get(bc, n):
         v = Variant(study.body, bc, n, stiffening)
         if v not in results:
@@ -144,16 +181,18 @@ def evaluate(study: ComparisonStudy, results: dict[Variant, RunResult], stiffeni
 
     ns = list(study.modes)
     R, O = study.rule_bc, study.other_bc
-    tables = {}
-    for label, pairs in (("A", [((O, n), (R, n)) for n in ns]), ("B", [((O, 1), (R, n)) for n in ns]),
-                         ("C", [((O, n), (R, 1)) for n in ns])):
-        vals = [V(a, b) for a, b in pairs]
-        tables[label] = {"n": ns, "V": [v[0] for v in vals], "V_frame": [v[1] for v in vals]}
     n_ref, n_chk = study.reference_n
     if get(R, n_ref).error:
-        raise StudyError(f"the reference run failed: {get(R, n_ref).error}", item="reference")
+        raise StudyError(f"the reference run ({R} n={n_ref}) failed: {get(R, n_ref).error}", item="reference",
+                         source=study.system.source, fix="see the integrator's message; try other --reference counts")
     ref = F(R, n_ref)
     norm = field_integral(ref.rel, wt, wx)
+    tables = {}
+    if O is not None:
+        for label, pairs in (("A", [((O, n), (R, n)) for n in ns]), ("B", [((O, 1), (R, n)) for n in ns]),
+                             ("C", [((O, n), (R, 1)) for n in ns])):
+            vals = [V(a, b) for a, b in pairs]
+            tables[label] = {"n": ns, "V": [v[0] for v in vals], "V_frame": [v[1] for v in vals]}
     v_chk = V((R, n_chk), (R, n_ref))
     for tab in tables.values():
         tab["rel"] = [v / norm for v in tab["V"]]
@@ -164,11 +203,14 @@ def evaluate(study: ComparisonStudy, results: dict[Variant, RunResult], stiffeni
                       "rel": [v[0] / norm for v in vals], "rel_frame": [v[1] / norm for v in vals],
                       "omega1": get(bc, 1).omega1,
                       "omega1_by_n": [get(bc, n).omega1 for n in ns],
+                      "seconds_per_run": float(np.mean([sum(get(bc, n).seconds.values()) for n in ns])),
                       "failed": {n: get(bc, n).error for n in ns if get(bc, n).error}}
+    _check_converged(study, stiffening, v_chk[0] / norm, ns, errors[R]["rel"])
     need = {}
     for bc, e in errors.items():
         below = [n for n, r in zip(ns, e["rel"]) if r <= study.threshold]
         need[bc] = below[0] if below else None
+    ranking = rank(errors, need, R)
 
     def pair_fn(a, b, kind):
         def fn(xx):
@@ -179,8 +221,10 @@ def evaluate(study: ComparisonStudy, results: dict[Variant, RunResult], stiffeni
         return fn
 
     checks = {}
-    for label, a, b in (("reference pair", (R, n_chk), (R, n_ref)), ("A n=1", (O, 1), (R, 1)),
-                        (f"A n={ns[-1]}", (O, ns[-1]), (R, ns[-1]))):
+    pairs = [("reference pair", (R, n_chk), (R, n_ref))]
+    if O is not None:
+        pairs += [("A n=1", (O, 1), (R, 1)), (f"A n={ns[-1]}", (O, ns[-1]), (R, ns[-1]))]
+    for label, a, b in pairs:
         if get(*a).error or get(*b).error:
             continue
         q = quadrature_check(pair_fn(a, b, "abs"), t, length)
@@ -195,31 +239,171 @@ def evaluate(study: ComparisonStudy, results: dict[Variant, RunResult], stiffeni
         "tables": tables,
         "reference": {"bc": R, "n": n_ref, "check_n": n_chk, "norm": norm, "V_check": v_chk[0],
                       "rel_check": v_chk[0] / norm, "rel_check_frame": v_chk[1] / norm,
-                      "threshold_V": study.threshold * norm},
+                      "threshold_V": study.threshold * norm, "tolerance": study.tolerance},
         "errors": errors,
-        "modes_for_5pct": need,
+        "modes_needed": need,
+        "ranking": ranking,
+        "recommendation": recommendation(ranking, study.threshold, ns),
         "quadrature": checks,
         "series": series,
     }
+
+
+def _check_converged(study: ComparisonStudy, stiffening: bool, rel_check: float, ns: list[int],
+                     rel_rule: list[float]) -> None:
+    r"""Refuse a reference whose check differs by more than the tolerance, saying which count would do.
+
+    The count is estimated from the rule's errors, assumed to fall as a power of the mode count,
+    :math:`e(n) = C\,n^{-p}`: least squares of :math:`\log e` on :math:`\log n` over the compared
+    counts and the reference (whose error is about the check's difference, ``rel_check``), then
+    :math:`n^* = (C / \text{tol})^{1/p}`.
+    """
+    tol = study.tolerance
+    if rel_check <= tol:
+        return
+    n_ref, n_chk = study.reference_n
+    which = f"{study.body}, {'with' if stiffening else 'without'} stiffening"
+    if rel_check != rel_check:  # the check run failed
+        raise StudyError(f"the reference's check run ({study.rule_bc} n={n_chk}) failed, so the reference is not "
+                         "known to be converged", source=study.system.source, item=f"reference ({which})",
+                         fix="give other counts with --reference or [study] reference")
+    pts = [(n, e) for n, e in zip(ns, rel_rule) if e == e and e > 0] + [(min(n_ref, n_chk), rel_check)]
+    estimate = ""
+    if len(pts) >= 2:
+        ln_n = np.log([p[0] for p in pts])
+        ln_e = np.log([p[1] for p in pts])
+        slope, icpt = np.polyfit(ln_n, ln_e, 1)
+        if slope < -0.25:
+            n_star = int(np.ceil(np.exp((icpt - np.log(tol)) / -slope)))
+            n_star = max(n_star, max(n_ref, n_chk) + 1)
+            estimate = (f"about {n_star} modes would be (the rule's errors fall like n^{slope:.2g}): "
+                        f"give --reference {n_star},{n_star + max(4, n_star // 3)}")
+        else:
+            estimate = ("the rule's errors do not fall with more modes here: check the time span, the "
+                        "tolerances and the model before giving more modes")
+    raise StudyError(f"the reference is not converged: {study.rule_bc} with {n_ref} and {n_chk} modes differ by "
+                     f"{100 * rel_check:.3g} % of the reference deformation, more than the tolerance "
+                     f"{100 * tol:.3g} % (a tenth of the threshold)", source=study.system.source,
+                     item=f"reference ({which})",
+                     fix=estimate or "give more modes with --reference or [study] reference")
+
+
+def rank(errors: dict, need: dict, rule: str) -> list[dict]:
+    """The mode sets, best first: fewest modes for the threshold, then the error there, then at the largest n.
+
+    A failed run's error (NaN) never counts as below the threshold.
+    """
+    rows = []
+    for bc, e in errors.items():
+        n = need[bc]
+        at = e["rel"][e["n"].index(n)] if n else None
+        _, last = _last_finite(e["rel"])
+        rows.append({"set": bc, "rule": bc == rule, "modes_needed": n, "rel_at_needed": at,
+                     "rel": e["rel"], "n": e["n"], "omega1": e["omega1"], "seconds_per_run": e["seconds_per_run"]})
+    inf = float("inf")
+    rows.sort(key=lambda r: (r["modes_needed"] or inf, r["rel_at_needed"] if r["rel_at_needed"] is not None else inf,
+                             _last_finite(r["rel"])[1] if _last_finite(r["rel"])[0] is not None else inf))
+    return rows
+
+
+def _last_finite(values):
+    finite = [(i, v) for i, v in enumerate(values) if v is not None and v == v]
+    return finite[-1] if finite else (None, float("nan"))
+
+
+def _pct(x: float) -> str:
+    return f"{100 * x:.2g} %"
+
+
+def recommendation(ranking: list[dict], threshold: float, ns: list[int]) -> str:
+    """The answer in words: the best set and its count, what the others need, and how the rule's set stands.
+
+    E.g. "pinned-pinned with 1 mode reaches 5 % (3.2 %); free-free needs 3, clamped-pinned more than 7.
+    The rule's set is the best."
+    """
+    thr = f"{100 * threshold:g} %"
+    best = ranking[0]
+
+    def needs(r):
+        return str(r["modes_needed"]) if r["modes_needed"] else f"more than {ns[-1]}"
+
+    others = ", ".join(f"{r['set']} {needs(r)}" for r in ranking[1:])
+    if best["modes_needed"]:
+        n = best["modes_needed"]
+        text = f"{best['set']} with {n} mode{'' if n == 1 else 's'} reaches {thr} ({_pct(best['rel_at_needed'])})"
+        if others:
+            text += f"; {ranking[1]['set']} needs {needs(ranking[1])}" + (
+                "".join(f", {r['set']} {needs(r)}" for r in ranking[2:]))
+    else:
+        k, last = _last_finite(best["rel"])
+        text = (f"no set reaches {thr} within {ns[-1]} modes; the closest is {best['set']}"
+                + (f" ({_pct(last)} at n={best['n'][k]})" if k is not None else ""))
+    rule = next(r for r in ranking if r["rule"])
+    if rule is best:
+        return text + ". The rule's set is the best."
+    return text + ". " + _rule_standing(best, rule, thr, ns)
+
+
+def _rule_standing(best: dict, rule: dict, thr: str, ns: list[int]) -> str:
+    """How far the rule's set is behind the best one: in modes, else in error at the same count."""
+    head = f"The rule's set ({rule['set']}) is not the best"
+    if best["modes_needed"] and not rule["modes_needed"]:
+        return f"{head}: it does not reach {thr} within {ns[-1]} modes."
+    if best["modes_needed"] and rule["modes_needed"] != best["modes_needed"]:
+        k = rule["modes_needed"] - best["modes_needed"]
+        return f"{head}: it needs {rule['modes_needed']} modes, {k} more than {best['set']}."
+    # same count (or neither reaches): compare the errors at one count
+    n = best["modes_needed"] or _common_last(best, rule)
+    if n is None:
+        return f"{head}."
+    i = best["n"].index(n)
+    rb, rr = best["rel"][i], rule["rel"][i]
+    ratio = f", {rr / rb:.2g} times the error" if rb > 0 else ""
+    return f"{head}: with {n} mode{'' if n == 1 else 's'} its error is {_pct(rr)} against {_pct(rb)}{ratio}."
+
+
+def _common_last(a: dict, b: dict) -> int | None:
+    both = [n for n, x, y in zip(a["n"], a["rel"], b["rel"]) if x == x and y == y]
+    return both[-1] if both else None
+
+
+def study_specs(study: ComparisonStudy) -> list[RunSpec]:
+    """The runs of ``study``: every variant, for every stiffening setting."""
+    return [RunSpec(study.system, v, study.scenario) for s in study.stiffening for v in study.variants(s)]
+
+
+def run_studies(studies, cache_dir: str | Path, *, jobs: int = 1, backend: Backend | str = Backend.PROCESSES,
+                progress=None, dask_client=None, scheduler: str | None = None) -> list[dict]:
+    """Run (or resume) every variant of every study in one pool, then evaluate each.
+
+    Returns one dict per study, as :func:`run_study`.
+    """
+    specs_by_study = [study_specs(study) for study in studies]
+    everything = [s for specs in specs_by_study for s in specs]
+    rep = run_all(everything, RunCache(cache_dir), jobs=jobs, backend=backend, progress=progress,
+                  dask_client=dask_client, scheduler=scheduler)
+    out = []
+    for study, specs in zip(studies, specs_by_study):
+        by_variant = {spec.variant: rep.results[spec.key()] for spec in specs}
+        keys = {spec.key() for spec in specs}
+        computed = len(keys & rep.computed_keys)
+        res = {"study": study.name, "body": study.body,
+               "runs": {"total": len(keys), "computed": computed, "cached": len(keys) - computed,
+                        "seconds": rep.seconds,
+                        "derive_s": sum(r.seconds.get("derive", 0) for r in by_variant.values()),
+                        "simulate_s": sum(r.seconds.get("simulate", 0) for r in by_variant.values())}}
+        for s in study.stiffening:
+            res["stiffened" if s else "linear"] = evaluate(study, by_variant, s)
+        out.append(res)
+    return out
 
 
 def run_study(study: ComparisonStudy, cache_dir: str | Path, *, jobs: int = 1,
               backend: Backend | str = Backend.PROCESSES, progress=None) -> dict:
     """Run (or resume) every variant of ``study`` and evaluate it.
 
-    Returns a dict with ``"study"``, per stiffening setting the evaluation of
-    :func:`evaluate` (``"linear"`` and, when run, ``"stiffened"``), and
-    ``"runs"`` (computed now / from the cache, seconds).
+    Returns a dict with ``"study"``, ``"body"``, per stiffening setting the
+    evaluation of :func:`evaluate` (``"linear"`` and, when run,
+    ``"stiffened"``), and ``"runs"`` (computed now / from the cache, seconds).
     """
-    specs = []
-    for s in study.stiffening:
-        specs += [RunSpec(study.system, v, study.scenario) for v in study.variants(s)]
-    rep = run_all(specs, RunCache(cache_dir), jobs=jobs, backend=backend, progress=progress)
-    by_variant = {spec.variant: rep.results[spec.key()] for spec in specs}
-    out = {"study": study.name, "runs": {"total": len(by_variant), "computed": rep.computed, "cached": rep.cached,
-                                          "seconds": rep.seconds,
-                                          "derive_s": sum(r.seconds.get("derive", 0) for r in by_variant.values()),
-                                          "simulate_s": sum(r.seconds.get("simulate", 0) for r in by_variant.values())}}
-    for s in study.stiffening:
-        out["stiffened" if s else "linear"] = evaluate(study, by_variant, s)
-    return out
+    return run_studies([study], cache_dir, jobs=jobs, backend=backend, progress=progress)[0]

@@ -38,10 +38,16 @@ class TimeRule(enum.Enum):
 
 
 class CommonFrame(enum.Enum):
-    """How the common frame of a body is built from its absolute points."""
+    """How the common frame of a body is built from its absolute points.
 
-    CHORD = "chord"            # origin at x=0, x axis through the point at x=L
-    PINNED_MEAN = "pinned-mean"  # origin at x=0, axis the mass-weighted best fit line through it
+    The origin is the point at the frame's axis position :math:`x_0` (a joint's
+    point), except for ``MEAN``.
+    """
+
+    CHORD = "chord"              # x axis through the point at x_1 (a body on a loop: its two joints)
+    PINNED_MEAN = "pinned-mean"  # x axis the mass-weighted best fit line through the origin (a pinned root)
+    TANGENT = "tangent"          # x axis the tangent of the axis at the origin (a clamped root)
+    MEAN = "mean"                # origin and x axis the mass-weighted best fit line (Buckens: a free body)
 
 
 def axis_rule(length: float, panels: int = 4, points: int = 8) -> tuple[np.ndarray, np.ndarray]:
@@ -110,29 +116,52 @@ def _plane_normal(points: np.ndarray) -> np.ndarray:
 
 def common_frame_deformation(points: np.ndarray, x: np.ndarray, first: np.ndarray, last: np.ndarray,
                              frame: CommonFrame, weights: np.ndarray | None = None,
-                             normal: np.ndarray | None = None) -> np.ndarray:
+                             normal: np.ndarray | None = None, origin_x: float = 0.0,
+                             tangent: np.ndarray | None = None) -> np.ndarray:
     r"""Deformation of sampled points in one frame built from absolute positions.
 
-    .. math:: d(x,t) = E(t)^T\,(r(x,t) - r(0,t)) - (x, 0, 0)^T
+    .. math:: d(x,t) = E(t)^T\,(r(x,t) - o(t)) - (x - x_o, 0, 0)^T
 
     with :math:`E = [e_1, e_2, e_3]`, :math:`e_3` the plane normal and
-    :math:`e_1` along the chord :math:`r(L) - r(0)` (``CHORD``) or the line
-    through :math:`r(0)` that minimises :math:`\int \rho A\,\lVert d\rVert^2 dx`
-    (``PINNED_MEAN``: the Buckens condition for the rotation about a pin; in the
-    plane :math:`\tan\theta = \sum w\,(c \times p)_z / \sum w\,c\cdot p`).
+
+    * ``CHORD``: :math:`o = r(x_0)`, :math:`e_1` along :math:`r(x_1) - r(x_0)`;
+    * ``PINNED_MEAN``: :math:`o = r(x_0)`, :math:`e_1` along the line through
+      :math:`o` that minimises :math:`\int \rho A\,\lVert d\rVert^2 dx` (the
+      Buckens condition for the rotation about a pin; in the plane
+      :math:`\tan\theta = \sum w\,\xi\,(p\cdot b) / \sum w\,\xi\,(p\cdot a)`,
+      :math:`\xi = x - x_0`, :math:`p = r - o`, :math:`a, b` fixed in-plane axes);
+    * ``TANGENT``: :math:`o = r(x_0)`, :math:`e_1` along the given tangent of the axis there;
+    * ``MEAN``: :math:`o` the weighted mean of the points, :math:`x_o` that of
+      :math:`x`, :math:`e_1` as for ``PINNED_MEAN`` about :math:`o` (Buckens'
+      mean axis: :math:`\int d\,dm = 0` and no mean rotation).
 
     Parameters
     ----------
     points : (n_t, N, 3) absolute positions at ``x``
-    first, last : (n_t, 3) absolute positions of the points at x = 0 and x = L
-    weights : (N,) quadrature weights (``PINNED_MEAN`` only)
+    first, last : (n_t, 3) absolute positions of the points at :math:`x_0` and :math:`x_1`
+    weights : (N,) quadrature weights (``PINNED_MEAN``, ``MEAN``)
+    origin_x : float
+        :math:`x_0`, the axis position of ``first``.
+    tangent : (n_t, 3), optional
+        Absolute tangent of the axis at :math:`x_0` (``TANGENT``).
     """
     normal = _plane_normal(np.concatenate([points, first[:, None], last[:, None]], axis=1)) \
         if normal is None else np.asarray(normal, float)
+    x_o = origin_x
+    if frame is CommonFrame.MEAN:
+        if weights is None:
+            raise StudyError("the mean frame needs quadrature weights", item="weights")
+        w = weights / weights.sum()
+        first = np.einsum("k,tki->ti", w, points)
+        x_o = float(w @ x)
     rel = points - first[:, None, :]
     if frame is CommonFrame.CHORD:
         e1 = last - first
-    elif frame is CommonFrame.PINNED_MEAN:
+    elif frame is CommonFrame.TANGENT:
+        if tangent is None:
+            raise StudyError("the tangent frame needs the tangent at its origin", item="tangent")
+        e1 = np.asarray(tangent, float)
+    elif frame in (CommonFrame.PINNED_MEAN, CommonFrame.MEAN):
         if weights is None:
             raise StudyError("the mean frame needs quadrature weights", item="weights")
         # in-plane basis fixed in space: any direction perpendicular to the normal
@@ -140,7 +169,8 @@ def common_frame_deformation(points: np.ndarray, x: np.ndarray, first: np.ndarra
         a /= np.linalg.norm(a)
         b = np.cross(normal, a)
         pa, pb = rel @ a, rel @ b                                # (n_t, N)
-        theta = np.arctan2((weights * x * pb).sum(axis=1), (weights * x * pa).sum(axis=1))
+        xi = x - x_o
+        theta = np.arctan2((weights * xi * pb).sum(axis=1), (weights * xi * pa).sum(axis=1))
         e1 = np.cos(theta)[:, None] * a + np.sin(theta)[:, None] * b
     else:  # pragma: no cover - enum exhausted
         raise StudyError(f"unknown common frame {frame!r}", item="frame")
@@ -149,7 +179,7 @@ def common_frame_deformation(points: np.ndarray, x: np.ndarray, first: np.ndarra
     e2 = np.cross(normal[None, :], e1)
     E = np.stack([e1, e2, np.broadcast_to(normal, e1.shape)], axis=2)   # columns e1 e2 e3
     d = np.einsum("tij,tki->tkj", E, rel)
-    d[:, :, 0] -= x[None, :]
+    d[:, :, 0] -= x[None, :] - x_o
     return d
 
 

@@ -15,7 +15,8 @@ def _save(fig, path: Path) -> None:
 
 
 #: Axis-label words for the common frames.
-_FRAME_WORDS = {"chord": "chord frame", "pinned-mean": "mean axis through the pin"}
+_FRAME_WORDS = {"chord": "chord frame", "pinned-mean": "mean axis through the pin", "tangent": "tangent frame at the root",
+                "mean": "mean axis"}
 
 
 def _bc_label(study, bc: str) -> str:
@@ -36,7 +37,7 @@ def write_plots(study, result: dict, out_dir: Path) -> dict[str, str]:
     out_dir.mkdir(parents=True, exist_ok=True)
     files = {}
     keys = [k for k in ("linear", "stiffened") if k in result]
-    where = "mid-point" if study.probe == 0.5 else "end-point"
+    where = {0.5: "mid-point", 0.0: "end-point", 1.0: "end-point"}.get(study.probe, f"x = {study.probe:g} L")
     frame = _FRAME_WORDS.get(study.frame.value, study.frame.value + " frame")
     ref = result[keys[0]]["reference"]
     fig, axes = plt.subplots(1, len(keys), figsize=(7 * len(keys), 4), squeeze=False)
@@ -46,7 +47,7 @@ def write_plots(study, result: dict, out_dir: Path) -> dict[str, str]:
         xs, xlabel = (np.degrees(study.abscissa_speed * t), "crank angle [deg]") if study.abscissa_speed else \
             (t, "time [s]")
         for label, vals in s.items():
-            if label.startswith((study.rule_bc + " ", study.other_bc + " ")):
+            if label.startswith(tuple(bc + " " for bc in (study.rule_bc, study.other_bc) if bc)):
                 bc = label.rsplit(" ", 1)[0]
                 ax.plot(xs, 1e3 * np.asarray(vals), lw=1, label=label.replace(bc, _bc_label(study, bc), 1))
         # drawn last and dashed: the converged runs lie on top of it otherwise
@@ -65,7 +66,7 @@ def write_plots(study, result: dict, out_dir: Path) -> dict[str, str]:
     style = {"stiffened": ("-", "o", "with stiffening"), "linear": (":", ".", "without")}
     fig, (a1, a2) = plt.subplots(1, 2, figsize=(15, 4.5))
     colours = plt.rcParams["axes.prop_cycle"].by_key()["color"]
-    for i, tab in enumerate(("A", "B", "C")):
+    for i, tab in enumerate(("A", "B", "C") if result[keys[0]]["tables"] else ()):
         c = colours[i % len(colours)]
         for key in keys:
             d = result[key]["tables"][tab]
@@ -74,12 +75,15 @@ def write_plots(study, result: dict, out_dir: Path) -> dict[str, str]:
                         label=f"{tab} symflex, {word}")
         if tab in study.published_tables:
             n = result[keys[0]]["tables"][tab]["n"]
-            a1.semilogy(n, study.published_tables[tab][:len(n)], ls="--", marker="x", color=c, label=f"{tab} Heckmann 2010")
+            a1.semilogy(n, study.published_tables[tab][:len(n)], ls="--", marker="x", color=c, label=f"{tab} {study.published_label}")
     a1.set_xlabel("number of modes n")
     a1.set_ylabel("V [1e-4 m^2 s]")
-    a1.set_title(f"tables A, B, C: {study.other_bc} vs {study.rule_bc}\n(Heckmann 2010: its own, unpublished model)",
-                 fontsize=10)
-    a1.legend(fontsize=7, loc="center left", bbox_to_anchor=(1.01, 0.5))
+    a1.set_title(f"tables A, B, C: {study.other_bc} vs {study.rule_bc}" + (
+        f"\n({study.published_label}: its own model)" if study.published_tables else ""), fontsize=10)
+    if result[keys[0]]["tables"]:
+        a1.legend(fontsize=7, loc="center left", bbox_to_anchor=(1.01, 0.5))
+    else:
+        a1.text(0.5, 0.5, "no other admissible set: no tables A, B, C", ha="center", transform=a1.transAxes)
     for i, bc in enumerate(result[keys[0]]["errors"]):
         c = colours[i % len(colours)]
         for key in keys:

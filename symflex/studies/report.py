@@ -32,15 +32,25 @@ def _finite(obj):
     return obj
 
 
-def summary(result: dict) -> dict:
-    """The JSON document of one study: ``study, tables, reference, modes_for_5pct`` (+ errors, stiffened)."""
+def summary(result: dict, study=None) -> dict:
+    """The JSON document of one study.
+
+    ``study, body, tables, reference, modes_needed, ranking, recommendation, errors, quadrature, runs``
+    (and ``rule``, ``other``, ``threshold``, ``frame`` with ``study``), plus ``stiffened`` with the same
+    evaluation keys when the stiffened runs were made.
+    """
+    keys = ("tables", "reference", "modes_needed", "ranking", "recommendation", "errors")
     lin = result["linear"]
-    out = {"study": result["study"], "tables": lin["tables"], "reference": lin["reference"],
-           "modes_for_5pct": lin["modes_for_5pct"], "errors": lin["errors"], "quadrature": lin["quadrature"],
-           "runs": result["runs"]}
+    out = {"study": result["study"], "body": result.get("body")}
+    if study is not None:
+        out.update(rule=study.rule_bc, other=study.other_bc, threshold=study.threshold, frame=study.frame.value,
+                   sets=list(study.bcs), modes=list(study.modes), t_end=study.scenario.t_end,
+                   n_out=study.scenario.n_out)
+    out.update({k: lin[k] for k in keys})
+    out.update(quadrature=lin["quadrature"], runs=result["runs"])
     if "stiffened" in result:
         st = result["stiffened"]
-        out["stiffened"] = {k: st[k] for k in ("tables", "reference", "modes_for_5pct", "errors")}
+        out["stiffened"] = {k: st[k] for k in keys}
     return _finite(out)
 
 
@@ -73,64 +83,69 @@ def _row(label: str, values, fmt="{:.3g}") -> str:
     return "| " + label + " | " + " | ".join(fmt.format(v) if v is not None else "-" for v in values) + " |"
 
 
+def _ranking_lines(study, ev: dict) -> list[str]:
+    """The ranked table: set, modes for the threshold, error at each count, omega1, seconds per run."""
+    ns = ev["ranking"][0]["n"]
+    thr = f"{100 * study.threshold:g} %"
+    lines = [f"| rank | set | modes for {thr} | " + " | ".join(f"n={n}" for n in ns)
+             + " | omega1 [rad/s] | s per run |", "|---" * (len(ns) + 5) + "|"]
+    for i, r in enumerate(ev["ranking"], 1):
+        mark = " (rule)" if r["rule"] else ""
+        need = r["modes_needed"] or f"not within {ns[-1]}"
+        lines.append(f"| {i} | {r['set']}{mark} | {need} | " + " | ".join(_pct(v) for v in r["rel"])
+                     + f" | {r['omega1']:.4g} | {r['seconds_per_run']:.2g} |")
+    return lines
+
+
+def _pct(v) -> str:
+    return "-" if v is None or v != v else f"{100 * v:.3g}"
+
+
 def markdown(study, result: dict, plots: dict[str, str]) -> str:
-    """The Markdown section of one study (Heckmann's tables beside symflex's)."""
+    """The Markdown section of one study: the ranking and the answer, tables A, B, C (beside published ones)."""
     lines = [f"## {study.name}", ""]
     lin = result["linear"]
     ref = lin["reference"]
-    ns = lin["tables"]["A"]["n"]
+    ns = list(study.modes)
     head = "| | " + " | ".join(str(n) for n in ns) + " |"
     sep = "|---" * (len(ns) + 1) + "|"
-    lines += [f"Rule's mode set: **{study.rule_bc}**; compared with **{study.other_bc}**. "
-              f"Body `{study.body}`, common frame `{study.frame.value}`, {study.scenario.t_end:g} s, "
+    pub = study.published_label
+    other = f"compared with **{study.other_bc}**" if study.other_bc else "no other admissible set for tables A, B, C"
+    lines += [f"Body `{study.body}`; rule's mode set: **{study.rule_bc}**; {other}. Mode sets: "
+              + ", ".join(study.bcs) + f". Common frame `{study.frame.value}`, {study.scenario.t_end:g} s, "
               f"{study.scenario.n_out} output times.", "",
               f"Reference: {ref['bc']} with {ref['n']} modes; check with {ref['check_n']} modes: "
               f"V = {_v(ref['V_check'])}, relative {100 * ref['rel_check']:.3g} % "
-              f"(common frame {100 * ref['rel_check_frame']:.3g} %). "
+              f"(common frame {100 * ref['rel_check_frame']:.3g} %; tolerance {100 * ref['tolerance']:.3g} %). "
               f"Norm of the reference deformation {_v(ref['norm'])}, so {100 * study.threshold:g} % is "
               f"V = {_v(ref['threshold_V'])}"
-              + (f" (Heckmann 2010: {study.published_threshold:g}e-4 m^2 s)." if study.published_threshold is not None else "."), ""]
+              + (f" ({pub}: {study.published_threshold:g}e-4 m^2 s)." if study.published_threshold is not None
+                 else "."), ""]
     names = {"A": f"n {study.other_bc} vs n {study.rule_bc}", "B": f"1 {study.other_bc} vs n {study.rule_bc}",
              "C": f"n {study.other_bc} vs 1 {study.rule_bc}"}
     for key in ("linear", "stiffened"):
         if key not in result:
             continue
         ev = result[key]
-        lines += [f"### Tables A, B, C ({'with' if key == 'stiffened' else 'without'} geometric stiffening), "
-                  "V in 1e-4 m^2 s", ""]
-        for tab in ("A", "B", "C"):
-            d = ev["tables"][tab]
-            lines += [f"**{tab}**: {names[tab]}", "", head, sep]
-            published = study.published_tables.get(tab)
-            if published:
-                lines.append(_row("Heckmann 2010 V", published[:len(ns)]))
-            lines += [_row("symflex V (absolute points)", [v / UNIT for v in d["V"]]),
-                      _row("symflex V (common frame)", [v / UNIT for v in d["V_frame"]]),
-                      _row("relative to reference [%]", [100 * r for r in d["rel"]]), ""]
-        lines += ["**Each mode set against the reference** (relative error of the absolute points, %; "
-                  "first elastic frequency of the set in rad/s)", "", "| BC | omega1 | " +
-                  " | ".join(f"n={n}" for n in ns) + " | modes for 5 % |", "|---" * (len(ns) + 3) + "|"]
-        for bc, e in ev["errors"].items():
-            mark = " (rule)" if bc == study.rule_bc else ""
-            lines.append(f"| {bc}{mark} | {e['omega1']:.4g} | " + " | ".join(f"{100 * r:.3g}" for r in e["rel"])
-                         + f" | {ev['modes_for_5pct'][bc] or 'not within ' + str(ns[-1])} |")
-        lines.append("")
-        need = ev["modes_for_5pct"]
-        best = min(ev["errors"], key=lambda bc: (need[bc] or 10**9, ev["errors"][bc]["rel"][-1]))
-
-        def standing(bc):
-            k, r = _last_finite(ev["errors"][bc]["rel"])
-            when = f"{need[bc]} mode{'' if need[bc] == 1 else 's'} for {100 * study.threshold:g} %" if need[bc] else \
-                f"{100 * study.threshold:g} % not within {ns[-1]} modes"
-            return f"{when}, {100 * r:.2g} % at n={ns[k]}" if k is not None else when
-        verdict = (f"the rule's choice is the best here ({study.rule_bc}: {standing(study.rule_bc)})"
-                   if best == study.rule_bc else
-                   f"the rule's choice is **not** the best here: {best} ({standing(best)}) against "
-                   f"{study.rule_bc} ({standing(study.rule_bc)}); ordered by modes for the threshold, then "
-                   "by the error at the largest n")
-        lines += [f"Verdict ({'stiffened' if key == 'stiffened' else 'linear'}): {verdict}. Judged against a "
-                  f"reference computed with the rule's own set, itself {100 * ev['reference']['rel_check']:.2g} % "
-                  "from its check: smaller differences are not resolved.", ""]
+        word = "with" if key == "stiffened" else "without"
+        lines += [f"### The answer ({word} geometric stiffening)", "", f"**{ev['recommendation']}**", "",
+                  "Ranked: fewest modes for the threshold first, then the error there; relative error of the "
+                  "absolute points against the reference in %, first elastic frequency of the set, mean "
+                  "seconds (derivation and simulation) per run.", ""] + _ranking_lines(study, ev) + [
+                  "", f"Judged against a reference computed with the rule's own set, itself "
+                  f"{100 * ev['reference']['rel_check']:.2g} % from its check: smaller differences are not "
+                  "resolved.", ""]
+        if ev["tables"]:
+            lines += [f"### Tables A, B, C ({word} geometric stiffening), V in 1e-4 m^2 s", ""]
+            for tab in ("A", "B", "C"):
+                d = ev["tables"][tab]
+                lines += [f"**{tab}**: {names[tab]}", "", head, sep]
+                published = study.published_tables.get(tab)
+                if published:
+                    lines.append(_row(f"{pub} V", published[:len(ns)]))
+                lines += [_row("symflex V (absolute points)", [v / UNIT for v in d["V"]]),
+                          _row("symflex V (common frame)", [v / UNIT for v in d["V_frame"]]),
+                          _row("relative to reference [%]", [100 * r for r in d["rel"]]), ""]
         failed = [(bc, n, why) for bc, e in ev["errors"].items() for n, why in e["failed"].items()]
         if failed:
             lines += ["Failed integrations (kept as results without V): " + "; ".join(
@@ -142,8 +157,8 @@ def markdown(study, result: dict, plots: dict[str, str]) -> str:
         f"double axis panels {v['rel_change_axis']:.1e}" for k, v in q.items()), ""]
     runs = result["runs"]
     lines += [f"Runs: {runs['total']} ({runs['computed']} computed now, {runs['cached']} from the cache), "
-              f"{runs['seconds']:.1f} s wall; derivation {runs['derive_s']:.1f} s, simulation "
-              f"{runs['simulate_s']:.1f} s summed over runs.", ""]
+              f"{runs['seconds']:.1f} s wall for all studies of the command; derivation {runs['derive_s']:.1f} s, "
+              f"simulation {runs['simulate_s']:.1f} s summed over this study's runs.", ""]
     for title, path in plots.items():
         lines += [f"![{title}]({path})", ""]
     return "\n".join(lines)
@@ -172,32 +187,33 @@ def findings(study, result: dict) -> list[str]:
             continue
         ev = result[key]
         word = "with" if key == "stiffened" else "without"
-        A, B, C = (ev["tables"][k]["V"] for k in ("A", "B", "C"))
-        ia, a_last = _last_finite(A)
-        fin_b = [v for v in B if v == v]
-        fin_c = [v for v in C if v == v]
-        a_falls = a_last < A[0] / 4
-        b_flat = bool(fin_b) and max(fin_b) / min(fin_b) < 1.25
-        c_falls = bool(fin_c) and min(fin_c) < C[0] / 2
-        out.append(f"{word.capitalize()} stiffening: A {'falls' if a_falls else 'does not fall'} "
-                   f"({_v(A[0])} -> {_v(a_last)} at n={ev['tables']['A']['n'][ia]}), "
-                   f"B {'stays flat' if b_flat else 'is not flat'} "
-                   f"({min(fin_b) / UNIT:.3g}..{_v(max(fin_b))}), C "
-                   f"{'falls' if c_falls else 'does not fall'} (min {_v(min(fin_c))}): Heckmann's (2010) pattern is "
-                   f"{'reproduced' if a_falls and b_flat and c_falls else 'not reproduced'}.")
-        e_r, e_o = ev["errors"][study.rule_bc], ev["errors"][study.other_bc]
-        ir, rr = _last_finite(e_r["rel"])
-        io, ro = _last_finite(e_o["rel"])
-        same = rr <= study.threshold and ro <= study.threshold
-        out.append(f"{word.capitalize()} stiffening, limits: {study.rule_bc} n={e_r['n'][ir]} is "
-                   f"{100 * rr:.2g} % and {study.other_bc} n={e_o['n'][io]} is {100 * ro:.2g} % from the reference: "
-                   + ("both families converge to one limit." if same else
-                      "the two families converge to different limits (the comparison is not consistent to first "
-                      "order in the axial load)."))
-        need = ev["modes_for_5pct"]
+        need = ev["modes_needed"]
+        if ev["tables"] and study.other_bc is not None:
+            A, B, C = (ev["tables"][k]["V"] for k in ("A", "B", "C"))
+            ia, a_last = _last_finite(A)
+            fin_b = [v for v in B if v == v]
+            fin_c = [v for v in C if v == v]
+            a_falls = a_last < A[0] / 4
+            b_flat = bool(fin_b) and max(fin_b) / min(fin_b) < 1.25
+            c_falls = bool(fin_c) and min(fin_c) < C[0] / 2
+            out.append(f"{word.capitalize()} stiffening: A {'falls' if a_falls else 'does not fall'} "
+                       f"({_v(A[0])} -> {_v(a_last)} at n={ev['tables']['A']['n'][ia]}), "
+                       f"B {'stays flat' if b_flat else 'is not flat'} "
+                       f"({min(fin_b) / UNIT:.3g}..{_v(max(fin_b))}), C "
+                       f"{'falls' if c_falls else 'does not fall'} (min {_v(min(fin_c))}): Heckmann's (2010) "
+                       f"pattern is {'reproduced' if a_falls and b_flat and c_falls else 'not reproduced'}.")
+            e_r, e_o = ev["errors"][study.rule_bc], ev["errors"][study.other_bc]
+            ir, rr = _last_finite(e_r["rel"])
+            io, ro = _last_finite(e_o["rel"])
+            same = rr <= study.threshold and ro <= study.threshold
+            out.append(f"{word.capitalize()} stiffening, limits: {study.rule_bc} n={e_r['n'][ir]} is "
+                       f"{100 * rr:.2g} % and {study.other_bc} n={e_o['n'][io]} is {100 * ro:.2g} % from the "
+                       "reference: " + ("both families converge to one limit." if same else
+                                        "the two families converge to different limits (the comparison is not "
+                                        "consistent to first order in the axial load)."))
+        ns = list(study.modes)
         out.append(f"{word.capitalize()} stiffening, modes for {100 * study.threshold:g} %: "
-                   + ", ".join(f"{bc} {n if n else 'not within ' + str(ev['tables']['A']['n'][-1])}"
-                               for bc, n in need.items()) + ".")
+                   + ", ".join(f"{bc} {n if n else 'not within ' + str(ns[-1])}" for bc, n in need.items()) + ".")
     if "stiffened" in result:
         out.append("Physically consistent comparison: the one with geometric stiffening (the linear Ritz fields of "
                    "different floating frames differ at first order in the axial load; docs/studies.md).")
@@ -208,7 +224,7 @@ def write_outputs(out_dir: Path, studies_and_results, plots_by_study: dict, note
     """JSON and CSV per study and one ``report.md``; returns the report's path."""
     parts = ["# symflex study report", "", notes, ""]
     for study, result in studies_and_results:
-        write_atomic(out_dir / f"{study.name}.json", json.dumps(summary(result), indent=1))
+        write_atomic(out_dir / f"{study.name}.json", json.dumps(summary(result, study), indent=1))
         write_atomic(out_dir / f"{study.name}.csv", csv_text(result))
         parts.append(markdown(study, result, plots_by_study.get(study.name, {})))
     path = out_dir / "report.md"

@@ -23,6 +23,7 @@ import functools
 import hashlib
 import json
 import os
+import signal
 import sys
 import time
 import warnings
@@ -60,7 +61,7 @@ CACHE_VERSION = 2
 # Modules whose code does not change what a run computes or stores (evaluation,
 # report, plots, command line): left out of the code fingerprint.
 _NOT_IN_FINGERPRINT = ("studies/comparison.py", "studies/report.py", "studies/plots.py", "studies/heckmann2010.py",
-                       "commands/", "cli.py")
+                       "studies/plan.py", "studies/sets.py", "commands/", "cli.py")
 
 
 @functools.lru_cache(maxsize=1)
@@ -153,8 +154,16 @@ class RunSpec:
     scenario: Scenario
 
     def key(self) -> str:
-        """SHA-256 of what determines the result (model, variant, scenario, cache version, code)."""
-        text = json.dumps([CACHE_VERSION, code_fingerprint(), repr(self.system), repr(self.variant),
+        """SHA-256 of what determines the result (model, variant, scenario, cache version, code).
+
+        The model counts without its ``[study]`` table and where it was read
+        from: neither changes a run, so a study whose settings change, or a
+        model file that moves, keeps its runs; any change of the model itself
+        (a number, a joint, an initial value, its ``[simulation]`` settings)
+        gives its runs new keys.
+        """
+        model = dataclasses.replace(self.system, study=None, source="api")
+        text = json.dumps([CACHE_VERSION, code_fingerprint(), repr(model), repr(self.variant),
                            repr(self.scenario)])
         return hashlib.sha256(text.encode()).hexdigest()[:32]
 
@@ -189,6 +198,23 @@ class RunResult:
         if self.variant.stiffening:
             pts += self._foreshortening(ms, x)
         return pts
+
+    def tangent(self, system: System, x0: float) -> np.ndarray:
+        r"""Absolute tangent of the beam axis at ``x0`` (linear field): (n_t, 3).
+
+        .. math:: r'(x_0) = A\,(e_x + (0,\ \Psi_z\eta,\ -\Psi_y\eta)^T)
+
+        (bending in x-y: :math:`u_y' = \theta_z`; in x-z: :math:`u_z' = -\theta_y`); the
+        foreshortening changes its length, not its direction, to this order.
+        """
+        ms = self.modeset or variant_modeset(system, self.variant)
+        _, psi = ms.fields(np.array([float(x0)]))       # (n, 3, 1)
+        rot = self.eta @ psi[:, :, 0]                    # (n_t, 3) section rotation
+        local = np.zeros_like(rot)
+        local[:, 0] = 1.0
+        local[:, 1] = rot[:, 2]
+        local[:, 2] = -rot[:, 1]
+        return np.einsum("tij,tj->ti", self.A, local)
 
     def _foreshortening(self, ms: ModeSet, x: np.ndarray) -> np.ndarray:
         r"""Axial shift of the stiffened model's points, in absolute axes (n_t, N, 3).
@@ -226,8 +252,15 @@ def variant_system(system: System, variant: Variant) -> System:
     beam = _beam(system, variant.body)
     modes = dataclasses.replace(beam.modes, counts=((DeformationKind.BENDING_Y, variant.n),),
                                 stiffening=variant.stiffening)
-    bodies = tuple(dataclasses.replace(b, modes=modes) if b.name == beam.name else b for b in system.bodies)
-    return dataclasses.replace(system, bodies=bodies)
+    bodies = []
+    for b in system.bodies:
+        if b.name == beam.name:
+            b = dataclasses.replace(b, modes=modes)
+        elif isinstance(b, FlexibleBeam) and b.modes.stiffening != variant.stiffening:
+            # the other flexible bodies share the comparison's setting: one consistent model per run
+            b = dataclasses.replace(b, modes=dataclasses.replace(b.modes, stiffening=variant.stiffening))
+        bodies.append(b)
+    return dataclasses.replace(system, bodies=tuple(bodies))
 
 
 def variant_modeset(system: System, variant: Variant) -> ModeSet:
@@ -389,26 +422,39 @@ class RunReport:
     computed: int
     cached: int
     seconds: float
+    computed_keys: frozenset = frozenset()
 
 
 def run_all(specs: Sequence[RunSpec], cache: RunCache | None = None, *, jobs: int = 1,
             backend: Backend | str = Backend.PROCESSES, progress=None,
-            execute_fn: Callable[[RunSpec], RunResult] = execute, dask_client=None) -> RunReport:
+            execute_fn: Callable[[RunSpec], RunResult] | None = None, dask_client=None,
+            scheduler: str | None = None) -> RunReport:
     """Run every spec not already in ``cache``; store each result as soon as it is finished.
+
+    An interruption (Ctrl-C: ``KeyboardInterrupt``) stops the workers and
+    propagates; every result finished before it is in the cache (each entry
+    written whole, by a temporary name), so the same call again computes only
+    what is missing.
 
     Parameters
     ----------
     jobs : int
-        Worker processes (``PROCESSES``) or ignored (``SERIAL``); ``jobs=1`` runs in this process.
+        Worker processes (``PROCESSES``, local ``DASK`` cluster) or ignored (``SERIAL``); ``jobs=1`` runs
+        in this process.
     backend : Backend or str
     progress : stream or False
         Where the progress bar goes (default stderr; ``False`` for none).
-    execute_fn : callable
-        The run itself (a module-level function for the process backends).
+    execute_fn : callable, optional
+        The run itself (a module-level function for the process backends; default :func:`execute`).
     dask_client : dask.distributed.Client, optional
-        For ``Backend.DASK``; default a local cluster with ``jobs`` workers.
+        For ``Backend.DASK``: the client to submit to.
+    scheduler : str, optional
+        For ``Backend.DASK`` without a client: the address of a running Dask scheduler
+        (default the ``DASK_SCHEDULER_ADDRESS`` environment variable; neither: a local cluster
+        with ``jobs`` workers).
     """
     backend = Backend(backend)
+    execute_fn = execute if execute_fn is None else execute_fn
     if jobs < 1:
         raise StudyError(f"--jobs {jobs}: need at least one worker", item="jobs", fix="give --jobs 1 or more")
     t_start = time.perf_counter()
@@ -437,16 +483,11 @@ def run_all(specs: Sequence[RunSpec], cache: RunCache | None = None, *, jobs: in
         for key, s in todo:
             finish(key, execute_fn(s))
     elif backend is Backend.PROCESSES:
-        import multiprocessing
-        # fork: workers start at once and need no importable __main__ (scripts without a main guard)
-        method = "fork" if "fork" in multiprocessing.get_all_start_methods() else "spawn"
-        with ProcessPoolExecutor(max_workers=jobs, mp_context=multiprocessing.get_context(method)) as pool:
-            futures = {pool.submit(_portable, execute_fn, s): key for key, s in _heavy_first(todo)}
-            for fut in as_completed(futures):
-                finish(futures[fut], fut.result())
+        _run_processes(todo, execute_fn, finish, jobs)
     else:
-        _run_dask(todo, execute_fn, finish, jobs, dask_client)
-    return RunReport(results, len(todo), len(unique) - len(todo), time.perf_counter() - t_start)
+        _run_dask(todo, execute_fn, finish, jobs, dask_client, scheduler)
+    return RunReport(results, len(todo), len(unique) - len(todo), time.perf_counter() - t_start,
+                     frozenset(k for k, _ in todo))
 
 
 def _heavy_first(todo):
@@ -459,7 +500,40 @@ def _portable(execute_fn, spec: RunSpec) -> RunResult:
     return dataclasses.replace(execute_fn(spec), modeset=None)
 
 
-def _run_dask(todo, execute_fn, finish, jobs: int, client) -> None:
+def _ignore_interrupts() -> None:
+    """Pool workers leave Ctrl-C to the main process, which stops them (no traceback per worker)."""
+    signal.signal(signal.SIGINT, signal.SIG_IGN)
+
+
+def _run_processes(todo, execute_fn, finish, jobs: int) -> None:
+    import multiprocessing
+    # fork: workers start at once and need no importable __main__ (scripts without a main guard)
+    method = "fork" if "fork" in multiprocessing.get_all_start_methods() else "spawn"
+    pool = ProcessPoolExecutor(max_workers=jobs, mp_context=multiprocessing.get_context(method),
+                               initializer=_ignore_interrupts)
+    futures = {}
+    try:
+        futures = {pool.submit(_portable, execute_fn, s): key for key, s in _heavy_first(todo)}
+        for fut in as_completed(futures):
+            finish(futures[fut], fut.result())
+    except BaseException:
+        # Ctrl-C or a failed run: drop what has not started and end the running workers now,
+        # rather than letting shutdown wait for every queued run
+        for fut in futures:
+            fut.cancel()
+        for proc in list(getattr(pool, "_processes", {}).values()):
+            proc.terminate()
+        raise
+    finally:
+        pool.shutdown(wait=True, cancel_futures=True)
+
+
+def dask_address(scheduler: str | None = None) -> str | None:
+    """The scheduler to submit to: ``scheduler``, else ``DASK_SCHEDULER_ADDRESS``, else None (a local cluster)."""
+    return scheduler or os.environ.get("DASK_SCHEDULER_ADDRESS") or None
+
+
+def _run_dask(todo, execute_fn, finish, jobs: int, client, scheduler: str | None = None) -> None:
     try:
         from dask.distributed import Client, LocalCluster
         from dask.distributed import as_completed as dask_completed
@@ -467,18 +541,34 @@ def _run_dask(todo, execute_fn, finish, jobs: int, client) -> None:
         raise StudyError("the Dask backend needs dask[distributed]", item="backend",
                          fix="pip install 'symflex[dask]'") from exc
     own = client is None
+    cluster = None
     if own:
-        cluster = LocalCluster(n_workers=jobs, threads_per_worker=1, processes=True)
-        client = Client(cluster)
+        address = dask_address(scheduler)
+        if address:
+            try:
+                client = Client(address, timeout=30)
+            except (OSError, TimeoutError, ValueError) as exc:
+                raise StudyError(f"cannot reach the Dask scheduler at {address!r} ({' '.join(str(exc).split())})",
+                                 item="--scheduler", fix="start it (dask scheduler), check the address, or "
+                                 "unset DASK_SCHEDULER_ADDRESS for a local cluster") from None
+        else:
+            cluster = LocalCluster(n_workers=jobs, threads_per_worker=1, processes=True)
+            client = Client(cluster)
+    futures = {}
     try:
         futures = {client.submit(_portable, execute_fn, s, pure=False): key for key, s in _heavy_first(todo)}
         index = {f.key: k for f, k in futures.items()}
         for fut in dask_completed(list(futures)):
             finish(index[fut.key], fut.result())
+    except BaseException:
+        if futures:
+            client.cancel(list(futures))
+        raise
     finally:
         if own:
             client.close()
-            cluster.close()
+            if cluster is not None:
+                cluster.close()
 
 
 def specs_for(system: System, variants: Iterable[Variant], scenario: Scenario) -> list[RunSpec]:

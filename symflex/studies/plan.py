@@ -1,0 +1,231 @@
+r"""The comparison studies of a model file: what ``symflex study MODEL.toml`` runs.
+
+:func:`studies_of` turns a :class:`~symflex.model.System` and its study
+settings (the model file's ``[study]`` table, overridden by the command line)
+into one :class:`~symflex.studies.comparison.ComparisonStudy` per studied
+flexible body:
+
+* the bodies: the given ones, or every flexible body in turn; the others are
+  held at the rule's mode sets with the reference's mode count (and follow
+  each run's stiffening setting);
+* the mode sets: the given ones (each checked against what its joints admit,
+  :mod:`symflex.studies.sets`), or every admissible, statically determinate
+  set, the rule's first; the rule's set is always compared, as it gives the
+  reference;
+* the other set of tables A, B, C: the given one, or free-free (clamped-free
+  where the rule gives free-free);
+* the scenario: the model's initial values, drivers, forces and
+  ``[simulation]`` settings, with the study's ``t_end`` and ``n_out``;
+* the common frame of the deformations, from the body's role: the chord
+  through its loop joints for a body on a loop; for a tree body, by the rule's
+  condition at its root joint, the pinned mean axis (pinned), the tangent
+  frame (clamped) or the mean axis (free, sliding); or the one named.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+from typing import Mapping
+
+from symflex.boundary import BendingBC, BoundaryChoice, choose
+from symflex.errors import StudyError
+from symflex.model import DeformationKind, FlexibleBeam, StudySettings, System
+from symflex.model.system import MAX_REFERENCE_MODES
+from symflex.studies.comparison import ComparisonStudy
+from symflex.studies.metrics import CommonFrame
+from symflex.studies.runner import Scenario
+from symflex.studies.sets import Pair, admissible_sets, check_set, parse_set, rule_pair, set_name
+
+__all__ = ["studies_of", "held_system", "default_other", "common_frame"]
+
+
+def _item(items: Mapping[str, str], key: str) -> str:
+    return items.get(key, f"study.{key}")
+
+
+def studies_of(system: System, settings: StudySettings | None = None, *,
+               items: Mapping[str, str] | None = None) -> list[ComparisonStudy]:
+    """One comparison study per studied flexible body of ``system`` (module docstring).
+
+    Parameters
+    ----------
+    system : System
+    settings : StudySettings, optional
+        Default: the model's own ``[study]`` table, or the defaults.
+    items : mapping of str to str, optional
+        The item to name in an error for a setting (e.g. ``{"body": "--body"}`` for a value given on the
+        command line); default ``study.<key>``.
+
+    Raises
+    ------
+    StudyError
+        For a model without flexible bodies, an unknown or rigid body, a mode set its joints do not admit,
+        an other set equal to the rule's, reference counts not above the compared ones, an unknown probe
+        point or angle-rate parameter.
+    """
+    items = dict(items or {})
+    settings = settings or system.study or StudySettings()
+    src = system.source
+    flexible = {b.name: b for b in system.flexible_bodies}
+    if not flexible:
+        raise StudyError("the model has no flexible body to study", source=src, item="bodies",
+                         fix='make a body a beam (type = "beam") with [bodies.modes]')
+    names = settings.body or tuple(flexible)
+    for name in names:
+        if name not in flexible:
+            known = {b.name for b in system.bodies}
+            what = f"{name!r} is a rigid body (or the ground): a study compares the mode sets of a flexible body" \
+                if name in known else f"no body {name!r} in the model"
+            raise StudyError(what, source=src, item=_item(items, "body"), fix="name one of: " + ", ".join(flexible))
+    n_max = max(settings.modes)
+    if min(settings.reference) <= n_max:
+        raise StudyError(f"the reference counts {settings.reference[0]}, {settings.reference[1]} must exceed the "
+                         f"largest compared count {n_max}", source=src, item=_item(items, "reference"),
+                         fix=f"give e.g. --reference {n_max + 5},{min(n_max + 9, MAX_REFERENCE_MODES)} "
+                             "(or fewer --modes)")
+    choice = choose(system)
+    studies = []
+    for name in names:
+        beam = flexible[name]
+        rule = rule_pair(choice, beam)
+        sets = _sets(system, beam, choice, settings, items)
+        other = _other(system, beam, choice, settings, items, rule, sets)
+        if other is not None and other not in sets:
+            sets = sets + (other,)
+        frame, frame_x, probe = common_frame(system, beam, choice, settings, items)
+        sim = system.simulation
+        scenario = Scenario(t_end=settings.t_end if settings.t_end is not None else sim.t_end,
+                            n_out=settings.n_out if settings.n_out is not None else sim.n_out,
+                            reltol=sim.reltol, abstol=sim.abstol)
+        label = settings.name or system.name
+        pub = settings.published
+        studies.append(ComparisonStudy(
+            name=f"{label}-{name}" if len(flexible) > 1 else label,
+            system=held_system(system, name, settings.reference[0]), body=name, rule_bc=set_name(rule),
+            other_bc=None if other is None else set_name(other), bcs=tuple(set_name(p) for p in sets),
+            scenario=scenario, modes=tuple(settings.modes), reference_n=tuple(settings.reference),
+            frame=frame, frame_x=frame_x, stiffening=(False, True) if settings.stiffening else (False,),
+            threshold=settings.threshold, probe=probe, abscissa_speed=_angle_rate(system, settings, items),
+            published_tables={} if pub is None else {k: list(v) for k, v in pub.tables},
+            published_threshold=None if pub is None else pub.threshold,
+            published_label="published" if pub is None else pub.label))
+    return studies
+
+
+def _sets(system: System, beam: FlexibleBeam, choice: BoundaryChoice, settings: StudySettings,
+          items: Mapping[str, str]) -> tuple[Pair, ...]:
+    """The given sets (checked, the rule's first) or every admissible one."""
+    if not settings.sets:
+        return admissible_sets(system, beam, choice)
+    item = _item(items, "sets")
+    given = [check_set(system, beam, parse_set(s, source=system.source, item=item), item=item)
+             for s in settings.sets]
+    rule = rule_pair(choice, beam)
+    return tuple(dict.fromkeys([rule] + given))
+
+
+def default_other(rule: Pair) -> Pair:
+    """Free-free, or clamped-free where the rule gives free-free (Heckmann's comparisons)."""
+    free_free = (BendingBC.FREE, BendingBC.FREE)
+    return (BendingBC.CLAMPED, BendingBC.FREE) if rule == free_free else free_free
+
+
+def _other(system: System, beam: FlexibleBeam, choice: BoundaryChoice, settings: StudySettings,
+           items: Mapping[str, str], rule: Pair, sets: tuple[Pair, ...]) -> Pair | None:
+    if settings.other is not None:
+        item = _item(items, "other")
+        other = check_set(system, beam, parse_set(settings.other, source=system.source, item=item), item=item)
+        if other == rule:
+            raise StudyError(f"{set_name(other)} is the rule's own set for {beam.name}: tables A, B, C compare "
+                             "another set with it", source=system.source, item=item,
+                             fix="name another set, e.g. free-free")
+        return other
+    admissible = admissible_sets(system, beam, choice)
+    wanted = default_other(rule)
+    if wanted in admissible:
+        return wanted
+    rest = [p for p in admissible if p != rule]
+    return rest[0] if rest else None
+
+
+def held_system(system: System, body: str, n_ref: int) -> System:
+    """The model for the runs of ``body``'s study: the other flexible bodies with ``n_ref`` bending modes.
+
+    Their mode sets stay the rule's (the runner builds them by the rule); their other deformation
+    kinds keep the model's counts. The ``[study]`` table is dropped (it is no part of a run).
+    """
+    bodies = []
+    for b in system.bodies:
+        if isinstance(b, FlexibleBeam) and b.name != body:
+            counts = dict(b.modes.counts)
+            counts[DeformationKind.BENDING_Y] = n_ref
+            ordered = tuple((k, counts[k]) for k in DeformationKind if k in counts)
+            b = dataclasses.replace(b, modes=dataclasses.replace(b.modes, counts=ordered))
+        bodies.append(b)
+    return dataclasses.replace(system, bodies=tuple(bodies), study=None)
+
+
+def _point_x(beam: FlexibleBeam, joint_name: str, system: System) -> float:
+    j = system.joint(joint_name)
+    point = j.child_point if j.child == beam.name else j.parent_point
+    return float(dict(beam.points)[point])
+
+
+def common_frame(system: System, beam: FlexibleBeam, choice: BoundaryChoice, settings: StudySettings,
+                 items: Mapping[str, str]) -> tuple[CommonFrame, tuple[float, float | None], float]:
+    """The common frame, its axis positions :math:`(x_0, x_1)` and the probe (fraction of the length)."""
+    role = choice.topology.role(beam.name)
+    L = beam.length
+    loop_x = sorted({_point_x(beam, j, system) for j in role.loop_joints}) if role.on_loop else []
+    root_x = _point_x(beam, role.root_joint, system) if role.root_joint else 0.0
+    if settings.frame is not None:
+        frame = CommonFrame(settings.frame)
+    elif len(loop_x) >= 2:
+        frame = CommonFrame.CHORD
+    else:
+        root_bc = _root_bc(choice, beam, role.root_joint, system)
+        frame = {BendingBC.PINNED: CommonFrame.PINNED_MEAN, BendingBC.CLAMPED: CommonFrame.TANGENT}.get(
+            root_bc, CommonFrame.MEAN)
+    if frame is CommonFrame.CHORD:
+        x0, x1 = (loop_x[0], loop_x[-1]) if len(loop_x) >= 2 else (0.0, L)
+        default_probe = 0.5 * (x0 + x1) / L
+    else:
+        x0, x1 = (root_x, None)
+        default_probe = 1.0 if root_x <= 0.5 * L else 0.0
+    frame_x = (x0, None if x1 is None or abs(x1 - L) <= 1e-12 * L else x1)
+    return frame, frame_x, _probe(system, beam, settings, items, default_probe)
+
+
+def _root_bc(choice: BoundaryChoice, beam: FlexibleBeam, root_joint: str | None, system: System):
+    if root_joint is None:
+        return BendingBC.FREE
+    j = system.joint(root_joint)
+    point = j.child_point if j.child == beam.name else j.parent_point
+    try:
+        return choice.body(beam.name).at(point, DeformationKind.BENDING_Y).bc
+    except KeyError:
+        return BendingBC.FREE
+
+
+def _probe(system: System, beam: FlexibleBeam, settings: StudySettings, items: Mapping[str, str], default: float) -> float:
+    p = settings.probe
+    if p is None:
+        return default
+    if isinstance(p, str):
+        points = dict(beam.points)
+        if p not in points:
+            raise StudyError(f"body {beam.name!r} has no point {p!r}", source=system.source, item=_item(items, "probe"),
+                             fix="name one of: " + ", ".join(points) + ", or give a fraction of the length")
+        return float(points[p]) / beam.length
+    return float(p)
+
+
+def _angle_rate(system: System, settings: StudySettings, items: Mapping[str, str]) -> float | None:
+    rate = settings.angle_rate
+    if isinstance(rate, str):
+        params = dict(system.parameters)
+        if rate not in params:
+            raise StudyError(f"unknown parameter {rate!r}", source=system.source, item=_item(items, "angle_rate"),
+                             fix="name one of: " + ", ".join(params) if params else "give a number in rad/s")
+        return float(params[rate])
+    return rate

@@ -1,0 +1,188 @@
+r"""The mode sets a study may compare for one flexible beam: which end conditions its joints admit.
+
+A mode set is a pair of bending end conditions, ``"<at x=0>-<at x=L>"``
+(e.g. ``"pinned-free"``), of the beam's ``bending_y`` modes. Its elastic
+modes are expressed in the floating frame the conditions imply
+(``docs/architecture.md``, reference frames), so a condition is a choice of
+that frame, not a support, as long as the frame's rigid motion can take up
+what the joints allow. Hence, at each end:
+
+* with no joint there, only ``free`` is admitted (nothing holds the point);
+* with joints there, giving the condition ``J`` by their degrees of freedom
+  (:func:`symflex.boundary.joint_condition`; a revolute joint: ``pinned``),
+  every condition whose kinematic conditions are among ``J``'s (``J`` itself,
+  ``free``, for a clamp also ``pinned`` and ``sliding``), and ``clamped`` where
+  the joints hold the point's displacement: the tangent frame at a joint,
+  whose free rotation is then the frame's rotation (Heckmann's clamped-free
+  comparison).
+
+A set is *statically indeterminate* when its kinematic conditions on the
+rigid modes :math:`w = a + b\,x` of the beam,
+
+.. math:: w(x_e) = a + b\,x_e = 0 \ \text{(pin, clamp)}, \qquad w'(x_e) = b = 0 \ \text{(slide, clamp)},
+
+are more than the two rigid modes, or dependent (rank below their number):
+its modes then cannot show a motion the joints allow (e.g. clamped-pinned:
+no end slope at the clamp relative to the chord). Such a set is left out of
+the defaults and accepted, with a warning, only when asked for.
+"""
+
+from __future__ import annotations
+
+import warnings
+from dataclasses import dataclass
+
+import numpy as np
+
+from symflex.boundary import BendingBC, BoundaryChoice, joint_condition
+from symflex.errors import ModeError, StudyError, SymflexWarning
+from symflex.model import DeformationKind, FlexibleBeam, System
+
+#: Order in which the defaults list the words at an end.
+_ORDER = (BendingBC.PINNED, BendingBC.FREE, BendingBC.CLAMPED, BendingBC.SLIDING)
+_TOL = 1e-9
+
+
+class StudyWarning(SymflexWarning):
+    """A study request that is accepted but likely to mislead (a statically indeterminate mode set)."""
+
+
+Pair = tuple[BendingBC, BendingBC]
+
+
+def set_name(pair: Pair) -> str:
+    """``(PINNED, FREE)`` -> ``"pinned-free"``."""
+    return f"{pair[0].value}-{pair[1].value}"
+
+
+def parse_set(text: str, *, source: str = "api", item: str = "sets") -> Pair:
+    """``"pinned-free"`` (aliases allowed: ``supported``) -> the pair of :class:`BendingBC`.
+
+    Raises
+    ------
+    StudyError
+        For a word that is not two bending conditions joined by ``-``.
+    """
+    parts = str(text).strip().lower().split("-")
+    if len(parts) != 2:
+        raise StudyError(f"{text!r} is not a mode set '<at x=0>-<at x=L>'", source=source, item=item,
+                         fix="write two bending conditions joined by '-', e.g. pinned-free")
+    try:
+        return BendingBC.parse(parts[0]), BendingBC.parse(parts[1])
+    except ModeError as err:
+        raise StudyError(f"{text!r}: {err.message}", source=source, item=item, fix=err.fix) from None
+
+
+@dataclass(frozen=True)
+class EndWords:
+    """What the joints at one end of a beam admit.
+
+    Parameters
+    ----------
+    x : float
+        The end's axis position (0 or the length).
+    points : tuple of str
+        The body's points there.
+    joints : tuple of str
+        The joints attached there.
+    joint_bc : BendingBC or None
+        The condition the joints give by their DOF (None: no joint).
+    words : tuple of BendingBC
+        The admitted conditions (module docstring).
+    """
+
+    x: float
+    points: tuple[str, ...]
+    joints: tuple[str, ...]
+    joint_bc: BendingBC | None
+    words: tuple[BendingBC, ...]
+
+    def describe(self) -> str:
+        where = f"x = {self.x:g}" + (f" (point {', '.join(self.points)})" if self.points else "")
+        if self.joint_bc is None:
+            return f"{where} has no joint"
+        return f"{where}: joint {', '.join(self.joints)} gives {self.joint_bc.value}"
+
+
+def _admitted(joint_bc: BendingBC | None) -> tuple[BendingBC, ...]:
+    if joint_bc is None:
+        return (BendingBC.FREE,)
+    held = set(joint_bc.kinematic_derivatives)          # 0: w held, 1: w' held
+    ok = [w for w in _ORDER if set(w.kinematic_derivatives) <= held or (w is BendingBC.CLAMPED and 0 in held)]
+    return tuple(ok)
+
+
+def end_words(system: System, beam: FlexibleBeam) -> tuple[EndWords, EndWords]:
+    """The admitted conditions at ``x = 0`` and at ``x = L`` of ``beam``'s ``bending_y`` modes."""
+    ends = []
+    for x_end in (0.0, beam.length):
+        points = tuple(p for p, x in beam.points if abs(x - x_end) <= _TOL * beam.length)
+        held: set[int] = set()
+        joints: list[str] = []
+        any_joint = False
+        for p in points:
+            bc = joint_condition(system, beam, p, DeformationKind.BENDING_Y)
+            if bc is None:
+                continue
+            any_joint = True
+            held |= set(bc.kinematic_derivatives)
+            joints += [j.name for j in system.joints_of(beam.name)
+                       if (j.child_point if j.child == beam.name else j.parent_point) == p]
+        joint_bc = _bc_holding(held) if any_joint else None
+        ends.append(EndWords(x_end, points, tuple(joints), joint_bc, _admitted(joint_bc)))
+    return ends[0], ends[1]
+
+
+def _bc_holding(held: set[int]) -> BendingBC:
+    return {frozenset(): BendingBC.FREE, frozenset({0}): BendingBC.PINNED, frozenset({1}): BendingBC.SLIDING,
+            frozenset({0, 1}): BendingBC.CLAMPED}[frozenset(held)]
+
+
+def indeterminate(pair: Pair, length: float) -> bool:
+    """Whether the set's kinematic conditions are more than, or dependent on, the two rigid modes."""
+    rows = []
+    for bc, x in zip(pair, (0.0, length)):
+        for order in bc.kinematic_derivatives:
+            rows.append([1.0, x / length] if order == 0 else [0.0, 1.0])
+    if not rows:
+        return False
+    return int(np.linalg.matrix_rank(np.array(rows))) < len(rows)
+
+
+def rule_pair(choice: BoundaryChoice, beam: FlexibleBeam) -> Pair:
+    """The rule's ``bending_y`` end conditions of ``beam``."""
+    return choice.body(beam.name).end_pair(DeformationKind.BENDING_Y)
+
+
+def admissible_sets(system: System, beam: FlexibleBeam, choice: BoundaryChoice) -> tuple[Pair, ...]:
+    """Every admissible, statically determinate set of ``beam``, the rule's first."""
+    rule = rule_pair(choice, beam)
+    left, right = end_words(system, beam)
+    rest = [(a, b) for a in left.words for b in right.words
+            if (a, b) != rule and not indeterminate((a, b), beam.length)]
+    return (rule,) + tuple(rest)
+
+
+def check_set(system: System, beam: FlexibleBeam, pair: Pair, *, item: str = "sets") -> Pair:
+    """Refuse a set whose conditions the joints at its ends do not admit; warn if it is indeterminate.
+
+    Raises
+    ------
+    StudyError
+        Naming the end, its joints and the conditions they admit.
+
+    Warns
+    -----
+    StudyWarning
+        For a statically indeterminate set (module docstring).
+    """
+    for bc, end in zip(pair, end_words(system, beam)):
+        if bc not in end.words:
+            raise StudyError(f"{set_name(pair)}: {bc.value} at {end.describe()}, which does not admit it",
+                             source=system.source, item=f"{item} ({beam.name})",
+                             fix="use there one of: " + ", ".join(w.value for w in end.words))
+    if indeterminate(pair, beam.length):
+        warnings.warn(f"{beam.name}: mode set {set_name(pair)} is statically indeterminate with respect to the "
+                      "joints (more kinematic conditions than the two rigid modes take): its modes cannot show a "
+                      "motion the joints allow and will not converge to the reference", StudyWarning, stacklevel=2)
+    return pair
