@@ -101,3 +101,62 @@ def test_nonplanar_motion_rejected_for_common_frame():
     pts = rng.normal(size=(3, 5, 3))
     with pytest.raises(StudyError, match="plane"):
         common_frame_deformation(pts, np.linspace(0, 1, 5), pts[:, 0], pts[:, -1], CommonFrame.CHORD)
+
+
+def test_tangent_frame_recovers_a_cantilever_deformation():
+    # u_y = a (x/L)^2 cos(3t) has u(0) = u'(0) = 0: in the tangent frame at x = 0 it is the deformation
+    t = np.linspace(0.0, 1.0, 11)
+    x, wx = axis_rule(L, 4, 8)
+
+    def u(xx, tt):
+        out = np.zeros((tt.size, xx.size, 3))
+        out[:, :, 1] = A0 * (xx[None, :] / L) ** 2 * np.cos(3 * tt)[:, None]
+        return out
+
+    pts, first, last = moving_beam(u, t, x)
+    # the tangent at the root is the moving frame's x axis (u'(0) = 0)
+    A = rotz(0.7 * t + 0.3 * np.sin(3 * t))   # the frame of moving_beam
+    d = common_frame_deformation(pts, x, first, last, CommonFrame.TANGENT, tangent=A[:, :, 0])
+    assert np.max(np.abs(d - u(x, t))) < 1e-14
+    # the chord frame sees the same shape minus its chord line: not the cantilever deformation
+    chord = common_frame_deformation(pts, x, first, last, CommonFrame.CHORD)
+    assert np.max(np.abs(chord - u(x, t))) > 0.5 * A0
+
+
+def test_mean_frame_removes_a_rigid_motion_and_keeps_a_mean_free_shape():
+    # w(x) = a cos(2 pi x / L) has zero mean and zero first moment about the centre (Buckens):
+    # shifted and tilted rigidly, the mean frame gives back w itself
+    t = np.linspace(0.0, 1.0, 11)
+    x, wx = axis_rule(L, 4, 8)
+
+    def shape(xx, tt):
+        out = np.zeros((tt.size, xx.size, 3))
+        out[:, :, 1] = A0 * np.cos(2 * np.pi * xx / L)[None, :] * np.sin(2 * tt)[:, None]
+        return out
+
+    pts, first, last = moving_beam(shape, t, x)
+    d = common_frame_deformation(pts, x, first, last, CommonFrame.MEAN, weights=wx)
+    assert np.max(np.abs(d - shape(x, t))) < 1e-12
+    shifted = pts + np.array([0.02, -0.01, 0.0])
+    d2 = common_frame_deformation(shifted, x, first, last, CommonFrame.MEAN, weights=wx)
+    assert np.max(np.abs(d2 - shape(x, t))) < 1e-12
+    # the pinned mean axis about x = 0 does not remove a translation of the whole beam
+    d3 = common_frame_deformation(shifted, x, first, last, CommonFrame.PINNED_MEAN, weights=wx)
+    assert np.max(np.abs(d3 - shape(x, t))) > 1e-3
+
+
+def test_frame_origin_at_an_inner_point():
+    # a chord between x0 = L/4 and x1 = 3L/4 of a shape vanishing there: the deformation is the shape
+    t = np.linspace(0.0, 1.0, 11)
+    x, wx = axis_rule(L, 4, 8)
+    x0, x1 = L / 4, 3 * L / 4
+
+    def u(xx, tt):
+        out = np.zeros((tt.size, xx.size, 3))
+        out[:, :, 1] = A0 * np.sin(2 * np.pi * (xx[None, :] - x0) / L) * np.cos(4 * tt)[:, None]
+        return out
+
+    pts, _, _ = moving_beam(u, t, x)
+    at = moving_beam(u, t, np.array([x0, x1]))[0]
+    d = common_frame_deformation(pts, x, at[:, 0], at[:, 1], CommonFrame.CHORD, origin_x=x0)
+    assert np.max(np.abs(d - u(x, t))) < 1e-14

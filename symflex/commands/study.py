@@ -74,30 +74,30 @@ def parse_modes(text: str) -> tuple[int, ...]:
     return _value("modes", text, "--modes")
 
 
-def _value(key: str, value, flag: str):
+def _value(key: str, value, flag: str, source: str = "api"):
     """A flag's value, checked as its ``[study]`` key would be, the error naming the flag."""
     try:
         return study_value(key, value, item=flag)
     except ModelError as err:
-        raise StudyError(err.message, item=flag, fix=err.fix) from None
+        raise StudyError(err.message, source=source, item=flag, fix=err.fix) from None
 
 
-def _flag_value(key: str, text: str, flag: str):
+def _flag_value(key: str, text, flag: str, source: str):
     """Parse one override flag's text into the ``[study]`` key's type."""
     if key in ("body", "sets"):
-        return _value(key, [w for w in text.split(",") if w.strip()] or [text], flag)
+        return _value(key, [w for w in text.split(",") if w.strip()] or [text], flag, source)
     if key == "reference":
         try:
             counts = [int(w) for w in text.split(",")]
         except ValueError:
             counts = text
-        return _value(key, counts, flag)
+        return _value(key, counts, flag, source)
     if key == "probe":
         try:
-            return _value(key, float(text), flag)
+            return _value(key, float(text), flag, source)
         except ValueError:
-            return _value(key, text, flag)
-    return _value(key, text, flag)
+            return _value(key, text, flag, source)
+    return _value(key, text, flag, source)
 
 
 def overrides(args: argparse.Namespace) -> tuple[dict, dict]:
@@ -107,8 +107,8 @@ def overrides(args: argparse.Namespace) -> tuple[dict, dict]:
         text = getattr(args, attr)
         if text is None:
             continue
-        flag = "--" + ("bcs" if attr == "bcs" else attr.replace("_", "-"))
-        values[key] = _flag_value(key, text, flag)
+        flag = "--" + attr.replace("_", "-")
+        values[key] = _flag_value(key, text, flag, args.model)
         items[key] = flag
     if args.no_stiffening:
         values["stiffening"] = False
@@ -151,7 +151,8 @@ def output_folder(out: Path) -> Path:
 
 def _backend(args: argparse.Namespace) -> tuple[Backend, str | None]:
     if args.scheduler is not None and args.backend not in (None, "dask"):
-        raise StudyError(f"--scheduler submits to Dask, not to the {args.backend} backend", item="--scheduler",
+        raise StudyError(f"--scheduler submits to Dask, not to the {args.backend} backend", source=args.model,
+                         item="--scheduler",
                          fix="drop --backend, or use --backend dask")
     backend = Backend(args.backend or ("dask" if args.scheduler else "processes"))
     return backend, args.scheduler
@@ -165,7 +166,7 @@ def run(args: argparse.Namespace) -> int:
         studies += studies_of(system, settings, items=items)
     jobs = args.jobs if args.jobs is not None else (os.cpu_count() or 1)
     if jobs < 1:
-        raise StudyError(f"--jobs {jobs} must be at least 1", item="--jobs", fix="give --jobs 1 or more")
+        raise StudyError(f"--jobs {jobs} must be at least 1", source=args.model, item="--jobs", fix="give --jobs 1 or more")
     backend, scheduler = _backend(args)
     out = output_folder(Path(args.out))
     t0 = time.perf_counter()

@@ -25,6 +25,7 @@ import numpy as np
 
 from symflex.errors import StudyError
 from symflex.model import System
+from symflex.model.system import MAX_REFERENCE_MODES
 from symflex.studies.metrics import (CommonFrame, axis_rule, common_frame_deformation, distance_V, field_integral,
                                      quadrature_check, time_weights)
 from symflex.studies.runner import (Backend, RunCache, RunResult, RunSpec, Scenario, Variant, run_all)
@@ -273,11 +274,15 @@ def _check_converged(study: ComparisonStudy, stiffening: bool, rel_check: float,
         ln_n = np.log([p[0] for p in pts])
         ln_e = np.log([p[1] for p in pts])
         slope, icpt = np.polyfit(ln_n, ln_e, 1)
-        if slope < -0.25:
-            n_star = int(np.ceil(np.exp((icpt - np.log(tol)) / -slope)))
-            n_star = max(n_star, max(n_ref, n_chk) + 1)
+        n_star = np.exp((icpt - np.log(tol)) / -slope) if slope < -0.25 else np.inf
+        if n_star <= MAX_REFERENCE_MODES - 4:
+            n_star = max(int(np.ceil(n_star)), max(n_ref, n_chk) + 1)
+            check = min(n_star + max(4, n_star // 3), MAX_REFERENCE_MODES)
             estimate = (f"about {n_star} modes would be (the rule's errors fall like n^{slope:.2g}): "
-                        f"give --reference {n_star},{n_star + max(4, n_star // 3)}")
+                        f"give --reference {n_star},{check}")
+        elif slope < -0.25:
+            estimate = (f"more than {MAX_REFERENCE_MODES - 4} modes would be (the rule's errors fall only like "
+                        f"n^{slope:.2g}): shorten t_end, raise the threshold, or check the model")
         else:
             estimate = ("the rule's errors do not fall with more modes here: check the time span, the "
                         "tolerances and the model before giving more modes")

@@ -74,7 +74,8 @@ def studies_of(system: System, settings: StudySettings | None = None, *,
     for name in names:
         if name not in flexible:
             known = {b.name for b in system.bodies}
-            what = f"{name!r} is a rigid body (or the ground): a study compares the mode sets of a flexible body" \
+            kind = "the ground" if name == system.ground.name else "a rigid body"
+            what = f"{name!r} is {kind}: a study compares the mode sets of a flexible body" \
                 if name in known else f"no body {name!r} in the model"
             raise StudyError(what, source=src, item=_item(items, "body"), fix="name one of: " + ", ".join(flexible))
     n_max = max(settings.modes)

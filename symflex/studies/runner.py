@@ -263,11 +263,20 @@ def variant_system(system: System, variant: Variant) -> System:
     return dataclasses.replace(system, bodies=tuple(bodies))
 
 
+# Mode sets by (length, section, bc, n, fem): the evaluation of a study asks for each one many times
+# (every cached run comes back without its mode set), and analytic roots take a fraction of a second.
+_MODESETS: dict[str, ModeSet] = {}
+
+
 def variant_modeset(system: System, variant: Variant) -> ModeSet:
     """The bending mode set of the variant's body."""
     beam = _beam(system, variant.body)
-    return modes_for_bc(beam.length, section_of(beam), variant.bc, variant.n, DeformationKind.BENDING_Y,
-                        fem=beam.modes.fem_elements)
+    section = section_of(beam)
+    key = repr((beam.length, section, variant.bc, variant.n, beam.modes.fem_elements))
+    if key not in _MODESETS:
+        _MODESETS[key] = modes_for_bc(beam.length, section, variant.bc, variant.n, DeformationKind.BENDING_Y,
+                                      fem=beam.modes.fem_elements)
+    return _MODESETS[key]
 
 
 # Derived numeric models within one process, per (model, variant): a study asks for
@@ -399,7 +408,8 @@ class Progress:
 
     def __init__(self, total: int, stream=None, width: int = 30):
         self.total, self.done, self.width = total, 0, width
-        self.stream = sys.stderr if stream is None else stream
+        # by default on a terminal only: in a log or a pipe the bar's carriage returns are noise
+        self.stream = (sys.stderr if sys.stderr.isatty() else None) if stream is None else stream
         self.start = time.perf_counter()
 
     def step(self, label: str = "") -> None:
@@ -443,7 +453,7 @@ def run_all(specs: Sequence[RunSpec], cache: RunCache | None = None, *, jobs: in
         in this process.
     backend : Backend or str
     progress : stream or False
-        Where the progress bar goes (default stderr; ``False`` for none).
+        Where the progress bar goes (default stderr when it is a terminal; ``False`` for none).
     execute_fn : callable, optional
         The run itself (a module-level function for the process backends; default :func:`execute`).
     dask_client : dask.distributed.Client, optional
