@@ -159,3 +159,32 @@ def test_code_fingerprint_is_part_of_the_key(monkeypatch):
     old = s.key()
     monkeypatch.setattr(runner, "code_fingerprint", lambda: "other code")
     assert s.key() != old
+
+
+def test_key_leaves_out_the_study_table_and_where_the_model_was_read():
+    from symflex.model import StudySettings
+
+    s = specs_for(SYSTEM, [Variant("link1", "pinned-free", 2)], SCENARIO)[0]
+    other = dataclasses.replace(s, system=dataclasses.replace(SYSTEM, study=StudySettings(threshold=0.01),
+                                                              source="/elsewhere/model.toml"))
+    assert other.key() == s.key()
+
+
+def test_tangent_is_the_derivative_of_the_material_points():
+    # a rotating, bending beam: the tangent from the section rotations (Psi) against a central
+    # difference of the positions r(x) = R + A (c + Phi eta), both in absolute axes
+    v = Variant("link1", "pinned-free", 3)
+    t = np.linspace(0.0, 1.0, 7)
+    th = 0.4 + 2.0 * t
+    A = np.zeros((t.size, 3, 3))
+    A[:, 0, 0], A[:, 0, 1], A[:, 1, 0], A[:, 1, 1], A[:, 2, 2] = np.cos(th), -np.sin(th), np.sin(th), np.cos(th), 1
+    eta = np.outer(np.sin(3 * t), [2e-2, -5e-3, 1e-3])
+    res = RunResult(v, t, np.zeros((t.size, 3)), A, eta, np.zeros(3), 1.0)
+    for x0 in (0.0, 0.37, 1.0):
+        h = 1e-5
+        xs = np.array([max(x0 - h, 0.0), min(x0 + h, 1.0)])
+        p = res.points(SYSTEM, xs)
+        fd = (p[:, 1] - p[:, 0]) / (xs[1] - xs[0])
+        tan = res.tangent(SYSTEM, x0)
+        unit = lambda a: a / np.linalg.norm(a, axis=1)[:, None]  # noqa: E731
+        assert np.max(np.abs(unit(tan) - unit(fd))) < 1e-4, x0
