@@ -162,10 +162,16 @@ class RunSpec:
         (a number, a joint, an initial value, its ``[simulation]`` settings)
         gives its runs new keys.
         """
-        model = dataclasses.replace(self.system, study=None, source="api")
-        text = json.dumps([CACHE_VERSION, code_fingerprint(), repr(model), repr(self.variant),
+        text = json.dumps([CACHE_VERSION, code_fingerprint(), model_repr(self.system), repr(self.variant),
                            repr(self.scenario)])
         return hashlib.sha256(text.encode()).hexdigest()[:32]
+
+
+def model_repr(system: System) -> str:
+    """``repr`` of the model without its ``[study]`` table and its source (what a run depends on)."""
+    parts = [f"{f.name}={getattr(system, f.name)!r}" for f in dataclasses.fields(system)
+             if f.name not in ("study", "source")]
+    return f"System({', '.join(parts)})"
 
 
 @dataclass(frozen=True)
