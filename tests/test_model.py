@@ -7,7 +7,8 @@ import pytest
 
 from symflex.errors import ModelError
 from symflex.model import (BeamSection, DeformationKind, Driver, FlexibleBeam, Ground, Joint, JointKind,
-                           ModeRequest, RigidBody, SimulationSettings, System, load_model, system_from_dict)
+                           ModeRequest, PublishedTables, RigidBody, SimulationSettings, StudySettings, System,
+                           load_model, system_from_dict)
 
 ROOT = Path(__file__).resolve().parents[1]
 EXAMPLES = ROOT / "examples"
@@ -29,6 +30,13 @@ def test_double_pendulum_file_equals_python():
             Joint("elbow", JointKind.REVOLUTE, "link1", "B", "link2", "A"),
         ),
         simulation=SimulationSettings(t_end=1.0, n_out=501),
+        study=StudySettings(name="double-pendulum", body=("link1",),
+                            sets=("pinned-free", "clamped-free", "pinned-pinned", "free-free"), other="clamped-free",
+                            t_end=1.0, n_out=2001, published=PublishedTables(
+                                label="Heckmann 2010", threshold=2.62, tables=(
+                                    ("A", (21.9, 1.85, 0.56, 0.43, 0.42, 0.42, 0.46)),
+                                    ("B", (21.9, 23.8, 24.3, 24.5, 24.6, 24.6, 24.6)),
+                                    ("C", (21.9, 3.11, 5.24, 5.96, 6.18, 6.28, 6.34))))),
     )
     loaded = load_model(EXAMPLES / "double_pendulum.toml")
     assert loaded == system
@@ -56,6 +64,13 @@ def test_slider_crank_file_equals_python():
         ),
         drivers=(Driver("motor", "crank_pin", 0, "Omega*t"),),
         simulation=SimulationSettings(t_end=0.084, n_out=401),
+        study=StudySettings(name="slider-crank", body=("rod",),
+                            sets=("pinned-pinned", "free-free", "clamped-pinned", "clamped-free", "pinned-free"),
+                            other="free-free", t_end=0.08377580409572781, n_out=2001, angle_rate="Omega",
+                            published=PublishedTables(label="Heckmann 2010", threshold=5.5, tables=(
+                                ("A", (10.5, 10.6, 2.59, 2.59, 1.26, 1.26, 0.87)),
+                                ("B", (10.5, 10.7, 10.7, 10.7, 10.7, 10.7, 10.7)),
+                                ("C", (10.5, 10.7, 3.00, 3.07, 2.05, 2.06, 1.83))))),
     )
     assert load_model(EXAMPLES / "slider_crank.toml") == system
 

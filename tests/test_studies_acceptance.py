@@ -66,8 +66,8 @@ def test_simeon_crank_short(capsys, tmp_path):
         assert rel[1] < rel[0], bc
 
 
-@pytest.mark.slow   # 16 runs, the reference with 12 and 16 modes, 0.1 s each: a few minutes
 def test_simeon_crank_as_the_issue_asks(capsys, tmp_path):
+    """16 runs (the reference with 12 and 16 modes), 0.1 s each: 25 s at load 8, so in the default suite."""
     model = write_crank(tmp_path)
     (doc,) = study_json(capsys, model, "--body", "rod", "--bcs", "pinned-pinned,free-free", "--modes", "1-7",
                         "--t-end", "0.1", "--no-stiffening", "--out", tmp_path / "out")

@@ -15,6 +15,7 @@ resumes; a changed model gives its runs new keys). Writes ``OUT/report.md``,
 from __future__ import annotations
 
 import argparse
+import dataclasses
 import json
 import os
 import sys
@@ -162,23 +163,28 @@ def run(args: argparse.Namespace) -> int:
     values, items = overrides(args)
     studies = []
     for system in models(args.model):
-        settings = StudySettings(**{**_fields(system.study or StudySettings()), **values})
+        settings = dataclasses.replace(system.study or StudySettings(), **values)
         studies += studies_of(system, settings, items=items)
     jobs = args.jobs if args.jobs is not None else (os.cpu_count() or 1)
     if jobs < 1:
         raise StudyError(f"--jobs {jobs} must be at least 1", source=args.model, item="--jobs", fix="give --jobs 1 or more")
     backend, scheduler = _backend(args)
     out = output_folder(Path(args.out))
-    t0 = time.perf_counter()
     try:
-        results = run_studies(studies, out / "cache", jobs=jobs, backend=backend, scheduler=scheduler)
+        return _run_and_report(args, studies, out, jobs, backend, scheduler)
     except KeyboardInterrupt:
+        # every finished run is a whole cache entry (written by a temporary name): say so, resume later
         cache = RunCache(out / "cache")
         keys = {s.key() for st in studies for s in study_specs(st)}
         done = sum(cache.path(k).exists() for k in keys)
         print(f"symflex: study interrupted: {done} of {len(keys)} runs are in {out / 'cache'} "
               "(fix: run the same command again to compute only the rest)", file=sys.stderr)
         return EXIT_INTERRUPTED
+
+
+def _run_and_report(args, studies, out: Path, jobs: int, backend: Backend, scheduler: str | None) -> int:
+    t0 = time.perf_counter()
+    results = run_studies(studies, out / "cache", jobs=jobs, backend=backend, scheduler=scheduler)
     plots = {st.name: write_plots(st, res, out) for st, res in zip(studies, results)}
     elapsed = time.perf_counter() - t0
     where = backend.value + (f" at {dask_address(scheduler)}" if backend is Backend.DASK and dask_address(scheduler)
@@ -195,10 +201,6 @@ def run(args: argparse.Namespace) -> int:
             _print_study(st, r)
         print(f"report: {report} ({elapsed:.1f} s)")
     return 0
-
-
-def _fields(settings: StudySettings) -> dict:
-    return {f: getattr(settings, f) for f in StudySettings.__dataclass_fields__}
 
 
 def _print_study(study, result: dict) -> None:

@@ -10,9 +10,11 @@ chooses) and an *other* one, for :math:`n = 1..n_{max}` modes:
 with :math:`V = \int\int\lVert r_a - r_b\rVert\,dx\,dt` of the absolute
 material-point positions (and the same with the deformations in one common
 frame). Beyond Heckmann's tables, every mode set of ``bcs`` against a converged
-reference (the rule's set with many modes, at two resolutions), as relative
-errors :math:`V/\int\int\lVert u_{ref}\rVert\,dx\,dt`, and the number of modes
-each set needs for the threshold (5 %).
+reference (the rule's set with many modes, at two resolutions; a study whose
+two resolutions differ by more than a tenth of the threshold is refused), as
+relative errors :math:`V/\int\int\lVert u_{ref}\rVert\,dx\,dt`, the number of
+modes each set needs for the threshold (5 %), the sets ranked by it
+(:func:`rank`) and the answer in one sentence (:func:`recommendation`).
 """
 
 from __future__ import annotations
