@@ -291,5 +291,13 @@ def test_findings_and_recommendation_follow_the_numbers():
     errors["pinned-free"]["rel"] = [0.12, 0.06, 0.015]
     text = recommendation(rank(errors, need, "pinned-free"), 0.05, ns)
     assert text.endswith("The rule's set (pinned-free) is not the best: it needs 3 modes, 1 more than pinned-pinned.")
+    # a set that reaches the threshold and leaves it again ranks after one that stays below it
+    errors["clamped-free"]["rel"] = [0.9, 0.03, 0.07]
+    need.update({"clamped-free": 2, "pinned-free": 2})
+    errors["pinned-free"]["rel"] = [0.12, 0.04, 0.015]
+    ranked = rank(errors, need, "pinned-free", 0.05)
+    assert [r["set"] for r in ranked][:3] == ["pinned-pinned", "pinned-free", "clamped-free"]
+    assert ranked[2]["above_again"] == 3 and ranked[1]["above_again"] is None
+    assert "clamped-free 2 (above 5 % again at n=3)" in recommendation(ranked, 0.05, ns)
     text = recommendation(rank(errors, {k: None for k in need}, "pinned-free"), 0.05, ns)
     assert text.startswith("no set reaches 5 % within 3 modes; the closest is pinned-pinned (0.3 % at n=3)")

@@ -217,9 +217,12 @@ def _print_study(study, result: dict) -> None:
               + "  omega1[rad/s]  s/run   (error against the reference, %)")
         for r in ev["ranking"]:
             name = r["set"] + (" (rule)" if r["rule"] else "")
-            need = str(r["modes_needed"]) if r["modes_needed"] else f">{ns[-1]}"
+            need = (str(r["modes_needed"]) + ("*" if r.get("above_again") else "")) if r["modes_needed"] \
+                else f">{ns[-1]}"
             print(f"  {name:<{width}} {need:>6} " + " ".join(f"{_pct(v):>7}" for v in r["rel"])
                   + f"  {r['omega1']:13.4g}  {r['seconds_per_run']:5.2g}")
+        if any(r.get("above_again") for r in ev["ranking"]):
+            print("  * above the threshold again at a larger count: does not converge to the reference")
         for tab, d in ev["tables"].items():
             print(f"  {tab} ({study.other_bc} vs {study.rule_bc}), V [1e-4 m^2 s]: "
                   + " ".join(f"{v / UNIT:.3g}" if v == v else "-" for v in d["V"]))

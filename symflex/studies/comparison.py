@@ -213,7 +213,7 @@ def evaluate(study: ComparisonStudy, results: dict[Variant, RunResult], stiffeni
     for bc, e in errors.items():
         below = [n for n, r in zip(ns, e["rel"]) if r <= study.threshold]
         need[bc] = below[0] if below else None
-    ranking = rank(errors, need, R)
+    ranking = rank(errors, need, R, study.threshold)
 
     def pair_fn(a, b, kind):
         def fn(xx):
@@ -295,20 +295,25 @@ def _check_converged(study: ComparisonStudy, stiffening: bool, rel_check: float,
                      fix=estimate or "give more modes with --reference or [study] reference")
 
 
-def rank(errors: dict, need: dict, rule: str) -> list[dict]:
-    """The mode sets, best first: fewest modes for the threshold, then the error there, then at the largest n.
+def rank(errors: dict, need: dict, rule: str, threshold: float | None = None) -> list[dict]:
+    """The mode sets, best first: fewest modes for the threshold, those that stay below it at every larger
+    count before those that rise above it again, then the error at the count needed, then at the largest n.
 
-    A failed run's error (NaN) never counts as below the threshold.
+    A failed run's error (NaN) never counts as below the threshold. ``above_again`` is the first larger
+    count whose error exceeds the threshold again (a set that does not converge to the reference).
     """
     rows = []
     for bc, e in errors.items():
         n = need[bc]
         at = e["rel"][e["n"].index(n)] if n else None
-        _, last = _last_finite(e["rel"])
-        rows.append({"set": bc, "rule": bc == rule, "modes_needed": n, "rel_at_needed": at,
+        again = None
+        if n and threshold is not None:
+            again = next((m for m, r in zip(e["n"], e["rel"]) if m > n and not r <= threshold), None)
+        rows.append({"set": bc, "rule": bc == rule, "modes_needed": n, "rel_at_needed": at, "above_again": again,
                      "rel": e["rel"], "n": e["n"], "omega1": e["omega1"], "seconds_per_run": e["seconds_per_run"]})
     inf = float("inf")
-    rows.sort(key=lambda r: (r["modes_needed"] or inf, r["rel_at_needed"] if r["rel_at_needed"] is not None else inf,
+    rows.sort(key=lambda r: (r["modes_needed"] or inf, r["above_again"] is not None,
+                             r["rel_at_needed"] if r["rel_at_needed"] is not None else inf,
                              _last_finite(r["rel"])[1] if _last_finite(r["rel"])[0] is not None else inf))
     return rows
 
@@ -332,12 +337,17 @@ def recommendation(ranking: list[dict], threshold: float, ns: list[int]) -> str:
     best = ranking[0]
 
     def needs(r):
-        return str(r["modes_needed"]) if r["modes_needed"] else f"more than {ns[-1]}"
+        if not r["modes_needed"]:
+            return f"more than {ns[-1]}"
+        again = r.get("above_again")
+        return str(r["modes_needed"]) + (f" (above {thr} again at n={again})" if again else "")
 
     others = ", ".join(f"{r['set']} {needs(r)}" for r in ranking[1:])
     if best["modes_needed"]:
         n = best["modes_needed"]
         text = f"{best['set']} with {n} mode{'' if n == 1 else 's'} reaches {thr} ({_pct(best['rel_at_needed'])})"
+        if best.get("above_again"):
+            text += f" but is above it again at n={best['above_again']}"
         if others:
             text += f"; {ranking[1]['set']} needs {needs(ranking[1])}" + (
                 "".join(f", {r['set']} {needs(r)}" for r in ranking[2:]))

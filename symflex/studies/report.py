@@ -92,6 +92,8 @@ def _ranking_lines(study, ev: dict) -> list[str]:
     for i, r in enumerate(ev["ranking"], 1):
         mark = " (rule)" if r["rule"] else ""
         need = r["modes_needed"] or f"not within {ns[-1]}"
+        if r.get("above_again"):
+            need = f"{need} (above again at {r['above_again']})"
         lines.append(f"| {i} | {r['set']}{mark} | {need} | " + " | ".join(_pct(v) for v in r["rel"])
                      + f" | {r['omega1']:.4g} | {r['seconds_per_run']:.2g} |")
     return lines
@@ -129,7 +131,8 @@ def markdown(study, result: dict, plots: dict[str, str]) -> str:
         ev = result[key]
         word = "with" if key == "stiffened" else "without"
         lines += [f"### The answer ({word} geometric stiffening)", "", f"**{ev['recommendation']}**", "",
-                  "Ranked: fewest modes for the threshold first, then the error there; relative error of the "
+                  "Ranked: fewest modes for the threshold first (a set whose error rises above it again at a "
+                  "larger count after one that stays below), then the error there; relative error of the "
                   "absolute points against the reference in %, first elastic frequency of the set, mean "
                   "seconds (derivation and simulation) per run.", ""] + _ranking_lines(study, ev) + [
                   "", f"Judged against a reference computed with the rule's own set, itself "
