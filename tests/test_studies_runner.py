@@ -143,7 +143,9 @@ def test_slider_crank_mode_counts_start_from_the_same_motion():
     # and the rule's set with 1 and 3 modes gives nearly the same mid-point deflection.
     from symflex.studies.comparison import _series
     from symflex.studies.heckmann2010 import slider_crank
-    st = slider_crank()
+    from symflex.studies.sets import StudyWarning
+    with pytest.warns(StudyWarning, match="clamped-pinned is statically indeterminate"):
+        st = slider_crank()     # its [study] table names the indeterminate set, as Heckmann's report does
     sc = Scenario(t_end=0.02, n_out=81)
     res = {n: runner.execute(runner.RunSpec(st.system, Variant("rod", "pinned-pinned", n), sc)) for n in (1, 3)}
     for r in res.values():
