@@ -151,6 +151,7 @@ def output_folder(out: Path) -> Path:
 
 
 def _backend(args: argparse.Namespace) -> tuple[Backend, str | None]:
+    """The backend (``--scheduler`` implies Dask) and the scheduler address given, if any."""
     if args.scheduler is not None and args.backend not in (None, "dask"):
         raise StudyError(f"--scheduler submits to Dask, not to the {args.backend} backend", source=args.model,
                          item="--scheduler",
@@ -160,6 +161,7 @@ def _backend(args: argparse.Namespace) -> tuple[Backend, str | None]:
 
 
 def run(args: argparse.Namespace) -> int:
+    """Plan every study (all checks before the output folder is made), run, evaluate, report."""
     values, items = overrides(args)
     studies = []
     for system in models(args.model):
@@ -167,7 +169,8 @@ def run(args: argparse.Namespace) -> int:
         studies += studies_of(system, settings, items=items)
     jobs = args.jobs if args.jobs is not None else (os.cpu_count() or 1)
     if jobs < 1:
-        raise StudyError(f"--jobs {jobs} must be at least 1", source=args.model, item="--jobs", fix="give --jobs 1 or more")
+        raise StudyError(f"--jobs {jobs} must be at least 1", source=args.model, item="--jobs",
+                         fix="give --jobs 1 or more")
     backend, scheduler = _backend(args)
     out = output_folder(Path(args.out))
     try:
@@ -183,6 +186,7 @@ def run(args: argparse.Namespace) -> int:
 
 
 def _run_and_report(args, studies, out: Path, jobs: int, backend: Backend, scheduler: str | None) -> int:
+    """Run (or resume) the studies' runs in one pool, then write the plots, JSON, CSV and report."""
     t0 = time.perf_counter()
     results = run_studies(studies, out / "cache", jobs=jobs, backend=backend, scheduler=scheduler)
     plots = {st.name: write_plots(st, res, out) for st, res in zip(studies, results)}
