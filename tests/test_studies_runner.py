@@ -116,7 +116,7 @@ def test_small_study_tables_layout(small_study):
     assert ev["tables"]["A"]["V"][1] != ev["tables"]["B"]["V"][1]
     ref = ev["reference"]
     assert ref["n"] == 3 and ref["check_n"] == 4 and ref["rel_check"] < 0.05
-    assert set(ev["modes_for_5pct"]) == {"pinned-free", "clamped-free"}
+    assert set(ev["modes_needed"]) == {"pinned-free", "clamped-free"}
     assert ev["errors"]["pinned-free"]["omega1"] > 0
     assert res["runs"]["computed"] == res["runs"]["total"] == 6
 
@@ -143,7 +143,9 @@ def test_slider_crank_mode_counts_start_from_the_same_motion():
     # and the rule's set with 1 and 3 modes gives nearly the same mid-point deflection.
     from symflex.studies.comparison import _series
     from symflex.studies.heckmann2010 import slider_crank
-    st = slider_crank()
+    from symflex.studies.sets import StudyWarning
+    with pytest.warns(StudyWarning, match="clamped-pinned is statically indeterminate"):
+        st = slider_crank()     # its [study] table names the indeterminate set, as Heckmann's report does
     sc = Scenario(t_end=0.02, n_out=81)
     res = {n: runner.execute(runner.RunSpec(st.system, Variant("rod", "pinned-pinned", n), sc)) for n in (1, 3)}
     for r in res.values():
@@ -159,3 +161,32 @@ def test_code_fingerprint_is_part_of_the_key(monkeypatch):
     old = s.key()
     monkeypatch.setattr(runner, "code_fingerprint", lambda: "other code")
     assert s.key() != old
+
+
+def test_key_leaves_out_the_study_table_and_where_the_model_was_read():
+    from symflex.model import StudySettings
+
+    s = specs_for(SYSTEM, [Variant("link1", "pinned-free", 2)], SCENARIO)[0]
+    other = dataclasses.replace(s, system=dataclasses.replace(SYSTEM, study=StudySettings(threshold=0.01),
+                                                              source="/elsewhere/model.toml"))
+    assert other.key() == s.key()
+
+
+def test_tangent_is_the_derivative_of_the_material_points():
+    # a rotating, bending beam: the tangent from the section rotations (Psi) against a central
+    # difference of the positions r(x) = R + A (c + Phi eta), both in absolute axes
+    v = Variant("link1", "pinned-free", 3)
+    t = np.linspace(0.0, 1.0, 7)
+    th = 0.4 + 2.0 * t
+    A = np.zeros((t.size, 3, 3))
+    A[:, 0, 0], A[:, 0, 1], A[:, 1, 0], A[:, 1, 1], A[:, 2, 2] = np.cos(th), -np.sin(th), np.sin(th), np.cos(th), 1
+    eta = np.outer(np.sin(3 * t), [2e-2, -5e-3, 1e-3])
+    res = RunResult(v, t, np.zeros((t.size, 3)), A, eta, np.zeros(3), 1.0)
+    for x0 in (0.0, 0.37, 1.0):
+        h = 1e-5
+        xs = np.array([max(x0 - h, 0.0), min(x0 + h, 1.0)])
+        p = res.points(SYSTEM, xs)
+        fd = (p[:, 1] - p[:, 0]) / (xs[1] - xs[0])
+        tan = res.tangent(SYSTEM, x0)
+        unit = lambda a: a / np.linalg.norm(a, axis=1)[:, None]  # noqa: E731
+        assert np.max(np.abs(unit(tan) - unit(fd))) < 1e-4, x0
