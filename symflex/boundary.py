@@ -80,14 +80,15 @@ import numpy as np
 
 from symflex.errors import ModeError, ModelError, SymflexWarning
 from symflex.flex.enums import AxialBC, BendingBC, ReferenceFrame
-from symflex.model.elements import FlexibleBeam, Joint
+from symflex.flex.structure import FEStructure, _Master, point_nodes, read_structure, rigid_analysis
+from symflex.model.elements import FE_COMPONENTS, FEBody, FlexibleBeam, Joint
 from symflex.model.kinds import DeformationKind
 from symflex.model.system import System
 from symflex.topology import Topology, analyse
 from symflex.planar import check_declared_planar
 
 __all__ = ["AxialBC", "BendingBC", "BodyBoundary", "BoundaryChoice", "BoundaryWarning", "EndCondition",
-           "ReferenceFrame", "Rule", "choose", "parse_bc"]
+           "FEBoundary", "InterfaceCondition", "ReferenceFrame", "Rule", "choose", "parse_bc"]
 
 _TOL = 1e-9
 _RIGID_MODES = {DeformationKind.AXIAL: 1, DeformationKind.BENDING_Y: 2, DeformationKind.BENDING_Z: 2,
@@ -246,20 +247,104 @@ class BodyBoundary:
 
 
 @dataclass(frozen=True)
+class InterfaceCondition:
+    """The condition at one point (interface) of an FE body: the master directions its modes hold.
+
+    Parameters
+    ----------
+    point : str
+    joint : str or None
+        The joint(s) at the point, names joined by ``+``.
+    held : tuple of 6-tuples
+        Orthonormal rows :math:`C` acting on the master motion :math:`(u, \\theta)` in body axes:
+        the modes meet :math:`C (\\Phi_m, \\Psi_m) = 0` there.
+    labels : tuple of str
+        The held directions by name (``ux`` ... ``rz``, body axes; only the
+        in-plane ones for a planar structure), or a description of oblique ones.
+    reason : str
+    overridden : bool
+    rule : Rule
+    position : 3-tuple
+        The master point (the node set's centroid) in the body frame.
+    nodes : tuple of int
+        The structure's nodes tied to it.
+    """
+
+    point: str
+    joint: str | None
+    held: tuple[tuple[float, ...], ...]
+    labels: tuple[str, ...]
+    reason: str
+    overridden: bool = False
+    rule: Rule = Rule.NO_JOINT
+    position: tuple[float, float, float] = (0.0, 0.0, 0.0)
+    nodes: tuple[int, ...] = ()
+
+    @property
+    def rows(self) -> np.ndarray:
+        """The held rows as a (k, 6) array."""
+        return np.asarray(self.held, dtype=float).reshape(-1, 6)
+
+    @property
+    def bc(self) -> str:
+        """The conditions in one word: ``free``, ``held ux, uy`` ..."""
+        return "free" if not self.labels else "held " + ", ".join(self.labels)
+
+
+@dataclass(frozen=True)
+class FEBoundary:
+    """The chosen interface conditions of one FE body.
+
+    Parameters
+    ----------
+    body : str
+    interfaces : tuple of InterfaceCondition
+        One per point, in point order.
+    frame : ReferenceFrame
+        The frame the conditions imply (:func:`symflex.flex.structure.rigid_analysis`):
+        Buckens without conditions, tangent at an interface that holds every
+        rigid motion, chord for conditions at several interfaces that hold them
+        all together, partial Buckens when rigid modes are left.
+    rigid_modes : int
+        Rigid-body modes the conditions leave (the mechanism's motion of the body).
+    structure : str
+        The structure file.
+    planar : bool
+        The structure has only in-plane DOF.
+    warnings : tuple of str
+    """
+
+    body: str
+    interfaces: tuple[InterfaceCondition, ...]
+    frame: ReferenceFrame
+    rigid_modes: int
+    structure: str
+    planar: bool = False
+    warnings: tuple[str, ...] = ()
+
+    def at(self, point: str) -> InterfaceCondition:
+        """The condition at ``point``."""
+        for c in self.interfaces:
+            if c.point == point:
+                return c
+        raise KeyError(point)
+
+
+@dataclass(frozen=True)
 class BoundaryChoice:
     """Conditions of all flexible bodies of a system.
 
     Parameters
     ----------
     topology : Topology
-    bodies : tuple of BodyBoundary
-        One per flexible body, model order.
+    bodies : tuple of BodyBoundary or FEBoundary
+        One per flexible body (beams and FE bodies), model order.
     """
 
     topology: Topology
-    bodies: tuple[BodyBoundary, ...]
+    bodies: tuple[BodyBoundary | FEBoundary, ...]
 
-    def body(self, name: str) -> BodyBoundary:
+    def body(self, name: str) -> "BodyBoundary | FEBoundary":
         """The conditions of the flexible body ``name``."""
         for b in self.bodies:
             if b.body == name:
@@ -304,8 +389,9 @@ def choose(system: System, topology: Topology | None = None, *, kinds: Iterable[
     """
     topology = analyse(system) if topology is None else topology
     check_declared_planar(system, topology)
-    chosen = tuple(_body_boundary(system, topology, body, None if kinds is None else tuple(kinds))
-                   for body in system.flexible_bodies)
+    chosen = tuple(_fe_boundary(system, topology, body) if isinstance(body, FEBody) else
+                   _body_boundary(system, topology, body, None if kinds is None else tuple(kinds))
+                   for body in system.elastic_bodies)
     for b in chosen:
         for text in b.warnings:
             warnings.warn(text, BoundaryWarning, stacklevel=2)
@@ -557,3 +643,158 @@ def _frame(kind: DeformationKind, row: list[EndCondition], length: float) -> Ref
     if np.linalg.matrix_rank(c) == 1:
         return ReferenceFrame.PARTIAL_BUCKENS
     return ReferenceFrame.NONE
+
+
+# --------------------------------------------------------------------- FE bodies
+def fe_structure(system: System, body: FEBody) -> FEStructure:
+    """The structure of an FE body, read and checked once per file (errors name the structure file)."""
+    return read_structure(body.structure)
+
+
+def _fe_boundary(system: System, topology: Topology, body: FEBody) -> FEBoundary:
+    """The rule at an FE body's interfaces.
+
+    At each point the counted joints (root-side in a tree, every loop joint)
+    hold the master directions they constrain, mapped into the body frame by
+    the joint frame; the other joints and points without a joint are free.
+    """
+    st = fe_structure(system, body)
+    item = f"bodies.{body.name}"
+    overrides = dict(body.modes.overrides)
+    role = topology.role(body.name)
+    conditions, masters, notes = [], {}, []
+    changed = False
+    for point, spec in body.points:
+        try:
+            nodes = point_nodes(st, spec, f"{item}.points.{point}")
+        except ModeError as err:
+            raise ModelError(f"{err.message} (structure {st.source})", source=system.source, item=err.item,
+                             fix=err.fix) from None
+        position = st.coords[[st.node_index(i) for i in nodes]].mean(axis=0)
+        joints = [j for j in system.joints_of(body.name) if _point_on(j, body.name) == point]
+        cond = _fe_rule(role, body, point, joints, st.planar)
+        if point in overrides:
+            cond, differs = _fe_overridden(cond, overrides[point], body.name, st.planar, notes)
+            changed |= differs
+        cond = InterfaceCondition(cond.point, cond.joint, cond.held, cond.labels, cond.reason, cond.overridden,
+                                  cond.rule, tuple(float(v) for v in position), nodes)
+        conditions.append(cond)
+        masters[point] = _Master(position, cond.rows, ())
+    ra = rigid_analysis(st, masters)
+    if changed:
+        notes.extend(_fe_indeterminate(body.name, ra, conditions, st.planar))
+    return FEBoundary(body.name, tuple(conditions), ra.frame, ra.n_rigid, st.source, st.planar, tuple(notes))
+
+
+def _fe_rule(role, body: FEBody, point: str, joints: list[Joint], planar: bool) -> InterfaceCondition:
+    """The rule's condition at one point of an FE body (see :func:`_fe_boundary`)."""
+    label = "+".join(j.name for j in joints) or None
+    if not joints:
+        return InterfaceCondition(point, None, (), (), f"no joint at point {point!r} -> free", rule=Rule.NO_JOINT)
+    rules = [(_joint_rule(role, j), j) for j in joints]
+    active = [(r, j) for r, j in rules if r.counts_dof]
+    if not active:
+        r, _ = rules[0]
+        why = ("leads toward the leaves; the body's kinematics do not rely on what lies beyond"
+               if r is Rule.LEAF_JOINT else "leads to a branch off the loop")
+        names = ", ".join(f"{jj.name!r} (to {_other(jj, body.name)!r})" for _, jj in rules)
+        return InterfaceCondition(point, label, (), (), f"{r.proposal}: joint {names} {why} -> free", rule=r)
+    rows = []
+    words = []
+    for r, j in active:
+        frame = j.frame(on_child=(j.child == body.name))
+        held_t = [a for a in range(3) if a not in j.kind.free_translations]
+        held_r = [a for a in range(3) if a not in j.kind.free_rotations]
+        rows += [np.concatenate([frame[:, a], np.zeros(3)]) for a in held_t]
+        rows += [np.concatenate([np.zeros(3), frame[:, a]]) for a in held_r]
+        held_names = [f"t{'xyz'[a]}" for a in held_t] + [f"r{'xyz'[a]}" for a in held_r]
+        free_names = [c.label for c in j.kind.coordinates]
+        text = f"{_ROLE_WORDS[r]} joint {j.name!r} ({j.kind.value})"
+        parts = []
+        if held_names:
+            parts.append("holds " + ", ".join(held_names))
+        if free_names:
+            parts.append("frees " + ", ".join(free_names))
+        words.append(f"{text} {' and '.join(parts)} (joint axes)")
+    held = _row_basis(np.array(rows))
+    labels = _held_labels(held, planar)
+    proposal = "Proposal II" if any(r is Rule.LOOP_JOINT for r, _ in active) else "Proposal I"
+    reason = f"{proposal}: {' and '.join(words)} -> {'held ' + ', '.join(labels) if labels else 'free'}"
+    others = [j for r, j in rules if not r.counts_dof]
+    if others:
+        reason += " (" + ", ".join(repr(j.name) for j in others) + " at the same point give no condition)"
+    rule = Rule.LOOP_JOINT if proposal == "Proposal II" else Rule.ROOT_JOINT
+    return InterfaceCondition(point, label, tuple(tuple(float(v) for v in row) for row in held), labels, reason,
+                              rule=rule)
+
+
+def _row_basis(rows: np.ndarray) -> np.ndarray:
+    """Orthonormal basis of the span of ``rows`` (k x 6), axis-aligned rows kept as they are."""
+    if rows.size == 0:
+        return np.zeros((0, 6))
+    units = [np.eye(6)[i] for i in range(6) if _in_row_span(rows, np.eye(6)[i]) is True]
+    u, s, vh = np.linalg.svd(rows, full_matrices=False)
+    rank = int(np.sum(s > 1e-9 * max(s.max(), 1.0)))
+    if len(units) == rank:
+        return np.array(units).reshape(-1, 6)
+    return vh[:rank]
+
+
+def _in_row_span(rows: np.ndarray, e: np.ndarray) -> bool | None:
+    """True if ``e`` lies in the span of ``rows``, False if orthogonal to it, None if oblique."""
+    if rows.size == 0:
+        return False
+    u, s, vh = np.linalg.svd(rows, full_matrices=False)
+    basis = vh[s > 1e-9 * max(s.max(), 1.0)]
+    share = float(np.linalg.norm(basis @ e))
+    return True if share > 1 - 1e-6 else False if share < 1e-6 else None
+
+
+_PLANAR_LABELS = ("ux", "uy", "rz")
+
+
+def _held_labels(held: np.ndarray, planar: bool) -> tuple[str, ...]:
+    """Names of the held directions: body-axis components, or oblique rows counted."""
+    states = [_in_row_span(held, np.eye(6)[i]) for i in range(6)]
+    names = [FE_COMPONENTS[i] for i in range(6) if states[i] is True]
+    if planar:
+        names = [n for n in names if n in _PLANAR_LABELS]
+    if any(s is None for s in states):
+        names.append(f"{held.shape[0] - sum(1 for s in states if s is True)} oblique directions")
+    return tuple(names)
+
+
+def _fe_overridden(rule_cond: InterfaceCondition, comps: tuple[str, ...], body: str, planar: bool,
+                   notes: list[str]) -> tuple[InterfaceCondition, bool]:
+    """The override's condition at a point, with a note when it differs from the rule's."""
+    rows = np.array([np.eye(6)[FE_COMPONENTS.index(c)] for c in comps]).reshape(-1, 6)
+    labels = _held_labels(rows, planar)
+    rule_set, new_set = set(rule_cond.labels), set(labels)
+    differs = rule_set != new_set
+    if differs:
+        added = [c for c in labels if c not in rule_set]
+        dropped = [c for c in rule_cond.labels if c not in new_set]
+        why = []
+        if added:
+            why.append(f"it holds {', '.join(added)} where the joint transmits no reaction, so the modes cannot "
+                       "show the motion the joint allows there and more of them are needed")
+        if dropped:
+            why.append(f"it frees {', '.join(dropped)} where the joint holds the body, so the constraint reaction "
+                       "must be built from many shapes")
+        notes.append(f"body {body!r} point {rule_cond.point!r}: override {'held ' + ', '.join(labels) if labels else 'free'}"
+                     f" contradicts the rule ({rule_cond.bc}: {rule_cond.reason}); " + "; ".join(why))
+    word = "held " + ", ".join(labels) if labels else "free"
+    return InterfaceCondition(rule_cond.point, rule_cond.joint, tuple(tuple(float(v) for v in r) for r in rows),
+                              labels, f"override: {word} (the rule gives {rule_cond.bc}: {rule_cond.reason})",
+                              True, Rule.OVERRIDE), differs
+
+
+def _fe_indeterminate(body: str, ra, conditions: list[InterfaceCondition], planar: bool) -> list[str]:
+    """A note when the conditions are more than the rigid motions need (statically indeterminate)."""
+    held = sum(len([n for n in c.labels if "oblique" not in n]) for c in conditions)
+    removed = ra.present.shape[1] - ra.n_rigid
+    if held <= removed:
+        return []
+    return [f"body {body!r}: with the overrides the modes carry {held} interface conditions where {removed} remove "
+            "the rigid-body motions; the body is statically indeterminate with respect to its joints, its modes are "
+            "stiffer than the structure in the mechanism and converge more slowly"]

@@ -25,9 +25,9 @@ from symflex.boundary import BoundaryChoice, choose
 from symflex.eom.derive import DeriveOptions, EquationsOfMotion, derive
 from symflex.errors import ModelError
 from symflex.flex.invariants import BodyData
-from symflex.model import FlexibleBeam, System
+from symflex.model import FEBody, FlexibleBeam, System
 from symflex.numeric.model import CasadiModel, casadi_model
-from symflex.pipeline import beam_body_data, beam_mode_sets, anchor_of
+from symflex.pipeline import elastic_body_data
 from symflex.topology import Topology, analyse
 
 __all__ = ["Built", "build", "with_modes"]
@@ -65,7 +65,7 @@ class Built:
 
 
 def with_modes(system: System, n: int | None) -> System:
-    """``system`` with every requested deformation kind of every beam set to ``n`` modes.
+    """``system`` with every requested deformation kind of every beam, and every FE body, set to ``n`` modes.
 
     ``None`` leaves the counts as they are.
 
@@ -84,6 +84,8 @@ def with_modes(system: System, n: int | None) -> System:
         if isinstance(b, FlexibleBeam):
             counts = tuple((kind, int(n)) for kind, _ in b.modes.counts)
             b = dataclasses.replace(b, modes=dataclasses.replace(b.modes, counts=counts))
+        elif isinstance(b, FEBody):
+            b = dataclasses.replace(b, modes=dataclasses.replace(b.modes, count=int(n)))
         bodies.append(b)
     return dataclasses.replace(system, bodies=tuple(bodies))
 
@@ -103,8 +105,9 @@ def build(system: System, *, modes: int | None = None, samples: int = 0,
     modes : int, optional
         Modes per requested deformation kind of every beam (overrides the model).
     samples : int
-        Equally spaced material points per flexible body whose absolute
-        positions become outputs ``"<body>.r"`` (0: none).
+        Equally spaced material points along every beam whose absolute
+        positions become outputs ``"<body>.r"`` (0: none); FE bodies are
+        sampled at their named points (``[outputs] points``).
     bodies : mapping of str to BodyData, optional
         Data of the flexible bodies (default: by the rule's mode sets).
     options : DeriveOptions
@@ -130,9 +133,8 @@ def build(system: System, *, modes: int | None = None, samples: int = 0,
     topology = analyse(system)
     choice = None
     if bodies is None:
-        choice = choose(system, topology) if system.flexible_bodies else None
-        bodies = {b.name: beam_body_data(b, beam_mode_sets(b, choice), anchor=anchor_of(b, system, topology))
-                  for b in system.flexible_bodies}
+        choice = choose(system, topology) if system.elastic_bodies else None
+        bodies = {b.name: elastic_body_data(system, b, choice, topology) for b in system.elastic_bodies}
     bodies = dict(bodies)
     prepared = time.perf_counter()
     eom = derive(system, bodies, options=options, topology=topology)
@@ -140,7 +142,9 @@ def build(system: System, *, modes: int | None = None, samples: int = 0,
     points = {}
     for body, data in bodies.items():
         if samples and body in eom.eta_slices:
-            points[body] = data.shape_samples(np.linspace(0.0, system.body(body).length, int(samples)))
+            sample = data.axis_samples(int(samples))
+            if sample is not None:
+                points[body] = sample
     model = casadi_model(eom, name=name, samples=points or None)
     return Built(system, topology, choice, bodies, eom, model,
                  {"bodies": prepared - start, "derive": derived - prepared, "convert": time.perf_counter() - derived})

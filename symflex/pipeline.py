@@ -3,8 +3,8 @@ r"""The pre-processing chain of a system's bodies, by the rule.
 System -> Topology -> BoundaryChoice -> ModeSet per deformation kind ->
 :class:`~symflex.flex.invariants.BodyData` of every body, which
 :func:`symflex.eom.derive` consumes: one function per body kind
-(:func:`rigid_body_data`, :func:`beam_body_data`), :func:`body_data` for
-all bodies of a system.
+(:func:`rigid_body_data`, :func:`beam_body_data`, :func:`fe_body_data`),
+:func:`body_data` for all bodies of a system.
 
 For a beam with the elastic fields :math:`\Phi(x)` of all its mode sets side
 by side, the mass moments are computed by
@@ -29,13 +29,14 @@ from dataclasses import replace
 
 import numpy as np
 
-from symflex.boundary import BoundaryChoice, choose
+from symflex.boundary import BoundaryChoice, FEBoundary, choose, fe_structure
 from symflex.flex.analytic import gauss_panels
 from symflex.flex.invariants import BodyData, NodeShapes, beam_fields, invariants_from_beam, modal_damping
 from symflex.flex.modes import ModeSet, modes_for_bc
 from symflex.flex.section import Section
 from symflex.flex.stiffening import stiffening_invariants
-from symflex.model import DeformationKind, FlexibleBeam, Ground, RigidBody, System
+from symflex.flex.structure import Interface, StructureModes, invariants_from_structure, structure_modes
+from symflex.model import DeformationKind, FEBody, FlexibleBeam, Ground, RigidBody, System
 from symflex.topology import Topology, analyse
 
 
@@ -139,13 +140,54 @@ def anchor_of(beam: FlexibleBeam, system: System, topology: Topology) -> float:
     return 0.0
 
 
+def fe_modes(system: System, body: FEBody, boundary: FEBoundary) -> StructureModes:
+    """Ritz vectors of an FE body with the interface conditions of ``boundary`` (the rule's).
+
+    Every point is an interface: its nodes are tied to the master at their
+    centroid; the held rows of its condition are eliminated. The vectors are
+    checked against the frame the conditions imply
+    (:meth:`~symflex.flex.structure.StructureModes.verify_frame`).
+    """
+    st = fe_structure(system, body)
+    interfaces = [Interface(c.point, c.nodes, c.position, held=c.held) for c in boundary.interfaces]
+    sm = structure_modes(st, interfaces, body.modes.count)
+    sm.verify_frame()
+    return sm
+
+
+def fe_body_data(system: System, body: FEBody, boundary: FEBoundary) -> BodyData:
+    r"""Body data of an FE body in the structure's frame (:func:`symflex.flex.structure.invariants_from_structure`).
+
+    The undeformed body mass matrix :math:`[R, \Phi]^T M [R, \Phi]` is exact;
+    round-off of exact zeros (in-plane modes, held interface directions) is
+    made exact zeros, as for beams.
+    """
+    sm = fe_modes(system, body, boundary)
+    inv = invariants_from_structure(sm, damping_ratio=body.modes.damping_ratio)
+    if not inv.n:
+        return replace(inv, J_rot=None, frame="rigid")
+    phi_scale = max(float(np.abs(sm.vectors).max(initial=0.0)), 1e-300)
+    nodes = {name: NodeShapes(node.c, _clean(node.Phi, phi_scale), _clean(node.Psi, phi_scale))
+             for name, node in inv.nodes.items()}
+    J_rot = _clean(inv.J_rot, max(np.abs(inv.J_rot).max(), np.abs(inv.P).max()))
+    return replace(inv, F=_clean(inv.F, np.abs(inv.F).max()), P=_clean(inv.P, np.abs(inv.P).max()),
+                   J_rot=J_rot if np.abs(J_rot).max(initial=0.0) > 0 else None,
+                   De=_clean(inv.De, np.abs(inv.De).max(initial=0.0)), nodes=nodes)
+
+
+def elastic_body_data(system: System, body, choice: BoundaryChoice, topology: Topology) -> BodyData:
+    """Body data of one beam or FE body with the conditions of ``choice``."""
+    if isinstance(body, FEBody):
+        return fe_body_data(system, body, choice.body(body.name))
+    return beam_body_data(body, beam_mode_sets(body, choice), anchor=anchor_of(body, system, topology))
+
+
 def flexible_invariants(system: System, topology: Topology | None = None,
                         choice: BoundaryChoice | None = None) -> dict[str, BodyData]:
-    """Body data of every flexible body with the mode sets the rule chooses."""
+    """Body data of every flexible body (beams and FE bodies) with the modes the rule chooses."""
     topology = topology or analyse(system)
     choice = choice or choose(system, topology)
-    return {b.name: beam_body_data(b, beam_mode_sets(b, choice), anchor=anchor_of(b, system, topology))
-            for b in system.flexible_bodies}
+    return {b.name: elastic_body_data(system, b, choice, topology) for b in system.elastic_bodies}
 
 
 def body_data(system: System, flexible: dict[str, BodyData] | None = None,
@@ -153,7 +195,7 @@ def body_data(system: System, flexible: dict[str, BodyData] | None = None,
     """Body data of every body but the ground: rigid ones from their data, flexible ones as given
     (``flexible``) or by the rule (:func:`flexible_invariants`)."""
     if flexible is None:
-        flexible = flexible_invariants(system, topology) if system.flexible_bodies else {}
+        flexible = flexible_invariants(system, topology) if system.elastic_bodies else {}
     out = {}
     for b in system.bodies:
         if isinstance(b, Ground):

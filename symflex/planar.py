@@ -29,7 +29,8 @@ import numpy as np
 import sympy
 
 from symflex.errors import ModelError
-from symflex.model import FlexibleBeam, Ground
+from symflex.flex.structure import read_structure
+from symflex.model import FEBody, FlexibleBeam, Ground
 from symflex.model.expressions import parse_expression
 from symflex.model.kinds import DeformationKind
 from symflex.model.system import System
@@ -82,6 +83,14 @@ def planar_conflicts(system: System, topology: Topology) -> list[tuple[str, str]
             for kind in (DeformationKind.BENDING_Z, DeformationKind.TORSION):
                 if body.modes.count(kind):
                     out.append((f"{item}.modes.{kind.value}", f"{kind.value} modes deform the beam out of its plane"))
+        if isinstance(body, FEBody):
+            if body.name in R and not _parallel(R[body.name] @ _Z, _Z):
+                out.append((item, "the structure's x-y plane is not the world x-y plane"))
+            st = read_structure(body.structure)
+            if not st.planar and body.modes.count:
+                extra = sorted(set(st.components) - {0, 1, 5})
+                out.append((f"{item}.structure", "the FE structure has out-of-plane DOF ("
+                            + ", ".join(("ux", "uy", "uz", "rx", "ry", "rz")[c] for c in extra) + ")"))
     if abs(system.gravity[2]) > 0:
         out.append(("gravity", f"gravity has a z component ({system.gravity[2]:g})"))
     names = {n: sympy.Symbol(n, real=True) for n, _ in system.parameters}

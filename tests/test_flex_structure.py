@@ -74,7 +74,10 @@ def test_free_structure_buckens_and_invariants(tmp_path):
     m = SEC.rhoA * L
     assert inv.mass == pytest.approx(m, rel=1e-12)
     np.testing.assert_allclose(inv.F[:, 0], [m * L / 2, 0, 0], rtol=1e-12, atol=1e-12)
-    assert inv.P[0, 0, 0, 0] == pytest.approx(m * L**2 / 3, rel=5e-3)   # lumped: O(h^2)
+    # the inertia about the root comes from M and the rigid fields: exact for the consistent mass
+    # (rod m L^2 / 3 about y and z, the sections' polar inertia rhoIp L about x)
+    np.testing.assert_allclose(inv.inertia_origin, np.diag([SEC.rhoIp * L, m * L**2 / 3, m * L**2 / 3]),
+                               rtol=1e-12, atol=1e-12 * m * L**2)
     np.testing.assert_allclose(inv.Me, np.eye(4), atol=1e-10)
     # single-node interfaces do not stiffen: free-free beam modes
     ff = modes_for_bc(L, SEC, "free-free", 1, fem=NE).omega[0]

@@ -7,6 +7,11 @@ reference frame it implies. ``--json`` prints one JSON document instead::
     {"model": ..., "source": ..., "tree": [...], "cut_joints": [...], "loops": [...],
      "branches": [...], "bodies": [{"name": ..., "ends": [{"point", "x", "joint", "kind", "bc",
      "reason", "overridden", "rule"}], "frame": {kind: frame}, "warnings": [...]}]}
+
+An FE body's entry has ``"type": "fe"``, ``"structure"``, ``"frame"`` (one
+word), ``"rigid_modes"`` and ``"interfaces"``: per point ``{"point",
+"position", "nodes", "joint", "held", "bc", "reason", "overridden", "rule"}``
+with ``held`` the master directions (body axes) its modes hold.
 """
 
 from __future__ import annotations
@@ -15,7 +20,7 @@ import argparse
 import json
 import warnings
 
-from symflex.boundary import BoundaryChoice, BoundaryWarning, choose
+from symflex.boundary import BoundaryChoice, BoundaryWarning, FEBoundary, choose
 from symflex.model import DeformationKind, load_model
 from symflex.topology import Topology, analyse
 
@@ -53,14 +58,37 @@ def as_dict(choice: BoundaryChoice) -> dict:
         "loops": [{"cut_joint": lp.cut_joint, "joints": list(lp.joints), "bodies": list(lp.bodies)}
                   for lp in topo.loops],
         "branches": [{"body": r.body, "branch_of": r.branch_of} for r in topo.roles if r.is_branch],
-        "bodies": [{
+        "bodies": [fe_dict(b) if isinstance(b, FEBoundary) else {
             "name": b.body,
+            "type": "beam",
             "ends": [{"point": e.point, "x": e.x, "joint": e.joint, "kind": e.kind.value, "bc": e.bc.value,
                       "reason": e.reason, "overridden": e.overridden, "rule": e.rule.value} for e in b.ends],
             "frame": {k.value: f.value for k, f in b.frames},
             "warnings": list(b.warnings),
         } for b in choice.bodies],
     }
+
+
+def fe_dict(b: FEBoundary) -> dict:
+    """The JSON entry of an FE body's interface conditions."""
+    return {"name": b.body, "type": "fe", "structure": b.structure, "planar": b.planar, "frame": b.frame.value,
+            "rigid_modes": b.rigid_modes,
+            "interfaces": [{"point": c.point, "position": list(c.position), "nodes": list(c.nodes)[:20],
+                            "n_nodes": len(c.nodes), "joint": c.joint, "held": list(c.labels), "bc": c.bc,
+                            "reason": c.reason, "overridden": c.overridden, "rule": c.rule.value}
+                           for c in b.interfaces],
+            "warnings": list(b.warnings)}
+
+
+def fe_lines(b: FEBoundary) -> list[str]:
+    """Readable rows of an FE body's interface conditions."""
+    lines = [f"  {b.body} (FE structure {b.structure}{', planar' if b.planar else ''}): frame {b.frame.value}, "
+             f"{b.rigid_modes} rigid mode{'s' if b.rigid_modes != 1 else ''} left"]
+    rows = [("point", "at", "nodes", "joint", "condition", "reason")]
+    for c in b.interfaces:
+        rows.append((c.point, "[" + ", ".join(f"{v:g}" for v in c.position) + "]", str(len(c.nodes)),
+                     c.joint or "-", c.bc + ("*" if c.overridden else ""), c.reason))
+    return lines + ["  " + r for r in _table(rows)]
 
 
 def as_text(choice: BoundaryChoice) -> str:
@@ -73,6 +101,8 @@ def as_text(choice: BoundaryChoice) -> str:
         lines.append("  (no flexible bodies)")
     rows = [("body", "kind", "frame", "point", "x", "joint", "bc", "reason")]
     for b in choice.bodies:
+        if isinstance(b, FEBoundary):
+            continue
         for kind in b.kinds:
             for i, e in enumerate(b.of_kind(kind)):
                 head = (b.body, kind.value, b.frame(kind).value) if i == 0 else ("", "", "")
@@ -80,8 +110,12 @@ def as_text(choice: BoundaryChoice) -> str:
                                     e.reason))
     if len(rows) > 1:
         lines += _table(rows)
-        if any(e.overridden for b in choice.bodies for e in b.ends):
-            lines.append("  (* set by an override)")
+    for b in choice.bodies:
+        if isinstance(b, FEBoundary):
+            lines += fe_lines(b)
+    overridden = [e.overridden for b in choice.bodies for e in getattr(b, "ends", getattr(b, "interfaces", ()))]
+    if any(overridden):
+        lines.append("  (* set by an override)")
     if choice.warnings:
         lines += ["", "warnings:"] + [f"  - {w}" for w in choice.warnings]
     return "\n".join(lines)

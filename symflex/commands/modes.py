@@ -5,7 +5,9 @@ Two forms in one command:
 * ``symflex modes MODEL.toml [--json]``: per flexible body and requested
   deformation kind, the end conditions the boundary-condition rule chose
   (with their reasons, overrides marked) and the frequencies of the mode set
-  built from them (:func:`symflex.pipeline.beam_mode_sets`);
+  built from them (:func:`symflex.pipeline.beam_mode_sets`); per FE body the
+  interface conditions, the frame they imply with the residuals that verify
+  it, and the frequencies (:func:`symflex.pipeline.fe_modes`);
 * ``symflex modes --bc LEFT-RIGHT -n N [...]``: one uniform beam, handled by
   :func:`symflex.flex.cli.run_modes` (see its options).
 """
@@ -19,10 +21,11 @@ import warnings
 import numpy as np
 
 from symflex.boundary import BoundaryWarning, choose
+from symflex.commands.bcs import fe_dict
 from symflex.errors import ModeError
 from symflex.flex import cli as flex_cli
-from symflex.model import System, load_model
-from symflex.pipeline import beam_mode_sets
+from symflex.model import FEBody, System, load_model
+from symflex.pipeline import beam_mode_sets, fe_modes
 from symflex.topology import analyse
 
 
@@ -61,17 +64,44 @@ def model_modes(system: System) -> dict:
         warnings.simplefilter("always", BoundaryWarning)
         choice = choose(system, topology)
     bodies = []
-    for beam in system.flexible_bodies:
+    for beam in system.elastic_bodies:
         boundary = choice.body(beam.name)
+        if isinstance(beam, FEBody):
+            bodies.append(_fe_entry(system, beam, boundary))
+            continue
         sets = []
         for ms in beam_mode_sets(beam, choice):
             ends = [{"point": e.point, "x": e.x, "joint": e.joint, "bc": e.bc.value, "reason": e.reason,
                      "overridden": e.overridden} for e in boundary.of_kind(ms.kind)]
             sets.append({**flex_cli.modes_summary(ms), "ends": ends})
-        bodies.append({"name": beam.name, "length": beam.length, "mode_sets": sets,
+        bodies.append({"name": beam.name, "type": "beam", "length": beam.length, "mode_sets": sets,
                        "warnings": list(boundary.warnings)})
     return {"model": system.name, "source": system.source, "bodies": bodies,
             "warnings": [str(w.message) for w in caught]}
+
+
+def _fe_entry(system: System, body: FEBody, boundary) -> dict:
+    """An FE body's conditions, the verified frame and the frequencies of its Ritz vectors."""
+    sm = fe_modes(system, body, boundary)
+    check = sm.verify_frame()
+    return {**fe_dict(boundary), "method": sm.method, "n": sm.n, "omega": [float(w) for w in sm.omega],
+            "frame_check": {k: float(v) for k, v in check.items() if k != "frame"}}
+
+
+def _fe_text(body: dict) -> list[str]:
+    lines = ["", f"body {body['name']} (FE structure {body['structure']}{', planar' if body['planar'] else ''})",
+             f"  {body['method']}: {body['n']} modes, {body['rigid_modes']} rigid modes left, frame: "
+             f"{body['frame']} (verified: " + ", ".join(f"{k} {v:.1e}" for k, v in body["frame_check"].items()) + ")"]
+    for c in body["interfaces"]:
+        mark = "*" if c["overridden"] else ""
+        at = ", ".join(f"{v:g}" for v in c["position"])
+        lines.append(f"    {c['point']} (at [{at}], {c['n_nodes']} nodes, joint {c['joint'] or '-'}): "
+                     f"{c['bc']}{mark}  {c['reason']}")
+    lines.append(f"    {'k':>3} {'omega [rad/s]':>16} {'f [Hz]':>14}")
+    for k, w in enumerate(body["omega"], start=1):
+        lines.append(f"    {k:3d} {w:16.6f} {w / (2 * np.pi):14.6f}")
+    lines += [f"  warning: {w}" for w in body["warnings"]]
+    return lines
 
 
 def as_text(doc: dict) -> str:
@@ -80,6 +110,9 @@ def as_text(doc: dict) -> str:
     if not doc["bodies"]:
         lines.append("  (no flexible bodies)")
     for body in doc["bodies"]:
+        if body["type"] == "fe":
+            lines += _fe_text(body)
+            continue
         lines += ["", f"body {body['name']} (length {body['length']:g})"]
         if not body["mode_sets"]:
             lines.append("  (no modes requested)")
@@ -97,7 +130,8 @@ def as_text(doc: dict) -> str:
                 lines.append(f"    {k:3d} {bt} {w:16.6f} {w / (2 * np.pi):14.6f}")
         lines += [f"  warning: {w}" for w in body["warnings"]]
     lines += [f"warning: {w}" for w in doc["warnings"] if all(w not in b["warnings"] for b in doc["bodies"])]
-    if any(e["overridden"] for b in doc["bodies"] for s in b["mode_sets"] for e in s["ends"]):
+    if any(e["overridden"] for b in doc["bodies"] for s in b.get("mode_sets", ()) for e in s["ends"]) or any(
+            c["overridden"] for b in doc["bodies"] for c in b.get("interfaces", ())):
         lines.append("(* set by an override)")
     return "\n".join(lines)
 

@@ -229,7 +229,7 @@ class _Deriver:
         self.stiff: dict[str, StiffeningSymbols] = {}
         for name in self.eta_slices:
             requested = getattr(system.body(name), "modes", None)
-            if requested is None or not requested.stiffening:
+            if not getattr(requested, "stiffening", False):
                 continue
             data = self.data[name].stiffening
             if data is None:

@@ -42,7 +42,7 @@ from sympy.printing.latex import LatexPrinter
 from sympy.simplify.fu import TR10i
 
 from symflex.eom.bodyterms import BodySymbols, InertiaOrder, body_terms, vex
-from symflex.model import FlexibleBeam, Ground, Motion, RigidBody
+from symflex.model import FEBody, FlexibleBeam, Ground, Motion, RigidBody
 
 #: Expressions with more tree nodes than this are not simplified for display.
 RAW_NODES = 1500
@@ -926,6 +926,8 @@ def _body(ctx: _Context, body: str) -> str:
     sys_body = ctx.system.body(body)
     if isinstance(sys_body, FlexibleBeam):
         what = rf"flexible beam, length {number(sys_body.length)}"
+    elif isinstance(sys_body, FEBody):
+        what = rf"FE structure, {sys_body.modes.count} {sys_body.modes.method.value} modes"
     elif isinstance(sys_body, RigidBody):
         what = "rigid body"
     else:

@@ -114,6 +114,13 @@ class BodyData:
                       for xi in x])
         return x, Phi, G
 
+    def axis_samples(self, count: int) -> tuple | None:
+        """:meth:`shape_samples` at ``count`` equally spaced points along a beam's axis, or None
+        for body data that keep no beam fields (rigid bodies, FE bodies)."""
+        if not self.modesets or count <= 0:
+            return None
+        return self.shape_samples(np.linspace(0.0, self.modesets[0].length, int(count)))
+
     @property
     def n(self) -> int:
         return self.F.shape[1] - 1

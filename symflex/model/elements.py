@@ -10,12 +10,13 @@ from __future__ import annotations
 
 import math
 from dataclasses import dataclass, field
+from pathlib import Path
 from typing import Mapping
 
 import numpy as np
 
 from symflex.errors import ModelError
-from symflex.model.kinds import DeformationKind, JointKind
+from symflex.model.kinds import DeformationKind, JointKind, ModeMethod
 
 Vec3 = tuple[float, float, float]
 
@@ -263,7 +264,155 @@ class FlexibleBeam:
         return self.section.rhoA * self.length
 
 
-Body = Ground | RigidBody | FlexibleBeam
+#: Master-point directions of an FE body in body axes: translations, then small rotations.
+FE_COMPONENTS = ("ux", "uy", "uz", "rx", "ry", "rz")
+#: Words for the directions an override holds at an FE body's point.
+FE_CONDITION_WORDS = {"free": (), "pinned": ("ux", "uy", "uz"), "supported": ("ux", "uy", "uz"),
+                      "clamped": FE_COMPONENTS, "fixed": FE_COMPONENTS}
+#: Files an FE body's structure may come from (a ``.json`` manifest, an ``.npz``, a SID file).
+FE_STRUCTURE_SUFFIXES = (".json", ".npz", ".sid")
+
+
+def fe_condition(value, item: str) -> tuple[str, ...]:
+    """The held master directions of an override: a word (``free``, ``pinned``, ``clamped``) or a
+    list of components (``["ux", "uy", "rz"]``, body axes), as a tuple in :data:`FE_COMPONENTS` order."""
+    if isinstance(value, str):
+        key = value.strip().lower()
+        if key not in FE_CONDITION_WORDS:
+            raise ModelError(f"unknown interface condition {value!r}", item=item,
+                             fix="use free, pinned, clamped, or a list of held components such as "
+                                 '["ux", "uy", "rz"]')
+        return FE_CONDITION_WORDS[key]
+    if isinstance(value, (list, tuple)) and all(isinstance(v, str) for v in value):
+        words = [v.strip().lower() for v in value]
+        bad = [v for v in words if v not in FE_COMPONENTS]
+        if bad:
+            raise ModelError(f"unknown component {bad[0]!r} in the interface condition", item=item,
+                             fix=f"use some of: {', '.join(FE_COMPONENTS)} (body axes)")
+        return tuple(c for c in FE_COMPONENTS if c in words)
+    raise ModelError(f"expected a condition word or a list of components, got {value!r}", item=item,
+                     fix='write B = "free", or B = ["ux", "uy"]')
+
+
+@dataclass(frozen=True)
+class FEModes:
+    """What Ritz functions an FE body uses.
+
+    Parameters
+    ----------
+    count : int
+        Number of elastic modes (for ``eigen+static`` the eigenmodes; the
+        attachment modes come on top, see :class:`ModeMethod`).
+    method : ModeMethod
+    damping_ratio : float
+        Modal damping ratio of every elastic mode.
+    overrides : mapping of point to held components
+        Replaces the rule at a point: the master directions (body axes) the
+        modes hold there, as a word (``free``, ``pinned``, ``clamped``) or a
+        tuple of :data:`FE_COMPONENTS`.
+    static_points : tuple of str
+        ``eigen+static``: the points loaded by unit forces (default: every
+        point without a joint the rule counts).
+    """
+
+    count: int = 4
+    method: ModeMethod = ModeMethod.EIGEN
+    damping_ratio: float = 0.0
+    overrides: tuple[tuple[str, tuple[str, ...]], ...] = ()
+    static_points: tuple[str, ...] | None = None
+
+    def __post_init__(self):
+        if isinstance(self.count, bool) or not isinstance(self.count, (int, np.integer)) or self.count < 0:
+            raise ModelError(f"count must be a whole number >= 0, got {self.count!r}", item="modes.count",
+                             fix="write e.g. count = 4")
+        object.__setattr__(self, "count", int(self.count))
+        if not isinstance(self.method, ModeMethod):
+            object.__setattr__(self, "method", ModeMethod.parse(self.method, item="modes.method"))
+        object.__setattr__(self, "damping_ratio", _positive(self.damping_ratio, "modes.damping_ratio",
+                                                            allow_zero=True))
+        over = dict(self.overrides)
+        object.__setattr__(self, "overrides", tuple(sorted(
+            (str(p), fe_condition(v, f"modes.override.{p}")) for p, v in over.items())))
+        if self.static_points is not None:
+            object.__setattr__(self, "static_points", tuple(str(p) for p in self.static_points))
+
+    @property
+    def total(self) -> int:
+        """Number of elastic modes asked for (before attachment modes)."""
+        return self.count
+
+
+@dataclass(frozen=True)
+class FEBody:
+    """A flexible body given as an FE structure (mass and stiffness matrices, nodes, DOF map).
+
+    The body frame is the structure's coordinate frame. Each point is a node
+    set of the structure, tied rigidly (RBE2-like) to a master point at the
+    set's centroid, or a single node.
+
+    Parameters
+    ----------
+    name : str
+    structure : str
+        The structure file: a ``.json`` manifest (Matrix Market ``K``, ``M``),
+        an ``.npz`` or a ``.sid`` file (see :mod:`symflex.flex.structure`).
+        A model file's path is relative to the model file.
+    points : mapping of str to str or int
+        Point name -> node set name, or node id (``{ node = 13 }`` in a model file).
+    modes : FEModes
+    """
+
+    name: str
+    structure: str
+    points: tuple[tuple[str, str | int], ...] = ()
+    modes: FEModes = field(default_factory=FEModes)
+
+    def __post_init__(self):
+        item = f"bodies.{self.name}"
+        path = Path(str(self.structure)) if isinstance(self.structure, (str, Path)) else None
+        if path is None or not str(self.structure):
+            raise ModelError(f"structure must be a file name, got {self.structure!r}", item=f"{item}.structure",
+                             fix='write structure = "part/structure.json"')
+        if path.is_dir():
+            raise ModelError(f"{path} is a directory, not a structure file", item=f"{item}.structure",
+                             fix=f"name the file inside it, e.g. {path / 'structure.json'}")
+        if path.suffix.lower() not in FE_STRUCTURE_SUFFIXES:
+            raise ModelError(f"unknown structure file type {path.suffix or '(none)'!r} ({path})",
+                             item=f"{item}.structure",
+                             fix=f"give a {', '.join(FE_STRUCTURE_SUFFIXES)} file")
+        if not path.is_file():
+            raise ModelError(f"structure file {path} does not exist" if not path.exists() else
+                             f"{path} is not a regular file", item=f"{item}.structure",
+                             fix="check the path (a model file's paths are relative to the model file)")
+        object.__setattr__(self, "structure", str(path))
+        if not isinstance(self.modes, FEModes):
+            raise ModelError("modes must be FEModes", item=f"{item}.modes", fix="give count, method, damping_ratio")
+
+        def node_spec(value, it):
+            if isinstance(value, Mapping):
+                if set(value) != {"node"}:
+                    raise ModelError(f"expected {{ node = <id> }}, got {dict(value)!r}", item=it,
+                                     fix="write M = { node = 13 }, or the name of a node set")
+                value = value["node"]
+                if isinstance(value, bool) or not isinstance(value, (int, np.integer)):
+                    raise ModelError(f"a node id is a whole number, got {value!r}", item=it,
+                                     fix="write M = { node = 13 }")
+                return int(value)
+            if isinstance(value, (int, np.integer)) and not isinstance(value, bool):
+                return int(value)
+            if isinstance(value, str) and value:
+                return value
+            raise ModelError(f"expected a node set name or {{ node = <id> }}, got {value!r}", item=it,
+                             fix='write A = "A" (a node set of the structure) or A = { node = 1 }')
+
+        object.__setattr__(self, "points", _frozen_points(dict(self.points), node_spec, f"{item}.points"))
+        for p, _ in self.modes.overrides:
+            if p not in dict(self.points):
+                raise ModelError(f"override at unknown point {p!r}", item=f"{item}.modes.override.{p}",
+                                 fix=f"use one of: {', '.join(dict(self.points)) or '(none: add points)'}")
+
+
+Body = Ground | RigidBody | FlexibleBeam | FEBody
 
 
 @dataclass(frozen=True)

@@ -149,3 +149,30 @@ class DeformationKind(enum.Enum):
         """Body-frame axis of the section rotation this kind produces (None for axial)."""
         return {DeformationKind.AXIAL: None, DeformationKind.BENDING_Y: 2,
                 DeformationKind.BENDING_Z: 1, DeformationKind.TORSION: 0}[self]
+
+
+class ModeMethod(enum.Enum):
+    """How a flexible body's Ritz functions are made.
+
+    ``EIGEN``: eigenmodes of the body with the interface conditions the rule
+    chooses. ``CRAIG_BAMPTON``: fixed-interface eigenmodes (every point with a
+    joint held in all its directions) plus the static constraint modes of the
+    interface directions the rule leaves free. ``EIGEN_STATIC``: the rule's
+    eigenmodes plus static (attachment) modes, the deflection under unit loads
+    at the named points.
+    """
+
+    EIGEN = "eigen"
+    CRAIG_BAMPTON = "craig-bampton"
+    EIGEN_STATIC = "eigen+static"
+
+    @classmethod
+    def parse(cls, word: str, *, source: str = "api", item: str = "") -> "ModeMethod":
+        """Map a model-file word to a method (``craig_bampton``, ``cb`` and ``eigen_static`` accepted too)."""
+        key = str(word).strip().lower().replace("_", "-")
+        key = {"cb": "craig-bampton", "eigen-static": "eigen+static", "eigen+attachment": "eigen+static"}.get(key, key)
+        for m in cls:
+            if m.value == key:
+                return m
+        raise ModelError(f"unknown mode method {word!r}", source=source, item=item,
+                         fix="use one of: " + ", ".join(m.value for m in cls))

@@ -11,9 +11,9 @@ from pathlib import Path
 from typing import Any
 
 from symflex.errors import ModelError
-from symflex.model.elements import (BeamSection, Driver, FlexibleBeam, Force, Ground, Joint,
+from symflex.model.elements import (BeamSection, Driver, FEBody, FEModes, FlexibleBeam, Force, Ground, Joint,
                                     ModeRequest, RigidBody, SpringDamper)
-from symflex.model.kinds import DeformationKind, JointKind
+from symflex.model.kinds import DeformationKind, JointKind, ModeMethod
 from symflex.model.system import INTEGRATORS, SimulationSettings, System
 
 _TOP_KEYS = {"name", "gravity", "parameters", "bodies", "joints", "drivers", "springs", "forces",
@@ -23,7 +23,9 @@ _BODY_KEYS = {
     "rigid": {"name", "type", "mass", "com", "inertia", "points"},
     "beam": {"name", "type", "length", "points", "modes", "rhoA", "EI", "EIz", "EIy", "EA", "GJ", "rhoIp",
              "E", "G", "rho", "A", "Iz", "Iy", "Ip"},
+    "fe": {"name", "type", "structure", "points", "modes"},
 }
+_FE_MODE_KEYS = {"count", "method", "damping_ratio", "override", "static_points"}
 _MODE_KEYS = {"fem_elements", "damping_ratio", "stiffening", "override"} | {k.value for k in DeformationKind}
 _JOINT_KEYS = {"name", "kind", "parent", "child", "axis", "axis2", "child_axis", "child_axis2"}
 _SIM_KEYS = {"t_end", "n_out", "reltol", "abstol", "integrator"}
@@ -55,7 +57,7 @@ def load_model(path: str | Path) -> System:
         raise ModelError(f"not valid TOML: {exc}", source=source,
                          fix="correct the TOML syntax at that line") from None
     try:
-        return system_from_dict(data, source=source, default_name=path.stem)
+        return system_from_dict(data, source=source, default_name=path.stem, base=path.parent)
     except ModelError as err:
         raise err.with_source(source) from None
 
@@ -114,10 +116,19 @@ def read_model_text(path: Path) -> str:
                          fix="give the TOML model file, saved as UTF-8 (see docs/model_file.md)") from None
 
 
-def system_from_dict(data: dict[str, Any], *, source: str = "api", default_name: str = "model") -> System:
-    """Build a :class:`System` from the parsed contents of a model file."""
+def system_from_dict(data: dict[str, Any], *, source: str = "api", default_name: str = "model",
+                     base: str | Path | None = None) -> System:
+    """Build a :class:`System` from the parsed contents of a model file.
+
+    ``base`` is the folder that relative file names (an FE body's
+    ``structure``) are taken from: the model file's folder, never the working
+    directory of the process (default: the folder of ``source`` when it is a
+    file, else the working directory).
+    """
     _check_keys(data, _TOP_KEYS, "model")
-    bodies = [_body(b, i) for i, b in enumerate(_table_list(data, "bodies"))]
+    if base is None:
+        base = Path(source).parent if source != "api" else Path(".")
+    bodies = [_body(b, i, Path(base)) for i, b in enumerate(_table_list(data, "bodies"))]
     joints = [_joint(j, i) for i, j in enumerate(_table_list(data, "joints"))]
     drivers = [Driver(name=_req(d, "name", f"drivers[{i}]"), joint=_req(d, "joint", f"drivers[{i}]"),
                       coordinate=_whole(d.get("coordinate", 0), f"drivers[{i}].coordinate"), motion=str(_req(d, "motion", f"drivers[{i}]")))
@@ -146,14 +157,14 @@ def system_from_dict(data: dict[str, Any], *, source: str = "api", default_name:
 
 
 # ----------------------------------------------------------------------------- items
-def _body(b: dict, index: int):
+def _body(b: dict, index: int, base: Path = Path(".")):
     item = f"bodies[{index}]"
     name = _req(b, "name", item)
     item = f"bodies.{name}"
     kind = str(b.get("type", "rigid")).lower()
     if kind not in _BODY_KEYS:
         raise ModelError(f"unknown body type {kind!r}", item=f"{item}.type",
-                         fix="use one of: ground, rigid, beam")
+                         fix="use one of: ground, rigid, beam, fe")
     _check_keys(b, _BODY_KEYS[kind], item)
     points = b.get("points", {})
     if not isinstance(points, dict):
@@ -164,6 +175,9 @@ def _body(b: dict, index: int):
     if kind == "rigid":
         return RigidBody(name=name, mass=_req(b, "mass", item), com=b.get("com", (0, 0, 0)),
                          inertia=b.get("inertia", (0, 0, 0)), points=points)
+    if kind == "fe":
+        return FEBody(name=name, structure=_structure_path(_req(b, "structure", item), base, f"{item}.structure"),
+                      points=points, modes=_fe_modes(b.get("modes", {}), item))
     return FlexibleBeam(name=name, length=_req(b, "length", item), section=_section(b, item),
                         points=points, modes=_modes(b.get("modes", {}), item))
 
@@ -218,6 +232,36 @@ def _modes(m: dict, item: str) -> ModeRequest:
                            fem_elements=fem,
                            damping_ratio=m.get("damping_ratio", 0.0), stiffening=bool(m.get("stiffening", False)))
     except ModelError as err:  # ModeRequest names its items relative to "modes"; say which body's
+        raise ModelError(err.message, item=err.item.replace("modes", item, 1), fix=err.fix) from None
+
+
+def _structure_path(value, base: Path, item: str) -> str:
+    """An FE body's structure file, relative to the model file's folder ``base`` (absolute paths stay)."""
+    if not isinstance(value, str) or not value.strip():
+        raise ModelError(f"expected a file name, got {value!r}", item=item,
+                         fix='write structure = "part/structure.json" (relative to the model file)')
+    if "\x00" in value:
+        raise ModelError("the file name contains a NUL character", item=item, fix="write a plain file name")
+    path = Path(value)  # taken literally: no ~ or $VAR expansion
+    return str(path if path.is_absolute() else base / path)
+
+
+def _fe_modes(m: dict, item: str) -> FEModes:
+    item = f"{item}.modes"
+    if not isinstance(m, dict):
+        raise ModelError("modes must be a table", item=item, fix="write [bodies.modes] with e.g. count = 4")
+    _check_keys(m, _FE_MODE_KEYS, item)
+    method = ModeMethod.parse(m["method"], item=f"{item}.method") if "method" in m else ModeMethod.EIGEN
+    overrides = _table(m, "override", item)
+    static = m.get("static_points")
+    if static is not None and (not isinstance(static, list) or not all(isinstance(v, str) for v in static)):
+        raise ModelError(f"expected a list of point names, got {static!r}", item=f"{item}.static_points",
+                         fix='write static_points = ["B"]')
+    try:
+        return FEModes(count=_whole(m.get("count", 4), f"{item}.count"), method=method,
+                       damping_ratio=_number(m.get("damping_ratio", 0.0), f"{item}.damping_ratio"),
+                       overrides=tuple(overrides.items()), static_points=None if static is None else tuple(static))
+    except ModelError as err:  # FEModes names its items relative to "modes"; say which body's
         raise ModelError(err.message, item=err.item.replace("modes", item, 1), fix=err.fix) from None
 
 

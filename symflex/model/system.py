@@ -9,7 +9,8 @@ import sympy
 
 from symflex.errors import ModelError
 from symflex.model.expressions import check_parameter_name, parse_expression
-from symflex.model.elements import (Body, Driver, FlexibleBeam, Force, Ground, Joint, SpringDamper, _vec3)
+from symflex.model.elements import (Body, Driver, FEBody, FlexibleBeam, Force, Ground, Joint, SpringDamper,
+                                    _vec3)
 
 
 #: The integrators of :func:`symflex.simulate.simulate` (and the model file's ``[simulation] integrator``).
@@ -34,7 +35,7 @@ class System:
     Parameters
     ----------
     name : str
-    bodies : sequence of Ground, RigidBody, FlexibleBeam
+    bodies : sequence of Ground, RigidBody, FlexibleBeam, FEBody
         Exactly one Ground.
     joints : sequence of Joint
     gravity : 3-vector
@@ -111,8 +112,18 @@ class System:
 
     @property
     def flexible_bodies(self) -> tuple[FlexibleBeam, ...]:
-        """The flexible bodies, in model order."""
+        """The flexible beams, in model order."""
         return tuple(b for b in self.bodies if isinstance(b, FlexibleBeam))
+
+    @property
+    def fe_bodies(self) -> tuple[FEBody, ...]:
+        """The FE bodies (imported FE structures), in model order."""
+        return tuple(b for b in self.bodies if isinstance(b, FEBody))
+
+    @property
+    def elastic_bodies(self) -> tuple[FlexibleBeam | FEBody, ...]:
+        """Every body with elastic coordinates: beams and FE bodies, in model order."""
+        return tuple(b for b in self.bodies if isinstance(b, (FlexibleBeam, FEBody)))
 
     def parameter_values(self) -> dict[str, float]:
         """Named parameters as a dict."""

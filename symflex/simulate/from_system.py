@@ -120,7 +120,7 @@ def initial_conditions(system: System, model: CasadiModel) -> dict:
     """
     names = tuple(model.coordinate_names)
     coords = set(names)
-    flexible = {b.name for b in system.flexible_bodies}
+    flexible = {b.name for b in system.elastic_bodies}
     modal = [n for n in names if n.rsplit(".", 1)[0] in flexible and n.rsplit(".", 1)[-1].startswith("eta")]
     y0 = {k: v for k, v in system.initial if k in coords}
     yd0 = {k: v for k, v in system.initial_speeds if k in coords}
