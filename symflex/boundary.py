@@ -760,7 +760,8 @@ def _held_labels(held: np.ndarray, planar: bool) -> tuple[str, ...]:
     if planar:
         names = [n for n in names if n in _PLANAR_LABELS]
     if any(s is None for s in states):
-        names.append(f"{held.shape[0] - sum(1 for s in states if s is True)} oblique directions")
+        k = held.shape[0] - sum(1 for s in states if s is True)
+        names.append(f"{k} oblique direction{'s' if k != 1 else ''}")
     return tuple(names)
 
 
@@ -791,7 +792,8 @@ def _fe_overridden(rule_cond: InterfaceCondition, comps: tuple[str, ...], body: 
 
 def _fe_indeterminate(body: str, ra, conditions: list[InterfaceCondition], planar: bool) -> list[str]:
     """A note when the conditions are more than the rigid motions need (statically indeterminate)."""
-    held = sum(len([n for n in c.labels if "oblique" not in n]) for c in conditions)
+    cols = [0, 1, 5] if planar else list(range(6))   # master directions the structure has
+    held = sum(int(np.linalg.matrix_rank(c.rows[:, cols])) if c.rows.size else 0 for c in conditions)
     removed = ra.present.shape[1] - ra.n_rigid
     if held <= removed:
         return []

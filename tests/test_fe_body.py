@@ -264,3 +264,84 @@ def test_structure_errors_name_the_file_in_python(tmp_path, link1):
         FEBody("x", str(tmp_path / "none.json"))
     with pytest.raises(ModelError, match="unknown structure file type"):
         FEBody("x", str(path))
+
+
+# ------------------------------------------------------------------------ the rule, shown
+def test_bcs_and_modes_show_the_interface_conditions(tmp_path, link1, capsys):
+    path = dp_fe(tmp_path, link1)
+    assert main(["bcs", str(path), "--json"]) == 0
+    doc = json.loads(capsys.readouterr().out)
+    body = doc["bodies"][0]
+    assert body["type"] == "fe" and body["frame"] == "partial_buckens" and body["rigid_modes"] == 1
+    held = {c["point"]: c["held"] for c in body["interfaces"]}
+    assert held == {"A": ["ux", "uy"], "B": [], "M": []}
+    assert "root-side joint 'shoulder' (revolute)" in body["interfaces"][0]["reason"]
+    assert main(["bcs", str(path)]) == 0
+    text = capsys.readouterr().out
+    assert "frame partial_buckens, 1 rigid mode left" in text and "held ux, uy" in text
+    assert main(["modes", str(path), "--json"]) == 0
+    doc = json.loads(capsys.readouterr().out)
+    body = doc["bodies"][0]
+    assert body["method"] == "eigen" and body["n"] == 3
+    assert body["frame_check"]["held"] < 1e-14 and body["frame_check"]["rigid"] < 1e-13
+    assert body["omega"][0] == pytest.approx(66.3494, rel=1e-5)   # pinned-free: (3.9266)^2 sqrt(EI / rhoA)
+    assert main(["modes", str(path)]) == 0
+    assert "frame: partial_buckens (verified: held" in capsys.readouterr().out
+
+
+def test_clamped_override_gives_the_tangent_frame_and_clamped_free_modes(tmp_path, link1):
+    """Overriding the rule with a clamp at A (u_x, u_y and r_z held): tangent frame, no rigid mode,
+    clamped-free modes; warned, since the joint frees r_z."""
+    system = load_model(dp_fe(tmp_path, link1, extra='override = { A = ["ux", "uy", "rz"] }'))
+    with pytest.warns(UserWarning, match="holds rz where the joint transmits no reaction"):
+        b = choose(system).body("link1")
+    assert b.frame is ReferenceFrame.TANGENT and b.rigid_modes == 0
+    sm = fe_modes(system, system.body("link1"), b)
+    cf = modes_for_bc(1.0, Section(rhoA=2.7, EIz=50.0), "clamped-free", 3, fem=24).omega
+    np.testing.assert_allclose(sm.omega, cf, rtol=1e-9)
+    assert sm.verify_frame()["held"] < 1e-14
+
+
+def test_override_that_makes_the_body_indeterminate_is_warned(tmp_path, link1):
+    system = load_model(dp_fe(tmp_path, link1, extra='override = { B = "pinned" }'))
+    with pytest.warns(UserWarning) as record:
+        b = choose(system).body("link1")
+    texts = " ".join(str(w.message) for w in record)
+    assert "statically indeterminate" in texts and "holds ux, uy where the joint transmits no reaction" in texts
+    assert b.frame is ReferenceFrame.CHORD and b.rigid_modes == 0
+
+
+def _frame_system(axis=(0.0, 0.0, 1.0), count=4, top_joint=False):
+    bodies = [Ground("ground", points={"O": (0.0, 0.0, 0.0), "T": (0.0, 0.0, 1.0)}),
+              FEBody("tower", "examples/fe_frame/structure.json", points={"base": "base", "top": "top"},
+                     modes=FEModes(count=count))]
+    joints = [Joint("hinge", JointKind.REVOLUTE, "ground", "O", "tower", "base", axis=axis,
+                    axis2=(0.0, 1.0, 0.0) if abs(axis[0]) > 0.5 else (1.0, 0.0, 0.0))]
+    if top_joint:
+        bodies.append(RigidBody("mass", 1.0, points={"P": (0.0, 0.0, 0.0)}))
+        joints.append(Joint("ball", JointKind.SPHERICAL, "tower", "top", "mass", "P"))
+    return System("tower", bodies=bodies, joints=joints)
+
+
+def test_spatial_frame_on_a_revolute_joint():
+    """The examples/fe_frame tower on a revolute joint about z at its base (4 feet tied to the base
+    centre): the base holds ux, uy, uz, rx, ry, one rigid mode (about z) is left, the top is free."""
+    b = choose(_frame_system()).body("tower")
+    assert b.at("base").labels == ("ux", "uy", "uz", "rx", "ry") and b.at("top").labels == ()
+    assert b.rigid_modes == 1 and b.frame is ReferenceFrame.PARTIAL_BUCKENS and not b.planar
+    assert len(b.at("base").nodes) == 4
+    np.testing.assert_allclose(b.at("top").position, [0.0, 0.0, 1.0], atol=1e-15)
+
+
+def test_oblique_joint_axis_holds_oblique_directions():
+    """A hinge axis along x + y (body axes): it holds the rotation about z and one about x - y, oblique to
+    the body axes and named so; the held rows are orthonormal and leave the rotation about the axis free."""
+    a = np.array([1.0, 1.0, 0.0]) / np.sqrt(2)
+    b = choose(_frame_system(axis=tuple(a))).body("tower")
+    c = b.at("base")
+    assert c.labels == ("ux", "uy", "uz", "rz", "1 oblique direction") and b.rigid_modes == 1
+    rows = c.rows
+    np.testing.assert_allclose(rows @ rows.T, np.eye(5), atol=1e-12)
+    assert np.abs(rows[:, 3:] @ a).max() < 1e-12        # the rotation about the axis stays free
+    sm = fe_modes(_frame_system(axis=tuple(a)), _frame_system().body("tower"), b)
+    assert sm.verify_frame()["held"] < 1e-12
