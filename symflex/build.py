@@ -17,7 +17,7 @@ from __future__ import annotations
 import dataclasses
 import time
 from dataclasses import dataclass, field
-from typing import Mapping
+from typing import Mapping, Sequence
 
 import numpy as np
 
@@ -50,7 +50,8 @@ class Built:
     eom : EquationsOfMotion
     model : CasadiModel
         With the constraint names and, with ``samples``, the outputs
-        ``"<body>.r"``.
+        ``"<body>.r"``; with output points, ``"<body>.<point>.position"`` and
+        ``"<body>.<point>.velocity"``.
     seconds : dict
         Wall times of the stages: ``bodies``, ``derive``, ``convert``.
     """
@@ -92,7 +93,7 @@ def with_modes(system: System, n: int | None) -> System:
 
 def build(system: System, *, modes: int | None = None, samples: int = 0,
           bodies: Mapping[str, BodyData] | None = None, options: DeriveOptions = DeriveOptions(),
-          name: str | None = None) -> Built:
+          name: str | None = None, points: Sequence[str] | None = None) -> Built:
     r"""Derive and convert ``system``: the equations
 
     .. math:: M(y)\,\ddot y = h(y, \dot y, t) + G(y)^T\lambda, \qquad g(y, t) = 0
@@ -113,6 +114,10 @@ def build(system: System, *, modes: int | None = None, samples: int = 0,
     options : DeriveOptions
     name : str, optional
         Name of the numeric model (default: the system's).
+    points : sequence of str, optional
+        Named points ``"body.point"`` whose absolute positions and velocities
+        become outputs ``"<body>.<point>.position"`` and ``".velocity"``
+        (default: the system's ``[outputs] points``).
 
     Returns
     -------
@@ -139,12 +144,13 @@ def build(system: System, *, modes: int | None = None, samples: int = 0,
     prepared = time.perf_counter()
     eom = derive(system, bodies, options=options, topology=topology)
     derived = time.perf_counter()
-    points = {}
+    samples_at = {}
     for body, data in bodies.items():
         if samples and body in eom.eta_slices:
             sample = data.axis_samples(int(samples))
             if sample is not None:
-                points[body] = sample
-    model = casadi_model(eom, name=name, samples=points or None)
+                samples_at[body] = sample
+    model = casadi_model(eom, name=name, samples=samples_at or None,
+                         points=system.output_points if points is None else tuple(dict.fromkeys(points)))
     return Built(system, topology, choice, bodies, eom, model,
                  {"bodies": prepared - start, "derive": derived - prepared, "convert": time.perf_counter() - derived})

@@ -20,7 +20,11 @@ The formulation does not apply to it.
 Prints one JSON document (:func:`symflex.simulate.summary`: ``t_end, steps,
 rhs_evals, wall_s, max_constraint_residual, energy_drift_rel, final, ...``
 plus ``derive_s``, ``convert_s``); ``--out FILE.npz`` or ``FILE.csv`` saves
-the trajectory (atomically).
+the trajectory (atomically), with the named points (``--points rod.M,link2.T``
+or the model file's ``[outputs] points``) as outputs
+``<body>.<point>.position`` and ``<body>.<point>.velocity`` (CSV columns
+``rod.M.position_0`` ... ``_2``, world x, y, z); the JSON's ``final.points``
+gives their last positions.
 """
 
 from __future__ import annotations
@@ -58,7 +62,10 @@ def register(subparsers) -> None:
     p.add_argument("--formulation", default=FormulationChoice.AUTO.value,
                    choices=[c.value for c in FormulationChoice])
     p.add_argument("--samples", type=int, default=0, metavar="N",
-                   help="record the absolute positions of N points along every flexible body")
+                   help="record the absolute positions of N points along every beam")
+    p.add_argument("--points", action="append", default=None, metavar="BODY.POINT[,...]",
+                   help="record the absolute positions and velocities of named points (comma-separated, "
+                        "repeatable; default: the model file's [outputs] points)")
     p.add_argument("--compiled", action="store_true",
                    help="let IDAS call the DAE as compiled C (gcc once per model, cached in $SYMFLEX_CACHE "
                         "or ~/.cache/symflex)")
@@ -86,7 +93,8 @@ def run(args: argparse.Namespace) -> int:
     if args.out and not Path(args.out).resolve().parent.is_dir():
         raise SimulationError("the directory of the output file does not exist", source=args.out,
                               item="--out", fix="create the directory or choose another path")
-    built = build(load_model(args.model), modes=args.modes, samples=args.samples)
+    points = None if args.points is None else [p.strip() for arg in args.points for p in arg.split(",") if p.strip()]
+    built = build(load_model(args.model), modes=args.modes, samples=args.samples, points=points)
     system = built.system
     if not built.model.ny:
         # bcs and derive answer such a model (an empty tree, no equations); there is nothing to integrate

@@ -142,6 +142,29 @@ class EquationsOfMotion:
     def ny(self) -> int:
         return self.y.shape[0]
 
+    def point_position(self, body: str, point: str) -> Matrix:
+        r"""World position of a named body point, moving with the deformation.
+
+        .. math:: r_P = r + A\,(c + \Phi\eta + u_{fs}), \qquad
+                  u_{fs} = (-\tfrac12\eta^T G_P\eta, 0, 0)^T \text{ (stiffened beams)}
+
+        with the body frame ``(A, r)``, the node's ``c``, ``Phi`` (parameter
+        symbols) and, for a ground point, its fixed position.
+        """
+        system_body = self.system.body(body)
+        if isinstance(system_body, Ground):
+            return Matrix(system_body.point(point))
+        A, r = self.frames[body]
+        c, Phi, _ = self.bodies[body].nodes[point]
+        sl = self.eta_slices.get(body)
+        d = c
+        if sl is not None:
+            eta = self.y[sl, :]
+            d = c + Phi * eta
+            if body in self.stiffening:
+                d = d + Matrix([self.stiffening[body].node_shortening(point, eta), 0, 0])
+        return r + A * d
+
     def latex(self) -> str:
         """A LaTeX document of the equations in block form (see :mod:`symflex.eom.latex`)."""
         from symflex.eom.latex import document

@@ -17,7 +17,7 @@ from symflex.model.kinds import DeformationKind, JointKind, ModeMethod
 from symflex.model.system import INTEGRATORS, SimulationSettings, System
 
 _TOP_KEYS = {"name", "gravity", "parameters", "bodies", "joints", "drivers", "springs", "forces",
-             "initial", "initial_speeds", "fixed_initial", "planar", "simulation", "description"}
+             "initial", "initial_speeds", "fixed_initial", "planar", "simulation", "description", "outputs"}
 _BODY_KEYS = {
     "ground": {"name", "type", "points"},
     "rigid": {"name", "type", "mass", "com", "inertia", "points"},
@@ -137,6 +137,12 @@ def system_from_dict(data: dict[str, Any], *, source: str = "api", default_name:
     forces = [_force(f, i) for i, f in enumerate(_table_list(data, "forces"))]
     sim = data.get("simulation", {})
     _check_keys(sim, _SIM_KEYS, "simulation")
+    outputs = _table(data, "outputs")
+    _check_keys(outputs, {"points"}, "outputs")
+    points = outputs.get("points", [])
+    if not isinstance(points, list) or not all(isinstance(v, str) for v in points):
+        raise ModelError(f"expected a list of 'body.point' names, got {points!r}", item="outputs.points",
+                         fix='write points = ["rod.M", "link2.T"]')
     return System(
         name=str(data.get("name", default_name)),
         bodies=tuple(bodies),
@@ -152,6 +158,7 @@ def system_from_dict(data: dict[str, Any], *, source: str = "api", default_name:
         fixed_initial=tuple(data["fixed_initial"]) if "fixed_initial" in data else None,
         planar=_flag(data.get("planar"), "planar"),
         simulation=SimulationSettings(**{k: _simulation_value(k, v) for k, v in sim.items()}),
+        output_points=tuple(points),
         source=source,
     )
 

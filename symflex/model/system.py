@@ -52,6 +52,9 @@ class System:
     planar : bool or None
         Force (True/False) or let symflex detect (None) a planar model.
     simulation : SimulationSettings
+    output_points : sequence of str
+        Points ``"body.point"`` whose absolute positions and velocities are
+        recorded (the model file's ``[outputs] points``).
     source : str
         The model file, or ``"api"``; used in error messages.
     """
@@ -69,6 +72,7 @@ class System:
     fixed_initial: tuple[str, ...] | None = None
     planar: bool | None = None
     simulation: SimulationSettings = field(default_factory=SimulationSettings)
+    output_points: tuple[str, ...] = ()
     source: str = field(default="api", compare=False)  # where it came from is not part of the model
 
     def __post_init__(self):
@@ -82,6 +86,7 @@ class System:
         object.__setattr__(self, "initial_speeds", tuple(sorted(dict(self.initial_speeds).items())))
         if self.fixed_initial is not None:
             object.__setattr__(self, "fixed_initial", tuple(self.fixed_initial))
+        object.__setattr__(self, "output_points", tuple(dict.fromkeys(self.output_points)))
         try:
             object.__setattr__(self, "gravity", _vec3(self.gravity, "gravity"))
             self._validate()
@@ -194,11 +199,31 @@ class System:
             self._check_point(names, f.body, f.point, item)
             for c in f.components:
                 _check_expression(c, self.parameters, f"{item}.components")
+        for name in self.output_points:
+            self.point_of(name, item="outputs.points")
         coordinate_names = {c for j in self.joints for c in j.coordinate_names}
         for key, _ in self.initial + self.initial_speeds:
             if key not in coordinate_names:
                 raise ModelError(f"initial value for unknown coordinate {key!r}", item="initial",
                                  fix=f"use one of: {', '.join(sorted(coordinate_names)) or '(none)'}")
+
+    def point_of(self, name: str, item: str = "outputs.points") -> tuple[str, str]:
+        """``(body, point)`` of a point named ``"body.point"``, checked against the bodies.
+
+        Raises
+        ------
+        ModelError
+            For a malformed name or a body or point the model does not have.
+        """
+        if not isinstance(name, str) or name.count(".") != 1 or "" in name.split("."):
+            raise ModelError(f"expected 'body.point', got {name!r}", source=self.source, item=item,
+                             fix="name the body and its point, e.g. 'rod.M'")
+        body, point = name.split(".")
+        try:
+            self._check_point({b.name: b for b in self.bodies}, body, point, item)
+        except ModelError as err:
+            raise err.with_source(self.source) from None
+        return body, point
 
     def _check_point(self, names, body: str, point: str, item: str) -> None:
         if body not in names:

@@ -20,7 +20,7 @@ function            inputs                     outputs
 from __future__ import annotations
 
 from dataclasses import dataclass, field
-from typing import Mapping
+from typing import Mapping, Sequence
 
 import casadi
 import numpy as np
@@ -236,8 +236,9 @@ def material_points(eom: EquationsOfMotion, samples: Mapping[str, tuple]) -> dic
 
 
 def casadi_model(eom: EquationsOfMotion, name: str | None = None,
-                 samples: Mapping[str, tuple[np.ndarray, np.ndarray]] | None = None) -> CasadiModel:
-    """Convert the equations to a :class:`~symflex.numeric.model.CasadiModel`.
+                 samples: Mapping[str, tuple[np.ndarray, np.ndarray]] | None = None,
+                 points: Sequence[str] = ()) -> CasadiModel:
+    r"""Convert the equations to a :class:`~symflex.numeric.model.CasadiModel`.
 
     Parameters
     ----------
@@ -248,9 +249,20 @@ def casadi_model(eom: EquationsOfMotion, name: str | None = None,
         Material points to sample (see :func:`material_points`); each body's
         absolute point positions become output ``"<body>.r"`` and the
         deformation in its floating frame output ``"<body>.u"``.
+    points : sequence of str
+        Named points ``"body.point"`` (:meth:`EquationsOfMotion.point_position`):
+        outputs ``"<body>.<point>.position"`` and ``"<body>.<point>.velocity"``,
+        :math:`v_P = \partial r_P/\partial y\,\dot y + \partial r_P/\partial t`
+        (world components).
     """
     conv = SympyToCasadi({"y": list(eom.y), "yd": list(eom.yd), "t": [eom.t], "p": list(eom.p)})
     outputs = {}
+    for key in points:
+        body, point = eom.system.point_of(key, item="--points")
+        r = conv.convert(eom.point_position(body, point))
+        y, yd, t = conv.sx["y"], conv.sx["yd"], conv.sx["t"]
+        outputs[f"{key}.position"] = r
+        outputs[f"{key}.velocity"] = casadi.jtimes(r, y, yd) + casadi.jacobian(r, t)
     if samples:
         for body, expr in material_points(eom, samples).items():
             outputs[f"{body}.r"] = conv.convert(expr)

@@ -211,7 +211,7 @@ def run_model(model: CasadiModel, system: System, *, t_end: float | None = None,
 
 def simulate_system(system: System, *, t_end: float | None = None, n_out: int | None = None,
                     reltol: float | None = None, abstol: float | None = None, modes: int | None = None,
-                    samples: int = 0, integrator: str | None = None,
+                    samples: int = 0, points: "tuple[str, ...] | None" = None, integrator: str | None = None,
                     formulation: "str | Formulation | FormulationChoice" = FormulationChoice.AUTO,
                     **options: Any) -> SystemRun:
     r"""Build and simulate ``system`` with its own settings.
@@ -234,6 +234,10 @@ def simulate_system(system: System, *, t_end: float | None = None, n_out: int | 
     samples : int
         Equally spaced material points per flexible body whose absolute
         positions become outputs ``"<body>.r"`` (0: none).
+    points : sequence of str, optional
+        Named points ``"body.point"`` recorded as outputs
+        ``"<body>.<point>.position"`` and ``".velocity"`` (default: the
+        system's ``[outputs] points``).
     integrator : str, optional
         ``"idas"`` or ``"dopri5"``; default the model's ``[simulation] integrator``.
     formulation : str, Formulation or FormulationChoice
@@ -257,7 +261,7 @@ def simulate_system(system: System, *, t_end: float | None = None, n_out: int | 
     >>> run.trajectory.max_constraint_residual < 1e-9                           # doctest: +SKIP
     True
     """
-    built = build(system, modes=modes, samples=samples)
+    built = build(system, modes=modes, samples=samples, points=points)
     start = time.perf_counter()
     traj, fallback = run_model(built.model, built.system, t_end=t_end, n_out=n_out, reltol=reltol, abstol=abstol,
                                integrator=integrator, formulation=formulation, **options)

@@ -294,7 +294,8 @@ def summary(traj: Trajectory) -> dict:
         energy_drift_rel, final`` where the residuals are those of the
         (projected, when ``projected``) samples and the ``_raw`` ones those of
         IDAS's interpolated samples before the projection; ``final`` maps
-        ``y`` and ``yd`` to ``{name: value}`` and ``lam`` to a list.
+        ``y`` and ``yd`` to ``{name: value}``, ``lam`` to a list and
+        ``points`` the named output points to their last positions.
     """
     s = traj.stats
 
@@ -324,5 +325,7 @@ def summary(traj: Trajectory) -> dict:
             "y": {n: float(v) for n, v in zip(traj.coordinate_names, traj.y[-1])},
             "yd": {n: float(v) for n, v in zip(traj.coordinate_names, traj.yd[-1])},
             "lam": [float(v) for v in traj.lam[-1]],
+            "points": {k[:-len(".position")]: [float(v) for v in np.asarray(traj.outputs[k])[-1]]
+                       for k in traj.outputs if k.endswith(".position")},
         },
     }
