@@ -71,6 +71,7 @@ Examples
 
 from __future__ import annotations
 
+import dataclasses
 import enum
 import warnings
 from dataclasses import dataclass
@@ -164,6 +165,10 @@ class EndCondition:
         Position of the point along the beam axis.
     rule : Rule
         The part of the rule (or the override) that decided.
+    transmits : tuple of int
+        The kind's directions every joint at the point constrains, counted by
+        the rule or not (0: the displacement, 1: the rotation): where the
+        joints pass loads to the beam (the unit loads of ``eigen+static``).
     """
 
     point: str
@@ -174,6 +179,7 @@ class EndCondition:
     overridden: bool = False
     x: float = 0.0
     rule: Rule = Rule.NO_JOINT
+    transmits: tuple[int, ...] = ()
 
     @property
     def kinematic(self) -> tuple[int, ...]:
@@ -268,6 +274,10 @@ class InterfaceCondition:
         The master point (the node set's centroid) in the body frame.
     nodes : tuple of int
         The structure's nodes tied to it.
+    transmits : tuple of 6-tuples
+        Orthonormal rows of the directions every joint at the point constrains,
+        counted by the rule or not: where the joints pass loads to the body
+        (the unit loads of ``eigen+static``).
     """
 
     point: str
@@ -279,6 +289,7 @@ class InterfaceCondition:
     rule: Rule = Rule.NO_JOINT
     position: tuple[float, float, float] = (0.0, 0.0, 0.0)
     nodes: tuple[int, ...] = ()
+    transmits: tuple[tuple[float, ...], ...] = ()
 
     @property
     def rows(self) -> np.ndarray:
@@ -454,6 +465,22 @@ def _joint_rule(role, joint: Joint) -> Rule:
 
 def _rule_end(system: System, role, body: FlexibleBeam, point: str, joints: list[Joint],
               kind: DeformationKind) -> "EndCondition | _Undecided":
+    """The rule's condition at ``point`` with the directions its joints transmit, or why it cannot decide."""
+    end = _rule_end_only(system, role, body, point, joints, kind)
+    if isinstance(end, _Undecided) or not joints:
+        return end
+    constrained = {"t": [], "r": []}
+    for j in joints:
+        frame = j.frame(on_child=(j.child == body.name))
+        constrained["t"] += [frame[:, a] for a in range(3) if a not in j.kind.free_translations]
+        constrained["r"] += [frame[:, a] for a in range(3) if a not in j.kind.free_rotations]
+    transmits = tuple(order for order, (motion, axis) in enumerate(_directions(kind))
+                      if _in_span(constrained[motion], axis) is True)
+    return dataclasses.replace(end, transmits=transmits)
+
+
+def _rule_end_only(system: System, role, body: FlexibleBeam, point: str, joints: list[Joint],
+                   kind: DeformationKind) -> "EndCondition | _Undecided":
     """The rule's condition at ``point``, or why it cannot decide (an oblique joint axis)."""
     x = dict(body.points)[point]
     free_bc = BendingBC.FREE if _is_bending(kind) else AxialBC.FREE
@@ -573,7 +600,7 @@ def _overridden(rule_end: "EndCondition | _Undecided", bc: BC, body: FlexibleBea
     if bc is not e.bc:
         notes.append(_contradiction(e, bc, body.name))
     return EndCondition(e.point, e.joint, e.kind, bc, f"override: {bc.value} (the rule gives "
-                        f"{e.bc.value}: {e.reason})", True, e.x, Rule.OVERRIDE)
+                        f"{e.bc.value}: {e.reason})", True, e.x, Rule.OVERRIDE, e.transmits)
 
 
 def _kinematic_names(kind: DeformationKind, bc: BC) -> set[str]:
@@ -676,8 +703,10 @@ def _fe_boundary(system: System, topology: Topology, body: FEBody) -> FEBoundary
         if point in overrides:
             cond, differs = _fe_overridden(cond, overrides[point], body.name, st.planar, notes)
             changed |= differs
+        transmits = _row_basis(np.array([r for j in joints for r in _joint_rows(body.name, j)]).reshape(-1, 6))
         cond = InterfaceCondition(cond.point, cond.joint, cond.held, cond.labels, cond.reason, cond.overridden,
-                                  cond.rule, tuple(float(v) for v in position), nodes)
+                                  cond.rule, tuple(float(v) for v in position), nodes,
+                                  tuple(tuple(float(v) for v in row) for row in transmits))
         conditions.append(cond)
         masters[point] = _Master(position, cond.rows, ())
     ra = rigid_analysis(st, masters)
@@ -702,11 +731,9 @@ def _fe_rule(role, body: FEBody, point: str, joints: list[Joint], planar: bool) 
     rows = []
     words = []
     for r, j in active:
-        frame = j.frame(on_child=(j.child == body.name))
         held_t = [a for a in range(3) if a not in j.kind.free_translations]
         held_r = [a for a in range(3) if a not in j.kind.free_rotations]
-        rows += [np.concatenate([frame[:, a], np.zeros(3)]) for a in held_t]
-        rows += [np.concatenate([np.zeros(3), frame[:, a]]) for a in held_r]
+        rows += _joint_rows(body.name, j)
         held_names = [f"t{'xyz'[a]}" for a in held_t] + [f"r{'xyz'[a]}" for a in held_r]
         free_names = [c.label for c in j.kind.coordinates]
         text = f"{_ROLE_WORDS[r]} joint {j.name!r} ({j.kind.value})"
@@ -726,6 +753,14 @@ def _fe_rule(role, body: FEBody, point: str, joints: list[Joint], planar: bool) 
     rule = Rule.LOOP_JOINT if proposal == "Proposal II" else Rule.ROOT_JOINT
     return InterfaceCondition(point, label, tuple(tuple(float(v) for v in row) for row in held), labels, reason,
                               rule=rule)
+
+
+def _joint_rows(body: str, joint: Joint) -> list[np.ndarray]:
+    """Rows (on the master motion, body axes) of the directions ``joint`` constrains at its point on ``body``."""
+    frame = joint.frame(on_child=(joint.child == body))
+    rows = [np.concatenate([frame[:, a], np.zeros(3)]) for a in range(3) if a not in joint.kind.free_translations]
+    rows += [np.concatenate([np.zeros(3), frame[:, a]]) for a in range(3) if a not in joint.kind.free_rotations]
+    return rows
 
 
 def _row_basis(rows: np.ndarray) -> np.ndarray:

@@ -36,7 +36,7 @@ from symflex.flex.modes import ModeSet, modes_for_bc
 from symflex.flex.section import Section
 from symflex.flex.stiffening import stiffening_invariants
 from symflex.flex.structure import Interface, StructureModes, invariants_from_structure, structure_modes
-from symflex.model import DeformationKind, FEBody, FlexibleBeam, Ground, RigidBody, System
+from symflex.model import DeformationKind, FEBody, FlexibleBeam, Ground, ModeMethod, RigidBody, System
 from symflex.topology import Topology, analyse
 
 
@@ -54,16 +54,42 @@ def section_of(beam: FlexibleBeam) -> Section:
     return Section(rhoA=s.rhoA, EA=s.EA or 0.0, EIy=s.EIy, EIz=s.EIz, GJ=s.GJ or 0.0, rhoIp=s.rhoIp or 0.0)
 
 
-def beam_mode_sets(beam: FlexibleBeam, choice: BoundaryChoice) -> tuple[ModeSet, ...]:
-    """Mode sets of a beam: per requested deformation kind, with the chosen end conditions."""
+#: FE beam elements of a Craig-Bampton or eigen+static beam set without ``fem_elements``.
+RITZ_BEAM_ELEMENTS = 24
+
+
+def beam_mode_sets(beam: FlexibleBeam, choice: BoundaryChoice, system: System | None = None) -> tuple[ModeSet, ...]:
+    """Mode sets of a beam: per requested deformation kind, with the chosen end conditions.
+
+    With ``method = "craig-bampton"`` the kind's DOF at every point with a
+    joint are the interface; with ``"eigen+static"`` the unit loads act at
+    :func:`static_points` in the directions their joints transmit (a force
+    along the kind's displacement without a joint). Both are built on
+    ``fem_elements`` (default :data:`RITZ_BEAM_ELEMENTS`) FE elements.
+    """
     boundary = choice.body(beam.name)
+    method = beam.modes.method
     sets = []
     for kind in DeformationKind:
         n = beam.modes.count(kind)
         if n == 0:
             continue
         pair = boundary.end_pair(kind)
-        sets.append(modes_for_bc(beam.length, section_of(beam), pair, n, kind, fem=beam.modes.fem_elements))
+        if method is ModeMethod.EIGEN:
+            sets.append(modes_for_bc(beam.length, section_of(beam), pair, n, kind, fem=beam.modes.fem_elements))
+            continue
+        ends = boundary.of_kind(kind)
+        interfaces = [e.x for e in ends if e.joint is not None]
+        loads = []
+        if method is ModeMethod.EIGEN_STATIC:
+            where = dict(beam.points)
+            for point in static_points(system, beam, ends):
+                e = next((c for c in ends if c.point == point), None)
+                orders = e.transmits if e is not None and e.joint is not None else (0,)
+                loads += [(where[point], order) for order in orders]
+        sets.append(modes_for_bc(beam.length, section_of(beam), pair, n, kind,
+                                 fem=beam.modes.fem_elements or RITZ_BEAM_ELEMENTS, method=method.value,
+                                 interfaces=interfaces, loads=loads))
     return tuple(sets)
 
 
@@ -150,9 +176,45 @@ def fe_modes(system: System, body: FEBody, boundary: FEBoundary) -> StructureMod
     """
     st = fe_structure(system, body)
     interfaces = [Interface(c.point, c.nodes, c.position, held=c.held) for c in boundary.interfaces]
-    sm = structure_modes(st, interfaces, body.modes.count)
+    method = body.modes.method
+    boundary_points = [c.point for c in boundary.interfaces if c.joint is not None]
+    loads = []
+    if method is ModeMethod.EIGEN_STATIC:
+        loads = [(point, w) for point in static_points(system, body, boundary.interfaces)
+                 for w in _load_directions(boundary.at(point))]
+    sm = structure_modes(st, interfaces, body.modes.count, method.value,
+                         boundary=boundary_points if method is ModeMethod.CRAIG_BAMPTON else (), loads=loads)
     sm.verify_frame()
     return sm
+
+
+def static_points(system: System | None, body, ends) -> tuple[str, ...]:
+    """Points of the attachment modes of ``eigen+static``: the body's ``static_points``, by default
+    every point with a joint where the conditions are free (a loaded free interface) and every
+    point a force or a spring acts at.
+
+    ``ends``: the FE body's interface conditions, or a beam's end conditions of one kind.
+    """
+    if body.modes.static_points is not None:
+        return tuple(body.modes.static_points)
+    loaded = set()
+    if system is not None:
+        loaded = {f.point for f in system.forces if f.body == body.name}
+        loaded |= {p for s in system.springs for b, p in ((s.body_a, s.point_a), (s.body_b, s.point_b))
+                   if b == body.name}
+    out = []
+    for e in ends:
+        free = not e.labels if hasattr(e, "labels") else not e.kinematic
+        if ((e.joint is not None and free) or e.point in loaded) and e.point not in out:
+            out.append(e.point)
+    return tuple(out)
+
+
+def _load_directions(cond) -> list[np.ndarray]:
+    """Unit loads at an FE interface: the directions its joints transmit, or the three forces without one."""
+    if cond.transmits:
+        return [np.asarray(r, dtype=float) for r in cond.transmits]
+    return [np.eye(6)[k] for k in range(3)]
 
 
 def fe_body_data(system: System, body: FEBody, boundary: FEBoundary) -> BodyData:
@@ -179,7 +241,7 @@ def elastic_body_data(system: System, body, choice: BoundaryChoice, topology: To
     """Body data of one beam or FE body with the conditions of ``choice``."""
     if isinstance(body, FEBody):
         return fe_body_data(system, body, choice.body(body.name))
-    return beam_body_data(body, beam_mode_sets(body, choice), anchor=anchor_of(body, system, topology))
+    return beam_body_data(body, beam_mode_sets(body, choice, system), anchor=anchor_of(body, system, topology))
 
 
 def flexible_invariants(system: System, topology: Topology | None = None,

@@ -70,7 +70,7 @@ def model_modes(system: System) -> dict:
             bodies.append(_fe_entry(system, beam, boundary))
             continue
         sets = []
-        for ms in beam_mode_sets(beam, choice):
+        for ms in beam_mode_sets(beam, choice, system):
             ends = [{"point": e.point, "x": e.x, "joint": e.joint, "bc": e.bc.value, "reason": e.reason,
                      "overridden": e.overridden} for e in boundary.of_kind(ms.kind)]
             sets.append({**flex_cli.modes_summary(ms), "ends": ends})

@@ -24,6 +24,7 @@ from symflex.flex.analytic import analytic_modes, gauss_panels, rigid_polynomial
 from symflex.flex.enums import AxialBC, BendingBC, DeformationKind, ReferenceFrame, bc_pair_name, parse_bc_pair
 from symflex.flex.fem import MassQuadrature
 from symflex.flex.frames import declared_frames, frame_residual
+from symflex.flex.ritz import ritz_vectors
 from symflex.flex.section import Section, SectionLike, section_at
 
 #: Row of Phi (translation) and of Psi (rotation) a scalar field of each kind moves.
@@ -159,7 +160,8 @@ def _as_pair(bc_pair, kind: DeformationKind):
 
 def modes_for_bc(length: float, section: SectionLike, bc_pair, n: int | None,
                  kind: DeformationKind = DeformationKind.BENDING_Y, fem: int | None = None, *,
-                 omega_max: float | None = None, quadratic_axial: bool = False) -> ModeSet:
+                 omega_max: float | None = None, quadratic_axial: bool = False, method: str = "eigen",
+                 interfaces=(), loads=()) -> ModeSet:
     """Elastic modes of a beam with end conditions ``bc_pair``.
 
     Parameters
@@ -175,8 +177,22 @@ def modes_for_bc(length: float, section: SectionLike, bc_pair, n: int | None,
         Number of finite elements; ``None`` for the analytic solution.
     quadratic_axial : bool
         FE axial/torsion-free bars with a quadratic axial field.
+    method : str
+        ``"eigen"`` (default), ``"craig-bampton"`` or ``"eigen+static"``
+        (:func:`symflex.flex.ritz.ritz_vectors`; FE only): ``n`` is then the
+        number of fixed-interface modes or of eigenmodes, and the set adds
+        the constraint modes of the kind's DOF at the ``interfaces`` (axis
+        positions) that the end conditions leave free, or the attachment
+        modes of the unit ``loads`` ``(x, order)`` (order 0: a force along the
+        kind's displacement, 1: a moment about its rotation).
     """
     pair = _as_pair(bc_pair, kind)
+    if method != "eigen":
+        if fem is None:
+            raise ModeError(f"{method} modes are built on finite elements", item="fem",
+                            fix="give fem=<number of elements> (fem_elements in a model file)")
+        if n is None:
+            raise ModeError(f"{method} modes need a number of modes", item="n", fix="give n")
     if n is None and omega_max is None:
         raise ModeError("neither a number of modes nor a frequency limit given", item="n",
                         fix="give n or omega_max")
@@ -187,7 +203,24 @@ def modes_for_bc(length: float, section: SectionLike, bc_pair, n: int | None,
             raise ModeError("a non-uniform section needs finite elements", item="section",
                             fix="give fem=<number of elements>")
         return _analytic_set(length, section, pair, n, kind, omega_max)
-    return _fe_set(length, section, pair, n, kind, fem, omega_max, quadratic_axial)
+    return _fe_set(length, section, pair, n, kind, fem, omega_max, quadratic_axial, method, interfaces, loads)
+
+
+def _mesh_through(length: float, n_el: int, section, quadratic_axial: bool, points) -> fem.FrameMesh:
+    """A line mesh of ``n_el`` equal elements with nodes added at the axis positions ``points``."""
+    mesh = fem.line_mesh(length, n_el, section, quadratic_axial)
+    x = mesh.coords[:, 0]
+    extra = [float(p) for p in points if np.min(np.abs(x - p)) > 1e-9 * length]
+    if not extra:
+        return mesh
+    x = np.unique(np.concatenate([x, extra]))
+    coords = np.column_stack([x, np.zeros_like(x), np.zeros_like(x)])
+    elements = np.column_stack([np.arange(len(x) - 1), np.arange(1, len(x))])
+    return fem.FrameMesh(coords, elements, (mesh.sections[0],) * len(elements), quadratic_axial=quadratic_axial)
+
+
+def _node_at(mesh, x: float) -> int:
+    return int(np.argmin(np.abs(mesh.coords[:, 0] - x)))
 
 
 def _analytic_set(length, section, pair, n, kind, omega_max) -> ModeSet:
@@ -263,10 +296,12 @@ def _rigid_dof_vectors(mesh, kind, pair, M) -> np.ndarray:
     return R
 
 
-def _fe_set(length, section, pair, n, kind, n_el, omega_max, quadratic_axial) -> ModeSet:
+def _fe_set(length, section, pair, n, kind, n_el, omega_max, quadratic_axial, method="eigen", interfaces=(),
+            loads=()) -> ModeSet:
     for xs in (0.0, 0.5 * length, length):
         section_at(section, xs).check(kind)
-    mesh = fem.line_mesh(length, n_el, section, quadratic_axial and kind is DeformationKind.AXIAL)
+    mesh = _mesh_through(length, n_el, section, quadratic_axial and kind is DeformationKind.AXIAL,
+                         list(interfaces) + [x for x, _ in loads])
     K, M = fem.assemble(mesh)
     free = _kind_dofs(mesh, kind, pair)
     r = len(rigid_polynomials(pair, kind))
@@ -293,6 +328,8 @@ def _fe_set(length, section, pair, n, kind, n_el, omega_max, quadratic_axial) ->
     if n is None:
         sel = omega < omega_max
         omega, elastic_v = omega[sel], elastic_v[:, sel]
+    if method != "eigen":
+        elastic_v, omega = _ritz_set(mesh, kind, free, Kf, Mf, rigid_v, method, n, interfaces, loads)
     comp = {DeformationKind.AXIAL: ("u", 0), DeformationKind.BENDING_Y: ("u", 1),
             DeformationKind.BENDING_Z: ("u", 2), DeformationKind.TORSION: ("t", 0)}[kind]
 
@@ -318,6 +355,34 @@ def _fe_set(length, section, pair, n, kind, n_el, omega_max, quadratic_axial) ->
         stiff, inert = section.stiffness_inertia(kind)
         power = 2 if kind.is_bending else 1
         beta_l = (omega * np.sqrt(inert / stiff)) ** (1.0 / power) * length
-    return ModeSet(kind, pair, float(length), section, omega, beta_l, np.eye(len(omega)), np.diag(omega**2),
-                   declared_frames(pair, kind, length, r), r, "fem", scalar_from(elastic_v),
-                   scalar_from(rigid_v), xq, wq, fe_model=(mesh, elastic_v, rigid_v))
+    ms = ModeSet(kind, pair, float(length), section, omega, beta_l if method == "eigen" else None,
+                 np.eye(len(omega)), np.diag(omega**2), declared_frames(pair, kind, length, r), r,
+                 "fem" if method == "eigen" else method, scalar_from(elastic_v), scalar_from(rigid_v), xq, wq,
+                 fe_model=(mesh, elastic_v, rigid_v))
+    if method != "eigen":  # the set meets the frames of its conditions: checked, as for user Ritz functions
+        bad = [c for c in ms.frames if frame_residual(ms, c) > 1e-9]
+        if bad:
+            raise ModeError(f"the {method} set does not meet the {bad[0].frame.value} frame", item="modes",
+                            fix="report this: the conditions should hold by construction")
+    return ms
+
+
+def _ritz_set(mesh, kind, free, Kf, Mf, rigid_v, method, n, interfaces, loads):
+    """Craig-Bampton or eigen+static vectors (full DOF) of one kind of a line mesh."""
+    comp, slope = _FE_COMPONENTS[kind]
+    where = {int(d): i for i, d in enumerate(free)}
+    boundary = []
+    for x in interfaces:
+        node = _node_at(mesh, x)
+        boundary += [where[d] for d in (6 * node + comp, None if slope is None else 6 * node + slope)
+                     if d is not None and d in where]
+    F = np.zeros((len(free), len(loads)))
+    for j, (x, order) in enumerate(loads):
+        d = 6 * _node_at(mesh, x) + (comp if order == 0 or slope is None else slope)
+        if d in where:
+            F[where[d], j] = 1.0
+    rigid_f = rigid_v[free]
+    V, omega = ritz_vectors(Kf, Mf, rigid_f, method, n, boundary=boundary, loads=F)
+    full = np.zeros((mesh.n_dof, V.shape[1]))
+    full[free] = V
+    return full, omega

@@ -32,6 +32,7 @@ from symflex.flex.enums import DeformationKind
 from symflex.flex.frames import FrameCondition, declared_frames, frame_residual
 from symflex.flex.enums import ReferenceFrame
 from symflex.flex.modes import ModeSet, _as_pair, _kind_dofs, _FE_COMPONENTS
+from symflex.flex.ritz import _solve, constraint_modes, ritz_vectors  # noqa: F401 (re-exported)
 from symflex.flex.section import Section
 
 #: Largest accepted condition number of the normalised Gram (mass) matrix.
@@ -125,24 +126,6 @@ def ritz_modeset(functions, x: sp.Symbol, length: float, section: Section, bc_pa
     met = tuple(c for c in declared_frames(pair, kind, length, 0)
                 if c.frame is not ReferenceFrame.PARTIAL_BUCKENS and frame_residual(ms, c) < 1e-10)
     return replace(ms, frames=met or (FrameCondition(ReferenceFrame.NONE),))
-
-
-def _solve(K, B):
-    if sps.issparse(K):
-        return spla.splu(sps.csc_matrix(K)).solve(np.asarray(B.toarray() if sps.issparse(B) else B))
-    return sla.solve(K, B, assume_a="sym")
-
-
-def constraint_modes(K, boundary, interior) -> np.ndarray:
-    """Static constraint modes: unit displacement of each boundary DOF, interior
-    DOF free, all others held. Rows follow ``concat(interior, boundary)``.
-
-    .. math:: \\Psi_c = \\begin{pmatrix} -K_{ii}^{-1} K_{ib} \\\\ I \\end{pmatrix}
-    """
-    K = sps.csr_matrix(K)
-    Kii = K[interior][:, interior]
-    Kib = K[interior][:, boundary]
-    return np.vstack([-_solve(Kii, Kib), np.eye(len(boundary))])
 
 
 def attachment_modes(K, loaded) -> np.ndarray:

@@ -67,6 +67,7 @@ from symflex.flex import fem
 from symflex.flex.enums import ReferenceFrame
 from symflex.flex.fem import MassQuadrature
 from symflex.flex.invariants import BodyData, NodeShapes, modal_damping
+from symflex.flex.ritz import ritz_vectors
 from symflex.model.kinds import JointKind
 
 #: Names of the six DOF components of a node (translations, then small rotations).
@@ -556,10 +557,11 @@ def _tie_matrix(st: FEStructure, interfaces):
     """Transformation T: full DOF = T @ reduced; the masters' free directions are reduced DOF.
 
     Master directions that no tied DOF sees (e.g. ``uz`` of a planar structure) are dropped.
+    Returns ``(T, masters, columns)`` (see :func:`_tie`).
     """
-    n = st.n_dof
     dependent: dict[int, tuple] = {}
     masters: dict[str, _Master] = {}
+    index = {(int(nd), int(c)): i for i, (nd, c) in enumerate(zip(st.dof_node, st.dof_comp))}
     for itf in interfaces:
         ids = st.node_sets[itf.nodes] if isinstance(itf.nodes, str) else tuple(itf.nodes)
         if not ids:
@@ -570,7 +572,7 @@ def _tie_matrix(st: FEStructure, interfaces):
         ties = []
         for nid, xs in zip(ids, pts):
             for comp in range(6):
-                d = st.dof(nid, comp)
+                d = index.get((int(nid), comp))
                 if d is None:
                     continue
                 if d in dependent:
@@ -581,6 +583,17 @@ def _tie_matrix(st: FEStructure, interfaces):
                 dependent[d] = (itf.name, row)
                 ties.append((d, row))
         masters[itf.name] = _Master(xm, itf.constraint_rows(), tuple(ties))
+    return _tie(st, interfaces, dependent, masters)
+
+
+def _tie(st: FEStructure, interfaces, dependent, masters):
+    """The tie matrix from the slave rows, and each master's reduced columns with their motion.
+
+    Returns ``(T, masters, columns)``; ``columns[name] = (indices, N)``: the
+    master's reduced coordinates and the (6 x k) map from them to its motion
+    :math:`(u_m, \theta_m)` in structure axes.
+    """
+    n = st.n_dof
     independent = [d for d in range(n) if d not in dependent]
     blocks = []
     for name, m in masters.items():
@@ -591,7 +604,9 @@ def _tie_matrix(st: FEStructure, interfaces):
     for j, d in enumerate(independent):
         T[d, j] = 1.0
     start = len(independent)
+    starts = {}
     for name, N in blocks:
+        starts[name] = start
         for d, row in masters[name].ties:
             coeffs = row @ N
             for j in np.nonzero(np.abs(coeffs) > 1e-15)[0]:
@@ -599,7 +614,13 @@ def _tie_matrix(st: FEStructure, interfaces):
         start += N.shape[1]
     T = sps.csc_matrix(T)
     seen = np.asarray(abs(T).sum(axis=0)).ravel() > 0
-    return sps.csr_matrix(T[:, np.nonzero(seen)[0]]), masters
+    new_index = np.cumsum(seen) - 1
+    columns = {}
+    for name, N in blocks:
+        old = np.arange(starts[name], starts[name] + N.shape[1])
+        kept = seen[old]
+        columns[name] = (new_index[old[kept]], N[:, kept])
+    return sps.csr_matrix(T[:, np.nonzero(seen)[0]]), masters, columns
 
 
 def _master_motion(xm: np.ndarray) -> np.ndarray:
@@ -773,31 +794,43 @@ def _master_shapes(masters: dict, vectors: np.ndarray) -> dict:
     return shapes
 
 
-def structure_modes(st: FEStructure, interfaces, n: int) -> StructureModes:
-    """Elastic eigenmodes of a structure with joints at its interfaces.
+def structure_modes(st: FEStructure, interfaces, n: int, method: str = "eigen", *, boundary=(),
+                    loads=()) -> StructureModes:
+    r"""Elastic Ritz vectors of a structure with joints at its interfaces.
 
     The rigid modes left by the conditions are counted exactly
-    (:func:`rigid_analysis`), computed with the lowest eigenpairs and reported
-    apart; the elastic modes are made M-orthogonal to their exact rigid fields.
+    (:func:`rigid_analysis`) and reported apart; every vector is M-orthogonal
+    to their exact rigid fields. ``method`` (see
+    :func:`symflex.flex.ritz.ritz_vectors`): ``"eigen"``, the ``n``
+    lowest eigenmodes; ``"craig-bampton"``, ``n`` fixed-interface modes (the
+    ``boundary`` interfaces held in all directions) and the constraint modes
+    of the directions those interfaces leave free; ``"eigen+static"``, ``n``
+    eigenmodes and the attachment modes of unit ``loads`` ``(interface, w)``,
+    ``w`` a (6,) force/moment direction at the master in structure axes.
+    The vectors are the Ritz eigenvectors of the set (M-orthonormal,
+    :math:`\Phi^T K\Phi = \mathrm{diag}\,\omega^2`).
     """
     interfaces = tuple(interfaces)
-    T, masters = _tie_matrix(st, interfaces)
+    T, masters, columns = _tie_matrix(st, interfaces)
     Kr, Mr = sps.csr_matrix(T.T @ st.K @ T), sps.csr_matrix(T.T @ st.M @ T)
     ra = rigid_analysis(st, masters)
     r = ra.n_rigid
     if n + r > Kr.shape[0]:
         raise ModeError(f"{n} modes requested but the structure has only {Kr.shape[0] - r} elastic DOF",
                         source=st.source, item="n", fix=f"ask for at most {Kr.shape[0] - r} modes")
-    lam, vec = fem.generalized_eigen(Kr, Mr, n + r)
-    elastic = T @ vec[:, r:]
     rigid = _rigid_modes(st, ra)
-    if r:
-        elastic = elastic - rigid @ (rigid.T @ (st.M @ elastic))
-        elastic /= np.sqrt(np.einsum("ik,ik->k", elastic, st.M @ elastic))
-    elastic = _sign_fixed(elastic)
-    return StructureModes(st, interfaces, {k: m.position for k, m in masters.items()},
-                          np.sqrt(np.maximum(lam[r:], 0.0)), elastic, rigid, _master_shapes(masters, elastic),
-                          ra.frame.value)
+    # the rigid modes in reduced coordinates (they satisfy every tie: T x = rigid exactly)
+    TT = sps.csc_matrix(T.T @ T)
+    rigid_r = spla.splu(TT).solve(np.asarray(T.T @ rigid)) if r else np.zeros((Kr.shape[0], 0))
+    b = np.concatenate([columns[name][0] for name in boundary]).astype(int) if boundary else np.zeros(0, int)
+    F = np.zeros((Kr.shape[0], len(loads)))
+    for j, (name, w) in enumerate(loads):
+        idx, N = columns[name]
+        F[idx, j] = N.T @ np.asarray(w, dtype=float)
+    V, omega = ritz_vectors(Kr, Mr, rigid_r, method, n, boundary=b, loads=F)
+    elastic = _sign_fixed(T @ V)
+    return StructureModes(st, interfaces, {k: m.position for k, m in masters.items()}, omega, elastic, rigid,
+                          _master_shapes(masters, elastic), ra.frame.value, method)
 
 
 # ------------------------------------------------------------------------------------ invariants
@@ -892,10 +925,9 @@ def invariants_from_structure(sm: StructureModes, points: dict | None = None, *,
     J_rot[:3, 3:] = dCr
     J_rot[3:, :3] = dCr.T
     J_rot[3:, 3:] = Me - np.einsum("iikl->kl", P[:, :, 1:, 1:])
-    Ke = Phi.T @ (st.K @ Phi)
-    Ke = 0.5 * (Ke + Ke.T)
-    if sm.method == "eigen":  # the eigen solution: diagonal to its accuracy, kept exactly diagonal
-        Ke = np.diag(np.asarray(sm.omega, dtype=float) ** 2)
+    # the vectors are Ritz eigenvectors (eigenmodes, or the rotated Craig-Bampton / eigen+static set):
+    # Phi^T K Phi = diag(omega^2) to the solver's accuracy, kept exactly diagonal
+    Ke = np.diag(np.asarray(sm.omega, dtype=float) ** 2)
     nodes = {name: NodeShapes(xm - o, sm.master_shapes[name][0], sm.master_shapes[name][1])
              for name, xm in sm.masters.items()}
     for name, nid in (points or {}).items():

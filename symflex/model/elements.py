@@ -178,6 +178,14 @@ class ModeRequest:
         Modal damping ratio applied to every elastic mode.
     stiffening : bool
         Include the geometric-stiffening (foreshortening) terms.
+    method : ModeMethod
+        ``eigen`` (default), ``craig-bampton`` or ``eigen+static`` (see
+        :class:`ModeMethod`; the last two are built on FE beam elements,
+        ``fem_elements`` of them, default 24).
+    static_points : tuple of str or None
+        ``eigen+static``: the points of the unit loads (default: every point
+        whose joint the conditions leave free, and every point a force or a
+        spring acts at).
     """
 
     counts: tuple[tuple[DeformationKind, int], ...] = ((DeformationKind.BENDING_Y, 1),)
@@ -185,8 +193,14 @@ class ModeRequest:
     fem_elements: int | None = None
     damping_ratio: float = 0.0
     stiffening: bool = False
+    method: ModeMethod = ModeMethod.EIGEN
+    static_points: tuple[str, ...] | None = None
 
     def __post_init__(self):
+        if not isinstance(self.method, ModeMethod):
+            object.__setattr__(self, "method", ModeMethod.parse(self.method, item="modes.method"))
+        if self.static_points is not None:
+            object.__setattr__(self, "static_points", tuple(str(p) for p in self.static_points))
         counts = dict(self.counts)
         for kind, n in counts.items():
             if not isinstance(kind, DeformationKind):
@@ -253,6 +267,10 @@ class FlexibleBeam:
             return x
 
         object.__setattr__(self, "points", _frozen_points(dict(self.points), along_axis, f"{item}.points"))
+        for p in self.modes.static_points or ():
+            if p not in dict(self.points):
+                raise ModelError(f"static point {p!r} is not a point of the beam", item=f"{item}.modes.static_points",
+                                 fix=f"use some of: {', '.join(dict(self.points)) or '(none: add points)'}")
 
     def point(self, name: str) -> Vec3:
         """Undeformed position of a named point in the body frame."""
@@ -406,10 +424,19 @@ class FEBody:
                              fix='write A = "A" (a node set of the structure) or A = { node = 1 }')
 
         object.__setattr__(self, "points", _frozen_points(dict(self.points), node_spec, f"{item}.points"))
-        for p, _ in self.modes.overrides:
-            if p not in dict(self.points):
-                raise ModelError(f"override at unknown point {p!r}", item=f"{item}.modes.override.{p}",
-                                 fix=f"use one of: {', '.join(dict(self.points)) or '(none: add points)'}")
+        _check_mode_points(self.modes, dict(self.points), item)
+
+
+def _check_mode_points(modes, points: dict, item: str) -> None:
+    """Overrides and static points name points of the body."""
+    for p, *_ in modes.overrides:
+        if p not in points:
+            raise ModelError(f"override at unknown point {p!r}", item=f"{item}.modes.override.{p}",
+                             fix=f"use one of: {', '.join(points) or '(none: add points)'}")
+    for p in modes.static_points or ():
+        if p not in points:
+            raise ModelError(f"static point {p!r} is not a point of the body", item=f"{item}.modes.static_points",
+                             fix=f"use some of: {', '.join(points) or '(none: add points)'}")
 
 
 Body = Ground | RigidBody | FlexibleBeam | FEBody

@@ -26,7 +26,8 @@ _BODY_KEYS = {
     "fe": {"name", "type", "structure", "points", "modes"},
 }
 _FE_MODE_KEYS = {"count", "method", "damping_ratio", "override", "static_points"}
-_MODE_KEYS = {"fem_elements", "damping_ratio", "stiffening", "override"} | {k.value for k in DeformationKind}
+_MODE_KEYS = ({"fem_elements", "damping_ratio", "stiffening", "override", "method", "static_points"}
+              | {k.value for k in DeformationKind})
 _JOINT_KEYS = {"name", "kind", "parent", "child", "axis", "axis2", "child_axis", "child_axis2"}
 _SIM_KEYS = {"t_end", "n_out", "reltol", "abstol", "integrator"}
 
@@ -222,7 +223,7 @@ def _modes(m: dict, item: str) -> ModeRequest:
         raise ModelError("modes must be a table", item=item, fix="write [bodies.modes] with e.g. bending_y = 3")
     _check_keys(m, _MODE_KEYS, item)
     counts = tuple((DeformationKind.parse(k, item=item), _whole(v, f"{item}.{k}")) for k, v in m.items()
-                   if k not in {"fem_elements", "damping_ratio", "stiffening", "override"})
+                   if k not in {"fem_elements", "damping_ratio", "stiffening", "override", "method", "static_points"})
     overrides = []
     for point, per_kind in _table(m, "override", item).items():
         if isinstance(per_kind, str):  # shorthand: point = "free" sets bending in the x-y plane
@@ -237,7 +238,10 @@ def _modes(m: dict, item: str) -> ModeRequest:
     try:
         return ModeRequest(counts=counts or ((DeformationKind.BENDING_Y, 1),), overrides=tuple(overrides),
                            fem_elements=fem,
-                           damping_ratio=m.get("damping_ratio", 0.0), stiffening=bool(m.get("stiffening", False)))
+                           damping_ratio=m.get("damping_ratio", 0.0), stiffening=bool(m.get("stiffening", False)),
+                           method=ModeMethod.parse(m["method"], item=f"{item}.method") if "method" in m
+                           else ModeMethod.EIGEN, static_points=_point_list(m.get("static_points"),
+                                                                             f"{item}.static_points"))
     except ModelError as err:  # ModeRequest names its items relative to "modes"; say which body's
         raise ModelError(err.message, item=err.item.replace("modes", item, 1), fix=err.fix) from None
 
@@ -260,16 +264,22 @@ def _fe_modes(m: dict, item: str) -> FEModes:
     _check_keys(m, _FE_MODE_KEYS, item)
     method = ModeMethod.parse(m["method"], item=f"{item}.method") if "method" in m else ModeMethod.EIGEN
     overrides = _table(m, "override", item)
-    static = m.get("static_points")
-    if static is not None and (not isinstance(static, list) or not all(isinstance(v, str) for v in static)):
-        raise ModelError(f"expected a list of point names, got {static!r}", item=f"{item}.static_points",
-                         fix='write static_points = ["B"]')
+    static = _point_list(m.get("static_points"), f"{item}.static_points")
     try:
         return FEModes(count=_whole(m.get("count", 4), f"{item}.count"), method=method,
                        damping_ratio=_number(m.get("damping_ratio", 0.0), f"{item}.damping_ratio"),
-                       overrides=tuple(overrides.items()), static_points=None if static is None else tuple(static))
+                       overrides=tuple(overrides.items()), static_points=static)
     except ModelError as err:  # FEModes names its items relative to "modes"; say which body's
         raise ModelError(err.message, item=err.item.replace("modes", item, 1), fix=err.fix) from None
+
+
+def _point_list(value, item: str) -> tuple[str, ...] | None:
+    """An optional list of point names."""
+    if value is None:
+        return None
+    if not isinstance(value, list) or not all(isinstance(v, str) for v in value):
+        raise ModelError(f"expected a list of point names, got {value!r}", item=item, fix='write static_points = ["B"]')
+    return tuple(value)
 
 
 def _joint(j: dict, index: int) -> Joint:
