@@ -74,6 +74,7 @@ from __future__ import annotations
 import dataclasses
 import enum
 import warnings
+from pathlib import Path
 from dataclasses import dataclass
 from typing import Iterable
 
@@ -81,8 +82,10 @@ import numpy as np
 
 from symflex.errors import ModeError, ModelError, SymflexWarning
 from symflex.flex.enums import AxialBC, BendingBC, ReferenceFrame
-from symflex.flex.structure import FEStructure, _Master, point_nodes, read_structure, rigid_analysis
+from symflex.flex.sid import SID, load_sid, sid_is_planar
+from symflex.flex.structure import FEStructure, _Master, point_nodes, read_structure, rigid_analysis, rigid_left
 from symflex.model.elements import FE_COMPONENTS, FEBody, FlexibleBeam, Joint
+from symflex.model.kinds import ModeMethod
 from symflex.model.kinds import DeformationKind
 from symflex.model.system import System
 from symflex.topology import Topology, analyse
@@ -673,9 +676,14 @@ def _frame(kind: DeformationKind, row: list[EndCondition], length: float) -> Ref
 
 
 # --------------------------------------------------------------------- FE bodies
-def fe_structure(system: System, body: FEBody) -> FEStructure:
-    """The structure of an FE body, read and checked once per file (errors name the structure file)."""
-    return read_structure(body.structure)
+def is_sid(body: FEBody) -> bool:
+    """The FE body's data come from a SID file (its modes are given)."""
+    return Path(body.structure).suffix.lower() == ".sid"
+
+
+def fe_structure(system: System, body: FEBody) -> "FEStructure | SID":
+    """The structure (or SID file) of an FE body, read and checked once per file (errors name the file)."""
+    return load_sid(body.structure) if is_sid(body) else read_structure(body.structure)
 
 
 def _fe_boundary(system: System, topology: Topology, body: FEBody) -> FEBoundary:
@@ -685,6 +693,8 @@ def _fe_boundary(system: System, topology: Topology, body: FEBody) -> FEBoundary
     hold the master directions they constrain, mapped into the body frame by
     the joint frame; the other joints and points without a joint are free.
     """
+    if is_sid(body):
+        return _sid_boundary(system, topology, body)
     st = fe_structure(system, body)
     item = f"bodies.{body.name}"
     overrides = dict(body.modes.overrides)
@@ -835,3 +845,75 @@ def _fe_indeterminate(body: str, ra, conditions: list[InterfaceCondition], plana
     return [f"body {body!r}: with the overrides the modes carry {held} interface conditions where {removed} remove "
             "the rigid-body motions; the body is statically indeterminate with respect to its joints, its modes are "
             "stiffer than the structure in the mechanism and converge more slowly"]
+
+
+def _sid_boundary(system: System, topology: Topology, body: FEBody) -> FEBoundary:
+    """The rule at the nodes of a SID body: shown and checked against the file's modes, which are given.
+
+    A held direction the modes do not meet, or a direction the joint frees
+    that every mode holds, is noted (the file's modes then converge like an
+    override of the rule would).
+    """
+    sid = fe_structure(system, body)
+    item = f"bodies.{body.name}"
+    if body.modes.overrides:
+        raise ModelError("a SID file carries its modes: overrides cannot change them", source=system.source,
+                         item=f"{item}.modes.override", fix="remove the override, or export the FE structure instead")
+    if body.modes.method is not ModeMethod.EIGEN:
+        raise ModelError(f"a SID file carries its modes: method {body.modes.method.value!r} needs K and M",
+                         source=system.source, item=f"{item}.modes.method",
+                         fix="remove the method, or give the FE structure (.json or .npz) instead")
+    planar = sid_is_planar(sid)
+    numbers = [nd.number for nd in sid.nodes]
+    role = topology.role(body.name)
+    conditions, masters, notes = [], {}, []
+    for point, spec in body.points:
+        if isinstance(spec, str):
+            raise ModelError(f"a SID file has no node sets (node set {spec!r})", source=system.source,
+                             item=f"{item}.points.{point}", fix=f"name a node of its frame: {point} = {{ node = 1 }}")
+        if spec not in numbers:
+            raise ModelError(f"the point lies on no node: the SID file has no node {spec} (structure {sid.source})",
+                             source=system.source, item=f"{item}.points.{point}",
+                             fix=f"use one of its nodes {min(numbers)}..{max(numbers)}")
+        nd = sid.node(spec)
+        position = nd.objects["origin"].M0[:, 0]
+        joints = [j for j in system.joints_of(body.name) if _point_on(j, body.name) == point]
+        cond = _fe_rule(role, body, point, joints, planar)
+        shapes = np.vstack([nd.objects["phi"].M0, nd.objects["psi"].M0])
+        scale = max(float(np.abs(shapes).max(initial=0.0)), 1e-300)
+        missed = [lab for lab, row in zip(_unit_labels(cond.rows), cond.rows) if np.abs(row @ shapes).max(initial=0.0) > 1e-6 * scale]
+        # a direction the joint frees that every mode holds here, though the modes move it at other nodes
+        moved = np.max([np.abs(np.vstack([n.objects["phi"].M0, n.objects["psi"].M0])).max(axis=1, initial=0.0)
+                        for n in sid.nodes if n.number != spec] + [np.zeros(6)], axis=0)
+        extra = [FE_COMPONENTS[i] for i in range(6) if (not planar or FE_COMPONENTS[i] in _PLANAR_LABELS)
+                 and _in_row_span(cond.rows, np.eye(6)[i]) is False and sid.nq
+                 and np.abs(shapes[i]).max(initial=0.0) <= 1e-9 * _global_scale(sid)
+                 and moved[i] > 1e-6 * _global_scale(sid)]
+        reason = cond.reason + "; the modes are the SID file's"
+        if missed:
+            notes.append(f"body {body.name!r} point {point!r}: the SID file's modes do not hold {', '.join(missed)} "
+                         "where the rule holds it: the constraint reaction must be built from many shapes")
+        if extra and joints:
+            notes.append(f"body {body.name!r} point {point!r}: the SID file's modes hold {', '.join(extra)} where "
+                         "the joint frees it: more modes are needed to show the motion the joint allows")
+        cond = InterfaceCondition(point, cond.joint, cond.held, cond.labels, reason, False, cond.rule,
+                                  tuple(float(v) for v in position), (int(spec),))
+        conditions.append(cond)
+        masters[point] = _Master(position, cond.rows, ())
+    present = np.eye(6)[:, [0, 1, 5]] if planar else np.eye(6)
+    ra = rigid_left(present, masters)
+    return FEBoundary(body.name, tuple(conditions), ra.frame, ra.n_rigid, sid.source, planar, tuple(notes))
+
+
+def _unit_labels(rows: np.ndarray) -> list[str]:
+    """A name per held row: its body-axis component when it is one, else 'oblique'."""
+    out = []
+    for row in rows:
+        i = int(np.argmax(np.abs(row)))
+        out.append(FE_COMPONENTS[i] if abs(abs(row[i]) - 1.0) < 1e-9 else "an oblique direction")
+    return out
+
+
+def _global_scale(sid) -> float:
+    return max([float(np.abs(np.vstack([nd.objects["phi"].M0, nd.objects["psi"].M0])).max(initial=0.0))
+                for nd in sid.nodes] + [1e-300])

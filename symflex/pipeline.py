@@ -29,7 +29,9 @@ from dataclasses import replace
 
 import numpy as np
 
-from symflex.boundary import BoundaryChoice, FEBoundary, choose, fe_structure
+from symflex.boundary import BoundaryChoice, FEBoundary, choose, fe_structure, is_sid
+from symflex.errors import ModelError
+from symflex.flex.sid import body_data_from_sid
 from symflex.flex.analytic import gauss_panels
 from symflex.flex.invariants import BodyData, NodeShapes, beam_fields, invariants_from_beam, modal_damping
 from symflex.flex.modes import ModeSet, modes_for_bc
@@ -182,7 +184,7 @@ def fe_modes(system: System, body: FEBody, boundary: FEBoundary) -> StructureMod
     if method is ModeMethod.EIGEN_STATIC:
         loads = [(point, w) for point in static_points(system, body, boundary.interfaces)
                  for w in _load_directions(boundary.at(point))]
-    sm = structure_modes(st, interfaces, body.modes.count, method.value,
+    sm = structure_modes(st, interfaces, body.modes.total, method.value,
                          boundary=boundary_points if method is ModeMethod.CRAIG_BAMPTON else (), loads=loads)
     sm.verify_frame()
     return sm
@@ -224,6 +226,8 @@ def fe_body_data(system: System, body: FEBody, boundary: FEBoundary) -> BodyData
     round-off of exact zeros (in-plane modes, held interface directions) is
     made exact zeros, as for beams.
     """
+    if is_sid(body):
+        return sid_body_data(system, body)
     sm = fe_modes(system, body, boundary)
     inv = invariants_from_structure(sm, damping_ratio=body.modes.damping_ratio)
     if not inv.n:
@@ -235,6 +239,38 @@ def fe_body_data(system: System, body: FEBody, boundary: FEBoundary) -> BodyData
     return replace(inv, F=_clean(inv.F, np.abs(inv.F).max()), P=_clean(inv.P, np.abs(inv.P).max()),
                    J_rot=J_rot if np.abs(J_rot).max(initial=0.0) > 0 else None,
                    De=_clean(inv.De, np.abs(inv.De).max(initial=0.0)), nodes=nodes)
+
+
+def sid_body_data(system: System, body: FEBody) -> BodyData:
+    """Body data of an FE body given by a SID file (:func:`symflex.flex.sid.body_data_from_sid`).
+
+    ``count`` keeps the file's first modes (all by default); a damping ratio
+    replaces the file's ``De`` by modal damping.
+    """
+    sid = fe_structure(system, body)
+    data = body_data_from_sid(sid, dict(body.points))
+    n = sid.nq if body.modes.count is None else body.modes.count
+    if n > sid.nq:
+        raise ModelError(f"{n} modes asked for but the SID file has {sid.nq}", source=system.source,
+                         item=f"bodies.{body.name}.modes.count", fix=f"ask for at most {sid.nq}, or leave count out")
+    if n < sid.nq:
+        data = truncated(data, n)
+    if body.modes.damping_ratio:
+        data = replace(data, De=modal_damping(data.Me, data.Ke, ratio=body.modes.damping_ratio))
+    return data
+
+
+def truncated(data: BodyData, n: int) -> BodyData:
+    """Body data with the first ``n`` modal coordinates only (a Ritz subset)."""
+    keep = np.arange(n)
+    J_rot = None if data.J_rot is None else data.J_rot[np.ix_(np.r_[0:3, 3 + keep], np.r_[0:3, 3 + keep])]
+    ix = np.r_[0, 1 + keep]
+    nodes = {k: NodeShapes(v.c, v.Phi[:, keep], v.Psi[:, keep]) for k, v in data.nodes.items()}
+    Me, Ke = data.Me[np.ix_(keep, keep)], data.Ke[np.ix_(keep, keep)]
+    lam = np.linalg.eigvals(np.linalg.solve(Me, Ke)).real if n else np.zeros(0)
+    return replace(data, F=data.F[:, ix], P=data.P[:, :, ix][:, :, :, ix], Me=Me, Ke=Ke,
+                   De=data.De[np.ix_(keep, keep)], omega=np.sqrt(np.maximum(np.sort(lam), 0.0)), nodes=nodes,
+                   J_rot=J_rot if n else None)
 
 
 def elastic_body_data(system: System, body, choice: BoundaryChoice, topology: Topology) -> BodyData:

@@ -25,10 +25,13 @@ model their out-of-plane conditions are met identically and are dropped.
 
 from __future__ import annotations
 
+from pathlib import Path
+
 import numpy as np
 import sympy
 
 from symflex.errors import ModelError
+from symflex.flex.sid import load_sid, sid_is_planar
 from symflex.flex.structure import read_structure
 from symflex.model import FEBody, FlexibleBeam, Ground
 from symflex.model.expressions import parse_expression
@@ -86,8 +89,12 @@ def planar_conflicts(system: System, topology: Topology) -> list[tuple[str, str]
         if isinstance(body, FEBody):
             if body.name in R and not _parallel(R[body.name] @ _Z, _Z):
                 out.append((item, "the structure's x-y plane is not the world x-y plane"))
+            if Path(body.structure).suffix.lower() == ".sid":
+                if not sid_is_planar(load_sid(body.structure)):
+                    out.append((f"{item}.structure", "the SID file's modes move out of the x-y plane"))
+                continue
             st = read_structure(body.structure)
-            if not st.planar and body.modes.count:
+            if not st.planar and body.modes.total:
                 extra = sorted(set(st.components) - {0, 1, 5})
                 out.append((f"{item}.structure", "the FE structure has out-of-plane DOF ("
                             + ", ".join(("ux", "uy", "uz", "rx", "ry", "rz")[c] for c in extra) + ")"))

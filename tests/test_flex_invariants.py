@@ -76,8 +76,6 @@ def test_save_load_roundtrip(tmp_path):
             np.testing.assert_allclose(getattr(back, name), getattr(inv, name), rtol=1e-15, atol=0)
         assert back.mass == inv.mass and back.frame == inv.frame
         np.testing.assert_allclose(back.nodes["tip"].Psi, inv.nodes["tip"].Psi)
-    text = inv.to_sid_text("beam")
-    assert "nelastq = 11" in text and "node tip" in text
     with pytest.raises(ModeError):
         inv.save(tmp_path / "beam.txt")
     assert not list(tmp_path.glob("*.tmp"))

@@ -7,7 +7,9 @@ Two forms in one command:
   (with their reasons, overrides marked) and the frequencies of the mode set
   built from them (:func:`symflex.pipeline.beam_mode_sets`); per FE body the
   interface conditions, the frame they imply with the residuals that verify
-  it, and the frequencies (:func:`symflex.pipeline.fe_modes`);
+  it, and the frequencies (:func:`symflex.pipeline.fe_modes`); with
+  ``--sid OUT.sid [--body NAME]`` also the SID file of a flexible body
+  (:func:`symflex.flex.sid.write_sid`; its nodes are the body's points);
 * ``symflex modes --bc LEFT-RIGHT -n N [...]``: one uniform beam, handled by
   :func:`symflex.flex.cli.run_modes` (see its options).
 """
@@ -20,12 +22,15 @@ import warnings
 
 import numpy as np
 
-from symflex.boundary import BoundaryWarning, choose
+from pathlib import Path
+
+from symflex.boundary import BoundaryWarning, choose, is_sid
 from symflex.commands.bcs import fe_dict
 from symflex.errors import ModeError
 from symflex.flex import cli as flex_cli
 from symflex.model import FEBody, System, load_model
-from symflex.pipeline import beam_mode_sets, fe_modes
+from symflex.flex.sid import write_sid
+from symflex.pipeline import beam_mode_sets, fe_modes, flexible_invariants, sid_body_data
 from symflex.topology import analyse
 
 
@@ -39,6 +44,9 @@ def register(subparsers) -> None:
             action.help = "(beam form) " + action.help
     p.add_argument("model", nargs="?", default=None,
                    help="model file (TOML): modes of every flexible body by the rule; without it, give --bc")
+    p.add_argument("--sid", metavar="OUT.sid", default=None,
+                   help="(model form) write the SID file (standard input data) of a flexible body")
+    p.add_argument("--body", default=None, help="(model form, with --sid) the flexible body (default: the only one)")
     p.usage = "symflex modes MODEL.toml [--json] | symflex modes --bc LEFT-RIGHT [-n N] [options]"
     p.set_defaults(func=run)
 
@@ -52,9 +60,38 @@ def run(args: argparse.Namespace) -> int:
     if args.bc is not None:
         raise ModeError("--bc is for a single beam; a model file's conditions come from the rule",
                         source=args.model, item="--bc", fix="drop --bc, or set overrides in the model file")
-    doc = model_modes(load_model(args.model))
+    system = load_model(args.model)
+    if args.sid is not None:
+        target = Path(args.sid)
+        if target.suffix.lower() != ".sid" or not target.resolve().parent.is_dir():
+            raise ModeError("the SID file must end in .sid, in a directory that exists", source=args.sid,
+                            item="--sid", fix="give e.g. --sid out/rod.sid (create the directory first)")
+    doc = model_modes(system)
+    if args.sid is not None:
+        doc["sid"] = write_body_sid(system, args.sid, args.body)
     print(json.dumps(doc, indent=2) if args.json else as_text(doc))
     return 0
+
+
+def write_body_sid(system: System, path, body: str | None = None) -> dict:
+    """Write the SID file of one flexible body (beam or FE body) with the modes the rule chooses.
+
+    Its frame nodes are the body's points, sorted by name, numbered from 1.
+    """
+    names = [b.name for b in system.elastic_bodies]
+    if body is None:
+        if len(names) != 1:
+            raise ModeError(f"the model has {len(names)} flexible bodies: which one's SID?", source=system.source,
+                            item="--body", fix="name it: --body " + (" | ".join(names) or "(none)"))
+        body = names[0]
+    if body not in names:
+        raise ModeError(f"no flexible body {body!r}", source=system.source, item="--body",
+                        fix="use one of: " + (", ".join(names) or "(none)"))
+    data = flexible_invariants(system)[body]
+    points = sorted(data.nodes)
+    write_sid(data, path, points)
+    return {"file": str(path), "body": body, "nq": data.n, "mass": data.mass,
+            "nodes": {name: k for k, name in enumerate(points, start=1)}}
 
 
 def model_modes(system: System) -> dict:
@@ -82,6 +119,10 @@ def model_modes(system: System) -> dict:
 
 def _fe_entry(system: System, body: FEBody, boundary) -> dict:
     """An FE body's conditions, the verified frame and the frequencies of its Ritz vectors."""
+    if is_sid(body):
+        data = sid_body_data(system, body)
+        return {**fe_dict(boundary), "method": "sid", "n": data.n, "omega": [float(w) for w in data.omega],
+                "frame_check": {}}
     sm = fe_modes(system, body, boundary)
     check = sm.verify_frame()
     return {**fe_dict(boundary), "method": sm.method, "n": sm.n, "omega": [float(w) for w in sm.omega],
@@ -89,9 +130,11 @@ def _fe_entry(system: System, body: FEBody, boundary) -> dict:
 
 
 def _fe_text(body: dict) -> list[str]:
+    check = ("(verified: " + ", ".join(f"{k} {v:.1e}" for k, v in body["frame_check"].items()) + ")"
+             if body["frame_check"] else "(the SID file's modes)")
     lines = ["", f"body {body['name']} (FE structure {body['structure']}{', planar' if body['planar'] else ''})",
              f"  {body['method']}: {body['n']} modes, {body['rigid_modes']} rigid modes left, frame: "
-             f"{body['frame']} (verified: " + ", ".join(f"{k} {v:.1e}" for k, v in body["frame_check"].items()) + ")"]
+             f"{body['frame']} {check}"]
     for c in body["interfaces"]:
         mark = "*" if c["overridden"] else ""
         at = ", ".join(f"{v:g}" for v in c["position"])
@@ -133,6 +176,10 @@ def as_text(doc: dict) -> str:
     if any(e["overridden"] for b in doc["bodies"] for s in b.get("mode_sets", ()) for e in s["ends"]) or any(
             c["overridden"] for b in doc["bodies"] for c in b.get("interfaces", ())):
         lines.append("(* set by an override)")
+    if "sid" in doc:
+        sid = doc["sid"]
+        nodes = ", ".join(f"{k} = node {v}" for k, v in sid["nodes"].items())
+        lines.append(f"wrote {sid['file']}: SID of {sid['body']} ({sid['nq']} modes; {nodes})")
     return "\n".join(lines)
 
 

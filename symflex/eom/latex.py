@@ -927,7 +927,7 @@ def _body(ctx: _Context, body: str) -> str:
     if isinstance(sys_body, FlexibleBeam):
         what = rf"flexible beam, length {number(sys_body.length)}"
     elif isinstance(sys_body, FEBody):
-        what = rf"FE structure, {sys_body.modes.count} {sys_body.modes.method.value} modes"
+        what = rf"FE structure, {sys_body.modes.method.value} modes"
     elif isinstance(sys_body, RigidBody):
         what = "rigid body"
     else:

@@ -242,34 +242,6 @@ class BodyData:
                    mat("J_rot", (n + 3, n + 3)) if "J_rot" in raw else None, str(raw["frame"]),
                    float(raw["quadrature_error"]))
 
-    def to_sid_text(self, name: str = "body") -> str:
-        """SID-style text (standard input data, Wallrapp 1994): one block per invariant."""
-        lines = [f"part {name}", f"  nelastq = {self.n}", f"  refmod mass = {self.mass:.16e}",
-                 f"  frame = {self.frame}"]
-
-        def block(title, arr):
-            a = np.atleast_2d(arr)
-            lines.append(f"  {title} order {a.shape[0]} x {a.shape[1]}")
-            lines.extend("    " + " ".join(f"{v: .16e}" for v in row) for row in a)
-
-        block("mdCM (F[:,0])", self.F[:, :1].T)
-        block("J (origin)", self.inertia_origin)
-        block("Ct (F[:,1:]^T)", self.F[:, 1:].T)
-        Cr = np.array([self.P[1, 2, 0, 1:] - self.P[2, 1, 0, 1:], self.P[2, 0, 0, 1:] - self.P[0, 2, 0, 1:],
-                       self.P[0, 1, 0, 1:] - self.P[1, 0, 0, 1:]])
-        block("Cr", Cr.T)
-        block("Me", self.Me)
-        block("Ke", self.Ke)
-        block("De", self.De)
-        for k in sorted(self.nodes):
-            nd = self.nodes[k]
-            lines.append(f"  node {k}")
-            block("origin", nd.c[None, :])
-            block("phi", nd.Phi)
-            block("psi", nd.Psi)
-        lines.append("end part")
-        return "\n".join(lines) + "\n"
-
 
 def modal_damping(Me, Ke, *, ratio=None, rayleigh=None) -> np.ndarray:
     """Modal damping matrix by modal ratio(s) or Rayleigh coefficients.

@@ -668,6 +668,11 @@ def rigid_analysis(st: FEStructure, masters: dict) -> RigidAnalysis:
     G = R.T @ (st.M @ R)
     lam, V = np.linalg.eigh(0.5 * (G + G.T))
     present = scale @ V[:, lam > 1e-10 * lam.max()]
+    return rigid_left(present, masters)
+
+
+def rigid_left(present: np.ndarray, masters: dict) -> RigidAnalysis:
+    """What the held rows at the masters leave of the rigid motions ``present`` (6 x rho), and the frame."""
     rows, ranks = [], {}
     for name, m in masters.items():
         A = m.held @ _master_motion(m.position) @ present

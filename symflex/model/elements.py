@@ -287,6 +287,8 @@ FE_COMPONENTS = ("ux", "uy", "uz", "rx", "ry", "rz")
 #: Words for the directions an override holds at an FE body's point.
 FE_CONDITION_WORDS = {"free": (), "pinned": ("ux", "uy", "uz"), "supported": ("ux", "uy", "uz"),
                       "clamped": FE_COMPONENTS, "fixed": FE_COMPONENTS}
+#: Elastic modes of an FE structure without a ``count``.
+DEFAULT_FE_MODES = 4
 #: Files an FE body's structure may come from (a ``.json`` manifest, an ``.npz``, a SID file).
 FE_STRUCTURE_SUFFIXES = (".json", ".npz", ".sid")
 
@@ -318,9 +320,11 @@ class FEModes:
 
     Parameters
     ----------
-    count : int
-        Number of elastic modes (for ``eigen+static`` the eigenmodes; the
-        attachment modes come on top, see :class:`ModeMethod`).
+    count : int or None
+        Number of elastic modes (for ``eigen+static`` the eigenmodes, for
+        ``craig-bampton`` the fixed-interface modes; the static modes come on
+        top, see :class:`ModeMethod`). ``None``: :data:`DEFAULT_FE_MODES` for a
+        structure, all the modes of a SID file.
     method : ModeMethod
     damping_ratio : float
         Modal damping ratio of every elastic mode.
@@ -333,17 +337,18 @@ class FEModes:
         point without a joint the rule counts).
     """
 
-    count: int = 4
+    count: int | None = None
     method: ModeMethod = ModeMethod.EIGEN
     damping_ratio: float = 0.0
     overrides: tuple[tuple[str, tuple[str, ...]], ...] = ()
     static_points: tuple[str, ...] | None = None
 
     def __post_init__(self):
-        if isinstance(self.count, bool) or not isinstance(self.count, (int, np.integer)) or self.count < 0:
-            raise ModelError(f"count must be a whole number >= 0, got {self.count!r}", item="modes.count",
-                             fix="write e.g. count = 4")
-        object.__setattr__(self, "count", int(self.count))
+        if self.count is not None:
+            if isinstance(self.count, bool) or not isinstance(self.count, (int, np.integer)) or self.count < 0:
+                raise ModelError(f"count must be a whole number >= 0, got {self.count!r}", item="modes.count",
+                                 fix="write e.g. count = 4")
+            object.__setattr__(self, "count", int(self.count))
         if not isinstance(self.method, ModeMethod):
             object.__setattr__(self, "method", ModeMethod.parse(self.method, item="modes.method"))
         object.__setattr__(self, "damping_ratio", _positive(self.damping_ratio, "modes.damping_ratio",
@@ -356,8 +361,8 @@ class FEModes:
 
     @property
     def total(self) -> int:
-        """Number of elastic modes asked for (before attachment modes)."""
-        return self.count
+        """Number of elastic modes asked for of a structure (before static modes)."""
+        return DEFAULT_FE_MODES if self.count is None else self.count
 
 
 @dataclass(frozen=True)

@@ -266,7 +266,7 @@ def _fe_modes(m: dict, item: str) -> FEModes:
     overrides = _table(m, "override", item)
     static = _point_list(m.get("static_points"), f"{item}.static_points")
     try:
-        return FEModes(count=_whole(m.get("count", 4), f"{item}.count"), method=method,
+        return FEModes(count=None if "count" not in m else _whole(m["count"], f"{item}.count"), method=method,
                        damping_ratio=_number(m.get("damping_ratio", 0.0), f"{item}.damping_ratio"),
                        overrides=tuple(overrides.items()), static_points=static)
     except ModelError as err:  # FEModes names its items relative to "modes"; say which body's
