@@ -50,10 +50,26 @@ def _clean(values: np.ndarray, scale: float) -> np.ndarray:
     return np.where(np.abs(values) < _NOISE * max(float(scale), 1e-300), 0.0, values)
 
 
-def section_of(beam: FlexibleBeam) -> Section:
-    """The flex package's section from the model's section data."""
+def section_of(beam: FlexibleBeam):
+    """The flex package's section from the model's section data: a :class:`Section`, or for a
+    section that varies along the beam a function ``x -> Section``."""
     s = beam.section
-    return Section(rhoA=s.rhoA, EA=s.EA or 0.0, EIy=s.EIy, EIz=s.EIz, GJ=s.GJ or 0.0, rhoIp=s.rhoIp or 0.0)
+    if s.uniform:
+        return Section(rhoA=s.rhoA, EA=s.EA or 0.0, EIy=s.EIy, EIz=s.EIz, GJ=s.GJ or 0.0, rhoIp=s.rhoIp or 0.0)
+    return _VaryingSection(beam)
+
+
+class _VaryingSection:
+    """``x -> Section`` of a beam whose section varies (expressions or pieces)."""
+
+    def __init__(self, beam: FlexibleBeam):
+        self.beam = beam
+
+    def __call__(self, x: float) -> Section:
+        v = self.beam.section.at(np.array([float(x)]), self.beam.length)
+        get = lambda name: 0.0 if v[name] is None else float(v[name][0])  # noqa: E731
+        return Section(rhoA=get("rhoA"), EA=get("EA"), EIy=get("EIy"), EIz=get("EIz"), GJ=get("GJ"),
+                       rhoIp=get("rhoIp"))
 
 
 #: FE beam elements of a Craig-Bampton or eigen+static beam set without ``fem_elements``.
@@ -77,8 +93,11 @@ def beam_mode_sets(beam: FlexibleBeam, choice: BoundaryChoice, system: System | 
         if n == 0:
             continue
         pair = boundary.end_pair(kind)
+        fem = beam.modes.fem_elements
+        if fem is None and (method is not ModeMethod.EIGEN or not beam.section.uniform):
+            fem = RITZ_BEAM_ELEMENTS     # the analytic modes are those of a uniform beam
         if method is ModeMethod.EIGEN:
-            sets.append(modes_for_bc(beam.length, section_of(beam), pair, n, kind, fem=beam.modes.fem_elements))
+            sets.append(modes_for_bc(beam.length, section_of(beam), pair, n, kind, fem=fem, nodes_at=beam.breaks))
             continue
         ends = boundary.of_kind(kind)
         interfaces = [e.x for e in ends if e.joint is not None]
@@ -89,9 +108,8 @@ def beam_mode_sets(beam: FlexibleBeam, choice: BoundaryChoice, system: System | 
                 e = next((c for c in ends if c.point == point), None)
                 orders = e.transmits if e is not None and e.joint is not None else (0,)
                 loads += [(where[point], order) for order in orders]
-        sets.append(modes_for_bc(beam.length, section_of(beam), pair, n, kind,
-                                 fem=beam.modes.fem_elements or RITZ_BEAM_ELEMENTS, method=method.value,
-                                 interfaces=interfaces, loads=loads))
+        sets.append(modes_for_bc(beam.length, section_of(beam), pair, n, kind, fem=fem, method=method.value,
+                                 interfaces=interfaces, loads=loads, nodes_at=beam.breaks))
     return tuple(sets)
 
 
@@ -138,9 +156,11 @@ def beam_body_data(beam: FlexibleBeam, modesets: tuple[ModeSet, ...], panels: in
 
 
 def _rigid_beam(beam: FlexibleBeam) -> BodyData:
-    r"""A beam asked for no modes: the uniform rod's moments, the rigid limit.
+    r"""A beam asked for no modes: the rod's moments, the rigid limit.
 
     .. math:: F = (mL/2, 0, 0)^T,\quad P_{xx00} = mL^2/3,\quad J_{rot} = \mathrm{diag}(\rho I_p L, 0, 0)
+
+    for a uniform beam; :math:`\int\rho A\,x^k dx` and :math:`\int\rho I_p dx` when the section varies.
     """
     m, L = beam.mass, beam.length
     F = np.array([[m * L / 2.0], [0.0], [0.0]])
@@ -148,6 +168,12 @@ def _rigid_beam(beam: FlexibleBeam) -> BodyData:
     P[0, 0, 0, 0] = m * L * L / 3.0
     rhoIp = beam.section.rhoIp or 0.0
     J_rot = np.diag([rhoIp * L, 0.0, 0.0]) if rhoIp else None
+    if not beam.section.uniform:  # the moments of the varying line mass, int rhoA x^k dx
+        x, w = beam.axis_rule()
+        v = beam.section.at(x, L)
+        F[0, 0] = w @ (v["rhoA"] * x)
+        P[0, 0, 0, 0] = w @ (v["rhoA"] * x * x)
+        J_rot = None if v["rhoIp"] is None else np.diag([float(w @ v["rhoIp"]), 0.0, 0.0])
     nodes = {name: NodeShapes(np.array([x, 0.0, 0.0]), np.zeros((3, 0)), np.zeros((3, 0)))
              for name, x in beam.points}
     empty = np.zeros((0, 0))

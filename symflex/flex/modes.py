@@ -161,7 +161,7 @@ def _as_pair(bc_pair, kind: DeformationKind):
 def modes_for_bc(length: float, section: SectionLike, bc_pair, n: int | None,
                  kind: DeformationKind = DeformationKind.BENDING_Y, fem: int | None = None, *,
                  omega_max: float | None = None, quadratic_axial: bool = False, method: str = "eigen",
-                 interfaces=(), loads=()) -> ModeSet:
+                 interfaces=(), loads=(), nodes_at=()) -> ModeSet:
     """Elastic modes of a beam with end conditions ``bc_pair``.
 
     Parameters
@@ -185,6 +185,8 @@ def modes_for_bc(length: float, section: SectionLike, bc_pair, n: int | None,
         positions) that the end conditions leave free, or the attachment
         modes of the unit ``loads`` ``(x, order)`` (order 0: a force along the
         kind's displacement, 1: a moment about its rotation).
+    nodes_at : sequence of float
+        FE: axis positions that get a node (where a piecewise section changes).
     """
     pair = _as_pair(bc_pair, kind)
     if method != "eigen":
@@ -203,7 +205,8 @@ def modes_for_bc(length: float, section: SectionLike, bc_pair, n: int | None,
             raise ModeError("a non-uniform section needs finite elements", item="section",
                             fix="give fem=<number of elements>")
         return _analytic_set(length, section, pair, n, kind, omega_max)
-    return _fe_set(length, section, pair, n, kind, fem, omega_max, quadratic_axial, method, interfaces, loads)
+    return _fe_set(length, section, pair, n, kind, fem, omega_max, quadratic_axial, method, interfaces, loads,
+                   nodes_at)
 
 
 def _mesh_through(length: float, n_el: int, section, quadratic_axial: bool, points) -> fem.FrameMesh:
@@ -297,11 +300,11 @@ def _rigid_dof_vectors(mesh, kind, pair, M) -> np.ndarray:
 
 
 def _fe_set(length, section, pair, n, kind, n_el, omega_max, quadratic_axial, method="eigen", interfaces=(),
-            loads=()) -> ModeSet:
+            loads=(), nodes_at=()) -> ModeSet:
     for xs in (0.0, 0.5 * length, length):
         section_at(section, xs).check(kind)
     mesh = _mesh_through(length, n_el, section, quadratic_axial and kind is DeformationKind.AXIAL,
-                         list(interfaces) + [x for x, _ in loads])
+                         list(interfaces) + [x for x, _ in loads] + list(nodes_at))
     K, M = fem.assemble(mesh)
     free = _kind_dofs(mesh, kind, pair)
     r = len(rigid_polynomials(pair, kind))

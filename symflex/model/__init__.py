@@ -1,11 +1,11 @@
 """The user's description of a multibody system (frozen, validated)."""
 
 from symflex.model.elements import (BeamSection, Driver, FEBody, FEModes, FlexibleBeam, Force, Ground, Joint,
-                                    ModeRequest, RigidBody, SpringDamper)
+                                    ModeRequest, PiecewiseSection, RigidBody, SpringDamper)
 from symflex.model.kinds import DeformationKind, JointCoordinate, JointKind, ModeMethod, Motion
 from symflex.model.modelfile import load_model, system_from_dict
 from symflex.model.system import SimulationSettings, System
 
 __all__ = ["BeamSection", "DeformationKind", "Driver", "FEBody", "FEModes", "FlexibleBeam", "Force", "Ground", "Joint",
-           "JointCoordinate", "JointKind", "ModeMethod", "ModeRequest", "Motion", "RigidBody", "SimulationSettings",
+           "JointCoordinate", "JointKind", "ModeMethod", "ModeRequest", "Motion", "PiecewiseSection", "RigidBody", "SimulationSettings",
            "SpringDamper", "System", "load_model", "system_from_dict"]

@@ -8,14 +8,17 @@ happens in its constructor; validation across items in
 
 from __future__ import annotations
 
+import functools
 import math
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Mapping
 
 import numpy as np
+import sympy
 
 from symflex.errors import ModelError
+from symflex.model.expressions import parse_expression
 from symflex.model.kinds import DeformationKind, JointKind, ModeMethod
 
 Vec3 = tuple[float, float, float]
@@ -144,22 +147,119 @@ class BeamSection:
         Polar mass moment of inertia per unit length (torsion).
     """
 
-    rhoA: float
-    EIz: float
-    EIy: float | None = None
-    EA: float | None = None
-    GJ: float | None = None
-    rhoIp: float | None = None
+    rhoA: float | str
+    EIz: float | str
+    EIy: float | str | None = None
+    EA: float | str | None = None
+    GJ: float | str | None = None
+    rhoIp: float | str | None = None
 
     def __post_init__(self):
         item = "section"
-        object.__setattr__(self, "rhoA", _positive(self.rhoA, f"{item}.rhoA"))
-        object.__setattr__(self, "EIz", _positive(self.EIz, f"{item}.EIz"))
-        object.__setattr__(self, "EIy", self.EIz if self.EIy is None else _positive(self.EIy, f"{item}.EIy"))
-        for name in ("EA", "GJ", "rhoIp"):
+        for name in SECTION_FIELDS:
             value = getattr(self, name)
-            if value is not None:
+            if name == "EIy" and value is None:
+                object.__setattr__(self, "EIy", self.EIz)
+            elif isinstance(value, str):
+                _section_function(value, f"{item}.{name}")          # parsed now: a bad expression is named here
+            elif value is not None or name in ("rhoA", "EIz"):
                 object.__setattr__(self, name, _positive(value, f"{item}.{name}"))
+
+    @property
+    def uniform(self) -> bool:
+        """No property varies along the beam (no expression in ``x``)."""
+        return not any(isinstance(getattr(self, n), str) for n in SECTION_FIELDS)
+
+    def at(self, x, length: float) -> dict:
+        """The section properties at axis positions ``x`` (arrays; ``None`` for an absent one)."""
+        x = np.asarray(x, dtype=float)
+        out = {}
+        for name in SECTION_FIELDS:
+            value = getattr(self, name)
+            if value is None:
+                out[name] = None
+            elif isinstance(value, str):
+                out[name] = np.broadcast_to(np.asarray(_section_function(value, name)(x, float(length)),
+                                                       dtype=float), x.shape).copy()
+            else:
+                out[name] = np.full(x.shape, float(value))
+        return out
+
+
+#: The properties of a beam section, in the order of :class:`BeamSection`.
+SECTION_FIELDS = ("rhoA", "EIz", "EIy", "EA", "GJ", "rhoIp")
+_X, _L = sympy.Symbol("x", real=True), sympy.Symbol("L", positive=True)
+
+
+@functools.lru_cache(maxsize=256)
+def _section_function(text: str, item: str):
+    """A section property given as an expression in ``x`` (the axis position) and ``L`` (the beam length):
+    parsed by the whitelist parser (never evaluated as code), then made a numpy function of (x, L)."""
+    try:
+        expr = parse_expression(text, {"x": _X, "L": _L}, item=item)
+    except ModelError as err:  # the parser's fix speaks of t and [parameters]; a section uses x and L
+        raise ModelError(err.message, item=err.item, fix="write a formula in x (the axis position) and L (the beam "
+                         "length) with + - * / ** and sin, cos, exp, sqrt, ..., where(x < a, b, c)") from None
+    if expr.free_symbols - {_X, _L}:
+        raise ModelError(f"a section property may use x and L only, got {text!r}", item=item,
+                         fix="write it in x (the axis position) and L (the beam length)")
+    return sympy.lambdify((_X, _L), expr, "numpy")
+
+
+@dataclass(frozen=True)
+class PiecewiseSection:
+    """A beam's section in pieces: ``pieces = ((x0, BeamSection), (x1, BeamSection), ...)``, each
+    piece from its ``x_i`` to the next one's (the first from 0)."""
+
+    pieces: tuple[tuple[float, BeamSection], ...]
+
+    def __post_init__(self):
+        pieces = tuple(sorted(((float(x0), sec) for x0, sec in self.pieces), key=lambda p: p[0]))
+        if not pieces or abs(pieces[0][0]) > 0:
+            raise ModelError("the first piece of a piecewise section must start at x = 0", item="sections",
+                             fix="write sections = [{ from = 0.0, ... }, { from = ..., ... }]")
+        if len({x0 for x0, _ in pieces}) != len(pieces):
+            raise ModelError("two pieces of the section start at the same x", item="sections",
+                             fix="give each piece its own start 'from'")
+        for _, sec in pieces:
+            if not isinstance(sec, BeamSection):
+                raise ModelError("every piece is a BeamSection", item="sections", fix="give rhoA, EI, ... per piece")
+        names = [{n for n in SECTION_FIELDS if getattr(sec, n) is not None} for _, sec in pieces]
+        if any(n != names[0] for n in names):
+            raise ModelError("the pieces give different section properties (e.g. EA in one only)", item="sections",
+                             fix="give the same properties in every piece")
+        object.__setattr__(self, "pieces", pieces)
+
+    @property
+    def uniform(self) -> bool:
+        return False
+
+    @property
+    def breaks(self) -> tuple[float, ...]:
+        """Where one piece ends and the next begins."""
+        return tuple(x0 for x0, _ in self.pieces[1:])
+
+    def __getattr__(self, name):
+        # the properties the pieces give (None when absent), e.g. ``section.EA is None``
+        if name in SECTION_FIELDS:
+            return getattr(self.pieces[0][1], name)
+        raise AttributeError(name)
+
+    def at(self, x, length: float) -> dict:
+        x = np.asarray(x, dtype=float)
+        starts = np.array([x0 for x0, _ in self.pieces])
+        which = np.clip(np.searchsorted(starts, x, side="right") - 1, 0, len(starts) - 1)
+        out = {name: None if getattr(self.pieces[0][1], name) is None else np.zeros(x.shape)
+               for name in SECTION_FIELDS}
+        for k, (_, sec) in enumerate(self.pieces):
+            sel = which == k
+            if not np.any(sel):
+                continue
+            vals = sec.at(x[sel], length)
+            for name, v in vals.items():
+                if v is not None:
+                    out[name][sel] = v
+        return out
 
 
 @dataclass(frozen=True)
@@ -230,13 +330,15 @@ class ModeRequest:
 
 @dataclass(frozen=True)
 class FlexibleBeam:
-    """A flexible, initially straight, uniform beam along its body-frame x axis.
+    """A flexible, initially straight beam along its body-frame x axis (uniform, or its section varying).
 
     Parameters
     ----------
     name : str
     length : float
-    section : BeamSection
+    section : BeamSection or PiecewiseSection
+        Uniform numbers, expressions in ``x`` and ``L`` (a section that
+        varies; modes by FE), or pieces.
     points : mapping of str to float
         Named points along the axis, ``0 <= x <= length``.
     modes : ModeRequest
@@ -244,16 +346,21 @@ class FlexibleBeam:
 
     name: str
     length: float
-    section: BeamSection
+    section: BeamSection | PiecewiseSection
     points: tuple[tuple[str, float], ...] = ()
     modes: ModeRequest = field(default_factory=ModeRequest)
 
     def __post_init__(self):
         item = f"bodies.{self.name}"
         object.__setattr__(self, "length", _positive(self.length, f"{item}.length"))
-        if not isinstance(self.section, BeamSection):
-            raise ModelError("section must be a BeamSection", item=f"{item}.section",
+        if not isinstance(self.section, (BeamSection, PiecewiseSection)):
+            raise ModelError("section must be a BeamSection or a PiecewiseSection", item=f"{item}.section",
                              fix="give rhoA and EI (and EA, GJ where used)")
+        if not self.section.uniform:
+            self._check_varying(item)
+            if self.modes.stiffening:
+                raise ModelError("geometric stiffening is not available for a beam whose section varies",
+                                 item=f"{item}.modes.stiffening", fix="set stiffening = false")
 
         def along_axis(value, it):
             try:
@@ -278,8 +385,36 @@ class FlexibleBeam:
 
     @property
     def mass(self) -> float:
-        """Total mass ``rhoA * length``."""
-        return self.section.rhoA * self.length
+        """Total mass :math:`\\int_0^L \\rho A\\,dx` (``rhoA * length`` for a uniform beam)."""
+        if self.section.uniform:
+            return self.section.rhoA * self.length
+        x, w = self.axis_rule()
+        return float(w @ self.section.at(x, self.length)["rhoA"])
+
+    @property
+    def breaks(self) -> tuple[float, ...]:
+        """Axis positions where a piecewise section changes (FE nodes are put there)."""
+        return getattr(self.section, "breaks", ())
+
+    def axis_rule(self, panels: int = 64) -> tuple[np.ndarray, np.ndarray]:
+        """Composite Gauss rule on [0, L] (16 points per panel; panel ends at the section's breaks)."""
+        t, w = np.polynomial.legendre.leggauss(16)
+        edges = np.unique(np.concatenate([np.linspace(0.0, self.length, panels + 1), self.breaks]))
+        a, b = edges[:-1, None], edges[1:, None]
+        return (0.5 * (a + b) + 0.5 * (b - a) * t).ravel(), (0.5 * (b - a) * w).ravel()
+
+    def _check_varying(self, item: str) -> None:
+        """Every property of a varying section is finite and positive on the beam."""
+        x = np.linspace(0.0, self.length, 401)
+        x = np.unique(np.concatenate([x, self.axis_rule(8)[0], self.breaks]))
+        for name, values in self.section.at(x, self.length).items():
+            if values is None:
+                continue
+            bad = np.nonzero(~np.isfinite(values) | (values <= 0))[0]
+            if bad.size:
+                raise ModelError(f"{name} is {values[bad[0]]:g} at x = {x[bad[0]]:g}: it must be positive along "
+                                 f"the beam", item=f"{item}.{name}",
+                                 fix="give a property that stays positive on 0 <= x <= length")
 
 
 #: Master-point directions of an FE body in body axes: translations, then small rotations.

@@ -12,7 +12,7 @@ from typing import Any
 
 from symflex.errors import ModelError
 from symflex.model.elements import (BeamSection, Driver, FEBody, FEModes, FlexibleBeam, Force, Ground, Joint,
-                                    ModeRequest, RigidBody, SpringDamper)
+                                    ModeRequest, PiecewiseSection, RigidBody, SpringDamper)
 from symflex.model.kinds import DeformationKind, JointKind, ModeMethod
 from symflex.model.system import INTEGRATORS, SimulationSettings, System
 
@@ -22,7 +22,7 @@ _BODY_KEYS = {
     "ground": {"name", "type", "points"},
     "rigid": {"name", "type", "mass", "com", "inertia", "points"},
     "beam": {"name", "type", "length", "points", "modes", "rhoA", "EI", "EIz", "EIy", "EA", "GJ", "rhoIp",
-             "E", "G", "rho", "A", "Iz", "Iy", "Ip"},
+             "E", "G", "rho", "A", "Iz", "Iy", "Ip", "sections"},
     "fe": {"name", "type", "structure", "points", "modes"},
 }
 _FE_MODE_KEYS = {"count", "method", "damping_ratio", "override", "static_points"}
@@ -190,24 +190,51 @@ def _body(b: dict, index: int, base: Path = Path(".")):
                         points=points, modes=_modes(b.get("modes", {}), item))
 
 
-def _section(b: dict, item: str) -> BeamSection:
-    """Section data: either rhoA/EI(z,y)/EA/GJ/rhoIp, or E/G/rho with A/Iz/Iy/Ip."""
-    def get(key):
-        return None if key not in b else _number(b[key], f"{item}.{key}")
+_PIECE_KEYS = {"from", "rhoA", "EI", "EIz", "EIy", "EA", "GJ", "rhoIp"}
 
+
+def _section(b: dict, item: str) -> BeamSection | PiecewiseSection:
+    """Section data: rhoA/EI(z,y)/EA/GJ/rhoIp (numbers, or expressions in x and L), E/G/rho with
+    A/Iz/Iy/Ip, or ``sections``: a list of pieces, each with ``from`` and rhoA/EI/..."""
+    if "sections" in b:
+        clash = sorted(set(b) & (_PIECE_KEYS | {"E", "G", "rho", "A", "Iz", "Iy", "Ip"}))
+        if clash:
+            raise ModelError(f"'sections' and {clash[0]!r} both given", item=f"{item}.{clash[0]}",
+                             fix="give the section either in pieces (sections = [...]) or once")
+        pieces = b["sections"]
+        if not isinstance(pieces, list) or not pieces or not all(isinstance(p, dict) for p in pieces):
+            raise ModelError("sections must be a list of tables", item=f"{item}.sections",
+                             fix="write sections = [{ from = 0.0, rhoA = 2.7, EI = 50.0 }, { from = 0.5, ... }]")
+        out = []
+        for k, piece in enumerate(pieces):
+            it = f"{item}.sections[{k}]"
+            _check_keys(piece, _PIECE_KEYS, it)
+            out.append((_number(_req(piece, "from", it), f"{it}.from"), _direct_section(piece, it)))
+        try:
+            return PiecewiseSection(tuple(out))
+        except ModelError as err:
+            raise ModelError(err.message, item=f"{item}.sections", fix=err.fix) from None
     if "E" in b or "rho" in b:
-        E, rho, A = (_number(_req(b, k, item), f"{item}.{k}") for k in ("E", "rho", "A"))
-        Iz = _number(_req(b, "Iz", item), f"{item}.Iz")
-        Iy, Ip, G = get("Iy"), get("Ip"), get("G")
-        sec = dict(rhoA=rho * A, EIz=E * Iz, EIy=None if Iy is None else E * Iy, EA=E * A,
-                   GJ=None if (G is None or Ip is None) else G * Ip, rhoIp=None if Ip is None else rho * Ip)
-    else:
-        ei = get("EIz") if "EIz" in b else get("EI")
-        if ei is None:
-            raise ModelError("beam needs its bending stiffness", item=f"{item}.EI",
-                             fix="give EI (or EIz), or E with Iz")
-        sec = dict(rhoA=_number(_req(b, "rhoA", item), f"{item}.rhoA"), EIz=ei, EIy=get("EIy"), EA=get("EA"),
-                   GJ=get("GJ"), rhoIp=get("rhoIp"))
+        return _material_section(b, item)
+    return _direct_section(b, item)
+
+
+def _direct_section(b: dict, item: str) -> BeamSection:
+    """rhoA, EI (EIz), EIy, EA, GJ, rhoIp: numbers or expressions in x and L."""
+    def get(key):
+        if key not in b:
+            return None
+        return b[key] if isinstance(b[key], str) else _number(b[key], f"{item}.{key}")
+
+    ei = get("EIz") if "EIz" in b else get("EI")
+    if ei is None:
+        raise ModelError("beam needs its bending stiffness", item=f"{item}.EI", fix="give EI (or EIz), or E with Iz")
+    sec = dict(rhoA=get("rhoA") if "rhoA" in b else _req(b, "rhoA", item), EIz=ei, EIy=get("EIy"), EA=get("EA"),
+               GJ=get("GJ"), rhoIp=get("rhoIp"))
+    return _checked_section(sec, b, item)
+
+
+def _checked_section(sec: dict, b: dict, item: str) -> BeamSection:
     try:
         return BeamSection(**sec)
     except ModelError as err:
@@ -215,6 +242,19 @@ def _section(b: dict, item: str) -> BeamSection:
         if bad.endswith(".EIz") and "EIz" not in b and "EI" in b:
             bad = bad[:-1]
         raise ModelError(err.message, item=bad, fix=err.fix) from None
+
+
+def _material_section(b: dict, item: str) -> BeamSection:
+    """E, G, rho with A, Iz, Iy, Ip (numbers)."""
+    def get(key):
+        return None if key not in b else _number(b[key], f"{item}.{key}")
+
+    E, rho, A = (_number(_req(b, k, item), f"{item}.{k}") for k in ("E", "rho", "A"))
+    Iz = _number(_req(b, "Iz", item), f"{item}.Iz")
+    Iy, Ip, G = get("Iy"), get("Ip"), get("G")
+    sec = dict(rhoA=rho * A, EIz=E * Iz, EIy=None if Iy is None else E * Iy, EA=E * A,
+               GJ=None if (G is None or Ip is None) else G * Ip, rhoIp=None if Ip is None else rho * Ip)
+    return _checked_section(sec, b, item)
 
 
 def _modes(m: dict, item: str) -> ModeRequest:
