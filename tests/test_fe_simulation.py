@@ -185,3 +185,18 @@ def test_exported_c_simulator_with_an_fe_body(models, tmp_path):
     ref = np.hstack([traj.y, traj.yd])
     assert rows.shape == (n_out, 1 + 2 * cm.ny)
     assert np.allclose(rows[:, 1:], ref, rtol=0, atol=1e-12 * np.abs(ref).max())
+
+
+def test_fe_tower_example(capsys):
+    """examples/fe_tower.toml: the spatial FE frame on a hinge with a mass at its top simulates (IDAS),
+    conserving the energy of the undamped run (< 1e-8), the top point recorded by [outputs] points: it
+    follows the rigid rotation about the hinge (0, -sin q, cos q) up to the stiff frame's deflection
+    (below 1e-5 m; measured 8e-7 m), and it does deflect (the bracing is chiral: x moves too)."""
+    system = load_model(ROOT / "examples" / "fe_tower.toml")
+    tr = simulate_system(system, reltol=1e-10, abstol=1e-12).trajectory
+    assert tr.energy_drift_rel < 1e-8
+    top = np.asarray(tr.outputs["tower.top.position"])
+    q = tr.column("hinge.rz")
+    rigid = np.column_stack([0 * q, -np.sin(q), np.cos(q)])
+    assert 1e-8 < np.abs(top - rigid).max() < 1e-5
+    assert q[-1] > 0.25 and np.all(np.diff(q) > 0)             # it tips over
