@@ -176,6 +176,8 @@ def test_planar_body_data_match_the_analytic_beam(tmp_path, link1):
     assert d.mass == pytest.approx(a.mass, rel=1e-14)
     np.testing.assert_allclose(d.F[:, 0], a.F[:, 0], atol=1e-14)
     assert d.inertia_origin[2, 2] == pytest.approx(a.inertia_origin[2, 2], rel=1e-14)
+    # int c c^T dm stays a (positive semi-definite) second moment of a line mass on the x axis
+    assert np.linalg.eigvalsh(d.P[:, :, 0, 0]).min() >= 0.0 and d.P[1, 1, 0, 0] == d.P[2, 2, 0, 0] == 0.0
     scale = np.sign(a.nodes["B"].Phi[1] / d.nodes["B"].Phi[1]) * np.sqrt(np.diag(a.Me) / np.diag(d.Me))
     np.testing.assert_allclose(d.nodes["B"].Phi[1] * scale, a.nodes["B"].Phi[1], rtol=1e-4)
     np.testing.assert_allclose(d.nodes["B"].Psi[2] * scale, a.nodes["B"].Psi[2], rtol=1e-4)

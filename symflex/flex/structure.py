@@ -882,7 +882,9 @@ def invariants_from_structure(sm: StructureModes, points: dict | None = None, *,
         C_t = R_t^T M\Phi,\quad C_{r0} = R_r^T M\Phi,\quad M_e = \Phi^T M\Phi,\quad K_e = \Phi^T K\Phi .
 
     ``F`` carries :math:`m d_C` and :math:`C_t^T`; ``P_00`` is set to
-    :math:`\tfrac12\mathrm{tr}(J_o) I - J_o`; the lumped second moments
+    :math:`\tfrac12\mathrm{tr}(J_o) I - J_o` (a planar structure: the lumped
+    :math:`\int c\,c^T dm` with its in-plane block scaled to the exact
+    :math:`J_{zz}`); the lumped second moments
     (HRZ nodal masses) give the rest of ``P``; what the lumped moments miss of
     :math:`C_{r0}` and :math:`M_e` is the constant ``J_rot`` block, so the
     undeformed body mass matrix is :math:`[R, \Phi]^T M [R, \Phi]` exactly.
@@ -917,10 +919,16 @@ def invariants_from_structure(sm: StructureModes, points: dict | None = None, *,
     F, P = lump.F.copy(), lump.P.copy()
     F[:, 0] = _first_moment(RM[:3, 3:], pt, pr, lump.F[:, 0])
     F[pt, 1:] = RMP[:3][pt]
-    J = np.trace(P[:, :, 0, 0]) * np.eye(3) - P[:, :, 0, 0]
-    J[np.ix_(pr, pr)] = RM[3:, 3:][np.ix_(pr, pr)]
-    J = 0.5 * (J + J.T)
-    P[:, :, 0, 0] = 0.5 * np.trace(J) * np.eye(3) - J
+    if st.planar:
+        # only J_zz = int (x^2 + y^2) dm is carried exactly: the lumped in-plane block is scaled to it
+        # (a positive semi-definite int c c^T dm stays so)
+        P00 = P[:, :, 0, 0]
+        P00[:2, :2] *= RM[5, 5] / (P00[0, 0] + P00[1, 1])
+    else:
+        J = np.trace(P[:, :, 0, 0]) * np.eye(3) - P[:, :, 0, 0]
+        J[np.ix_(pr, pr)] = RM[3:, 3:][np.ix_(pr, pr)]
+        J = 0.5 * (J + J.T)
+        P[:, :, 0, 0] = 0.5 * np.trace(J) * np.eye(3) - J
     Cr_lump = np.array([P[1, 2, 0, 1:] - P[2, 1, 0, 1:], P[2, 0, 0, 1:] - P[0, 2, 0, 1:],
                         P[0, 1, 0, 1:] - P[1, 0, 0, 1:]]).reshape(3, n)
     Me = Phi.T @ (st.M @ Phi)
