@@ -71,8 +71,10 @@ Examples
 
 from __future__ import annotations
 
+import dataclasses
 import enum
 import warnings
+from pathlib import Path
 from dataclasses import dataclass
 from typing import Iterable
 
@@ -80,14 +82,17 @@ import numpy as np
 
 from symflex.errors import ModeError, ModelError, SymflexWarning
 from symflex.flex.enums import AxialBC, BendingBC, ReferenceFrame
-from symflex.model.elements import FlexibleBeam, Joint
+from symflex.flex.sid import SID, load_sid, sid_is_planar
+from symflex.flex.structure import FEStructure, _Master, point_nodes, read_structure, rigid_analysis, rigid_left
+from symflex.model.elements import FE_COMPONENTS, FEBody, FlexibleBeam, Joint
+from symflex.model.kinds import ModeMethod
 from symflex.model.kinds import DeformationKind
 from symflex.model.system import System
 from symflex.topology import Topology, analyse
 from symflex.planar import check_declared_planar
 
 __all__ = ["AxialBC", "BendingBC", "BodyBoundary", "BoundaryChoice", "BoundaryWarning", "EndCondition",
-           "ReferenceFrame", "Rule", "choose", "joint_condition", "parse_bc"]
+           "FEBoundary", "InterfaceCondition", "ReferenceFrame", "Rule", "choose", "joint_condition", "parse_bc"]
 
 _TOL = 1e-9
 _RIGID_MODES = {DeformationKind.AXIAL: 1, DeformationKind.BENDING_Y: 2, DeformationKind.BENDING_Z: 2,
@@ -163,6 +168,10 @@ class EndCondition:
         Position of the point along the beam axis.
     rule : Rule
         The part of the rule (or the override) that decided.
+    transmits : tuple of int
+        The kind's directions every joint at the point constrains, counted by
+        the rule or not (0: the displacement, 1: the rotation): where the
+        joints pass loads to the beam (the unit loads of ``eigen+static``).
     """
 
     point: str
@@ -173,6 +182,7 @@ class EndCondition:
     overridden: bool = False
     x: float = 0.0
     rule: Rule = Rule.NO_JOINT
+    transmits: tuple[int, ...] = ()
 
     @property
     def kinematic(self) -> tuple[int, ...]:
@@ -246,20 +256,109 @@ class BodyBoundary:
 
 
 @dataclass(frozen=True)
+class InterfaceCondition:
+    """The condition at one point (interface) of an FE body: the master directions its modes hold.
+
+    Parameters
+    ----------
+    point : str
+    joint : str or None
+        The joint(s) at the point, names joined by ``+``.
+    held : tuple of 6-tuples
+        Orthonormal rows :math:`C` acting on the master motion :math:`(u, \\theta)` in body axes:
+        the modes meet :math:`C (\\Phi_m, \\Psi_m) = 0` there.
+    labels : tuple of str
+        The held directions by name (``ux`` ... ``rz``, body axes; only the
+        in-plane ones for a planar structure), or a description of oblique ones.
+    reason : str
+    overridden : bool
+    rule : Rule
+    position : 3-tuple
+        The master point (the node set's centroid) in the body frame.
+    nodes : tuple of int
+        The structure's nodes tied to it.
+    transmits : tuple of 6-tuples
+        Orthonormal rows of the directions every joint at the point constrains,
+        counted by the rule or not: where the joints pass loads to the body
+        (the unit loads of ``eigen+static``).
+    """
+
+    point: str
+    joint: str | None
+    held: tuple[tuple[float, ...], ...]
+    labels: tuple[str, ...]
+    reason: str
+    overridden: bool = False
+    rule: Rule = Rule.NO_JOINT
+    position: tuple[float, float, float] = (0.0, 0.0, 0.0)
+    nodes: tuple[int, ...] = ()
+    transmits: tuple[tuple[float, ...], ...] = ()
+
+    @property
+    def rows(self) -> np.ndarray:
+        """The held rows as a (k, 6) array."""
+        return np.asarray(self.held, dtype=float).reshape(-1, 6)
+
+    @property
+    def bc(self) -> str:
+        """The conditions in one word: ``free``, ``held ux, uy`` ..."""
+        return "free" if not self.labels else "held " + ", ".join(self.labels)
+
+
+@dataclass(frozen=True)
+class FEBoundary:
+    """The chosen interface conditions of one FE body.
+
+    Parameters
+    ----------
+    body : str
+    interfaces : tuple of InterfaceCondition
+        One per point, in point order.
+    frame : ReferenceFrame
+        The frame the conditions imply (:func:`symflex.flex.structure.rigid_analysis`):
+        Buckens without conditions, tangent at an interface that holds every
+        rigid motion, chord for conditions at several interfaces that hold them
+        all together, partial Buckens when rigid modes are left.
+    rigid_modes : int
+        Rigid-body modes the conditions leave (the mechanism's motion of the body).
+    structure : str
+        The structure file.
+    planar : bool
+        The structure has only in-plane DOF.
+    warnings : tuple of str
+    """
+
+    body: str
+    interfaces: tuple[InterfaceCondition, ...]
+    frame: ReferenceFrame
+    rigid_modes: int
+    structure: str
+    planar: bool = False
+    warnings: tuple[str, ...] = ()
+
+    def at(self, point: str) -> InterfaceCondition:
+        """The condition at ``point``."""
+        for c in self.interfaces:
+            if c.point == point:
+                return c
+        raise KeyError(point)
+
+
+@dataclass(frozen=True)
 class BoundaryChoice:
     """Conditions of all flexible bodies of a system.
 
     Parameters
     ----------
     topology : Topology
-    bodies : tuple of BodyBoundary
-        One per flexible body, model order.
+    bodies : tuple of BodyBoundary or FEBoundary
+        One per flexible body (beams and FE bodies), model order.
     """
 
     topology: Topology
-    bodies: tuple[BodyBoundary, ...]
+    bodies: tuple[BodyBoundary | FEBoundary, ...]
 
-    def body(self, name: str) -> BodyBoundary:
+    def body(self, name: str) -> "BodyBoundary | FEBoundary":
         """The conditions of the flexible body ``name``."""
         for b in self.bodies:
             if b.body == name:
@@ -304,8 +403,9 @@ def choose(system: System, topology: Topology | None = None, *, kinds: Iterable[
     """
     topology = analyse(system) if topology is None else topology
     check_declared_planar(system, topology)
-    chosen = tuple(_body_boundary(system, topology, body, None if kinds is None else tuple(kinds))
-                   for body in system.flexible_bodies)
+    chosen = tuple(_fe_boundary(system, topology, body) if isinstance(body, FEBody) else
+                   _body_boundary(system, topology, body, None if kinds is None else tuple(kinds))
+                   for body in system.elastic_bodies)
     for b in chosen:
         for text in b.warnings:
             warnings.warn(text, BoundaryWarning, stacklevel=2)
@@ -368,6 +468,22 @@ def _joint_rule(role, joint: Joint) -> Rule:
 
 def _rule_end(system: System, role, body: FlexibleBeam, point: str, joints: list[Joint],
               kind: DeformationKind) -> "EndCondition | _Undecided":
+    """The rule's condition at ``point`` with the directions its joints transmit, or why it cannot decide."""
+    end = _rule_end_only(system, role, body, point, joints, kind)
+    if isinstance(end, _Undecided) or not joints:
+        return end
+    constrained = {"t": [], "r": []}
+    for j in joints:
+        frame = j.frame(on_child=(j.child == body.name))
+        constrained["t"] += [frame[:, a] for a in range(3) if a not in j.kind.free_translations]
+        constrained["r"] += [frame[:, a] for a in range(3) if a not in j.kind.free_rotations]
+    transmits = tuple(order for order, (motion, axis) in enumerate(_directions(kind))
+                      if _in_span(constrained[motion], axis) is True)
+    return dataclasses.replace(end, transmits=transmits)
+
+
+def _rule_end_only(system: System, role, body: FlexibleBeam, point: str, joints: list[Joint],
+                   kind: DeformationKind) -> "EndCondition | _Undecided":
     """The rule's condition at ``point``, or why it cannot decide (an oblique joint axis)."""
     x = dict(body.points)[point]
     free_bc = BendingBC.FREE if _is_bending(kind) else AxialBC.FREE
@@ -525,7 +641,7 @@ def _overridden(rule_end: "EndCondition | _Undecided", bc: BC, body: FlexibleBea
     if bc is not e.bc:
         notes.append(_contradiction(e, bc, body.name))
     return EndCondition(e.point, e.joint, e.kind, bc, f"override: {bc.value} (the rule gives "
-                        f"{e.bc.value}: {e.reason})", True, e.x, Rule.OVERRIDE)
+                        f"{e.bc.value}: {e.reason})", True, e.x, Rule.OVERRIDE, e.transmits)
 
 
 def _kinematic_names(kind: DeformationKind, bc: BC) -> set[str]:
@@ -595,3 +711,247 @@ def _frame(kind: DeformationKind, row: list[EndCondition], length: float) -> Ref
     if np.linalg.matrix_rank(c) == 1:
         return ReferenceFrame.PARTIAL_BUCKENS
     return ReferenceFrame.NONE
+
+
+# --------------------------------------------------------------------- FE bodies
+def is_sid(body: FEBody) -> bool:
+    """The FE body's data come from a SID file (its modes are given)."""
+    return Path(body.structure).suffix.lower() == ".sid"
+
+
+def fe_structure(system: System, body: FEBody) -> "FEStructure | SID":
+    """The structure (or SID file) of an FE body, read and checked once per file (errors name the file)."""
+    return load_sid(body.structure) if is_sid(body) else read_structure(body.structure)
+
+
+def _fe_boundary(system: System, topology: Topology, body: FEBody) -> FEBoundary:
+    """The rule at an FE body's interfaces.
+
+    At each point the counted joints (root-side in a tree, every loop joint)
+    hold the master directions they constrain, mapped into the body frame by
+    the joint frame; the other joints and points without a joint are free.
+    """
+    if is_sid(body):
+        return _sid_boundary(system, topology, body)
+    st = fe_structure(system, body)
+    item = f"bodies.{body.name}"
+    overrides = dict(body.modes.overrides)
+    role = topology.role(body.name)
+    conditions, masters, notes = [], {}, []
+    changed = False
+    for point, spec in body.points:
+        try:
+            nodes = point_nodes(st, spec, f"{item}.points.{point}")
+        except ModeError as err:
+            raise ModelError(f"{err.message} (structure {st.source})", source=system.source, item=err.item,
+                             fix=err.fix) from None
+        position = st.coords[[st.node_index(i) for i in nodes]].mean(axis=0)
+        joints = [j for j in system.joints_of(body.name) if _point_on(j, body.name) == point]
+        cond = _fe_rule(role, body, point, joints, st.planar)
+        if point in overrides:
+            cond, differs = _fe_overridden(cond, overrides[point], body.name, st.planar, notes)
+            changed |= differs
+        transmits = _row_basis(np.array([r for j in joints for r in _joint_rows(body.name, j)]).reshape(-1, 6))
+        cond = InterfaceCondition(cond.point, cond.joint, cond.held, cond.labels, cond.reason, cond.overridden,
+                                  cond.rule, tuple(float(v) for v in position), nodes,
+                                  tuple(tuple(float(v) for v in row) for row in transmits))
+        conditions.append(cond)
+        masters[point] = _Master(position, cond.rows, ())
+    ra = rigid_analysis(st, masters)
+    if changed:
+        notes.extend(_fe_indeterminate(body.name, ra, conditions, st.planar))
+    return FEBoundary(body.name, tuple(conditions), ra.frame, ra.n_rigid, st.source, st.planar, tuple(notes))
+
+
+def _fe_rule(role, body: FEBody, point: str, joints: list[Joint], planar: bool) -> InterfaceCondition:
+    """The rule's condition at one point of an FE body (see :func:`_fe_boundary`)."""
+    label = "+".join(j.name for j in joints) or None
+    if not joints:
+        return InterfaceCondition(point, None, (), (), f"no joint at point {point!r} -> free", rule=Rule.NO_JOINT)
+    rules = [(_joint_rule(role, j), j) for j in joints]
+    active = [(r, j) for r, j in rules if r.counts_dof]
+    if not active:
+        r, _ = rules[0]
+        why = ("leads toward the leaves; the body's kinematics do not rely on what lies beyond"
+               if r is Rule.LEAF_JOINT else "leads to a branch off the loop")
+        names = ", ".join(f"{jj.name!r} (to {_other(jj, body.name)!r})" for _, jj in rules)
+        return InterfaceCondition(point, label, (), (), f"{r.proposal}: joint {names} {why} -> free", rule=r)
+    rows = []
+    words = []
+    for r, j in active:
+        held_t = [a for a in range(3) if a not in j.kind.free_translations]
+        held_r = [a for a in range(3) if a not in j.kind.free_rotations]
+        rows += _joint_rows(body.name, j)
+        held_names = [f"t{'xyz'[a]}" for a in held_t] + [f"r{'xyz'[a]}" for a in held_r]
+        free_names = [c.label for c in j.kind.coordinates]
+        text = f"{_ROLE_WORDS[r]} joint {j.name!r} ({j.kind.value})"
+        parts = []
+        if held_names:
+            parts.append("holds " + ", ".join(held_names))
+        if free_names:
+            parts.append("frees " + ", ".join(free_names))
+        words.append(f"{text} {' and '.join(parts)} (joint axes)")
+    held = _row_basis(np.array(rows))
+    labels = _held_labels(held, planar)
+    proposal = "Proposal II" if any(r is Rule.LOOP_JOINT for r, _ in active) else "Proposal I"
+    reason = f"{proposal}: {' and '.join(words)} -> {'held ' + ', '.join(labels) if labels else 'free'}"
+    others = [j for r, j in rules if not r.counts_dof]
+    if others:
+        reason += " (" + ", ".join(repr(j.name) for j in others) + " at the same point give no condition)"
+    rule = Rule.LOOP_JOINT if proposal == "Proposal II" else Rule.ROOT_JOINT
+    return InterfaceCondition(point, label, tuple(tuple(float(v) for v in row) for row in held), labels, reason,
+                              rule=rule)
+
+
+def _joint_rows(body: str, joint: Joint) -> list[np.ndarray]:
+    """Rows (on the master motion, body axes) of the directions ``joint`` constrains at its point on ``body``."""
+    frame = joint.frame(on_child=(joint.child == body))
+    rows = [np.concatenate([frame[:, a], np.zeros(3)]) for a in range(3) if a not in joint.kind.free_translations]
+    rows += [np.concatenate([np.zeros(3), frame[:, a]]) for a in range(3) if a not in joint.kind.free_rotations]
+    return rows
+
+
+def _row_basis(rows: np.ndarray) -> np.ndarray:
+    """Orthonormal basis of the span of ``rows`` (k x 6), axis-aligned rows kept as they are."""
+    if rows.size == 0:
+        return np.zeros((0, 6))
+    units = [np.eye(6)[i] for i in range(6) if _in_row_span(rows, np.eye(6)[i]) is True]
+    u, s, vh = np.linalg.svd(rows, full_matrices=False)
+    rank = int(np.sum(s > 1e-9 * max(s.max(), 1.0)))
+    if len(units) == rank:
+        return np.array(units).reshape(-1, 6)
+    return vh[:rank]
+
+
+def _in_row_span(rows: np.ndarray, e: np.ndarray) -> bool | None:
+    """True if ``e`` lies in the span of ``rows``, False if orthogonal to it, None if oblique."""
+    if rows.size == 0:
+        return False
+    u, s, vh = np.linalg.svd(rows, full_matrices=False)
+    basis = vh[s > 1e-9 * max(s.max(), 1.0)]
+    share = float(np.linalg.norm(basis @ e))
+    return True if share > 1 - 1e-6 else False if share < 1e-6 else None
+
+
+_PLANAR_LABELS = ("ux", "uy", "rz")
+
+
+def _held_labels(held: np.ndarray, planar: bool) -> tuple[str, ...]:
+    """Names of the held directions: body-axis components, or oblique rows counted."""
+    states = [_in_row_span(held, np.eye(6)[i]) for i in range(6)]
+    names = [FE_COMPONENTS[i] for i in range(6) if states[i] is True]
+    if planar:
+        names = [n for n in names if n in _PLANAR_LABELS]
+    if any(s is None for s in states):
+        k = held.shape[0] - sum(1 for s in states if s is True)
+        names.append(f"{k} oblique direction{'s' if k != 1 else ''}")
+    return tuple(names)
+
+
+def _fe_overridden(rule_cond: InterfaceCondition, comps: tuple[str, ...], body: str, planar: bool,
+                   notes: list[str]) -> tuple[InterfaceCondition, bool]:
+    """The override's condition at a point, with a note when it differs from the rule's."""
+    rows = np.array([np.eye(6)[FE_COMPONENTS.index(c)] for c in comps]).reshape(-1, 6)
+    labels = _held_labels(rows, planar)
+    rule_set, new_set = set(rule_cond.labels), set(labels)
+    differs = rule_set != new_set
+    if differs:
+        added = [c for c in labels if c not in rule_set]
+        dropped = [c for c in rule_cond.labels if c not in new_set]
+        why = []
+        if added:
+            why.append(f"it holds {', '.join(added)} where the joint transmits no reaction, so the modes cannot "
+                       "show the motion the joint allows there and more of them are needed")
+        if dropped:
+            why.append(f"it frees {', '.join(dropped)} where the joint holds the body, so the constraint reaction "
+                       "must be built from many shapes")
+        notes.append(f"body {body!r} point {rule_cond.point!r}: override {'held ' + ', '.join(labels) if labels else 'free'}"
+                     f" contradicts the rule ({rule_cond.bc}: {rule_cond.reason}); " + "; ".join(why))
+    word = "held " + ", ".join(labels) if labels else "free"
+    return InterfaceCondition(rule_cond.point, rule_cond.joint, tuple(tuple(float(v) for v in r) for r in rows),
+                              labels, f"override: {word} (the rule gives {rule_cond.bc}: {rule_cond.reason})",
+                              True, Rule.OVERRIDE), differs
+
+
+def _fe_indeterminate(body: str, ra, conditions: list[InterfaceCondition], planar: bool) -> list[str]:
+    """A note when the conditions are more than the rigid motions need (statically indeterminate)."""
+    cols = [0, 1, 5] if planar else list(range(6))   # master directions the structure has
+    held = sum(int(np.linalg.matrix_rank(c.rows[:, cols])) if c.rows.size else 0 for c in conditions)
+    removed = ra.present.shape[1] - ra.n_rigid
+    if held <= removed:
+        return []
+    return [f"body {body!r}: with the overrides the modes carry {held} interface conditions where {removed} remove "
+            "the rigid-body motions; the body is statically indeterminate with respect to its joints, its modes are "
+            "stiffer than the structure in the mechanism and converge more slowly"]
+
+
+def _sid_boundary(system: System, topology: Topology, body: FEBody) -> FEBoundary:
+    """The rule at the nodes of a SID body: shown and checked against the file's modes, which are given.
+
+    A held direction the modes do not meet, or a direction the joint frees
+    that every mode holds, is noted (the file's modes then converge like an
+    override of the rule would).
+    """
+    sid = fe_structure(system, body)
+    item = f"bodies.{body.name}"
+    if body.modes.overrides:
+        raise ModelError("a SID file carries its modes: overrides cannot change them", source=system.source,
+                         item=f"{item}.modes.override", fix="remove the override, or export the FE structure instead")
+    if body.modes.method is not ModeMethod.EIGEN:
+        raise ModelError(f"a SID file carries its modes: method {body.modes.method.value!r} needs K and M",
+                         source=system.source, item=f"{item}.modes.method",
+                         fix="remove the method, or give the FE structure (.json or .npz) instead")
+    planar = sid_is_planar(sid)
+    numbers = [nd.number for nd in sid.nodes]
+    role = topology.role(body.name)
+    conditions, masters, notes = [], {}, []
+    for point, spec in body.points:
+        if isinstance(spec, str):
+            raise ModelError(f"a SID file has no node sets (node set {spec!r})", source=system.source,
+                             item=f"{item}.points.{point}", fix=f"name a node of its frame: {point} = {{ node = 1 }}")
+        if spec not in numbers:
+            raise ModelError(f"the point lies on no node: the SID file has no node {spec} (structure {sid.source})",
+                             source=system.source, item=f"{item}.points.{point}",
+                             fix=f"use one of its nodes {min(numbers)}..{max(numbers)}")
+        nd = sid.node(spec)
+        position = nd.objects["origin"].M0[:, 0]
+        joints = [j for j in system.joints_of(body.name) if _point_on(j, body.name) == point]
+        cond = _fe_rule(role, body, point, joints, planar)
+        shapes = np.vstack([nd.objects["phi"].M0, nd.objects["psi"].M0])
+        scale = max(float(np.abs(shapes).max(initial=0.0)), 1e-300)
+        missed = [lab for lab, row in zip(_unit_labels(cond.rows), cond.rows) if np.abs(row @ shapes).max(initial=0.0) > 1e-6 * scale]
+        # a direction the joint frees that every mode holds here, though the modes move it at other nodes
+        moved = np.max([np.abs(np.vstack([n.objects["phi"].M0, n.objects["psi"].M0])).max(axis=1, initial=0.0)
+                        for n in sid.nodes if n.number != spec] + [np.zeros(6)], axis=0)
+        extra = [FE_COMPONENTS[i] for i in range(6) if (not planar or FE_COMPONENTS[i] in _PLANAR_LABELS)
+                 and _in_row_span(cond.rows, np.eye(6)[i]) is False and sid.nq
+                 and np.abs(shapes[i]).max(initial=0.0) <= 1e-9 * _global_scale(sid)
+                 and moved[i] > 1e-6 * _global_scale(sid)]
+        reason = cond.reason + "; the modes are the SID file's"
+        if missed:
+            notes.append(f"body {body.name!r} point {point!r}: the SID file's modes do not hold {', '.join(missed)} "
+                         "where the rule holds it: the constraint reaction must be built from many shapes")
+        if extra and joints:
+            notes.append(f"body {body.name!r} point {point!r}: the SID file's modes hold {', '.join(extra)} where "
+                         "the joint frees it: more modes are needed to show the motion the joint allows")
+        cond = InterfaceCondition(point, cond.joint, cond.held, cond.labels, reason, False, cond.rule,
+                                  tuple(float(v) for v in position), (int(spec),))
+        conditions.append(cond)
+        masters[point] = _Master(position, cond.rows, ())
+    present = np.eye(6)[:, [0, 1, 5]] if planar else np.eye(6)
+    ra = rigid_left(present, masters)
+    return FEBoundary(body.name, tuple(conditions), ra.frame, ra.n_rigid, sid.source, planar, tuple(notes))
+
+
+def _unit_labels(rows: np.ndarray) -> list[str]:
+    """A name per held row: its body-axis component when it is one, else 'oblique'."""
+    out = []
+    for row in rows:
+        i = int(np.argmax(np.abs(row)))
+        out.append(FE_COMPONENTS[i] if abs(abs(row[i]) - 1.0) < 1e-9 else "an oblique direction")
+    return out
+
+
+def _global_scale(sid) -> float:
+    return max([float(np.abs(np.vstack([nd.objects["phi"].M0, nd.objects["psi"].M0])).max(initial=0.0))
+                for nd in sid.nodes] + [1e-300])

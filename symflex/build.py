@@ -16,9 +16,7 @@ from __future__ import annotations
 
 import time
 from dataclasses import dataclass, field
-from typing import Mapping
-
-import numpy as np
+from typing import Mapping, Sequence
 
 from symflex.boundary import BoundaryChoice, choose
 from symflex.eom.cost import check_derivation
@@ -28,7 +26,7 @@ from symflex.flex.invariants import BodyData
 from symflex.model import System
 from symflex.model.system import with_modes
 from symflex.numeric.model import CasadiModel, casadi_model
-from symflex.pipeline import anchor_of, beam_body_data, beam_mode_sets
+from symflex.pipeline import elastic_body_data
 from symflex.topology import Topology, analyse
 
 __all__ = ["Built", "build", "with_modes"]
@@ -51,7 +49,8 @@ class Built:
     eom : EquationsOfMotion
     model : CasadiModel
         With the constraint names and, with ``samples``, the outputs
-        ``"<body>.r"``.
+        ``"<body>.r"``; with output points, ``"<body>.<point>.position"`` and
+        ``"<body>.<point>.velocity"``.
     seconds : dict
         Wall times of the stages: ``bodies``, ``derive``, ``convert``.
     """
@@ -67,7 +66,7 @@ class Built:
 
 def build(system: System, *, modes: int | None = None, samples: int = 0,
           bodies: Mapping[str, BodyData] | None = None, options: DeriveOptions = DeriveOptions(),
-          name: str | None = None, force: bool = False) -> Built:
+          name: str | None = None, points: Sequence[str] | None = None, force: bool = False) -> Built:
     r"""Derive and convert ``system``: the equations
 
     .. math:: M(y)\,\ddot y = h(y, \dot y, t) + G(y)^T\lambda, \qquad g(y, t) = 0
@@ -80,13 +79,18 @@ def build(system: System, *, modes: int | None = None, samples: int = 0,
     modes : int, optional
         Modes per requested deformation kind of every beam (overrides the model).
     samples : int
-        Equally spaced material points per flexible body whose absolute
-        positions become outputs ``"<body>.r"`` (0: none).
+        Equally spaced material points along every beam whose absolute
+        positions become outputs ``"<body>.r"`` (0: none); FE bodies are
+        sampled at their named points (``[outputs] points``).
     bodies : mapping of str to BodyData, optional
         Data of the flexible bodies (default: by the rule's mode sets).
     options : DeriveOptions
     name : str, optional
         Name of the numeric model (default: the system's).
+    points : sequence of str, optional
+        Named points ``"body.point"`` whose absolute positions and velocities
+        become outputs ``"<body>.<point>.position"`` and ``".velocity"``
+        (default: the system's ``[outputs] points``).
     force : bool
         Derive even when :func:`symflex.eom.cost.check_derivation` estimates
         more than :data:`~symflex.eom.cost.DERIVE_LIMIT_S` (``--force``).
@@ -118,17 +122,19 @@ def build(system: System, *, modes: int | None = None, samples: int = 0,
     topology = analyse(system)
     choice = None
     if bodies is None:
-        choice = choose(system, topology) if system.flexible_bodies else None
-        bodies = {b.name: beam_body_data(b, beam_mode_sets(b, choice), anchor=anchor_of(b, system, topology))
-                  for b in system.flexible_bodies}
+        choice = choose(system, topology) if system.elastic_bodies else None
+        bodies = {b.name: elastic_body_data(system, b, choice, topology) for b in system.elastic_bodies}
     bodies = dict(bodies)
     prepared = time.perf_counter()
     eom = derive(system, bodies, options=options, topology=topology)
     derived = time.perf_counter()
-    points = {}
+    samples_at = {}
     for body, data in bodies.items():
         if samples and body in eom.eta_slices:
-            points[body] = data.shape_samples(np.linspace(0.0, system.body(body).length, int(samples)))
-    model = casadi_model(eom, name=name, samples=points or None)
+            sample = data.axis_samples(int(samples))
+            if sample is not None:
+                samples_at[body] = sample
+    model = casadi_model(eom, name=name, samples=samples_at or None,
+                         points=system.output_points if points is None else tuple(dict.fromkeys(points)))
     return Built(system, topology, choice, bodies, eom, model,
                  {"bodies": prepared - start, "derive": derived - prepared, "convert": time.perf_counter() - derived})

@@ -3,8 +3,8 @@ r"""The pre-processing chain of a system's bodies, by the rule.
 System -> Topology -> BoundaryChoice -> ModeSet per deformation kind ->
 :class:`~symflex.flex.invariants.BodyData` of every body, which
 :func:`symflex.eom.derive` consumes: one function per body kind
-(:func:`rigid_body_data`, :func:`beam_body_data`), :func:`body_data` for
-all bodies of a system.
+(:func:`rigid_body_data`, :func:`beam_body_data`, :func:`fe_body_data`),
+:func:`body_data` for all bodies of a system.
 
 For a beam with the elastic fields :math:`\Phi(x)` of all its mode sets side
 by side, the mass moments are computed by
@@ -29,13 +29,16 @@ from dataclasses import replace
 
 import numpy as np
 
-from symflex.boundary import BoundaryChoice, choose
+from symflex.boundary import BoundaryChoice, FEBoundary, choose, fe_structure, is_sid
+from symflex.errors import ModelError
+from symflex.flex.sid import body_data_from_sid
 from symflex.flex.analytic import gauss_panels
 from symflex.flex.invariants import BodyData, NodeShapes, beam_fields, invariants_from_beam, modal_damping
 from symflex.flex.modes import ModeSet, modes_for_bc
 from symflex.flex.section import Section
 from symflex.flex.stiffening import stiffening_invariants
-from symflex.model import DeformationKind, FlexibleBeam, Ground, RigidBody, System
+from symflex.flex.structure import Interface, StructureModes, invariants_from_structure, structure_modes
+from symflex.model import DeformationKind, FEBody, FlexibleBeam, Ground, ModeMethod, RigidBody, System
 from symflex.topology import Topology, analyse
 
 
@@ -47,22 +50,66 @@ def _clean(values: np.ndarray, scale: float) -> np.ndarray:
     return np.where(np.abs(values) < _NOISE * max(float(scale), 1e-300), 0.0, values)
 
 
-def section_of(beam: FlexibleBeam) -> Section:
-    """The flex package's section from the model's section data."""
+def section_of(beam: FlexibleBeam):
+    """The flex package's section from the model's section data: a :class:`Section`, or for a
+    section that varies along the beam a function ``x -> Section``."""
     s = beam.section
-    return Section(rhoA=s.rhoA, EA=s.EA or 0.0, EIy=s.EIy, EIz=s.EIz, GJ=s.GJ or 0.0, rhoIp=s.rhoIp or 0.0)
+    if s.uniform:
+        return Section(rhoA=s.rhoA, EA=s.EA or 0.0, EIy=s.EIy, EIz=s.EIz, GJ=s.GJ or 0.0, rhoIp=s.rhoIp or 0.0)
+    return _VaryingSection(beam)
 
 
-def beam_mode_sets(beam: FlexibleBeam, choice: BoundaryChoice) -> tuple[ModeSet, ...]:
-    """Mode sets of a beam: per requested deformation kind, with the chosen end conditions."""
+class _VaryingSection:
+    """``x -> Section`` of a beam whose section varies (expressions or pieces)."""
+
+    def __init__(self, beam: FlexibleBeam):
+        self.beam = beam
+
+    def __call__(self, x: float) -> Section:
+        v = self.beam.section.at(np.array([float(x)]), self.beam.length)
+        get = lambda name: 0.0 if v[name] is None else float(v[name][0])  # noqa: E731
+        return Section(rhoA=get("rhoA"), EA=get("EA"), EIy=get("EIy"), EIz=get("EIz"), GJ=get("GJ"),
+                       rhoIp=get("rhoIp"))
+
+
+#: FE beam elements of a Craig-Bampton or eigen+static beam set without ``fem_elements``.
+RITZ_BEAM_ELEMENTS = 24
+
+
+def beam_mode_sets(beam: FlexibleBeam, choice: BoundaryChoice, system: System | None = None) -> tuple[ModeSet, ...]:
+    """Mode sets of a beam: per requested deformation kind, with the chosen end conditions.
+
+    With ``method = "craig-bampton"`` the kind's DOF at every point with a
+    joint are the interface; with ``"eigen+static"`` the unit loads act at
+    :func:`static_points` in the directions their joints transmit (a force
+    along the kind's displacement without a joint). Both are built on
+    ``fem_elements`` (default :data:`RITZ_BEAM_ELEMENTS`) FE elements.
+    """
     boundary = choice.body(beam.name)
+    method = beam.modes.method
     sets = []
     for kind in DeformationKind:
         n = beam.modes.count(kind)
         if n == 0:
             continue
         pair = boundary.end_pair(kind)
-        sets.append(modes_for_bc(beam.length, section_of(beam), pair, n, kind, fem=beam.modes.fem_elements))
+        fem = beam.modes.fem_elements
+        if fem is None and (method is not ModeMethod.EIGEN or not beam.section.uniform):
+            fem = RITZ_BEAM_ELEMENTS     # the analytic modes are those of a uniform beam
+        if method is ModeMethod.EIGEN:
+            sets.append(modes_for_bc(beam.length, section_of(beam), pair, n, kind, fem=fem, nodes_at=beam.breaks))
+            continue
+        ends = boundary.of_kind(kind)
+        interfaces = [e.x for e in ends if e.joint is not None]
+        loads = []
+        if method is ModeMethod.EIGEN_STATIC:
+            where = dict(beam.points)
+            for point in static_points(system, beam, ends):
+                e = next((c for c in ends if c.point == point), None)
+                orders = e.transmits if e is not None and e.joint is not None else (0,)
+                loads += [(where[point], order) for order in orders]
+        sets.append(modes_for_bc(beam.length, section_of(beam), pair, n, kind, fem=fem, method=method.value,
+                                 interfaces=interfaces, loads=loads, nodes_at=beam.breaks))
     return tuple(sets)
 
 
@@ -109,9 +156,11 @@ def beam_body_data(beam: FlexibleBeam, modesets: tuple[ModeSet, ...], panels: in
 
 
 def _rigid_beam(beam: FlexibleBeam) -> BodyData:
-    r"""A beam asked for no modes: the uniform rod's moments, the rigid limit.
+    r"""A beam asked for no modes: the rod's moments, the rigid limit.
 
     .. math:: F = (mL/2, 0, 0)^T,\quad P_{xx00} = mL^2/3,\quad J_{rot} = \mathrm{diag}(\rho I_p L, 0, 0)
+
+    for a uniform beam; :math:`\int\rho A\,x^k dx` and :math:`\int\rho I_p dx` when the section varies.
     """
     m, L = beam.mass, beam.length
     F = np.array([[m * L / 2.0], [0.0], [0.0]])
@@ -119,6 +168,12 @@ def _rigid_beam(beam: FlexibleBeam) -> BodyData:
     P[0, 0, 0, 0] = m * L * L / 3.0
     rhoIp = beam.section.rhoIp or 0.0
     J_rot = np.diag([rhoIp * L, 0.0, 0.0]) if rhoIp else None
+    if not beam.section.uniform:  # the moments of the varying line mass, int rhoA x^k dx
+        x, w = beam.axis_rule()
+        v = beam.section.at(x, L)
+        F[0, 0] = w @ (v["rhoA"] * x)
+        P[0, 0, 0, 0] = w @ (v["rhoA"] * x * x)
+        J_rot = None if v["rhoIp"] is None else np.diag([float(w @ v["rhoIp"]), 0.0, 0.0])
     nodes = {name: NodeShapes(np.array([x, 0.0, 0.0]), np.zeros((3, 0)), np.zeros((3, 0)))
              for name, x in beam.points}
     empty = np.zeros((0, 0))
@@ -139,13 +194,124 @@ def anchor_of(beam: FlexibleBeam, system: System, topology: Topology) -> float:
     return 0.0
 
 
+def fe_modes(system: System, body: FEBody, boundary: FEBoundary) -> StructureModes:
+    """Ritz vectors of an FE body with the interface conditions of ``boundary`` (the rule's).
+
+    Every point is an interface: its nodes are tied to the master at their
+    centroid; the held rows of its condition are eliminated. The vectors are
+    checked against the frame the conditions imply
+    (:meth:`~symflex.flex.structure.StructureModes.verify_frame`).
+    """
+    st = fe_structure(system, body)
+    interfaces = [Interface(c.point, c.nodes, c.position, held=c.held) for c in boundary.interfaces]
+    method = body.modes.method
+    boundary_points = [c.point for c in boundary.interfaces if c.joint is not None]
+    loads = []
+    if method is ModeMethod.EIGEN_STATIC:
+        loads = [(point, w) for point in static_points(system, body, boundary.interfaces)
+                 for w in _load_directions(boundary.at(point))]
+    sm = structure_modes(st, interfaces, body.modes.total, method.value,
+                         boundary=boundary_points if method is ModeMethod.CRAIG_BAMPTON else (), loads=loads)
+    sm.verify_frame()
+    return sm
+
+
+def static_points(system: System | None, body, ends) -> tuple[str, ...]:
+    """Points of the attachment modes of ``eigen+static``: the body's ``static_points``, by default
+    every point with a joint where the conditions are free (a loaded free interface) and every
+    point a force or a spring acts at.
+
+    ``ends``: the FE body's interface conditions, or a beam's end conditions of one kind.
+    """
+    if body.modes.static_points is not None:
+        return tuple(body.modes.static_points)
+    loaded = set()
+    if system is not None:
+        loaded = {f.point for f in system.forces if f.body == body.name}
+        loaded |= {p for s in system.springs for b, p in ((s.body_a, s.point_a), (s.body_b, s.point_b))
+                   if b == body.name}
+    out = []
+    for e in ends:
+        free = not e.labels if hasattr(e, "labels") else not e.kinematic
+        if ((e.joint is not None and free) or e.point in loaded) and e.point not in out:
+            out.append(e.point)
+    return tuple(out)
+
+
+def _load_directions(cond) -> list[np.ndarray]:
+    """Unit loads at an FE interface: the directions its joints transmit, or the three forces without one."""
+    if cond.transmits:
+        return [np.asarray(r, dtype=float) for r in cond.transmits]
+    return [np.eye(6)[k] for k in range(3)]
+
+
+def fe_body_data(system: System, body: FEBody, boundary: FEBoundary) -> BodyData:
+    r"""Body data of an FE body in the structure's frame (:func:`symflex.flex.structure.invariants_from_structure`).
+
+    The undeformed body mass matrix :math:`[R, \Phi]^T M [R, \Phi]` is exact;
+    round-off of exact zeros (in-plane modes, held interface directions) is
+    made exact zeros, as for beams.
+    """
+    if is_sid(body):
+        return sid_body_data(system, body)
+    sm = fe_modes(system, body, boundary)
+    inv = invariants_from_structure(sm, damping_ratio=body.modes.damping_ratio)
+    if not inv.n:
+        return replace(inv, J_rot=None, frame="rigid")
+    phi_scale = max(float(np.abs(sm.vectors).max(initial=0.0)), 1e-300)
+    nodes = {name: NodeShapes(node.c, _clean(node.Phi, phi_scale), _clean(node.Psi, phi_scale))
+             for name, node in inv.nodes.items()}
+    J_rot = _clean(inv.J_rot, max(np.abs(inv.J_rot).max(), np.abs(inv.P).max()))
+    return replace(inv, F=_clean(inv.F, np.abs(inv.F).max()), P=_clean(inv.P, np.abs(inv.P).max()),
+                   J_rot=J_rot if np.abs(J_rot).max(initial=0.0) > 0 else None,
+                   De=_clean(inv.De, np.abs(inv.De).max(initial=0.0)), nodes=nodes)
+
+
+def sid_body_data(system: System, body: FEBody) -> BodyData:
+    """Body data of an FE body given by a SID file (:func:`symflex.flex.sid.body_data_from_sid`).
+
+    ``count`` keeps the file's first modes (all by default); a damping ratio
+    replaces the file's ``De`` by modal damping.
+    """
+    sid = fe_structure(system, body)
+    data = body_data_from_sid(sid, dict(body.points))
+    n = sid.nq if body.modes.count is None else body.modes.count
+    if n > sid.nq:
+        raise ModelError(f"{n} modes asked for but the SID file has {sid.nq}", source=system.source,
+                         item=f"bodies.{body.name}.modes.count", fix=f"ask for at most {sid.nq}, or leave count out")
+    if n < sid.nq:
+        data = truncated(data, n)
+    if body.modes.damping_ratio:
+        data = replace(data, De=modal_damping(data.Me, data.Ke, ratio=body.modes.damping_ratio))
+    return data
+
+
+def truncated(data: BodyData, n: int) -> BodyData:
+    """Body data with the first ``n`` modal coordinates only (a Ritz subset)."""
+    keep = np.arange(n)
+    J_rot = None if data.J_rot is None else data.J_rot[np.ix_(np.r_[0:3, 3 + keep], np.r_[0:3, 3 + keep])]
+    ix = np.r_[0, 1 + keep]
+    nodes = {k: NodeShapes(v.c, v.Phi[:, keep], v.Psi[:, keep]) for k, v in data.nodes.items()}
+    Me, Ke = data.Me[np.ix_(keep, keep)], data.Ke[np.ix_(keep, keep)]
+    lam = np.linalg.eigvals(np.linalg.solve(Me, Ke)).real if n else np.zeros(0)
+    return replace(data, F=data.F[:, ix], P=data.P[:, :, ix][:, :, :, ix], Me=Me, Ke=Ke,
+                   De=data.De[np.ix_(keep, keep)], omega=np.sqrt(np.maximum(np.sort(lam), 0.0)), nodes=nodes,
+                   J_rot=J_rot if n else None)
+
+
+def elastic_body_data(system: System, body, choice: BoundaryChoice, topology: Topology) -> BodyData:
+    """Body data of one beam or FE body with the conditions of ``choice``."""
+    if isinstance(body, FEBody):
+        return fe_body_data(system, body, choice.body(body.name))
+    return beam_body_data(body, beam_mode_sets(body, choice, system), anchor=anchor_of(body, system, topology))
+
+
 def flexible_invariants(system: System, topology: Topology | None = None,
                         choice: BoundaryChoice | None = None) -> dict[str, BodyData]:
-    """Body data of every flexible body with the mode sets the rule chooses."""
+    """Body data of every flexible body (beams and FE bodies) with the modes the rule chooses."""
     topology = topology or analyse(system)
     choice = choice or choose(system, topology)
-    return {b.name: beam_body_data(b, beam_mode_sets(b, choice), anchor=anchor_of(b, system, topology))
-            for b in system.flexible_bodies}
+    return {b.name: elastic_body_data(system, b, choice, topology) for b in system.elastic_bodies}
 
 
 def body_data(system: System, flexible: dict[str, BodyData] | None = None,
@@ -153,7 +319,7 @@ def body_data(system: System, flexible: dict[str, BodyData] | None = None,
     """Body data of every body but the ground: rigid ones from their data, flexible ones as given
     (``flexible``) or by the rule (:func:`flexible_invariants`)."""
     if flexible is None:
-        flexible = flexible_invariants(system, topology) if system.flexible_bodies else {}
+        flexible = flexible_invariants(system, topology) if system.elastic_bodies else {}
     out = {}
     for b in system.bodies:
         if isinstance(b, Ground):

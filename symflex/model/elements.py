@@ -8,14 +8,18 @@ happens in its constructor; validation across items in
 
 from __future__ import annotations
 
+import functools
 import math
 from dataclasses import dataclass, field
+from pathlib import Path
 from typing import Mapping
 
 import numpy as np
+import sympy
 
 from symflex.errors import ModelError
-from symflex.model.kinds import DeformationKind, JointKind
+from symflex.model.expressions import parse_expression
+from symflex.model.kinds import DeformationKind, JointKind, ModeMethod
 
 Vec3 = tuple[float, float, float]
 
@@ -143,22 +147,119 @@ class BeamSection:
         Polar mass moment of inertia per unit length (torsion).
     """
 
-    rhoA: float
-    EIz: float
-    EIy: float | None = None
-    EA: float | None = None
-    GJ: float | None = None
-    rhoIp: float | None = None
+    rhoA: float | str
+    EIz: float | str
+    EIy: float | str | None = None
+    EA: float | str | None = None
+    GJ: float | str | None = None
+    rhoIp: float | str | None = None
 
     def __post_init__(self):
         item = "section"
-        object.__setattr__(self, "rhoA", _positive(self.rhoA, f"{item}.rhoA"))
-        object.__setattr__(self, "EIz", _positive(self.EIz, f"{item}.EIz"))
-        object.__setattr__(self, "EIy", self.EIz if self.EIy is None else _positive(self.EIy, f"{item}.EIy"))
-        for name in ("EA", "GJ", "rhoIp"):
+        for name in SECTION_FIELDS:
             value = getattr(self, name)
-            if value is not None:
+            if name == "EIy" and value is None:
+                object.__setattr__(self, "EIy", self.EIz)
+            elif isinstance(value, str):
+                _section_function(value, f"{item}.{name}")          # parsed now: a bad expression is named here
+            elif value is not None or name in ("rhoA", "EIz"):
                 object.__setattr__(self, name, _positive(value, f"{item}.{name}"))
+
+    @property
+    def uniform(self) -> bool:
+        """No property varies along the beam (no expression in ``x``)."""
+        return not any(isinstance(getattr(self, n), str) for n in SECTION_FIELDS)
+
+    def at(self, x, length: float) -> dict:
+        """The section properties at axis positions ``x`` (arrays; ``None`` for an absent one)."""
+        x = np.asarray(x, dtype=float)
+        out = {}
+        for name in SECTION_FIELDS:
+            value = getattr(self, name)
+            if value is None:
+                out[name] = None
+            elif isinstance(value, str):
+                out[name] = np.broadcast_to(np.asarray(_section_function(value, name)(x, float(length)),
+                                                       dtype=float), x.shape).copy()
+            else:
+                out[name] = np.full(x.shape, float(value))
+        return out
+
+
+#: The properties of a beam section, in the order of :class:`BeamSection`.
+SECTION_FIELDS = ("rhoA", "EIz", "EIy", "EA", "GJ", "rhoIp")
+_X, _L = sympy.Symbol("x", real=True), sympy.Symbol("L", positive=True)
+
+
+@functools.lru_cache(maxsize=256)
+def _section_function(text: str, item: str):
+    """A section property given as an expression in ``x`` (the axis position) and ``L`` (the beam length):
+    parsed by the whitelist parser (never evaluated as code), then made a numpy function of (x, L)."""
+    try:
+        expr = parse_expression(text, {"x": _X, "L": _L}, item=item)
+    except ModelError as err:  # the parser's fix speaks of t and [parameters]; a section uses x and L
+        raise ModelError(err.message, item=err.item, fix="write a formula in x (the axis position) and L (the beam "
+                         "length) with + - * / ** and sin, cos, exp, sqrt, ..., where(x < a, b, c)") from None
+    if expr.free_symbols - {_X, _L}:
+        raise ModelError(f"a section property may use x and L only, got {text!r}", item=item,
+                         fix="write it in x (the axis position) and L (the beam length)")
+    return sympy.lambdify((_X, _L), expr, "numpy")
+
+
+@dataclass(frozen=True)
+class PiecewiseSection:
+    """A beam's section in pieces: ``pieces = ((x0, BeamSection), (x1, BeamSection), ...)``, each
+    piece from its ``x_i`` to the next one's (the first from 0)."""
+
+    pieces: tuple[tuple[float, BeamSection], ...]
+
+    def __post_init__(self):
+        pieces = tuple(sorted(((float(x0), sec) for x0, sec in self.pieces), key=lambda p: p[0]))
+        if not pieces or abs(pieces[0][0]) > 0:
+            raise ModelError("the first piece of a piecewise section must start at x = 0", item="sections",
+                             fix="write sections = [{ from = 0.0, ... }, { from = ..., ... }]")
+        if len({x0 for x0, _ in pieces}) != len(pieces):
+            raise ModelError("two pieces of the section start at the same x", item="sections",
+                             fix="give each piece its own start 'from'")
+        for _, sec in pieces:
+            if not isinstance(sec, BeamSection):
+                raise ModelError("every piece is a BeamSection", item="sections", fix="give rhoA, EI, ... per piece")
+        names = [{n for n in SECTION_FIELDS if getattr(sec, n) is not None} for _, sec in pieces]
+        if any(n != names[0] for n in names):
+            raise ModelError("the pieces give different section properties (e.g. EA in one only)", item="sections",
+                             fix="give the same properties in every piece")
+        object.__setattr__(self, "pieces", pieces)
+
+    @property
+    def uniform(self) -> bool:
+        return False
+
+    @property
+    def breaks(self) -> tuple[float, ...]:
+        """Where one piece ends and the next begins."""
+        return tuple(x0 for x0, _ in self.pieces[1:])
+
+    def __getattr__(self, name):
+        # the properties the pieces give (None when absent), e.g. ``section.EA is None``
+        if name in SECTION_FIELDS:
+            return getattr(self.pieces[0][1], name)
+        raise AttributeError(name)
+
+    def at(self, x, length: float) -> dict:
+        x = np.asarray(x, dtype=float)
+        starts = np.array([x0 for x0, _ in self.pieces])
+        which = np.clip(np.searchsorted(starts, x, side="right") - 1, 0, len(starts) - 1)
+        out = {name: None if getattr(self.pieces[0][1], name) is None else np.zeros(x.shape)
+               for name in SECTION_FIELDS}
+        for k, (_, sec) in enumerate(self.pieces):
+            sel = which == k
+            if not np.any(sel):
+                continue
+            vals = sec.at(x[sel], length)
+            for name, v in vals.items():
+                if v is not None:
+                    out[name][sel] = v
+        return out
 
 
 @dataclass(frozen=True)
@@ -177,6 +278,14 @@ class ModeRequest:
         Modal damping ratio applied to every elastic mode.
     stiffening : bool
         Include the geometric-stiffening (foreshortening) terms.
+    method : ModeMethod
+        ``eigen`` (default), ``craig-bampton`` or ``eigen+static`` (see
+        :class:`ModeMethod`; the last two are built on FE beam elements,
+        ``fem_elements`` of them, default 24).
+    static_points : tuple of str or None
+        ``eigen+static``: the points of the unit loads (default: every point
+        whose joint the conditions leave free, and every point a force or a
+        spring acts at).
     """
 
     counts: tuple[tuple[DeformationKind, int], ...] = ((DeformationKind.BENDING_Y, 1),)
@@ -184,8 +293,14 @@ class ModeRequest:
     fem_elements: int | None = None
     damping_ratio: float = 0.0
     stiffening: bool = False
+    method: ModeMethod = ModeMethod.EIGEN
+    static_points: tuple[str, ...] | None = None
 
     def __post_init__(self):
+        if not isinstance(self.method, ModeMethod):
+            object.__setattr__(self, "method", ModeMethod.parse(self.method, item="modes.method"))
+        if self.static_points is not None:
+            object.__setattr__(self, "static_points", tuple(str(p) for p in self.static_points))
         counts = dict(self.counts)
         for kind, n in counts.items():
             if not isinstance(kind, DeformationKind):
@@ -215,13 +330,15 @@ class ModeRequest:
 
 @dataclass(frozen=True)
 class FlexibleBeam:
-    """A flexible, initially straight, uniform beam along its body-frame x axis.
+    """A flexible, initially straight beam along its body-frame x axis (uniform, or its section varying).
 
     Parameters
     ----------
     name : str
     length : float
-    section : BeamSection
+    section : BeamSection or PiecewiseSection
+        Uniform numbers, expressions in ``x`` and ``L`` (a section that
+        varies; modes by FE), or pieces.
     points : mapping of str to float
         Named points along the axis, ``0 <= x <= length``.
     modes : ModeRequest
@@ -229,16 +346,21 @@ class FlexibleBeam:
 
     name: str
     length: float
-    section: BeamSection
+    section: BeamSection | PiecewiseSection
     points: tuple[tuple[str, float], ...] = ()
     modes: ModeRequest = field(default_factory=ModeRequest)
 
     def __post_init__(self):
         item = f"bodies.{self.name}"
         object.__setattr__(self, "length", _positive(self.length, f"{item}.length"))
-        if not isinstance(self.section, BeamSection):
-            raise ModelError("section must be a BeamSection", item=f"{item}.section",
+        if not isinstance(self.section, (BeamSection, PiecewiseSection)):
+            raise ModelError("section must be a BeamSection or a PiecewiseSection", item=f"{item}.section",
                              fix="give rhoA and EI (and EA, GJ where used)")
+        if not self.section.uniform:
+            self._check_varying(item)
+            if self.modes.stiffening:
+                raise ModelError("geometric stiffening is not available for a beam whose section varies",
+                                 item=f"{item}.modes.stiffening", fix="set stiffening = false")
 
         def along_axis(value, it):
             try:
@@ -252,6 +374,10 @@ class FlexibleBeam:
             return x
 
         object.__setattr__(self, "points", _frozen_points(dict(self.points), along_axis, f"{item}.points"))
+        for p in self.modes.static_points or ():
+            if p not in dict(self.points):
+                raise ModelError(f"static point {p!r} is not a point of the beam", item=f"{item}.modes.static_points",
+                                 fix=f"use some of: {', '.join(dict(self.points)) or '(none: add points)'}")
 
     def point(self, name: str) -> Vec3:
         """Undeformed position of a named point in the body frame."""
@@ -259,11 +385,201 @@ class FlexibleBeam:
 
     @property
     def mass(self) -> float:
-        """Total mass ``rhoA * length``."""
-        return self.section.rhoA * self.length
+        """Total mass :math:`\\int_0^L \\rho A\\,dx` (``rhoA * length`` for a uniform beam)."""
+        if self.section.uniform:
+            return self.section.rhoA * self.length
+        x, w = self.axis_rule()
+        return float(w @ self.section.at(x, self.length)["rhoA"])
+
+    @property
+    def breaks(self) -> tuple[float, ...]:
+        """Axis positions where a piecewise section changes (FE nodes are put there)."""
+        return getattr(self.section, "breaks", ())
+
+    def axis_rule(self, panels: int = 64) -> tuple[np.ndarray, np.ndarray]:
+        """Composite Gauss rule on [0, L] (16 points per panel; panel ends at the section's breaks)."""
+        t, w = np.polynomial.legendre.leggauss(16)
+        edges = np.unique(np.concatenate([np.linspace(0.0, self.length, panels + 1), self.breaks]))
+        a, b = edges[:-1, None], edges[1:, None]
+        return (0.5 * (a + b) + 0.5 * (b - a) * t).ravel(), (0.5 * (b - a) * w).ravel()
+
+    def _check_varying(self, item: str) -> None:
+        """Every property of a varying section is finite and positive on the beam."""
+        x = np.linspace(0.0, self.length, 401)
+        x = np.unique(np.concatenate([x, self.axis_rule(8)[0], self.breaks]))
+        for name, values in self.section.at(x, self.length).items():
+            if values is None:
+                continue
+            bad = np.nonzero(~np.isfinite(values) | (values <= 0))[0]
+            if bad.size:
+                raise ModelError(f"{name} is {values[bad[0]]:g} at x = {x[bad[0]]:g}: it must be positive along "
+                                 f"the beam", item=f"{item}.{name}",
+                                 fix="give a property that stays positive on 0 <= x <= length")
 
 
-Body = Ground | RigidBody | FlexibleBeam
+#: Master-point directions of an FE body in body axes: translations, then small rotations.
+FE_COMPONENTS = ("ux", "uy", "uz", "rx", "ry", "rz")
+#: Words for the directions an override holds at an FE body's point.
+FE_CONDITION_WORDS = {"free": (), "pinned": ("ux", "uy", "uz"), "supported": ("ux", "uy", "uz"),
+                      "clamped": FE_COMPONENTS, "fixed": FE_COMPONENTS}
+#: Elastic modes of an FE structure without a ``count``.
+DEFAULT_FE_MODES = 4
+#: Files an FE body's structure may come from (a ``.json`` manifest, an ``.npz``, a SID file).
+FE_STRUCTURE_SUFFIXES = (".json", ".npz", ".sid")
+
+
+def fe_condition(value, item: str) -> tuple[str, ...]:
+    """The held master directions of an override: a word (``free``, ``pinned``, ``clamped``) or a
+    list of components (``["ux", "uy", "rz"]``, body axes), as a tuple in :data:`FE_COMPONENTS` order."""
+    if isinstance(value, str):
+        key = value.strip().lower()
+        if key not in FE_CONDITION_WORDS:
+            raise ModelError(f"unknown interface condition {value!r}", item=item,
+                             fix="use free, pinned, clamped, or a list of held components such as "
+                                 '["ux", "uy", "rz"]')
+        return FE_CONDITION_WORDS[key]
+    if isinstance(value, (list, tuple)) and all(isinstance(v, str) for v in value):
+        words = [v.strip().lower() for v in value]
+        bad = [v for v in words if v not in FE_COMPONENTS]
+        if bad:
+            raise ModelError(f"unknown component {bad[0]!r} in the interface condition", item=item,
+                             fix=f"use some of: {', '.join(FE_COMPONENTS)} (body axes)")
+        return tuple(c for c in FE_COMPONENTS if c in words)
+    raise ModelError(f"expected a condition word or a list of components, got {value!r}", item=item,
+                     fix='write B = "free", or B = ["ux", "uy"]')
+
+
+@dataclass(frozen=True)
+class FEModes:
+    """What Ritz functions an FE body uses.
+
+    Parameters
+    ----------
+    count : int or None
+        Number of elastic modes (for ``eigen+static`` the eigenmodes, for
+        ``craig-bampton`` the fixed-interface modes; the static modes come on
+        top, see :class:`ModeMethod`). ``None``: :data:`DEFAULT_FE_MODES` for a
+        structure, all the modes of a SID file.
+    method : ModeMethod
+    damping_ratio : float
+        Modal damping ratio of every elastic mode.
+    overrides : mapping of point to held components
+        Replaces the rule at a point: the master directions (body axes) the
+        modes hold there, as a word (``free``, ``pinned``, ``clamped``) or a
+        tuple of :data:`FE_COMPONENTS`.
+    static_points : tuple of str
+        ``eigen+static``: the points loaded by unit forces (default: every
+        point without a joint the rule counts).
+    """
+
+    count: int | None = None
+    method: ModeMethod = ModeMethod.EIGEN
+    damping_ratio: float = 0.0
+    overrides: tuple[tuple[str, tuple[str, ...]], ...] = ()
+    static_points: tuple[str, ...] | None = None
+
+    def __post_init__(self):
+        if self.count is not None:
+            if isinstance(self.count, bool) or not isinstance(self.count, (int, np.integer)) or self.count < 0:
+                raise ModelError(f"count must be a whole number >= 0, got {self.count!r}", item="modes.count",
+                                 fix="write e.g. count = 4")
+            object.__setattr__(self, "count", int(self.count))
+        if not isinstance(self.method, ModeMethod):
+            object.__setattr__(self, "method", ModeMethod.parse(self.method, item="modes.method"))
+        object.__setattr__(self, "damping_ratio", _positive(self.damping_ratio, "modes.damping_ratio",
+                                                            allow_zero=True))
+        over = dict(self.overrides)
+        object.__setattr__(self, "overrides", tuple(sorted(
+            (str(p), fe_condition(v, f"modes.override.{p}")) for p, v in over.items())))
+        if self.static_points is not None:
+            object.__setattr__(self, "static_points", tuple(str(p) for p in self.static_points))
+
+    @property
+    def total(self) -> int:
+        """Number of elastic modes asked for of a structure (before static modes)."""
+        return DEFAULT_FE_MODES if self.count is None else self.count
+
+
+@dataclass(frozen=True)
+class FEBody:
+    """A flexible body given as an FE structure (mass and stiffness matrices, nodes, DOF map).
+
+    The body frame is the structure's coordinate frame. Each point is a node
+    set of the structure, tied rigidly (RBE2-like) to a master point at the
+    set's centroid, or a single node.
+
+    Parameters
+    ----------
+    name : str
+    structure : str
+        The structure file: a ``.json`` manifest (Matrix Market ``K``, ``M``),
+        an ``.npz`` or a ``.sid`` file (see :mod:`symflex.flex.structure`).
+        A model file's path is relative to the model file.
+    points : mapping of str to str or int
+        Point name -> node set name, or node id (``{ node = 13 }`` in a model file).
+    modes : FEModes
+    """
+
+    name: str
+    structure: str
+    points: tuple[tuple[str, str | int], ...] = ()
+    modes: FEModes = field(default_factory=FEModes)
+
+    def __post_init__(self):
+        item = f"bodies.{self.name}"
+        path = Path(str(self.structure)) if isinstance(self.structure, (str, Path)) else None
+        if path is None or not str(self.structure):
+            raise ModelError(f"structure must be a file name, got {self.structure!r}", item=f"{item}.structure",
+                             fix='write structure = "part/structure.json"')
+        if path.is_dir():
+            raise ModelError(f"{path} is a directory, not a structure file", item=f"{item}.structure",
+                             fix=f"name the file inside it, e.g. {path / 'structure.json'}")
+        if path.suffix.lower() not in FE_STRUCTURE_SUFFIXES:
+            raise ModelError(f"unknown structure file type {path.suffix or '(none)'!r} ({path})",
+                             item=f"{item}.structure",
+                             fix=f"give a {', '.join(FE_STRUCTURE_SUFFIXES)} file")
+        if not path.is_file():
+            raise ModelError(f"structure file {path} does not exist" if not path.exists() else
+                             f"{path} is not a regular file", item=f"{item}.structure",
+                             fix="check the path (a model file's paths are relative to the model file)")
+        object.__setattr__(self, "structure", str(path))
+        if not isinstance(self.modes, FEModes):
+            raise ModelError("modes must be FEModes", item=f"{item}.modes", fix="give count, method, damping_ratio")
+
+        def node_spec(value, it):
+            if isinstance(value, Mapping):
+                if set(value) != {"node"}:
+                    raise ModelError(f"expected {{ node = <id> }}, got {dict(value)!r}", item=it,
+                                     fix="write M = { node = 13 }, or the name of a node set")
+                value = value["node"]
+                if isinstance(value, bool) or not isinstance(value, (int, np.integer)):
+                    raise ModelError(f"a node id is a whole number, got {value!r}", item=it,
+                                     fix="write M = { node = 13 }")
+                return int(value)
+            if isinstance(value, (int, np.integer)) and not isinstance(value, bool):
+                return int(value)
+            if isinstance(value, str) and value:
+                return value
+            raise ModelError(f"expected a node set name or {{ node = <id> }}, got {value!r}", item=it,
+                             fix='write A = "A" (a node set of the structure) or A = { node = 1 }')
+
+        object.__setattr__(self, "points", _frozen_points(dict(self.points), node_spec, f"{item}.points"))
+        _check_mode_points(self.modes, dict(self.points), item)
+
+
+def _check_mode_points(modes, points: dict, item: str) -> None:
+    """Overrides and static points name points of the body."""
+    for p, *_ in modes.overrides:
+        if p not in points:
+            raise ModelError(f"override at unknown point {p!r}", item=f"{item}.modes.override.{p}",
+                             fix=f"use one of: {', '.join(points) or '(none: add points)'}")
+    for p in modes.static_points or ():
+        if p not in points:
+            raise ModelError(f"static point {p!r} is not a point of the body", item=f"{item}.modes.static_points",
+                             fix=f"use some of: {', '.join(points) or '(none: add points)'}")
+
+
+Body = Ground | RigidBody | FlexibleBeam | FEBody
 
 
 @dataclass(frozen=True)

@@ -11,20 +11,23 @@ from pathlib import Path
 from typing import Any
 
 from symflex.errors import ModelError
-from symflex.model.elements import (BeamSection, Driver, FlexibleBeam, Force, Ground, Joint,
-                                    ModeRequest, RigidBody, SpringDamper)
-from symflex.model.kinds import DeformationKind, JointKind
+from symflex.model.elements import (BeamSection, Driver, FEBody, FEModes, FlexibleBeam, Force, Ground, Joint,
+                                    ModeRequest, PiecewiseSection, RigidBody, SpringDamper)
+from symflex.model.kinds import DeformationKind, JointKind, ModeMethod
 from symflex.model.system import INTEGRATORS, PublishedTables, SimulationSettings, StudySettings, System, study_value
 
 _TOP_KEYS = {"name", "gravity", "parameters", "bodies", "joints", "drivers", "springs", "forces",
-             "initial", "initial_speeds", "fixed_initial", "planar", "simulation", "study", "description"}
+             "initial", "initial_speeds", "fixed_initial", "planar", "simulation", "study", "description", "outputs"}
 _BODY_KEYS = {
     "ground": {"name", "type", "points"},
     "rigid": {"name", "type", "mass", "com", "inertia", "points"},
     "beam": {"name", "type", "length", "points", "modes", "rhoA", "EI", "EIz", "EIy", "EA", "GJ", "rhoIp",
-             "E", "G", "rho", "A", "Iz", "Iy", "Ip"},
+             "E", "G", "rho", "A", "Iz", "Iy", "Ip", "sections"},
+    "fe": {"name", "type", "structure", "points", "modes"},
 }
-_MODE_KEYS = {"fem_elements", "damping_ratio", "stiffening", "override"} | {k.value for k in DeformationKind}
+_FE_MODE_KEYS = {"count", "method", "damping_ratio", "override", "static_points"}
+_MODE_KEYS = ({"fem_elements", "damping_ratio", "stiffening", "override", "method", "static_points"}
+              | {k.value for k in DeformationKind})
 _JOINT_KEYS = {"name", "kind", "parent", "child", "axis", "axis2", "child_axis", "child_axis2"}
 _SIM_KEYS = {"t_end", "n_out", "reltol", "abstol", "integrator", "max_steps"}
 _STUDY_KEYS = {"name", "body", "sets", "other", "modes", "t_end", "n_out", "threshold", "stiffening", "probe",
@@ -58,7 +61,7 @@ def load_model(path: str | Path) -> System:
         raise ModelError(f"not valid TOML: {exc}", source=source,
                          fix="correct the TOML syntax at that line") from None
     try:
-        return system_from_dict(data, source=source, default_name=path.stem)
+        return system_from_dict(data, source=source, default_name=path.stem, base=path.parent)
     except ModelError as err:
         raise err.with_source(source) from None
 
@@ -117,10 +120,19 @@ def read_model_text(path: Path) -> str:
                          fix="give the TOML model file, saved as UTF-8 (see docs/model_file.md)") from None
 
 
-def system_from_dict(data: dict[str, Any], *, source: str = "api", default_name: str = "model") -> System:
-    """Build a :class:`System` from the parsed contents of a model file."""
+def system_from_dict(data: dict[str, Any], *, source: str = "api", default_name: str = "model",
+                     base: str | Path | None = None) -> System:
+    """Build a :class:`System` from the parsed contents of a model file.
+
+    ``base`` is the folder that relative file names (an FE body's
+    ``structure``) are taken from: the model file's folder, never the working
+    directory of the process (default: the folder of ``source`` when it is a
+    file, else the working directory).
+    """
     _check_keys(data, _TOP_KEYS, "model")
-    bodies = [_body(b, i) for i, b in enumerate(_table_list(data, "bodies"))]
+    if base is None:
+        base = Path(source).parent if source != "api" else Path(".")
+    bodies = [_body(b, i, Path(base)) for i, b in enumerate(_table_list(data, "bodies"))]
     joints = [_joint(j, i) for i, j in enumerate(_table_list(data, "joints"))]
     drivers = [Driver(name=_req(d, "name", f"drivers[{i}]"), joint=_req(d, "joint", f"drivers[{i}]"),
                       coordinate=_whole(d.get("coordinate", 0), f"drivers[{i}].coordinate"), motion=str(_req(d, "motion", f"drivers[{i}]")))
@@ -129,6 +141,12 @@ def system_from_dict(data: dict[str, Any], *, source: str = "api", default_name:
     forces = [_force(f, i) for i, f in enumerate(_table_list(data, "forces"))]
     sim = data.get("simulation", {})
     _check_keys(sim, _SIM_KEYS, "simulation")
+    outputs = _table(data, "outputs")
+    _check_keys(outputs, {"points"}, "outputs")
+    points = outputs.get("points", [])
+    if not isinstance(points, list) or not all(isinstance(v, str) for v in points):
+        raise ModelError(f"expected a list of 'body.point' names, got {points!r}", item="outputs.points",
+                         fix='write points = ["rod.M", "link2.T"]')
     return System(
         name=str(data.get("name", default_name)),
         bodies=tuple(bodies),
@@ -145,19 +163,20 @@ def system_from_dict(data: dict[str, Any], *, source: str = "api", default_name:
         planar=_flag(data.get("planar"), "planar"),
         simulation=SimulationSettings(**{k: _simulation_value(k, v) for k, v in sim.items()}),
         study=_study(data["study"]) if "study" in data else None,
+        output_points=tuple(points),
         source=source,
     )
 
 
 # ----------------------------------------------------------------------------- items
-def _body(b: dict, index: int):
+def _body(b: dict, index: int, base: Path = Path(".")):
     item = f"bodies[{index}]"
     name = _req(b, "name", item)
     item = f"bodies.{name}"
     kind = str(b.get("type", "rigid")).lower()
     if kind not in _BODY_KEYS:
         raise ModelError(f"unknown body type {kind!r}", item=f"{item}.type",
-                         fix="use one of: ground, rigid, beam")
+                         fix="use one of: ground, rigid, beam, fe")
     _check_keys(b, _BODY_KEYS[kind], item)
     points = b.get("points", {})
     if not isinstance(points, dict):
@@ -168,28 +187,58 @@ def _body(b: dict, index: int):
     if kind == "rigid":
         return RigidBody(name=name, mass=_req(b, "mass", item), com=b.get("com", (0, 0, 0)),
                          inertia=b.get("inertia", (0, 0, 0)), points=points)
+    if kind == "fe":
+        return FEBody(name=name, structure=_structure_path(_req(b, "structure", item), base, f"{item}.structure"),
+                      points=points, modes=_fe_modes(b.get("modes", {}), item))
     return FlexibleBeam(name=name, length=_req(b, "length", item), section=_section(b, item),
                         points=points, modes=_modes(b.get("modes", {}), item))
 
 
-def _section(b: dict, item: str) -> BeamSection:
-    """Section data: either rhoA/EI(z,y)/EA/GJ/rhoIp, or E/G/rho with A/Iz/Iy/Ip."""
-    def get(key):
-        return None if key not in b else _number(b[key], f"{item}.{key}")
+_PIECE_KEYS = {"from", "rhoA", "EI", "EIz", "EIy", "EA", "GJ", "rhoIp"}
 
+
+def _section(b: dict, item: str) -> BeamSection | PiecewiseSection:
+    """Section data: rhoA/EI(z,y)/EA/GJ/rhoIp (numbers, or expressions in x and L), E/G/rho with
+    A/Iz/Iy/Ip, or ``sections``: a list of pieces, each with ``from`` and rhoA/EI/..."""
+    if "sections" in b:
+        clash = sorted(set(b) & (_PIECE_KEYS | {"E", "G", "rho", "A", "Iz", "Iy", "Ip"}))
+        if clash:
+            raise ModelError(f"'sections' and {clash[0]!r} both given", item=f"{item}.{clash[0]}",
+                             fix="give the section either in pieces (sections = [...]) or once")
+        pieces = b["sections"]
+        if not isinstance(pieces, list) or not pieces or not all(isinstance(p, dict) for p in pieces):
+            raise ModelError("sections must be a list of tables", item=f"{item}.sections",
+                             fix="write sections = [{ from = 0.0, rhoA = 2.7, EI = 50.0 }, { from = 0.5, ... }]")
+        out = []
+        for k, piece in enumerate(pieces):
+            it = f"{item}.sections[{k}]"
+            _check_keys(piece, _PIECE_KEYS, it)
+            out.append((_number(_req(piece, "from", it), f"{it}.from"), _direct_section(piece, it)))
+        try:
+            return PiecewiseSection(tuple(out))
+        except ModelError as err:
+            raise ModelError(err.message, item=f"{item}.sections", fix=err.fix) from None
     if "E" in b or "rho" in b:
-        E, rho, A = (_number(_req(b, k, item), f"{item}.{k}") for k in ("E", "rho", "A"))
-        Iz = _number(_req(b, "Iz", item), f"{item}.Iz")
-        Iy, Ip, G = get("Iy"), get("Ip"), get("G")
-        sec = dict(rhoA=rho * A, EIz=E * Iz, EIy=None if Iy is None else E * Iy, EA=E * A,
-                   GJ=None if (G is None or Ip is None) else G * Ip, rhoIp=None if Ip is None else rho * Ip)
-    else:
-        ei = get("EIz") if "EIz" in b else get("EI")
-        if ei is None:
-            raise ModelError("beam needs its bending stiffness", item=f"{item}.EI",
-                             fix="give EI (or EIz), or E with Iz")
-        sec = dict(rhoA=_number(_req(b, "rhoA", item), f"{item}.rhoA"), EIz=ei, EIy=get("EIy"), EA=get("EA"),
-                   GJ=get("GJ"), rhoIp=get("rhoIp"))
+        return _material_section(b, item)
+    return _direct_section(b, item)
+
+
+def _direct_section(b: dict, item: str) -> BeamSection:
+    """rhoA, EI (EIz), EIy, EA, GJ, rhoIp: numbers or expressions in x and L."""
+    def get(key):
+        if key not in b:
+            return None
+        return b[key] if isinstance(b[key], str) else _number(b[key], f"{item}.{key}")
+
+    ei = get("EIz") if "EIz" in b else get("EI")
+    if ei is None:
+        raise ModelError("beam needs its bending stiffness", item=f"{item}.EI", fix="give EI (or EIz), or E with Iz")
+    sec = dict(rhoA=get("rhoA") if "rhoA" in b else _req(b, "rhoA", item), EIz=ei, EIy=get("EIy"), EA=get("EA"),
+               GJ=get("GJ"), rhoIp=get("rhoIp"))
+    return _checked_section(sec, b, item)
+
+
+def _checked_section(sec: dict, b: dict, item: str) -> BeamSection:
     try:
         return BeamSection(**sec)
     except ModelError as err:
@@ -199,13 +248,26 @@ def _section(b: dict, item: str) -> BeamSection:
         raise ModelError(err.message, item=bad, fix=err.fix) from None
 
 
+def _material_section(b: dict, item: str) -> BeamSection:
+    """E, G, rho with A, Iz, Iy, Ip (numbers)."""
+    def get(key):
+        return None if key not in b else _number(b[key], f"{item}.{key}")
+
+    E, rho, A = (_number(_req(b, k, item), f"{item}.{k}") for k in ("E", "rho", "A"))
+    Iz = _number(_req(b, "Iz", item), f"{item}.Iz")
+    Iy, Ip, G = get("Iy"), get("Ip"), get("G")
+    sec = dict(rhoA=rho * A, EIz=E * Iz, EIy=None if Iy is None else E * Iy, EA=E * A,
+               GJ=None if (G is None or Ip is None) else G * Ip, rhoIp=None if Ip is None else rho * Ip)
+    return _checked_section(sec, b, item)
+
+
 def _modes(m: dict, item: str) -> ModeRequest:
     item = f"{item}.modes"
     if not isinstance(m, dict):
         raise ModelError("modes must be a table", item=item, fix="write [bodies.modes] with e.g. bending_y = 3")
     _check_keys(m, _MODE_KEYS, item)
     counts = tuple((DeformationKind.parse(k, item=item), _whole(v, f"{item}.{k}")) for k, v in m.items()
-                   if k not in {"fem_elements", "damping_ratio", "stiffening", "override"})
+                   if k not in {"fem_elements", "damping_ratio", "stiffening", "override", "method", "static_points"})
     overrides = []
     for point, per_kind in _table(m, "override", item).items():
         if isinstance(per_kind, str):  # shorthand: point = "free" sets bending in the x-y plane
@@ -220,9 +282,48 @@ def _modes(m: dict, item: str) -> ModeRequest:
     try:
         return ModeRequest(counts=counts or ((DeformationKind.BENDING_Y, 1),), overrides=tuple(overrides),
                            fem_elements=fem,
-                           damping_ratio=m.get("damping_ratio", 0.0), stiffening=bool(m.get("stiffening", False)))
+                           damping_ratio=m.get("damping_ratio", 0.0), stiffening=bool(m.get("stiffening", False)),
+                           method=ModeMethod.parse(m["method"], item=f"{item}.method") if "method" in m
+                           else ModeMethod.EIGEN, static_points=_point_list(m.get("static_points"),
+                                                                             f"{item}.static_points"))
     except ModelError as err:  # ModeRequest names its items relative to "modes"; say which body's
         raise ModelError(err.message, item=err.item.replace("modes", item, 1), fix=err.fix) from None
+
+
+def _structure_path(value, base: Path, item: str) -> str:
+    """An FE body's structure file, relative to the model file's folder ``base`` (absolute paths stay)."""
+    if not isinstance(value, str) or not value.strip():
+        raise ModelError(f"expected a file name, got {value!r}", item=item,
+                         fix='write structure = "part/structure.json" (relative to the model file)')
+    if "\x00" in value:
+        raise ModelError("the file name contains a NUL character", item=item, fix="write a plain file name")
+    path = Path(value)  # taken literally: no ~ or $VAR expansion
+    return str(path if path.is_absolute() else base / path)
+
+
+def _fe_modes(m: dict, item: str) -> FEModes:
+    item = f"{item}.modes"
+    if not isinstance(m, dict):
+        raise ModelError("modes must be a table", item=item, fix="write [bodies.modes] with e.g. count = 4")
+    _check_keys(m, _FE_MODE_KEYS, item)
+    method = ModeMethod.parse(m["method"], item=f"{item}.method") if "method" in m else ModeMethod.EIGEN
+    overrides = _table(m, "override", item)
+    static = _point_list(m.get("static_points"), f"{item}.static_points")
+    try:
+        return FEModes(count=None if "count" not in m else _whole(m["count"], f"{item}.count"), method=method,
+                       damping_ratio=_number(m.get("damping_ratio", 0.0), f"{item}.damping_ratio"),
+                       overrides=tuple(overrides.items()), static_points=static)
+    except ModelError as err:  # FEModes names its items relative to "modes"; say which body's
+        raise ModelError(err.message, item=err.item.replace("modes", item, 1), fix=err.fix) from None
+
+
+def _point_list(value, item: str) -> tuple[str, ...] | None:
+    """An optional list of point names."""
+    if value is None:
+        return None
+    if not isinstance(value, list) or not all(isinstance(v, str) for v in value):
+        raise ModelError(f"expected a list of point names, got {value!r}", item=item, fix='write static_points = ["B"]')
+    return tuple(value)
 
 
 def _joint(j: dict, index: int) -> Joint:

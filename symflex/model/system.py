@@ -10,7 +10,8 @@ import sympy
 
 from symflex.errors import ModelError
 from symflex.model.expressions import check_parameter_name, parse_expression
-from symflex.model.elements import (Body, Driver, FlexibleBeam, Force, Ground, Joint, SpringDamper, _vec3)
+from symflex.model.elements import (Body, Driver, FEBody, FlexibleBeam, Force, Ground, Joint, SpringDamper,
+                                    _vec3)
 
 
 #: The integrators of :func:`symflex.simulate.simulate` (and the model file's ``[simulation] integrator``).
@@ -225,7 +226,7 @@ class System:
     Parameters
     ----------
     name : str
-    bodies : sequence of Ground, RigidBody, FlexibleBeam
+    bodies : sequence of Ground, RigidBody, FlexibleBeam, FEBody
         Exactly one Ground.
     joints : sequence of Joint
     gravity : 3-vector
@@ -245,6 +246,9 @@ class System:
     study : StudySettings or None
         The model file's ``[study]`` table (``symflex study``); no part of the
         equations or of a simulation.
+    output_points : sequence of str
+        Points ``"body.point"`` whose absolute positions and velocities are
+        recorded (the model file's ``[outputs] points``).
     source : str
         The model file, or ``"api"``; used in error messages.
     """
@@ -263,6 +267,7 @@ class System:
     planar: bool | None = None
     simulation: SimulationSettings = field(default_factory=SimulationSettings)
     study: StudySettings | None = None
+    output_points: tuple[str, ...] = ()
     source: str = field(default="api", compare=False)  # where it came from is not part of the model
 
     def __post_init__(self):
@@ -276,6 +281,7 @@ class System:
         object.__setattr__(self, "initial_speeds", tuple(sorted(dict(self.initial_speeds).items())))
         if self.fixed_initial is not None:
             object.__setattr__(self, "fixed_initial", tuple(self.fixed_initial))
+        object.__setattr__(self, "output_points", tuple(dict.fromkeys(self.output_points)))
         try:
             object.__setattr__(self, "gravity", _vec3(self.gravity, "gravity"))
             self._validate()
@@ -306,8 +312,18 @@ class System:
 
     @property
     def flexible_bodies(self) -> tuple[FlexibleBeam, ...]:
-        """The flexible bodies, in model order."""
+        """The flexible beams, in model order."""
         return tuple(b for b in self.bodies if isinstance(b, FlexibleBeam))
+
+    @property
+    def fe_bodies(self) -> tuple[FEBody, ...]:
+        """The FE bodies (imported FE structures), in model order."""
+        return tuple(b for b in self.bodies if isinstance(b, FEBody))
+
+    @property
+    def elastic_bodies(self) -> tuple[FlexibleBeam | FEBody, ...]:
+        """Every body with elastic coordinates: beams and FE bodies, in model order."""
+        return tuple(b for b in self.bodies if isinstance(b, (FlexibleBeam, FEBody)))
 
     def parameter_values(self) -> dict[str, float]:
         """Named parameters as a dict."""
@@ -393,11 +409,31 @@ class System:
             self._check_point(names, f.body, f.point, item)
             for c in f.components:
                 _check_expression(c, self.parameters, f"{item}.components")
+        for name in self.output_points:
+            self.point_of(name, item="outputs.points")
         coordinate_names = {c for j in self.joints for c in j.coordinate_names}
         for key, _ in self.initial + self.initial_speeds:
             if key not in coordinate_names:
                 raise ModelError(f"initial value for unknown coordinate {key!r}", item="initial",
                                  fix=f"use one of: {', '.join(sorted(coordinate_names)) or '(none)'}")
+
+    def point_of(self, name: str, item: str = "outputs.points") -> tuple[str, str]:
+        """``(body, point)`` of a point named ``"body.point"``, checked against the bodies.
+
+        Raises
+        ------
+        ModelError
+            For a malformed name or a body or point the model does not have.
+        """
+        if not isinstance(name, str) or name.count(".") != 1 or "" in name.split("."):
+            raise ModelError(f"expected 'body.point', got {name!r}", source=self.source, item=item,
+                             fix="name the body and its point, e.g. 'rod.M'")
+        body, point = name.split(".")
+        try:
+            self._check_point({b.name: b for b in self.bodies}, body, point, item)
+        except ModelError as err:
+            raise err.with_source(self.source) from None
+        return body, point
 
     def _check_point(self, names, body: str, point: str, item: str) -> None:
         if body not in names:
@@ -457,7 +493,7 @@ def expression(text: str, parameters: dict[str, sympy.Symbol], t: sympy.Symbol, 
 
 
 def with_modes(system: System, n: int | None) -> System:
-    """``system`` with every requested deformation kind of every beam set to ``n`` modes.
+    """``system`` with every requested deformation kind of every beam, and every FE body, set to ``n`` modes.
 
     ``None`` leaves the counts as they are.
 
@@ -476,5 +512,7 @@ def with_modes(system: System, n: int | None) -> System:
         if isinstance(b, FlexibleBeam):
             counts = tuple((kind, int(n)) for kind, _ in b.modes.counts)
             b = dataclasses.replace(b, modes=dataclasses.replace(b.modes, counts=counts))
+        elif isinstance(b, FEBody):
+            b = dataclasses.replace(b, modes=dataclasses.replace(b.modes, count=int(n)))
         bodies.append(b)
     return dataclasses.replace(system, bodies=tuple(bodies))

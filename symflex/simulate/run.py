@@ -384,7 +384,8 @@ def summary(traj: Trajectory) -> dict:
         :math:`W` the drivers' work (``driver_work`` at ``t_end``; ``None``
         with ``energy_drift_note`` saying why when dampers or applied forces
         act, see :attr:`Trajectory.energy_drift_rel`); ``final`` maps ``y``
-        and ``yd`` to ``{name: value}`` and ``lam`` to a list.
+        and ``yd`` to ``{name: value}``, ``lam`` to a list and ``points`` the
+        named output points to their last positions.
     """
     s = traj.stats
 
@@ -417,5 +418,7 @@ def summary(traj: Trajectory) -> dict:
             "y": {n: float(v) for n, v in zip(traj.coordinate_names, traj.y[-1])},
             "yd": {n: float(v) for n, v in zip(traj.coordinate_names, traj.yd[-1])},
             "lam": [float(v) for v in traj.lam[-1]],
+            "points": {k[:-len(".position")]: [float(v) for v in np.asarray(traj.outputs[k])[-1]]
+                       for k in traj.outputs if k.endswith(".position")},
         },
     }
