@@ -31,7 +31,8 @@ import numpy as np
 
 from symflex.boundary import BoundaryChoice, choose
 from symflex.flex.analytic import gauss_panels
-from symflex.flex.invariants import BodyData, NodeShapes, beam_fields, invariants_from_beam, modal_damping
+from symflex.flex.invariants import (BodyData, NodeShapes, beam_bending, beam_fields, invariants_from_beam,
+                                     modal_damping)
 from symflex.flex.modes import ModeSet, modes_for_bc
 from symflex.flex.section import Section
 from symflex.flex.stiffening import stiffening_invariants
@@ -102,7 +103,8 @@ def beam_body_data(beam: FlexibleBeam, modesets: tuple[ModeSet, ...], panels: in
     stiff = None
     if beam.modes.stiffening and n:
         stiff = stiffening_invariants(lambda xs: beam_fields(modesets, xs), beam.length, beam.section.rhoA, anchor,
-                                      beam.points, panels=panels or 32)
+                                      beam.points, panels=panels or 32, bending=lambda xs: beam_bending(modesets, xs),
+                                      EI=(beam.section.EIz, beam.section.EIy))
     # the mass is rhoA L exactly, not the quadrature's sum of weights (1 ulp apart)
     return replace(inv, mass=beam.mass, F=F, P=P, De=_clean(De, np.abs(De).max(initial=0.0)), nodes=nodes,
                    J_rot=J_rot, stiffening=stiff, modesets=tuple(modesets))

@@ -2,5 +2,6 @@
 
 from symflex.eom.bodyterms import InertiaOrder
 from symflex.eom.derive import Assembly, DeriveOptions, EquationsOfMotion, derive
+from symflex.eom.stiffening import Contractions
 
-__all__ = ["Assembly", "DeriveOptions", "EquationsOfMotion", "InertiaOrder", "derive"]
+__all__ = ["Assembly", "Contractions", "DeriveOptions", "EquationsOfMotion", "InertiaOrder", "derive"]

@@ -43,7 +43,8 @@ from symflex.eom.composite import BodyBlock, CompositeUnsupported, assemble, ste
 from symflex.eom.bodyterms import BodySymbols, BodyTerms, InertiaOrder, body_terms
 from symflex.eom.frames import ConstantRotation, FrameState, Rotate, Translate, inverse_steps, skew
 from symflex.eom.parameters import ParameterTable
-from symflex.eom.stiffening import StiffeningSymbols, stiffening_terms
+from symflex.eom.stiffening import (ContractionCall, Contractions, StiffeningSymbols, contraction_call,
+                                   stiffening_terms)
 from symflex.flex.invariants import BodyData
 from symflex.model import Ground, Joint, Motion, System
 from symflex.model.system import expression
@@ -80,11 +81,16 @@ class DeriveOptions:
     assembly : Assembly
         Composite-body (default) or per-body projection assembly of ``M`` and
         the inertia, gravity and stiffening parts of ``h`` (same values).
+    contractions : Contractions
+        How the exact stiffening form's contractions enter: placeholders of a
+        numeric function call (``CALLED``, default; needs the Gram factors) or
+        expanded sympy expressions (``EXPANDED``, the reference).
     """
 
     inertia: InertiaOrder = InertiaOrder.EXACT
     bake: bool = False
     assembly: Assembly = Assembly.COMPOSITE
+    contractions: Contractions = Contractions.CALLED
 
 
 @dataclass(frozen=True)
@@ -103,6 +109,10 @@ class EquationsOfMotion:
         Kinetic energy :math:`\tfrac12\dot y^T M\dot y` and potential energy.
     frames : dict
         Per body: ``(A, r)``, rotation and origin of its floating frame.
+    calls : tuple of ContractionCall
+        Placeholder symbols in ``M``, ``h`` and ``potential`` that the numeric
+        layer evaluates by a function call (``Contractions.CALLED``); empty
+        when the expressions are self-contained.
     """
 
     system: System
@@ -124,6 +134,7 @@ class EquationsOfMotion:
     eta_slices: dict
     constraint_names: tuple[str, ...]
     options: DeriveOptions = field(default_factory=DeriveOptions)
+    calls: tuple = ()
 
     @property
     def energy(self) -> sympy.Expr:
@@ -147,6 +158,10 @@ class EquationsOfMotion:
             lines.append(rf"\[ h_{{{i + 1}}} = {sympy.latex(self.h[i])} \]")
         for i in range(self.g.shape[0]):
             lines.append(rf"\[ g_{{{i + 1}}} = {sympy.latex(self.g[i])} = 0 \]")
+        for call in self.calls:
+            prefix = (call.name + "__fs_").replace("_", r"\_")
+            lines.append(f"The symbols {prefix}* are the foreshortening contractions of that body, "
+                         "evaluated numerically (docs/stiffening.md).")
         return "\n".join(lines) + "\n"
 
 
@@ -334,6 +349,7 @@ class _Deriver:
         potential = sympy.Integer(0)
         frames = {}
         blocks: list[BodyBlock] = []
+        calls: list[ContractionCall] = []
         ground = self.system.ground.name
         tree_parent = {tj.child: tj.parent for tj in self.topology.tree}
         for name, sym in self.symbols.items():
@@ -351,8 +367,12 @@ class _Deriver:
             body_M, body_f = terms.M, f_grav - terms.f
             potential -= (self.gravity.T * (sym.mass * st.r + A * Fz))[0]
             if name in self.stiff:
+                values = None
+                if self.options.contractions is Contractions.CALLED and self.stiff[name].factored:
+                    calls.append(contraction_call(self.stiff[name], _sym(name), eta, etad))
+                    values = calls[-1].values
                 fs = stiffening_terms(self.stiff[name], eta, etad, A.T * st.a_b, A.T * st.alpha_b,
-                                      omega_bar, g_bar)
+                                      omega_bar, g_bar, values)
                 body_M = body_M + fs.M
                 body_f = body_f + fs.f_gravity - fs.f
                 potential += fs.potential
@@ -379,7 +399,7 @@ class _Deriver:
             p=tuple(self.table.symbols), p_values=self.table.vector, coordinate_names=self.names,
             n_q=self.n_q, M=M, h=h, g=g, kinetic=kinetic, potential=potential, frames=frames,
             bodies=self.symbols, eta_slices=dict(self.eta_slices), constraint_names=g_names,
-            options=self.options)
+            options=self.options, calls=tuple(calls))
 
     def _assemble(self, states, blocks: list[BodyBlock]) -> tuple[Matrix, Matrix]:
         r"""``M`` and the projected body forces :math:`\sum_b L_b^T f_b` by the chosen :class:`Assembly`."""

@@ -104,12 +104,28 @@ indefinite and the integration fail. Kept for comparison only.
 Gravity adds, in both forms, the exact potential :math:`V_1 = -\int \bar g\cdot
 e\,w\,dm = \tfrac12 \bar g_x\,\eta^T G_1\eta` with the force
 :math:`(0,\; (e\times\bar g) W_0,\; -\bar g_x G_1\eta)`.
+
+The exact form adds the quartic curvature energy of the inextensible beam,
+:math:`V_4 = \tfrac12\sum_\rho\sigma_\rho(\eta^T C_\rho\eta)^2`
+(:class:`symflex.flex.stiffening.CurvatureFactors`; in one plane
+:math:`\tfrac12\int EI\,u''^2u'^2dx`), to the potential and its gradient
+:math:`2\sum_\rho\sigma_\rho(\eta^TC_\rho\eta)C_\rho\eta` to the elastic forces.
+
+**How the contractions are evaluated** (:class:`Contractions`). ``CALLED``
+(default): the sympy equations hold one placeholder symbol per entry of the
+contractions above (:class:`ContractionCall`), and the numeric layer
+(:mod:`symflex.numeric.contractions`) evaluates them by one CasADi function
+per body of small dense matrix products, which the generated code calls: its
+size does not grow with the mode count, and the derivatives of the call are
+calls of that function's derivatives. ``EXPANDED``: the contractions as
+scalar sympy expressions (the reference; :math:`O(R n^2)` terms).
 """
 
 from __future__ import annotations
 
+import enum
 import warnings
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 
 import numpy as np
 import sympy
@@ -120,6 +136,19 @@ from symflex.flex.stiffening import GramFactors, StiffeningForm, StiffeningInvar
 
 Matrix = sympy.Matrix
 _E = Matrix([1, 0, 0])
+
+
+class Contractions(enum.Enum):
+    """How the exact form's contractions of the factors are put into the equations (module docstring)."""
+
+    CALLED = "called"
+    EXPANDED = "expanded"
+
+
+#: Names and shapes (as functions of n) of the contraction values of one body, in this order.
+CONTRACTION_OUTPUTS = (("C_ee", "3n"), ("C_de", "3n"), ("C_dd", "3n"), ("D_ee", "3n"), ("D_de", "3n"),
+                       ("Px", "nn"), ("F", "nn"), ("Feta", "n1"), ("Eeta", "n1"), ("W2", "11"), ("wdw", "11"),
+                       ("V4", "11"), ("dV4", "n1"))
 
 
 # ------------------------------------------------------------------ symbols
@@ -142,6 +171,9 @@ class StiffeningSymbols:
     form: StiffeningForm = StiffeningForm.EXACT
     B: tuple = ()
     H: tuple = ()
+    C: tuple = ()          # curvature factors C_rho (n x n), exact form only
+    sign: tuple = ()       # their signs sigma_rho (numbers)
+    packed: tuple = ()     # the parameter symbols of B, H, C in registration order
 
     @property
     def factored(self) -> bool:
@@ -159,13 +191,21 @@ class StiffeningSymbols:
                           "definite and can make the mass matrix indefinite (use StiffeningForm.EXACT)",
                           stacklevel=3)
             return cls(G1, G2, nodes, {}, {}, form)
+        first = len(table.symbols)
         if data.factors is not None and data.factors.rank:
             B, H = _factor_symbols(table, name, data.factors, n)
-            return cls(G1, G2, nodes, {}, {}, form, B, H)
-        if data.G3 is None or data.G4 is None:
+            G3, G4 = {}, {}
+        elif data.G3 is None or data.G4 is None:
             raise ValueError(f"{name}: exact stiffening needs the invariants G3 and G4 or their factors")
-        return cls(G1, G2, nodes, _g3_symbols(table, name, data.G3, n), _g4_symbols(table, name, data.G4, n),
-                   form)
+        else:
+            B, H = (), ()
+            G3, G4 = _g3_symbols(table, name, data.G3, n), _g4_symbols(table, name, data.G4, n)
+        C, sign = (), ()
+        if data.curvature is not None and data.curvature.rank:
+            C = tuple(table.symmetric(f"{name}_C{r}", data.curvature.C[r], n) for r in range(data.curvature.rank))
+            sign = tuple(int(v) for v in data.curvature.sign)
+        packed = tuple(table.symbols[first:]) if B else ()
+        return cls(G1, G2, nodes, G3, G4, form, B, H, C, sign, packed)
 
     def node_shortening(self, point: str, eta: Matrix) -> sympy.Expr:
         r""":math:`u_x^{fs}(x_p) = -\tfrac12\eta^T G(x_p)\eta`."""
@@ -234,7 +274,7 @@ class StiffeningTerms:
 
 
 def stiffening_terms(sym: StiffeningSymbols, eta: Matrix, etad: Matrix, a_bar: Matrix,
-                     alpha_bar: Matrix, omega: Matrix, g_bar: Matrix) -> StiffeningTerms:
+                     alpha_bar: Matrix, omega: Matrix, g_bar: Matrix, values: dict | None = None) -> StiffeningTerms:
     """Evaluate the foreshortening terms of the module docstring in the body's form.
 
     Parameters
@@ -245,6 +285,10 @@ def stiffening_terms(sym: StiffeningSymbols, eta: Matrix, etad: Matrix, a_bar: M
         Bias accelerations (at zero generalised accelerations), body components.
     omega, g_bar : Matrix (3 x 1)
         Angular velocity and gravity, body components.
+    values : dict, optional
+        The exact form's contraction values (:data:`CONTRACTION_OUTPUTS`):
+        placeholders of a :class:`ContractionCall` or, by default, the sympy
+        expressions of :func:`expanded_values`.
     """
     n = eta.shape[0]
     e = _E
@@ -263,17 +307,108 @@ def stiffening_terms(sym: StiffeningSymbols, eta: Matrix, etad: Matrix, a_bar: M
     M[6:, 0:3] = -G1eta * e.T                    # -a_x G1 eta
     f_v = sympy.zeros(6 + n, 1)
     f_v[0:3, 0] = Omega2 * W0 + 2 * omega_x_e * W0d - e * (etad.T * sym.G1 * etad)[0]
+    potential = g_bar[0] * (eta.T * G1eta)[0] / 2
     if sym.form is StiffeningForm.FIRST_ORDER:
         M[3:6, 3:6] = 2 * W1 * (sympy.eye(3) - e * e.T)
         f_v[3:6, 0] = e.cross(2 * Omega2 * W1 + 2 * omega_x_e * W1d)
         f_v[6:, 0] = (omega[1] ** 2 + omega[2] ** 2) * G2eta
     else:
-        _exact_terms(sym, eta, etad, omega, Omega2, omega_x_e, W1, W1d, G2eta, M, f_v)
+        c = expanded_values(sym, eta, etad) if values is None else values
+        _exact_terms(c, eta, etad, omega, Omega2, omega_x_e, W1, W1d, G2eta, M, f_v)
+        # quartic curvature energy: its gradient is an elastic force (on the left, as Ke eta)
+        f_v[6:, 0] += c["dV4"]
+        potential += c["V4"][0]
     bias = Matrix.vstack(a_bar, alpha_bar, sympy.zeros(n, 1))
     f = M * bias + f_v
     f_grav = Matrix.vstack(sympy.zeros(3, 1), e.cross(g_bar) * W0, -g_bar[0] * G1eta)
-    potential = g_bar[0] * (eta.T * G1eta)[0] / 2
     return StiffeningTerms(M, f, f_grav, potential)
+
+
+def expanded_values(sym: StiffeningSymbols, eta: Matrix, etad: Matrix) -> dict:
+    r"""The contraction values of :data:`CONTRACTION_OUTPUTS` as sympy expressions (``Contractions.EXPANDED``).
+
+    From the factors (:func:`_factored_contractions`) or the full tensors
+    (:func:`_full_contractions`), with :math:`F\eta`, :math:`W_2 = \eta^TF\eta/4`,
+    :math:`\dot\eta^TF\eta/2` and the curvature energy :math:`V_4` and its gradient.
+    """
+    c = _factored_contractions(sym, eta, etad) if sym.factored else _full_contractions(sym, eta, etad)
+    out = dict(zip(("C_ee", "C_de", "C_dd", "D_ee", "D_de", "Px", "F", "Eeta"), c))
+    Feta = out["F"] * eta
+    out["Feta"] = Feta
+    out["W2"] = Matrix([(eta.T * Feta)[0] / 4])
+    out["wdw"] = Matrix([(etad.T * Feta)[0] / 2])
+    t = [(eta.T * (C * eta))[0] for C in sym.C]
+    out["V4"] = Matrix([sympy.Add(*[sg * ti ** 2 for sg, ti in zip(sym.sign, t)]) / 2])
+    out["dV4"] = Matrix(eta.shape[0], 1, lambda k, _: sympy.Add(
+        *[2 * sg * ti * (C[k, :] * eta)[0] for sg, ti, C in zip(sym.sign, t, sym.C)]))
+    return out
+
+
+@dataclass(frozen=True)
+class ContractionCall:
+    r"""One body's contraction values as placeholders of one numeric function call (``Contractions.CALLED``).
+
+    The numeric layer (:mod:`symflex.numeric.contractions`) builds the function
+    of :math:`(\eta, \dot\eta, q)`, :math:`q` the parameters ``packed`` (the
+    factors' symbols, consecutive in ``p``), and maps every placeholder to the
+    matching output entry of its call.
+
+    Attributes
+    ----------
+    name : str
+        The body's symbol name (prefix of the function's name).
+    eta, etad : Matrix (n x 1)
+        Coordinates and speeds (symbols of ``y``, ``yd``).
+    B, H, C, sign : tuple
+        The factor matrices of :class:`StiffeningSymbols` (entries symbols of
+        ``packed``, numbers when baked, or 0).
+    packed : tuple of Symbol
+    values : dict
+        Output name -> Matrix of placeholders (0 where structurally zero).
+    """
+
+    name: str
+    eta: Matrix
+    etad: Matrix
+    B: tuple
+    H: tuple
+    C: tuple
+    sign: tuple
+    packed: tuple
+    values: dict = field(repr=False)
+
+    @property
+    def placeholders(self) -> dict:
+        """Placeholder symbol -> (output name, row, column)."""
+        out = {}
+        for key, mat in self.values.items():
+            for i in range(mat.shape[0]):
+                for j in range(mat.shape[1]):
+                    if isinstance(mat[i, j], sympy.Symbol):
+                        out.setdefault(mat[i, j], (key, i, j))
+        return out
+
+
+def contraction_call(sym: StiffeningSymbols, name: str, eta: Matrix, etad: Matrix) -> ContractionCall:
+    """Placeholders for the contraction values of one body (entries that are structural zeros stay 0)."""
+    n = eta.shape[0]
+    rows = [a for a in range(3) if any(H[a, k] != 0 for H in sym.H for k in range(n))]
+
+    def ph(key, i, j=None):
+        return sympy.Symbol(f"{name}__fs_{key}_{i}" + ("" if j is None else f"_{j}"), real=True)
+
+    values = {}
+    for key in ("C_ee", "C_de", "C_dd", "D_ee", "D_de"):
+        values[key] = Matrix(3, n, lambda a, k: ph(key, a, k) if a in rows else sympy.Integer(0))
+    values["Px"] = Matrix(n, n, lambda k, l: ph("Px", k, l) if 0 in rows else sympy.Integer(0))
+    values["F"] = Matrix(n, n, lambda k, l: ph("F", min(k, l), max(k, l)))
+    for key in ("Feta", "Eeta"):
+        values[key] = Matrix(n, 1, lambda k, _: ph(key, k))
+    for key in ("W2", "wdw"):
+        values[key] = Matrix([ph(key, 0)])
+    values["V4"] = Matrix([ph("V4", 0) if sym.C else sympy.Integer(0)])
+    values["dV4"] = Matrix(n, 1, lambda k, _: ph("dV4", k) if sym.C else sympy.Integer(0))
+    return ContractionCall(name, eta, etad, sym.B, sym.H, sym.C, sym.sign, sym.packed, values)
 
 
 def _contract3(sym: StiffeningSymbols, n: int, a: Matrix) -> list:
@@ -354,16 +489,16 @@ def _factored_contractions(sym: StiffeningSymbols, eta: Matrix, etad: Matrix) ->
     return C_ee, C_de, C_dd, D_ee, D_de, Px, F_ee, Eeta
 
 
-def _exact_terms(sym, eta, etad, omega, Omega2, omega_x_e, W1, W1d, G2eta, M, f_v) -> None:
+def _exact_terms(c: dict, eta, etad, omega, Omega2, omega_x_e, W1, W1d, G2eta, M, f_v) -> None:
     """Fill the rotational and modal blocks of the exact form into ``M`` and ``f_v`` (module docstring)."""
     n = eta.shape[0]
     e = _E
     I3 = sympy.eye(3)
-    c = _factored_contractions(sym, eta, etad) if sym.factored else _full_contractions(sym, eta, etad)
-    C_ee, C_de, C_dd, D_ee, D_de, Px, F_ee, Eeta = c
-    Feta = F_ee * eta
+    C_ee, C_de, C_dd, D_ee, D_de, Px, F_ee, Eeta = (c[k] for k in ("C_ee", "C_de", "C_dd", "D_ee", "D_de", "Px",
+                                                                   "F", "Eeta"))
+    Feta = c["Feta"]
     Wu = -C_ee * eta / 2                          # int w u dm
-    W2 = (eta.T * Feta)[0] / 4                    # int w^2 dm
+    W2 = c["W2"][0]                               # int w^2 dm
     # mass matrix
     Mrr = (2 * W1 + W2) * (I3 - e * e.T) + 2 * Wu[0] * I3 - Wu * e.T - e * Wu.T
     Mre = Matrix.hstack(*[e.cross(D_ee[:, k] - C_ee[:, k] / 2) for k in range(n)])
@@ -374,7 +509,7 @@ def _exact_terms(sym, eta, etad, omega, Omega2, omega_x_e, W1, W1d, G2eta, M, f_
     # velocity terms; X = int s_dot s^T dm of the axial field
     udot_w = -C_ee * etad / 2                     # int u_dot w dm
     wdot_u = -C_de * eta                          # int w_dot u dm
-    wdot_w = (etad.T * Feta)[0] / 2               # int w_dot w dm
+    wdot_w = c["wdw"][0]                          # int w_dot w dm
     X = udot_w * e.T + e * (W1d * e + wdot_u).T + wdot_w * e * e.T
     f_v[3:6, 0] = omega.cross(Mrr * omega) + 2 * (omega * X.trace() - X * omega) + e.cross(C_dd * eta)
     for k in range(n):

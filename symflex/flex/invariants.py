@@ -42,6 +42,7 @@ import scipy.linalg as sla
 from symflex.atomic import atomic_open
 from symflex.errors import ModeError
 from symflex.flex.analytic import gauss_panels
+from symflex.flex.enums import DeformationKind
 from symflex.flex.fem import MassQuadrature, fe_mass_quadrature
 from symflex.flex.stiffening import StiffeningInvariants, foreshortening_G
 
@@ -304,6 +305,25 @@ def beam_fields(modesets, x) -> tuple[np.ndarray, np.ndarray]:
         return np.zeros((3, 0, m)), np.zeros((3, 0, m))
     phi, psi = combined_fields(modesets, x)          # (n, 3, m)
     return phi.transpose(1, 0, 2), psi.transpose(1, 0, 2)
+
+
+def beam_bending(modesets, x) -> tuple[np.ndarray, np.ndarray]:
+    r"""Slopes :math:`(u_y', u_z')` and curvatures :math:`(u_y'', u_z'')` of all modes: arrays (2, n, m).
+
+    Columns in the order of :func:`beam_fields`; modes of other kinds (axial,
+    torsion) have zero columns.
+    """
+    xs = np.atleast_1d(np.asarray(x, dtype=float))
+    rows = {DeformationKind.BENDING_Y: 0, DeformationKind.BENDING_Z: 1}
+    n = sum(ms.n for ms in modesets)
+    slopes, curvatures = np.zeros((2, n, xs.size)), np.zeros((2, n, xs.size))
+    k = 0
+    for ms in modesets:
+        if ms.kind in rows:
+            slopes[rows[ms.kind], k:k + ms.n] = ms.shapes(xs, 1)
+            curvatures[rows[ms.kind], k:k + ms.n] = ms.shapes(xs, 2)
+        k += ms.n
+    return slopes, curvatures
 
 
 def invariants_from_beam(modeset, points: dict, *, damping_ratio=None, rayleigh=None,

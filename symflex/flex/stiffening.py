@@ -16,8 +16,8 @@ import numpy as np
 
 from symflex.flex.analytic import gauss_panels
 
-__all__ = ["StiffeningForm", "StiffeningInvariants", "GramFactors", "gram_factors", "with_form",
-           "foreshortening_G", "stiffening_invariants"]
+__all__ = ["StiffeningForm", "StiffeningInvariants", "GramFactors", "gram_factors", "CurvatureFactors",
+           "curvature_factors", "with_form", "foreshortening_G", "stiffening_invariants"]
 
 
 class StiffeningForm(enum.Enum):
@@ -50,6 +50,10 @@ class StiffeningInvariants:
         The exact form's equations use them when present (cost
         :math:`O(R n^2)`), else the full tensors (:math:`O(n^4)`, kept as
         the reference).
+    curvature : CurvatureFactors or None
+        Factors of the quartic curvature energy :math:`V_4`
+        (:func:`curvature_factors`); the exact form adds :math:`V_4` to the
+        potential when present.
     """
 
     anchor: float
@@ -60,6 +64,7 @@ class StiffeningInvariants:
     G4: np.ndarray | None = None
     form: StiffeningForm = StiffeningForm.EXACT
     factors: "GramFactors | None" = None
+    curvature: "CurvatureFactors | None" = None
 
 
 @dataclass(frozen=True)
@@ -127,6 +132,99 @@ def gram_factors(Gq: np.ndarray, weights: np.ndarray, Phi: np.ndarray, rel_tol: 
     B = 0.5 * (B + np.transpose(B, (0, 2, 1)))
     H = np.einsum("akq,q,qr->akr", Phi, sw, U)
     return GramFactors(B, H, float(lam[~keep].sum() / total) if (~keep).any() else 0.0)
+
+
+@dataclass(frozen=True)
+class CurvatureFactors:
+    r"""Low-rank form of the quartic curvature energy of an inextensible beam.
+
+    To fourth order in the slopes the bending energy of a beam whose centre
+    line keeps its length, with the section frame turned without a second-order
+    twist, is :math:`V_2 + V_4`,
+
+    .. math::
+
+        V_4 = \tfrac12\int p^T W p\,dx,\qquad
+        p = \begin{pmatrix} u_y'' u_y' \\ u_z'' u_z' \end{pmatrix}
+          = \begin{pmatrix} \eta^T K_y(x)\eta \\ \eta^T K_z(x)\eta \end{pmatrix},\qquad
+        W = \begin{pmatrix} EI_z & \tfrac12(EI_z + EI_y) \\ \tfrac12(EI_z + EI_y) & EI_y \end{pmatrix},
+
+    with :math:`K_y = \mathrm{sym}(\kappa_y s_y^T)` from the slopes
+    :math:`s_y = u_y'` and curvatures :math:`\kappa_y = u_y''` of the modes
+    (likewise z): the curvature :math:`|r''|` of the centre line projected on
+    the section axes, :math:`u_y''(1 + u_y'^2/2) + u_y' u_z' u_z''/2`. In one
+    plane it is :math:`\tfrac12\int EI\,u''^2 u'^2 dx`. With the quadrature
+    of :math:`G_3, G_4` the n^2 x n^2 matrix
+    :math:`A = \sum_q w_q \sum_{ij} W_{ij}\,\mathrm{vec}K_i(x_q)\,\mathrm{vec}K_j(x_q)^T
+    = V\Lambda V^T` (indefinite when :math:`EI_y \ne EI_z` and both planes
+    bend) gives, keeping the eigenpairs with :math:`|\lambda| >` ``rel_tol``
+    of the largest,
+
+    .. math::
+
+        V_4 = \tfrac12\sum_\rho \sigma_\rho (\eta^T C_\rho\eta)^2,\qquad
+        C_\rho = \sqrt{|\lambda_\rho|}\,\mathrm{mat}(v_\rho),\quad \sigma_\rho = \mathrm{sign}\,\lambda_\rho,
+
+        \partial V_4/\partial\eta = 2\sum_\rho \sigma_\rho (\eta^T C_\rho\eta)\,C_\rho\eta .
+
+    Attributes
+    ----------
+    C : ndarray (R, n, n)
+        Symmetric factors.
+    sign : ndarray (R,)
+        :math:`\sigma_\rho = \pm 1`.
+    dropped : float
+        Dropped spectral mass :math:`\sum_{dropped}|\lambda| / \sum|\lambda|`.
+    """
+
+    C: np.ndarray
+    sign: np.ndarray
+    dropped: float
+
+    @property
+    def rank(self) -> int:
+        return int(self.C.shape[0])
+
+    def energy(self, eta: np.ndarray) -> float:
+        r""":math:`V_4(\eta)` (numbers; the equations build the same sum)."""
+        t = np.einsum("rkl,k,l->r", self.C, eta, eta)
+        return 0.5 * float(np.dot(self.sign, t * t))
+
+
+def curvature_factors(slopes: np.ndarray, curvatures: np.ndarray, weights: np.ndarray, EIz: float, EIy: float,
+                      rel_tol: float = 1e-13) -> CurvatureFactors:
+    r"""Factors of :class:`CurvatureFactors` from the modes' slopes and curvatures at quadrature points.
+
+    Parameters
+    ----------
+    slopes, curvatures : ndarray (2, n, m)
+        :math:`(u_y', u_z')` and :math:`(u_y'', u_z'')` of every mode at the points.
+    weights : ndarray (m,)
+        Quadrature weights :math:`w_q`.
+    EIz, EIy : float
+        Bending stiffness in the x-y and x-z planes.
+    """
+    n, m = slopes.shape[1], slopes.shape[2]
+    # vec K_i(x_q) = vec sym(kappa_i s_i^T): (2, m, n*n)
+    K = 0.5 * (np.einsum("ikq,ilq->iqkl", curvatures, slopes) + np.einsum("ilq,ikq->iqkl", curvatures, slopes))
+    K = K.reshape(2, m, n * n)
+    W = np.array([[EIz, 0.5 * (EIz + EIy)], [0.5 * (EIz + EIy), EIy]])
+    A = np.einsum("ij,q,iqa,jqb->ab", W, np.asarray(weights, dtype=float), K, K)
+    A = 0.5 * (A + A.T)
+    lam, V = np.linalg.eigh(A)
+    total = float(np.abs(lam).sum())
+    if total <= 0.0:
+        return CurvatureFactors(np.zeros((0, n, n)), np.zeros(0), 0.0)
+    order = np.argsort(-np.abs(lam))
+    lam, V = lam[order], V[:, order]
+    keep = np.abs(lam) > rel_tol * np.abs(lam[0])
+    # a sign convention (largest entry of each v positive) so the parameters are reproducible
+    Vk = V[:, keep].T
+    flip = np.sign(Vk[np.arange(Vk.shape[0]), np.argmax(np.abs(Vk), axis=1)])
+    C = (np.sqrt(np.abs(lam[keep]))[:, None] * Vk * flip[:, None]).reshape(-1, n, n)
+    C = 0.5 * (C + np.transpose(C, (0, 2, 1)))
+    dropped = float(np.abs(lam[~keep]).sum() / total) if (~keep).any() else 0.0
+    return CurvatureFactors(C, np.sign(lam[keep]), dropped)
 
 
 def with_form(invariants: dict, form: StiffeningForm) -> dict:
@@ -206,7 +304,7 @@ def _G_on_panels(fields, length: float, anchor: float, panels: int):
 
 
 def stiffening_invariants(fields, length: float, rhoA: float, anchor: float, points,
-                          panels: int = 32) -> StiffeningInvariants:
+                          panels: int = 32, bending=None, EI: tuple[float, float] | None = None) -> StiffeningInvariants:
     r"""The invariants of :class:`StiffeningInvariants` by Gauss quadrature.
 
     For :math:`G_1, G_2` the double integrals are turned into single ones by
@@ -229,6 +327,11 @@ def stiffening_invariants(fields, length: float, rhoA: float, anchor: float, poi
     anchor : float
         :math:`x_0` in [0, L].
     points : iterable of (name, x)
+    bending : callable, optional
+        ``x -> (slopes, curvatures)`` arrays (2, n, m) of :math:`(u_y', u_z')`
+        and :math:`(u_y'', u_z'')`; with ``EI = (EIz, EIy)`` the factors of the
+        quartic curvature energy (:func:`curvature_factors`) at the same
+        quadrature points as :math:`G_3, G_4`.
     """
     xa, wa = _interval(0.0, anchor, panels)
     xb, wb = _interval(anchor, length, panels)
@@ -245,4 +348,8 @@ def stiffening_invariants(fields, length: float, rhoA: float, anchor: float, poi
     G3 = np.einsum("akq,qlm,q->aklm", Phi, Gq, rhoA * wq)
     G4 = np.einsum("qkl,qmr,q->klmr", Gq, Gq, rhoA * wq)
     factors = gram_factors(Gq, rhoA * wq, Phi)
-    return StiffeningInvariants(float(anchor), G1, G2, nodes, G3, G4, factors=factors)
+    curvature = None
+    if bending is not None and EI is not None:
+        slopes, curvatures = bending(xq)
+        curvature = curvature_factors(slopes, curvatures, wq, float(EI[0]), float(EI[1]))
+    return StiffeningInvariants(float(anchor), G1, G2, nodes, G3, G4, factors=factors, curvature=curvature)

@@ -28,6 +28,7 @@ import sympy
 
 from symflex.errors import ModelError
 from symflex.eom.derive import EquationsOfMotion
+from symflex.numeric.contractions import define_calls
 from symflex.numeric.sympy_to_casadi import SympyToCasadi, make_function
 
 
@@ -236,7 +237,8 @@ def material_points(eom: EquationsOfMotion, samples: Mapping[str, tuple]) -> dic
 
 
 def casadi_model(eom: EquationsOfMotion, name: str | None = None,
-                 samples: Mapping[str, tuple[np.ndarray, np.ndarray]] | None = None) -> CasadiModel:
+                 samples: Mapping[str, tuple[np.ndarray, np.ndarray]] | None = None,
+                 inline_calls: bool = False) -> CasadiModel:
     """Convert the equations to a :class:`~symflex.numeric.model.CasadiModel`.
 
     Parameters
@@ -248,8 +250,13 @@ def casadi_model(eom: EquationsOfMotion, name: str | None = None,
         Material points to sample (see :func:`material_points`); each body's
         absolute point positions become output ``"<body>.r"`` and the
         deformation in its floating frame output ``"<body>.u"``.
+    inline_calls : bool
+        Expand the stiffening contractions of ``eom.calls`` into the scalar
+        graph instead of calling their function
+        (:func:`symflex.numeric.contractions.define_calls`; for comparison).
     """
     conv = SympyToCasadi({"y": list(eom.y), "yd": list(eom.yd), "t": [eom.t], "p": list(eom.p)})
+    define_calls(conv, eom.calls, inline=inline_calls)
     outputs = {}
     if samples:
         for body, expr in material_points(eom, samples).items():

@@ -272,6 +272,24 @@ class SympyToCasadi:
             for i, m in enumerate(members):
                 self._memo[m] = vec[i]
 
+    def define(self, values: Mapping[sp.Symbol, ca.SX]) -> None:
+        """Give symbols that are no input a CasADi value (e.g. the outputs of a function call).
+
+        They are converted to that value wherever they occur, like a shared
+        subexpression. A symbol of an argument group cannot be redefined.
+        """
+        clash = sorted(str(s) for s in values if s in self._memo)
+        if clash:
+            raise ModelError(
+                "symbols already have a CasADi value",
+                item=", ".join(clash),
+                fix="define each symbol once, and never an input symbol",
+            )
+        for sym, value in values.items():
+            if not isinstance(sym, sp.Symbol):
+                raise ModelError(f"{sym} is not a symbol", item=str(sym), fix="define symbols only")
+            self._memo[sym] = ca.SX(value)
+
     @property
     def inputs(self) -> list[tuple[str, ca.SX]]:
         """``[(group name, SX vector), ...]`` ready for :func:`make_function`."""
