@@ -40,10 +40,10 @@ import casadi as ca
 import numpy as np
 import sympy as sp
 
-from symflex.eom.stiffening import CONTRACTION_OUTPUTS, ContractionCall
+from symflex.eom.stiffening import ContractionCall
 from symflex.errors import ModelError
 
-__all__ = ["contraction_function", "define_calls"]
+__all__ = ["POSITION_OUTPUTS", "VELOCITY_OUTPUTS", "contraction_functions", "define_calls"]
 
 
 def _unpack(entries: list, index: Mapping[sp.Symbol, int], q: ca.MX, shape: tuple[int, int]) -> ca.MX:
@@ -72,8 +72,18 @@ def _unpack(entries: list, index: Mapping[sp.Symbol, int], q: ca.MX, shape: tupl
     return ca.reshape(out, *shape)
 
 
-def contraction_function(call: ContractionCall) -> ca.Function:
-    """The MX function ``<name>_fs(eta, etad, q)`` of the module docstring; outputs in :data:`CONTRACTION_OUTPUTS`."""
+#: Outputs that depend on the coordinates only (the mass matrix and the potential use only these).
+POSITION_OUTPUTS = ("C_ee", "D_ee", "Px", "F", "Feta", "W2", "V4", "dV4")
+#: Outputs that depend on the speeds too.
+VELOCITY_OUTPUTS = ("C_de", "C_dd", "D_de", "Eeta", "wdw")
+
+
+def contraction_functions(call: ContractionCall) -> tuple[ca.Function, ca.Function]:
+    """The MX functions ``<name>_fs_pos(eta, q)`` and ``<name>_fs_vel(eta, etad, q)`` of the module docstring.
+
+    Two functions, so that the mass matrix and the potential (calls of the
+    first) do not depend on the speeds, as CasADi sees it through a call.
+    """
     n = call.eta.shape[0]
     R, Rc = len(call.B), len(call.C)
     eta, etad = ca.MX.sym("eta", n), ca.MX.sym("etad", n)
@@ -83,38 +93,36 @@ def contraction_function(call: ContractionCall) -> ca.Function:
     Bs = _unpack([call.B[r][k, l] for l in range(n) for r in range(R) for k in range(n)], index, q, (R * n, n))
     Hs = [_unpack([call.H[r][a, k] for r in range(R) for k in range(n)], index, q, (n, R)) for a in range(3)]
     beta = ca.reshape(ca.mtimes(Bs, eta), n, R)          # column r: B_r eta
-    beta_d = ca.reshape(ca.mtimes(Bs, etad), n, R)       # column r: B_r etad
     s = ca.mtimes(beta.T, eta)
-    x = ca.mtimes(beta.T, etad)
-    d = ca.mtimes(beta_d.T, etad)                        # d_r = etad^T B_r etad
     rows = [a for a in range(3) if any(v != 0 for v in call.values["C_ee"][a, :])]
-    zero3 = ca.MX(3, n)
 
     def by_rows(vectors):
         """3 x n matrix of rows a (``vectors[a]``: n-vectors), structural zeros elsewhere."""
-        out = [vectors[a].T if a in rows else ca.MX(1, n) for a in range(3)]
-        return ca.vertcat(*out) if rows else zero3
+        return ca.vertcat(*[vectors[a].T if a in rows else ca.MX(1, n) for a in range(3)])
 
-    C_ee = by_rows({a: ca.mtimes(Hs[a], s) for a in rows})
-    C_de = by_rows({a: ca.mtimes(Hs[a], x) for a in rows})
-    C_dd = by_rows({a: ca.mtimes(Hs[a], d) for a in rows})
-    D_ee = by_rows({a: ca.mtimes(beta, ca.mtimes(Hs[a].T, eta)) for a in rows})
-    D_de = by_rows({a: ca.mtimes(beta, ca.mtimes(Hs[a].T, etad)) for a in rows})
-    Px = ca.mtimes(Hs[0], beta.T) if 0 in rows else ca.MX(n, n)
-    F = ca.mtimes(beta, beta.T)
-    out = {"C_ee": C_ee, "C_de": C_de, "C_dd": C_dd, "D_ee": D_ee, "D_de": D_de, "Px": Px, "F": F,
-           "Feta": ca.mtimes(beta, s), "Eeta": ca.mtimes(beta, d), "W2": ca.dot(s, s) / 4, "wdw": ca.dot(x, s) / 2}
+    pos = {"C_ee": by_rows({a: ca.mtimes(Hs[a], s) for a in rows}),
+           "D_ee": by_rows({a: ca.mtimes(beta, ca.mtimes(Hs[a].T, eta)) for a in rows}),
+           "Px": ca.mtimes(Hs[0], beta.T) if 0 in rows else ca.MX(n, n),
+           "F": ca.mtimes(beta, beta.T), "Feta": ca.mtimes(beta, s), "W2": ca.dot(s, s) / 4}
     if Rc:
         Cs = _unpack([call.C[r][k, l] for l in range(n) for r in range(Rc) for k in range(n)], index, q, (Rc * n, n))
-        gamma = ca.reshape(ca.mtimes(Cs, eta), n, Rc)
+        gamma = ca.reshape(ca.mtimes(Cs, eta), n, Rc)    # column r: C_r eta
         t = ca.mtimes(gamma.T, eta)
         st = ca.DM(np.asarray(call.sign, dtype=float)) * t
-        out["V4"] = ca.dot(st, t) / 2
-        out["dV4"] = 2 * ca.mtimes(gamma, st)
+        pos["V4"], pos["dV4"] = ca.dot(st, t) / 2, 2 * ca.mtimes(gamma, st)
     else:
-        out["V4"], out["dV4"] = ca.MX(1, 1), ca.MX(n, 1)
-    names = [k for k, _ in CONTRACTION_OUTPUTS]
-    return ca.Function(f"{call.name}_fs", [eta, etad, q], [out[k] for k in names], ["eta", "etad", "q"], names)
+        pos["V4"], pos["dV4"] = ca.MX(1, 1), ca.MX(n, 1)
+    x = ca.mtimes(beta.T, etad)
+    d = ca.mtimes(ca.reshape(ca.mtimes(Bs, etad), n, R).T, etad)     # d_r = etad^T B_r etad
+    vel = {"C_de": by_rows({a: ca.mtimes(Hs[a], x) for a in rows}),
+           "C_dd": by_rows({a: ca.mtimes(Hs[a], d) for a in rows}),
+           "D_de": by_rows({a: ca.mtimes(beta, ca.mtimes(Hs[a].T, etad)) for a in rows}),
+           "Eeta": ca.mtimes(beta, d), "wdw": ca.dot(x, s) / 2}
+    f_pos = ca.Function(f"{call.name}_fs_pos", [eta, q], [pos[k] for k in POSITION_OUTPUTS], ["eta", "q"],
+                        list(POSITION_OUTPUTS))
+    f_vel = ca.Function(f"{call.name}_fs_vel", [eta, etad, q], [vel[k] for k in VELOCITY_OUTPUTS],
+                        ["eta", "etad", "q"], list(VELOCITY_OUTPUTS))
+    return f_pos, f_vel
 
 
 def define_calls(conv, calls, inline: bool = False) -> None:
@@ -128,10 +136,10 @@ def define_calls(conv, calls, inline: bool = False) -> None:
     inline : bool
         Expand the function into the SX graph (scalar code) instead of calling it.
     """
-    names = [k for k, _ in CONTRACTION_OUTPUTS]
     for call in calls:
-        fn = contraction_function(call)
+        f_pos, f_vel = contraction_functions(call)
         q = conv.convert(sp.Matrix(list(call.packed))) if call.packed else ca.SX(0, 1)
-        args = [conv.convert(call.eta), conv.convert(call.etad), q]
-        results = dict(zip(names, fn.call(args, inline, not inline)))
+        eta, etad = conv.convert(call.eta), conv.convert(call.etad)
+        results = dict(zip(POSITION_OUTPUTS, f_pos.call([eta, q], inline, not inline)))
+        results.update(zip(VELOCITY_OUTPUTS, f_vel.call([eta, etad, q], inline, not inline)))
         conv.define({sym: results[key][i, j] for sym, (key, i, j) in call.placeholders.items()})
