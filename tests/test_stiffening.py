@@ -7,6 +7,7 @@ from pathlib import Path
 import casadi
 import numpy as np
 import pytest
+import scipy.integrate
 import scipy.linalg
 import sympy
 
@@ -358,3 +359,100 @@ def test_factored_and_full_invariants_give_the_same_equations(n):
         (M1, h1), (M2, h2) = ([np.asarray(a) for a in f(y, yd, 0.0, p)] for f, p, _ in funcs)
         assert np.abs(M1 - M2).max() < 1e-10 * np.abs(M2).max()
         assert np.abs(h1 - h2).max() < 1e-10 * np.abs(h2).max()
+
+
+# ----------------------------------------------------------------- contractions called from the generated code
+@pytest.mark.parametrize("n", [3, 5])
+def test_called_and_expanded_contractions_give_the_same_equations(n):
+    """M, h and T + V with the contractions as a function call equal the expanded sympy ones (1e-12 relative)."""
+    from symflex.eom import Contractions, DeriveOptions
+    system = _dp_stiffened(n)
+    inv = flexible_invariants(system)
+    funcs = []
+    for how in (Contractions.CALLED, Contractions.EXPANDED):
+        eom = derive(system, invariants=inv, options=DeriveOptions(contractions=how))
+        assert bool(eom.calls) == (how is Contractions.CALLED)
+        cm = casadi_model(eom)
+        funcs.append((casadi.Function("f", [cm.y, cm.yd, cm.t, cm.p], [cm.M, cm.h, cm.energy]), cm.p_values))
+    assert np.array_equal(funcs[0][1], funcs[1][1])
+    rng = np.random.default_rng(5)
+    ny = funcs[0][0].size1_in(0)
+    for _ in range(4):
+        y, yd = 0.5 * rng.normal(size=ny), 2.0 * rng.normal(size=ny)
+        called, expanded = ([np.asarray(a) for a in f(y, yd, 0.0, p)] for f, p in funcs)
+        for a, b in zip(called, expanded):
+            assert np.abs(a - b).max() <= 1e-12 * np.abs(b).max()
+
+
+def test_called_contractions_keep_the_mass_matrix_free_of_the_speeds():
+    """The position function's outputs (M, V) do not depend on yd through the call; h does."""
+    cm = casadi_model(derive(_dp_stiffened(4)))
+    assert not casadi.depends_on(cm.M, cm.yd)
+    assert not casadi.depends_on(casadi.substitute(cm.energy, cm.yd, 0 * cm.yd), cm.yd)
+    assert casadi.depends_on(cm.h, cm.yd)
+
+
+# ----------------------------------------------------------------- quartic curvature energy
+def _fd_curvature_energy(fields, eta, EIz, EIy=None, m=40001, L=1.0):
+    """1/2 int [EIz p_y^2 + EIy p_z^2 + (EIz + EIy) p_y p_z] dx, p = u'' u', by finite differences of Phi."""
+    x = np.linspace(0.0, L, m)
+    Phi = fields(x)[0]
+    u = [np.einsum("nm,n->m", Phi[a], eta) for a in (1, 2)]
+    d1 = [np.gradient(v, x, edge_order=2) for v in u]
+    d2 = [np.gradient(v, x, edge_order=2) for v in d1]
+    py, pz = d1[0] * d2[0], d1[1] * d2[1]
+    EIy = EIz if EIy is None else EIy
+    return 0.5 * scipy.integrate.simpson(EIz * py ** 2 + EIy * pz ** 2 + (EIz + EIy) * py * pz, x=x)
+
+
+def test_curvature_energy_of_the_model_matches_quadrature():
+    """V = T + V at rest minus 1/2 eta^T Ke eta (no gravity) is 1/2 int EI u''^2 u'^2 dx at random eta."""
+    system = dataclasses.replace(_dp_stiffened(6), gravity=(0.0, 0.0, 0.0))
+    inv = flexible_invariants(system)["link1"]
+    cm = casadi_model(derive(system))
+    V = casadi.Function("V", [cm.y, cm.p], [casadi.substitute(cm.energy, cm.yd, 0 * cm.yd)])
+    fields = lambda xs: beam_fields(inv.modesets, xs)  # noqa: E731
+    rng = np.random.default_rng(2)
+    for _ in range(3):
+        eta = 0.05 * rng.normal(size=6)
+        y = np.concatenate([rng.normal(size=2), eta])
+        V4 = float(V(y, cm.p_values)) - 0.5 * eta @ inv.Ke @ eta
+        ref = _fd_curvature_energy(fields, eta, 50.0)
+        assert V4 == pytest.approx(ref, rel=1e-5)
+        assert V4 > 1e-3 * 0.5 * eta @ inv.Ke @ eta     # not negligible at these slopes
+
+
+def test_curvature_factors_of_two_bending_planes_match_quadrature():
+    """EIy != EIz: the signed factors reproduce the energy with the cross term of the two planes."""
+    system = set_beam(spatial_beam_system(), "beam", counts=((DeformationKind.BENDING_Y, 3),
+                                                             (DeformationKind.BENDING_Z, 3)))
+    beam = system.body("beam")
+    system = dataclasses.replace(system, bodies=tuple(
+        dataclasses.replace(b, section=dataclasses.replace(b.section, EIy=3.0 * b.section.EIz)) if b.name == "beam"
+        else b for b in system.bodies))
+    st = flexible_invariants(system)["beam"].stiffening
+    f = st.curvature
+    assert (f.sign < 0).any() and (f.sign > 0).any()      # indefinite with EIy != EIz
+    assert f.dropped < 1e-13
+    fields = lambda xs: beam_fields(flexible_invariants(system)["beam"].modesets, xs)  # noqa: E731
+    rng = np.random.default_rng(4)
+    for _ in range(3):
+        eta = 0.05 * rng.normal(size=6)
+        ref = _fd_curvature_energy(fields, eta, beam.section.EIz, 3.0 * beam.section.EIz, L=beam.length)
+        assert f.energy(eta) == pytest.approx(ref, rel=1e-5)
+
+
+def test_curvature_energy_is_conserved_in_a_free_swing():
+    """Double pendulum, link1 bent at the start so that V4 is a visible share: T + V conserved.
+
+    V4 is ~2 % of |T + V| here: its gradient missing from h (or off by a
+    factor) would show as a drift of that size; the integration's own is ~3e-9.
+    """
+    system = _dp_stiffened(4)
+    cm = casadi_model(derive(system))
+    eta0 = {"link1.eta1": 0.08, "link1.eta2": -0.02}
+    tr = simulate(cm, 0.5, y0=eta0, n_out=101, reltol=1e-10, abstol=1e-12)
+    inv = flexible_invariants(system)["link1"]
+    V4 = inv.stiffening.curvature.energy(np.array([0.08, -0.02, 0.0, 0.0]))
+    assert V4 > 1e-2 * abs(tr.energy[0])
+    assert tr.energy_drift_rel < 1e-7
