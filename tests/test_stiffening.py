@@ -374,7 +374,7 @@ def test_called_and_expanded_contractions_give_the_same_equations(n):
         assert bool(eom.calls) == (how is Contractions.CALLED)
         cm = casadi_model(eom)
         funcs.append((casadi.Function("f", [cm.y, cm.yd, cm.t, cm.p], [cm.M, cm.h, cm.energy]), cm.p_values))
-    assert np.array_equal(funcs[0][1], funcs[1][1])
+    assert len(funcs[0][1]) < len(funcs[1][1])       # the factors are constants of the called functions
     rng = np.random.default_rng(5)
     ny = funcs[0][0].size1_in(0)
     for _ in range(4):

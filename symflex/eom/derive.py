@@ -253,7 +253,8 @@ class _Deriver:
                 raise ModelError(f"flexible body {name!r} asks for stiffening but its invariants have no "
                                  "foreshortening data", source=system.source, item=f"bodies.{name}.modes",
                                  fix="compute them with symflex.pipeline.beam_body_data (stiffening on)")
-            self.stiff[name] = StiffeningSymbols.build(_sym(name), data, self.table)
+            self.stiff[name] = StiffeningSymbols.build(
+                _sym(name), data, self.table, numeric_factors=options.contractions is Contractions.CALLED)
 
     # ------------------------------------------------------------- kinematics
     def _eta_matrix(self, body: str, rows: Matrix) -> Matrix:
@@ -368,7 +369,7 @@ class _Deriver:
             potential -= (self.gravity.T * (sym.mass * st.r + A * Fz))[0]
             if name in self.stiff:
                 values = None
-                if self.options.contractions is Contractions.CALLED and self.stiff[name].factored:
+                if self.stiff[name].numbers is not None:
                     calls.append(contraction_call(self.stiff[name], _sym(name), eta, etad))
                     values = calls[-1].values
                 fs = stiffening_terms(self.stiff[name], eta, etad, A.T * st.a_b, A.T * st.alpha_b,

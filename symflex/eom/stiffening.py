@@ -173,14 +173,24 @@ class StiffeningSymbols:
     H: tuple = ()
     C: tuple = ()          # curvature factors C_rho (n x n), exact form only
     sign: tuple = ()       # their signs sigma_rho (numbers)
-    packed: tuple = ()     # the parameter symbols of B, H, C in registration order
+    numbers: "FactorNumbers | None" = None   # the factors as numbers (Contractions.CALLED)
 
     @property
     def factored(self) -> bool:
         return bool(self.B)
 
     @classmethod
-    def build(cls, name: str, data: StiffeningInvariants, table: ParameterTable) -> "StiffeningSymbols":
+    def build(cls, name: str, data: StiffeningInvariants, table: ParameterTable,
+              numeric_factors: bool = False) -> "StiffeningSymbols":
+        """Register the invariants in ``table``.
+
+        With ``numeric_factors`` (``Contractions.CALLED``) the Gram and
+        curvature factors are not parameters but numbers (``numbers``), the
+        constants of the generated contraction functions: they are derived
+        data of the mode shapes, and as parameters every one of them would be
+        a column of the Jacobians with respect to ``p`` the generated DAE
+        code carries.
+        """
         n = np.asarray(data.G1).shape[0]
         G1 = table.symmetric(f"{name}_G1", data.G1, n)
         G2 = table.symmetric(f"{name}_G2", data.G2, n)
@@ -191,7 +201,8 @@ class StiffeningSymbols:
                           "definite and can make the mass matrix indefinite (use StiffeningForm.EXACT)",
                           stacklevel=3)
             return cls(G1, G2, nodes, {}, {}, form)
-        first = len(table.symbols)
+        if numeric_factors and data.factors is not None and data.factors.rank:
+            return cls(G1, G2, nodes, {}, {}, form, numbers=FactorNumbers.of(data, table.zero_tol))
         if data.factors is not None and data.factors.rank:
             B, H = _factor_symbols(table, name, data.factors, n)
             G3, G4 = {}, {}
@@ -204,12 +215,37 @@ class StiffeningSymbols:
         if data.curvature is not None and data.curvature.rank:
             C = tuple(table.symmetric(f"{name}_C{r}", data.curvature.C[r], n) for r in range(data.curvature.rank))
             sign = tuple(int(v) for v in data.curvature.sign)
-        packed = tuple(table.symbols[first:]) if B else ()
-        return cls(G1, G2, nodes, G3, G4, form, B, H, C, sign, packed)
+        return cls(G1, G2, nodes, G3, G4, form, B, H, C, sign)
 
     def node_shortening(self, point: str, eta: Matrix) -> sympy.Expr:
         r""":math:`u_x^{fs}(x_p) = -\tfrac12\eta^T G(x_p)\eta`."""
         return -(eta.T * self.nodes[point] * eta)[0] / 2
+
+
+@dataclass(frozen=True)
+class FactorNumbers:
+    """The factors of :class:`GramFactors` and :class:`CurvatureFactors` as arrays (entries below
+    ``zero_tol`` of each array's largest are exact zeros, as the parameter table makes them)."""
+
+    B: np.ndarray       # (R, n, n)
+    H: np.ndarray       # (3, n, R)
+    C: np.ndarray       # (Rc, n, n)
+    sign: np.ndarray    # (Rc,)
+
+    @classmethod
+    def of(cls, data: StiffeningInvariants, zero_tol: float) -> "FactorNumbers":
+        def clean(a):
+            a = np.array(a, dtype=float)
+            a[np.abs(a) <= zero_tol * max(float(np.abs(a).max(initial=0.0)), 1e-300)] = 0.0
+            return a
+
+        B = clean(data.factors.B)
+        B = 0.5 * (B + np.transpose(B, (0, 2, 1)))
+        n = B.shape[1]
+        cv = data.curvature
+        C = np.zeros((0, n, n)) if cv is None else clean(0.5 * (cv.C + np.transpose(cv.C, (0, 2, 1))))
+        sign = np.zeros(0) if cv is None else np.asarray(cv.sign, dtype=float)
+        return cls(B, clean(data.factors.H), C, sign)
 
 
 def _factor_symbols(table: ParameterTable, name: str, factors: GramFactors, n: int) -> tuple:
@@ -346,23 +382,20 @@ def expanded_values(sym: StiffeningSymbols, eta: Matrix, etad: Matrix) -> dict:
 
 @dataclass(frozen=True)
 class ContractionCall:
-    r"""One body's contraction values as placeholders of one numeric function call (``Contractions.CALLED``).
+    r"""One body's contraction values as placeholders of numeric function calls (``Contractions.CALLED``).
 
-    The numeric layer (:mod:`symflex.numeric.contractions`) builds the function
-    of :math:`(\eta, \dot\eta, q)`, :math:`q` the parameters ``packed`` (the
-    factors' symbols, consecutive in ``p``), and maps every placeholder to the
-    matching output entry of its call.
+    The numeric layer (:mod:`symflex.numeric.contractions`) builds the
+    functions of :math:`\eta` and :math:`(\eta, \dot\eta)` with the factors
+    ``numbers`` as constants, and maps every placeholder to the matching output
+    entry of their calls.
 
     Attributes
     ----------
     name : str
-        The body's symbol name (prefix of the function's name).
+        The body's symbol name (prefix of the functions' names).
     eta, etad : Matrix (n x 1)
         Coordinates and speeds (symbols of ``y``, ``yd``).
-    B, H, C, sign : tuple
-        The factor matrices of :class:`StiffeningSymbols` (entries symbols of
-        ``packed``, numbers when baked, or 0).
-    packed : tuple of Symbol
+    numbers : FactorNumbers
     values : dict
         Output name -> Matrix of placeholders (0 where structurally zero).
     """
@@ -370,12 +403,13 @@ class ContractionCall:
     name: str
     eta: Matrix
     etad: Matrix
-    B: tuple
-    H: tuple
-    C: tuple
-    sign: tuple
-    packed: tuple
+    numbers: FactorNumbers
     values: dict = field(repr=False)
+
+    @property
+    def rows(self) -> list[int]:
+        """Components alpha of the translational field (rows of H) that are not zero."""
+        return [a for a in range(3) if np.any(self.numbers.H[a] != 0.0)]
 
     @property
     def placeholders(self) -> dict:
@@ -392,7 +426,9 @@ class ContractionCall:
 def contraction_call(sym: StiffeningSymbols, name: str, eta: Matrix, etad: Matrix) -> ContractionCall:
     """Placeholders for the contraction values of one body (entries that are structural zeros stay 0)."""
     n = eta.shape[0]
-    rows = [a for a in range(3) if any(H[a, k] != 0 for H in sym.H for k in range(n))]
+    num = sym.numbers
+    rows = [a for a in range(3) if np.any(num.H[a] != 0.0)]
+    curved = num.C.shape[0] > 0
 
     def ph(key, i, j=None):
         return sympy.Symbol(f"{name}__fs_{key}_{i}" + ("" if j is None else f"_{j}"), real=True)
@@ -406,9 +442,9 @@ def contraction_call(sym: StiffeningSymbols, name: str, eta: Matrix, etad: Matri
         values[key] = Matrix(n, 1, lambda k, _: ph(key, k))
     for key in ("W2", "wdw"):
         values[key] = Matrix([ph(key, 0)])
-    values["V4"] = Matrix([ph("V4", 0) if sym.C else sympy.Integer(0)])
-    values["dV4"] = Matrix(n, 1, lambda k, _: ph("dV4", k) if sym.C else sympy.Integer(0))
-    return ContractionCall(name, eta, etad, sym.B, sym.H, sym.C, sym.sign, sym.packed, values)
+    values["V4"] = Matrix([ph("V4", 0) if curved else sympy.Integer(0)])
+    values["dV4"] = Matrix(n, 1, lambda k, _: ph("dV4", k) if curved else sympy.Integer(0))
+    return ContractionCall(name, eta, etad, num, values)
 
 
 def _contract3(sym: StiffeningSymbols, n: int, a: Matrix) -> list:
