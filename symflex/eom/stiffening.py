@@ -148,7 +148,8 @@ class Contractions(enum.Enum):
 #: Names and shapes (as functions of n) of the contraction values of one body, in this order.
 CONTRACTION_OUTPUTS = (("C_ee", "3n"), ("C_de", "3n"), ("C_dd", "3n"), ("D_ee", "3n"), ("D_de", "3n"),
                        ("Px", "nn"), ("F", "nn"), ("Feta", "n1"), ("Eeta", "n1"), ("W2", "11"), ("wdw", "11"),
-                       ("V4", "11"), ("dV4", "n1"))
+                       ("V4", "11"), ("dV4", "n1"), ("G1eta", "n1"), ("G2eta", "n1"), ("W0", "11"),
+                       ("W1", "11"), ("W0d", "11"), ("W1d", "11"), ("G1dd", "11"))
 
 
 # ------------------------------------------------------------------ symbols
@@ -174,6 +175,7 @@ class StiffeningSymbols:
     C: tuple = ()          # curvature factors C_rho (n x n), exact form only
     sign: tuple = ()       # their signs sigma_rho (numbers)
     numbers: "FactorNumbers | None" = None   # the factors as numbers (Contractions.CALLED)
+    packed: tuple = ()     # the parameters of G1, G2 in registration order (consecutive in p)
 
     @property
     def factored(self) -> bool:
@@ -189,20 +191,23 @@ class StiffeningSymbols:
         constants of the generated contraction functions: they are derived
         data of the mode shapes, and as parameters every one of them would be
         a column of the Jacobians with respect to ``p`` the generated DAE
-        code carries.
+        code carries (n = 12: 2.5k parameters). ``G1``, ``G2`` stay
+        parameters (``packed``, the functions' input ``q``).
         """
         n = np.asarray(data.G1).shape[0]
+        first = len(table.symbols)
         G1 = table.symmetric(f"{name}_G1", data.G1, n)
         G2 = table.symmetric(f"{name}_G2", data.G2, n)
+        packed = tuple(table.symbols[first:])      # G1, G2: consecutive in p
         nodes = {p: table.symmetric(f"{name}_{p}_G", G, n) for p, G in sorted(data.nodes.items())}
         form = data.form
+        if numeric_factors and form is StiffeningForm.EXACT and data.factors is not None and data.factors.rank:
+            return cls(G1, G2, nodes, {}, {}, form, numbers=FactorNumbers.of(data, table.zero_tol), packed=packed)
         if form is StiffeningForm.FIRST_ORDER:
             warnings.warn(f"{name}: first-order foreshortening kinetic energy; it is not positive "
                           "definite and can make the mass matrix indefinite (use StiffeningForm.EXACT)",
                           stacklevel=3)
             return cls(G1, G2, nodes, {}, {}, form)
-        if numeric_factors and data.factors is not None and data.factors.rank:
-            return cls(G1, G2, nodes, {}, {}, form, numbers=FactorNumbers.of(data, table.zero_tol))
         if data.factors is not None and data.factors.rank:
             B, H = _factor_symbols(table, name, data.factors, n)
             G3, G4 = {}, {}
@@ -329,11 +334,16 @@ def stiffening_terms(sym: StiffeningSymbols, eta: Matrix, etad: Matrix, a_bar: M
     n = eta.shape[0]
     e = _E
     et = skew(e)
-    G1eta, G2eta = sym.G1 * eta, sym.G2 * eta
-    W0 = -(eta.T * G1eta)[0] / 2
-    W1 = -(eta.T * G2eta)[0] / 2
-    W0d = -(etad.T * G1eta)[0]
-    W1d = -(etad.T * G2eta)[0]
+    if values is not None and "G1eta" in values:
+        G1eta, G2eta = values["G1eta"], values["G2eta"]
+        W0, W1, W0d, W1d, G1dd = (values[k][0] for k in ("W0", "W1", "W0d", "W1d", "G1dd"))
+    else:
+        G1eta, G2eta = sym.G1 * eta, sym.G2 * eta
+        W0 = -(eta.T * G1eta)[0] / 2
+        W1 = -(eta.T * G2eta)[0] / 2
+        W0d = -(etad.T * G1eta)[0]
+        W1d = -(etad.T * G2eta)[0]
+        G1dd = (etad.T * sym.G1 * etad)[0]
     omega_x_e = omega.cross(e)
     Omega2 = omega.cross(omega_x_e)
     M = sympy.zeros(6 + n, 6 + n)
@@ -342,8 +352,8 @@ def stiffening_terms(sym: StiffeningSymbols, eta: Matrix, etad: Matrix, a_bar: M
     M[0:3, 6:] = -e * G1eta.T                    # e * (-eta^T G1 eta_dd)
     M[6:, 0:3] = -G1eta * e.T                    # -a_x G1 eta
     f_v = sympy.zeros(6 + n, 1)
-    f_v[0:3, 0] = Omega2 * W0 + 2 * omega_x_e * W0d - e * (etad.T * sym.G1 * etad)[0]
-    potential = g_bar[0] * (eta.T * G1eta)[0] / 2
+    f_v[0:3, 0] = Omega2 * W0 + 2 * omega_x_e * W0d - e * G1dd
+    potential = -g_bar[0] * W0
     if sym.form is StiffeningForm.FIRST_ORDER:
         M[3:6, 3:6] = 2 * W1 * (sympy.eye(3) - e * e.T)
         f_v[3:6, 0] = e.cross(2 * Omega2 * W1 + 2 * omega_x_e * W1d)
@@ -385,8 +395,8 @@ class ContractionCall:
     r"""One body's contraction values as placeholders of numeric function calls (``Contractions.CALLED``).
 
     The numeric layer (:mod:`symflex.numeric.contractions`) builds the
-    functions of :math:`\eta` and :math:`(\eta, \dot\eta)` with the factors
-    ``numbers`` as constants, and maps every placeholder to the matching output
+    functions of :math:`(\eta, q)` and :math:`(\eta, \dot\eta, q)` with the factors
+    ``numbers`` as constants and :math:`q` the parameters of :math:`G_1, G_2`, and maps every placeholder to the matching output
     entry of their calls.
 
     Attributes
@@ -396,6 +406,10 @@ class ContractionCall:
     eta, etad : Matrix (n x 1)
         Coordinates and speeds (symbols of ``y``, ``yd``).
     numbers : FactorNumbers
+    G1, G2 : Matrix (n x n)
+        Entries symbols of ``packed``, numbers when baked, or 0.
+    packed : tuple of Symbol
+        The parameters of ``G1``, ``G2``, consecutive in ``p`` (the functions' input ``q``).
     values : dict
         Output name -> Matrix of placeholders (0 where structurally zero).
     """
@@ -404,6 +418,9 @@ class ContractionCall:
     eta: Matrix
     etad: Matrix
     numbers: FactorNumbers
+    G1: Matrix
+    G2: Matrix
+    packed: tuple
     values: dict = field(repr=False)
 
     @property
@@ -444,7 +461,11 @@ def contraction_call(sym: StiffeningSymbols, name: str, eta: Matrix, etad: Matri
         values[key] = Matrix([ph(key, 0)])
     values["V4"] = Matrix([ph("V4", 0) if curved else sympy.Integer(0)])
     values["dV4"] = Matrix(n, 1, lambda k, _: ph("dV4", k) if curved else sympy.Integer(0))
-    return ContractionCall(name, eta, etad, num, values)
+    for key in ("G1eta", "G2eta"):
+        values[key] = Matrix(n, 1, lambda k, _: ph(key, k))
+    for key in ("W0", "W1", "W0d", "W1d", "G1dd"):
+        values[key] = Matrix([ph(key, 0)])
+    return ContractionCall(name, eta, etad, num, sym.G1, sym.G2, sym.packed, values)
 
 
 def _contract3(sym: StiffeningSymbols, n: int, a: Matrix) -> list:

@@ -6,10 +6,11 @@ values from calls of two functions per body,
 
 .. math::
 
-    \eta \mapsto (C(\eta,\eta), D(\eta,\eta), P_x, F, F\eta, W_2, V_4, \partial V_4/\partial\eta),
+    \eta \mapsto (C(\eta,\eta), D(\eta,\eta), P_x, F, F\eta, W_2, V_4, \partial V_4/\partial\eta,
+    G_1\eta, G_2\eta, W_0, W_1),
     \qquad
     (\eta, \dot\eta) \mapsto (C(\dot\eta,\eta), C(\dot\eta,\dot\eta), D(\dot\eta,\eta), E\eta,
-    \dot\eta^TF\eta/2)
+    \dot\eta^TF\eta/2, \dot W_0, \dot W_1, \dot\eta^TG_1\dot\eta)
 
 (the notation of :mod:`symflex.eom.stiffening`; two functions so that
 ``M`` and the potential do not depend on the speeds through a call). With
@@ -27,7 +28,8 @@ the stacked factors :math:`\mathcal B = [B_1; \dots; B_R]` ((R n) x n),
 and with the curvature factors :math:`\gamma = [C_1\eta, \dots]`, :math:`t = \gamma^T\eta`:
 :math:`V_4 = \tfrac12\sum\sigma_\rho t_\rho^2`, :math:`\partial V_4/\partial\eta = 2\gamma(\sigma\circ t)`.
 
-The functions are built in MX with the factors as constants, so the
+The functions are built in MX with the factors as constants (:math:`G_1,
+G_2` from :math:`q`, a consecutive slice of ``p``), so the
 generated C evaluates each product as a loop over dense arrays
 (``casadi_mtimes``) and holds the factors once as static data: the code's
 size does not depend on the mode count, and the derivatives (the Jacobians
@@ -40,15 +42,42 @@ from __future__ import annotations
 
 import casadi as ca
 import numpy as np
+import sympy as sp
 
 from symflex.eom.stiffening import ContractionCall
+from symflex.errors import ModelError
 
 __all__ = ["POSITION_OUTPUTS", "VELOCITY_OUTPUTS", "contraction_functions", "define_calls"]
 
 #: Outputs that depend on the coordinates only (the mass matrix and the potential use only these).
-POSITION_OUTPUTS = ("C_ee", "D_ee", "Px", "F", "Feta", "W2", "V4", "dV4")
+POSITION_OUTPUTS = ("C_ee", "D_ee", "Px", "F", "Feta", "W2", "V4", "dV4", "G1eta", "G2eta", "W0", "W1")
 #: Outputs that depend on the speeds too.
-VELOCITY_OUTPUTS = ("C_de", "C_dd", "D_de", "Eeta", "wdw")
+VELOCITY_OUTPUTS = ("C_de", "C_dd", "D_de", "Eeta", "wdw", "W0d", "W1d", "G1dd")
+
+
+def _unpack(entries: list, index: dict, q: ca.MX, shape: tuple[int, int]) -> ca.MX:
+    """Dense MX matrix (column-major ``entries``) of the packed parameters ``q`` and numbers.
+
+    A constant sparse selection picks each symbol's entry of ``q`` (a loop over
+    its nonzeros in C); numbers (baked parameters) are added as a constant.
+    """
+    rows, cols, const = [], [], np.zeros(len(entries))
+    for i, e in enumerate(entries):
+        if isinstance(e, sp.Symbol):
+            if e not in index:
+                raise ModelError(f"entry {e} is not among the packed parameters", item=str(e),
+                                 fix="register G1 and G2 consecutively (StiffeningSymbols.build)")
+            rows.append(i)
+            cols.append(index[e])
+        elif e.is_Number:
+            const[i] = float(e)
+        else:
+            raise ModelError(f"entry {e} is neither a parameter nor a number", item=str(e),
+                             fix="G1, G2 entries are parameters, numbers or 0")
+    out = ca.MX(ca.DM(const))
+    if rows:
+        out = out + ca.mtimes(ca.DM(ca.Sparsity.triplet(len(entries), q.numel(), rows, cols), 1.0), q)
+    return ca.reshape(out, *shape)
 
 
 def _stacked(factors: np.ndarray) -> ca.DM:
@@ -58,11 +87,14 @@ def _stacked(factors: np.ndarray) -> ca.DM:
 
 
 def contraction_functions(call: ContractionCall) -> tuple[ca.Function, ca.Function]:
-    """The MX functions ``<name>_fs_pos(eta)`` and ``<name>_fs_vel(eta, etad)`` of the module docstring."""
+    """The MX functions ``<name>_fs_pos(eta, q)`` and ``<name>_fs_vel(eta, etad, q)`` of the module docstring."""
     num = call.numbers
     n = call.eta.shape[0]
     R, Rc = num.B.shape[0], num.C.shape[0]
     eta, etad = ca.MX.sym("eta", n), ca.MX.sym("etad", n)
+    q = ca.MX.sym("q", len(call.packed))
+    index = {s: i for i, s in enumerate(call.packed)}
+    G1, G2 = (_unpack([G[k, l] for l in range(n) for k in range(n)], index, q, (n, n)) for G in (call.G1, call.G2))
     Bs = _stacked(num.B)
     Hs = [ca.DM(num.H[a]) for a in range(3)]                # n x R
     rows = call.rows
@@ -84,16 +116,19 @@ def contraction_functions(call: ContractionCall) -> tuple[ca.Function, ca.Functi
         pos["V4"], pos["dV4"] = ca.dot(st, t) / 2, 2 * ca.mtimes(gamma, st)
     else:
         pos["V4"], pos["dV4"] = ca.MX(1, 1), ca.MX(n, 1)
+    G1eta, G2eta = ca.mtimes(G1, eta), ca.mtimes(G2, eta)
+    pos.update({"G1eta": G1eta, "G2eta": G2eta, "W0": -ca.dot(eta, G1eta) / 2, "W1": -ca.dot(eta, G2eta) / 2})
     x = ca.mtimes(beta.T, etad)
     d = ca.mtimes(ca.reshape(ca.mtimes(Bs, etad), n, R).T, etad)     # d_r = etad^T B_r etad
     vel = {"C_de": by_rows({a: ca.mtimes(Hs[a], x) for a in rows}),
            "C_dd": by_rows({a: ca.mtimes(Hs[a], d) for a in rows}),
            "D_de": by_rows({a: ca.mtimes(beta, ca.mtimes(Hs[a].T, etad)) for a in rows}),
-           "Eeta": ca.mtimes(beta, d), "wdw": ca.dot(x, s) / 2}
-    f_pos = ca.Function(f"{call.name}_fs_pos", [eta], [pos[k] for k in POSITION_OUTPUTS], ["eta"],
+           "Eeta": ca.mtimes(beta, d), "wdw": ca.dot(x, s) / 2, "W0d": -ca.dot(etad, G1eta),
+           "W1d": -ca.dot(etad, G2eta), "G1dd": ca.dot(etad, ca.mtimes(G1, etad))}
+    f_pos = ca.Function(f"{call.name}_fs_pos", [eta, q], [pos[k] for k in POSITION_OUTPUTS], ["eta", "q"],
                         list(POSITION_OUTPUTS))
-    f_vel = ca.Function(f"{call.name}_fs_vel", [eta, etad], [vel[k] for k in VELOCITY_OUTPUTS],
-                        ["eta", "etad"], list(VELOCITY_OUTPUTS))
+    f_vel = ca.Function(f"{call.name}_fs_vel", [eta, etad, q], [vel[k] for k in VELOCITY_OUTPUTS],
+                        ["eta", "etad", "q"], list(VELOCITY_OUTPUTS))
     return f_pos, f_vel
 
 
@@ -111,6 +146,8 @@ def define_calls(conv, calls, inline: bool = False) -> None:
     for call in calls:
         f_pos, f_vel = contraction_functions(call)
         eta, etad = conv.convert(call.eta), conv.convert(call.etad)
-        results = dict(zip(POSITION_OUTPUTS, f_pos.call([eta], inline, not inline)))
-        results.update(zip(VELOCITY_OUTPUTS, f_vel.call([eta, etad], inline, not inline)))
+        # a consecutive slice of p: the generated C passes a pointer into p, it copies nothing
+        q = conv.convert(sp.Matrix(list(call.packed))) if call.packed else ca.SX(0, 1)
+        results = dict(zip(POSITION_OUTPUTS, f_pos.call([eta, q], inline, not inline)))
+        results.update(zip(VELOCITY_OUTPUTS, f_vel.call([eta, etad, q], inline, not inline)))
         conv.define({sym: results[key][i, j] for sym, (key, i, j) in call.placeholders.items()})
