@@ -456,3 +456,14 @@ def test_curvature_energy_is_conserved_in_a_free_swing():
     V4 = inv.stiffening.curvature.energy(np.array([0.08, -0.02, 0.0, 0.0]))
     assert V4 > 1e-2 * abs(tr.energy[0])
     assert tr.energy_drift_rel < 1e-7
+
+
+def test_dopri5_runs_the_called_contractions():
+    """The compiled Dormand-Prince loop on a stiffened model (its functions call the contraction functions,
+    which need argument arrays past their inputs): same motion as IDAS, energy conserved."""
+    cm = casadi_model(derive(_dp_stiffened(3)))
+    kw = dict(n_out=51, reltol=1e-10, abstol=1e-12)
+    explicit = simulate(cm, 0.5, integrator="dopri5", **kw)
+    idas = simulate(cm, 0.5, **kw)
+    assert np.abs(explicit.y - idas.y).max() < 1e-7
+    assert explicit.energy_drift_rel < 1e-8

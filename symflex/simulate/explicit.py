@@ -216,11 +216,11 @@ GLUE_C = """\
  * See sfx_dopri5.h for opt and stats. */
 #include "sfx_dopri5.h"
 #include "{header}"
-
+{wrappers}
 int {prefix}simulate(const double* x0, const double* p, const double* ab, const double* grid, long n_grid,
                   const sfx_options* opt, double* X, double* LAM, double* RAW, double* work, double* w, sfx_int* iw,
                   sfx_stats* stats) {{
-  sfx_model m = {{{ny}, {np}, {nlam}, {prefix}ode, {proj_pos}, {proj_vel}, w, iw}};
+  sfx_model m = {{{ny}, {np}, {nlam}, {ode}, {proj_pos}, {proj_vel}, w, iw}};
   return sfx_dopri5(&m, x0, p, ab, grid, n_grid, opt, X, LAM, RAW, work, stats);
 }}
 """
@@ -230,8 +230,8 @@ SAMPLE_C = """
 int {prefix}sample(const double* X, const double* grid, long n_grid, const double* p, double* OUT,
                    double* w, sfx_int* iw) {{
   for (long j = 0; j < n_grid; ++j) {{
-    const double* arg[4] = {{X + j * {nx}, X + j * {nx} + {ny}, grid + j, p}};
-    double* res[1] = {{OUT + j * {nout}}};
+    const double* arg[{post_arg}] = {{X + j * {nx}, X + j * {nx} + {ny}, grid + j, p}};
+    double* res[{post_res}] = {{OUT + j * {nout}}};
     if ({prefix}post(arg, res, iw, w, 0)) return 1;
   }}
   return 0;
@@ -260,20 +260,48 @@ int {prefix}simulate(const double* x0, const double* p, const double* ab, const 
 """
 
 
+WRAPPER_C = """
+/* {fn} calls other functions and uses arg[{n_in}..{sz_arg}), res[{n_out}..{sz_res}) as scratch:
+ * the integrator passes arrays of {n_in} / {n_out} entries. */
+static int {fn}_sfx(const double** arg, double** res, sfx_int* iw, double* w, int mem) {{
+  const double* a[{sz_arg}] = {{0}};
+  double* r[{sz_res}] = {{0}};
+  for (int i = 0; i < {n_in}; ++i) a[i] = arg[i];
+  for (int i = 0; i < {n_out}; ++i) r[i] = res[i];
+  return {fn}(a, r, iw, w, mem);
+}}
+"""
+
+
+def _bound(f: casadi.Function, wrappers: list[str]) -> str:
+    """The C name the integrator calls for ``f``: ``f`` itself, or a wrapper with larger argument arrays.
+
+    A function without calls of other functions (plain SX) reads ``arg``/``res``
+    within its inputs and outputs; one with calls (the stiffening
+    contractions, :mod:`symflex.numeric.contractions`) needs ``sz_arg`` /
+    ``sz_res`` entries.
+    """
+    if f.sz_arg() <= f.n_in() and f.sz_res() <= f.n_out():
+        return f.name()
+    wrappers.append(WRAPPER_C.format(fn=f.name(), n_in=f.n_in(), n_out=f.n_out(), sz_arg=f.sz_arg(),
+                                     sz_res=f.sz_res()))
+    return f"{f.name()}_sfx"
+
+
 def _glue_fields(model: CasadiModel, prefix: str, functions: list[casadi.Function]) -> dict:
     closed = model.ng > 0
+    by_name = {f.name(): f for f in functions}
+    wrappers: list[str] = []
+    bound = {k: _bound(by_name[f"{prefix}{k}"], wrappers) if f"{prefix}{k}" in by_name else "NULL"
+             for k in ("ode", "proj_pos", "proj_vel")}
+    post = by_name.get(f"{prefix}post")
     return dict(name=model.name, prefix=prefix, ny=model.ny, nx=2 * model.ny, np=model.np, nlam=model.ng,
                 n_work=WORK_VECTORS * 2 * model.ny, sz_w=max(f.sz_w() for f in functions),
-                sz_iw=max(f.sz_iw() for f in functions),
-                proj_pos=f"{prefix}proj_pos" if closed else "NULL",
-                proj_vel=f"{prefix}proj_vel" if closed else "NULL")
-
-
-def _check_argument_arrays(functions: list[casadi.Function]) -> None:
-    """The C glue passes ``arg`` / ``res`` arrays of exactly ``n_in`` / ``n_out`` entries: SX functions need no more."""
-    for f in functions:
-        if f.sz_arg() > f.n_in() or f.sz_res() > f.n_out():
-            raise RuntimeError(f"{f.name()} needs larger argument arrays than the dopri5 glue passes")
+                sz_iw=max(f.sz_iw() for f in functions), ode=bound["ode"],
+                proj_pos=bound["proj_pos"] if closed else "NULL",
+                proj_vel=bound["proj_vel"] if closed else "NULL", wrappers="".join(wrappers),
+                post_arg=max(4, post.sz_arg()) if post is not None else 4,
+                post_res=max(1, post.sz_res()) if post is not None else 1)
 
 
 def constraint_functions(model: CasadiModel, prefix: str = PREFIX) -> list[casadi.Function]:
@@ -301,7 +329,6 @@ def render_library(model: CasadiModel, fns: list[casadi.Function], prefix: str =
     unit that is compiled.
     """
     stem = f"{prefix}funcs"
-    _check_argument_arrays(fns)
     files = {k: v for k, v in render_c(fns, name=stem).items() if k.endswith((".c", ".h"))}
     files.update(integrator_source())
     fields = _glue_fields(model, prefix, fns)
@@ -325,7 +352,6 @@ def render_export(model: CasadiModel) -> dict[str, bytes]:
     name = model.name
     prefix = f"{name}_"
     fns = explicit_functions(model, prefix)
-    _check_argument_arrays(fns)
     files = render_c(fns, name=f"{name}_sim")
     files.update(integrator_source())
     fields = _glue_fields(model, prefix, fns)
@@ -367,6 +393,7 @@ class ExplicitLibrary:
         self.ny, self.np, self.ng = model.ny, model.np, model.ng
         self.has_projection = model.ng > 0
         self._model = model
+        self._functions = {f.name(): f for f in functions}
         self._sizes = flat_sizes(model)
         self._lib = ctypes.CDLL(str(so_path))
         self._run = getattr(self._lib, f"{PREFIX}simulate")
@@ -400,7 +427,9 @@ class ExplicitLibrary:
         fn = getattr(self._lib, name)
         fn.restype = ctypes.c_int
         fn.argtypes = [ctypes.c_void_p, ctypes.c_void_p, ctypes.c_void_p, ctypes.c_void_p, ctypes.c_int]
-        arg, res = (ctypes.c_void_p * 4)(), (ctypes.c_void_p * len(shapes))()
+        f = self._functions[name]
+        # sz_arg / sz_res entries: a function with calls uses the ones past its inputs as scratch
+        arg, res = (ctypes.c_void_p * max(4, f.sz_arg()))(), (ctypes.c_void_p * max(len(shapes), f.sz_res()))()
         t_buf = np.zeros(1)
         # Column-major buffers: CasADi writes dense outputs column by column.
         outs = [np.zeros(shape, order="F") for shape in shapes]
