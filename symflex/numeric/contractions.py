@@ -80,6 +80,13 @@ def _unpack(entries: list, index: dict, q: ca.MX, shape: tuple[int, int]) -> ca.
     return ca.reshape(out, *shape)
 
 
+def upper_triangle(n: int) -> tuple[list[int], list[int]]:
+    """Row and column indices ``(k, l)``, ``k <= l``, column by column."""
+    K = [k for l in range(n) for k in range(l + 1)]
+    L = [l for l in range(n) for k in range(l + 1)]
+    return K, L
+
+
 def _stacked(factors: np.ndarray) -> ca.DM:
     r""":math:`[B_1; \dots; B_R]` ((R n) x n) of factors (R, n, n)."""
     R, n, _ = factors.shape
@@ -100,6 +107,7 @@ def contraction_functions(call: ContractionCall) -> tuple[ca.Function, ca.Functi
     rows = call.rows
     beta = ca.reshape(ca.mtimes(Bs, eta), n, R)          # column r: B_r eta
     s = ca.mtimes(beta.T, eta)
+    K, L = upper_triangle(n)
 
     def by_rows(vectors):
         """3 x n matrix of rows a (``vectors[a]``: n-vectors), structural zeros elsewhere."""
@@ -119,7 +127,12 @@ def contraction_functions(call: ContractionCall) -> tuple[ca.Function, ca.Functi
     G1eta, G2eta = ca.mtimes(G1, eta), ca.mtimes(G2, eta)
     pos.update({"G1eta": G1eta, "G2eta": G2eta, "W0": -ca.dot(eta, G1eta) / 2, "W1": -ca.dot(eta, G2eta) / 2})
     x = ca.mtimes(beta.T, etad)
-    d = ca.mtimes(ca.reshape(ca.mtimes(Bs, etad), n, R).T, etad)     # d_r = etad^T B_r etad
+    # d_r = etad^T B_r etad = sum_{k<=l} c_kl B_r[k,l] etad_k etad_l (c = 1 on, 2 off the diagonal):
+    # R n(n+1)/2 products instead of the R n^2 of B_r etad
+    # (F = beta beta^T stays a dense product: as a gather of the triangle it ran 1.5x slower)
+    weight = np.where(np.asarray(K) == np.asarray(L), 1.0, 2.0)
+    Bu = ca.DM(num.B[:, K, L] * weight[None, :])         # R x n(n+1)/2
+    d = ca.mtimes(Bu, etad[K] * etad[L])
     vel = {"C_de": by_rows({a: ca.mtimes(Hs[a], x) for a in rows}),
            "C_dd": by_rows({a: ca.mtimes(Hs[a], d) for a in rows}),
            "D_de": by_rows({a: ca.mtimes(beta, ca.mtimes(Hs[a].T, etad)) for a in rows}),

@@ -40,9 +40,17 @@ def cache_directory() -> Path:
 
 
 def _oracle(dae: Dae, name: str) -> casadi.Function:
+    """The DAE with the integrator's inputs and outputs; ``p`` is declared not differentiable.
+
+    IDAS needs the Jacobian in ``x`` and ``z`` only; the blocks with respect to
+    ``p`` were about half of the generated Jacobian's code and of gcc's time
+    (double pendulum, 12 modes: 20k of 37k operations without stiffening).
+    Sensitivities with respect to ``p`` are therefore not available from the
+    compiled library (symflex computes none).
+    """
     empty = casadi.SX(0, 1)
     return casadi.Function(name, [dae.t, dae.x, dae.z, dae.p, empty], [dae.ode, dae.alg, empty, empty],
-                           casadi.dyn_in(), casadi.dyn_out())
+                           casadi.dyn_in(), casadi.dyn_out(), {"is_diff_in": [True, True, True, False, True]})
 
 
 def compiled_dae_function(dae: Dae, name: str = "symflex_dae", cache: Path | None = None,
