@@ -209,7 +209,9 @@ def curvature_factors(slopes: np.ndarray, curvatures: np.ndarray, weights: np.nd
     K = 0.5 * (np.einsum("ikq,ilq->iqkl", curvatures, slopes) + np.einsum("ilq,ikq->iqkl", curvatures, slopes))
     K = K.reshape(2, m, n * n)
     W = np.array([[EIz, 0.5 * (EIz + EIy)], [0.5 * (EIz + EIy), EIy]])
-    A = np.einsum("ij,q,iqa,jqb->ab", W, np.asarray(weights, dtype=float), K, K)
+    Kw = K * np.asarray(weights, dtype=float)[None, :, None]
+    # sum_ij W_ij K_i^T diag(w) K_j as matrix products (a 4-operand einsum loops over all of it: seconds)
+    A = sum(W[i, j] * (Kw[i].T @ K[j]) for i in range(2) for j in range(2) if W[i, j] != 0.0)
     A = 0.5 * (A + A.T)
     lam, V = np.linalg.eigh(A)
     total = float(np.abs(lam).sum())
