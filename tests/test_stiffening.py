@@ -386,6 +386,9 @@ def test_called_and_expanded_contractions_give_the_same_equations(n):
 
 def test_called_contractions_keep_the_mass_matrix_free_of_the_speeds():
     """The position function's outputs (M, V) do not depend on yd through the call; h does."""
+    from symflex.eom.stiffening import CONTRACTION_OUTPUTS, MOMENT_OUTPUTS
+    from symflex.numeric.contractions import POSITION_OUTPUTS, VELOCITY_OUTPUTS
+    assert sorted(POSITION_OUTPUTS + VELOCITY_OUTPUTS) == sorted(CONTRACTION_OUTPUTS + MOMENT_OUTPUTS)
     cm = casadi_model(derive(_dp_stiffened(4)))
     assert not casadi.depends_on(cm.M, cm.yd)
     assert not casadi.depends_on(casadi.substitute(cm.energy, cm.yd, 0 * cm.yd), cm.yd)

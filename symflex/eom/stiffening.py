@@ -113,11 +113,12 @@ The exact form adds the quartic curvature energy of the inextensible beam,
 
 **How the contractions are evaluated** (:class:`Contractions`). ``CALLED``
 (default): the sympy equations hold one placeholder symbol per entry of the
-contractions above (:class:`ContractionCall`), and the numeric layer
-(:mod:`symflex.numeric.contractions`) evaluates them by one CasADi function
-per body of small dense matrix products, which the generated code calls: its
-size does not grow with the mode count, and the derivatives of the call are
-calls of that function's derivatives. ``EXPANDED``: the contractions as
+contractions above and of :math:`G_1\eta, G_2\eta` (:class:`ContractionCall`),
+and the numeric layer (:mod:`symflex.numeric.contractions`) evaluates them by
+two CasADi functions per body of small dense matrix products (the factors
+their constants), which the generated code calls: their size does not grow
+with the mode count, and the derivatives of the calls are calls of their
+derivatives. ``EXPANDED``: the contractions as
 scalar sympy expressions (the reference; :math:`O(R n^2)` terms).
 """
 
@@ -145,11 +146,10 @@ class Contractions(enum.Enum):
     EXPANDED = "expanded"
 
 
-#: Names and shapes (as functions of n) of the contraction values of one body, in this order.
-CONTRACTION_OUTPUTS = (("C_ee", "3n"), ("C_de", "3n"), ("C_dd", "3n"), ("D_ee", "3n"), ("D_de", "3n"),
-                       ("Px", "nn"), ("F", "nn"), ("Feta", "n1"), ("Eeta", "n1"), ("W2", "11"), ("wdw", "11"),
-                       ("V4", "11"), ("dV4", "n1"), ("G1eta", "n1"), ("G2eta", "n1"), ("W0", "11"),
-                       ("W1", "11"), ("W0d", "11"), ("W1d", "11"), ("G1dd", "11"))
+#: The contraction values of the factors that :func:`stiffening_terms` reads (``values``).
+CONTRACTION_OUTPUTS = ("C_ee", "C_de", "C_dd", "D_ee", "D_de", "Px", "F", "Feta", "Eeta", "W2", "wdw", "V4", "dV4")
+#: Values of G1, G2 that ``values`` may hold too (a :class:`ContractionCall` does); else they are built here.
+MOMENT_OUTPUTS = ("G1eta", "G2eta", "W0", "W1", "W0d", "W1d", "G1dd")
 
 
 # ------------------------------------------------------------------ symbols
@@ -327,9 +327,10 @@ def stiffening_terms(sym: StiffeningSymbols, eta: Matrix, etad: Matrix, a_bar: M
     omega, g_bar : Matrix (3 x 1)
         Angular velocity and gravity, body components.
     values : dict, optional
-        The exact form's contraction values (:data:`CONTRACTION_OUTPUTS`):
-        placeholders of a :class:`ContractionCall` or, by default, the sympy
-        expressions of :func:`expanded_values`.
+        The exact form's contraction values (:data:`CONTRACTION_OUTPUTS`,
+        optionally :data:`MOMENT_OUTPUTS`): placeholders of a
+        :class:`ContractionCall` or, by default, the sympy expressions of
+        :func:`expanded_values`.
     """
     n = eta.shape[0]
     e = _E
