@@ -45,7 +45,8 @@ from symflex.eom.latex import document
 from symflex.eom.frames import (ConstantRotation, FrameState, Rotate, Translate, inverse_steps,
                                 rotation_conditions, skew)
 from symflex.eom.parameters import ParameterTable
-from symflex.eom.stiffening import StiffeningSymbols, stiffening_terms
+from symflex.eom.stiffening import (ContractionCall, Contractions, StiffeningSymbols, contraction_call,
+                                   stiffening_terms)
 from symflex.flex.invariants import BodyData
 from symflex.model import Ground, Joint, Motion, System
 from symflex.model.system import expression
@@ -82,11 +83,16 @@ class DeriveOptions:
     assembly : Assembly
         Composite-body (default) or per-body projection assembly of ``M`` and
         the inertia, gravity and stiffening parts of ``h`` (same values).
+    contractions : Contractions
+        How the exact stiffening form's contractions enter: placeholders of a
+        numeric function call (``CALLED``, default; needs the Gram factors) or
+        expanded sympy expressions (``EXPANDED``, the reference).
     """
 
     inertia: InertiaOrder = InertiaOrder.EXACT
     bake: bool = False
     assembly: Assembly = Assembly.COMPOSITE
+    contractions: Contractions = Contractions.CALLED
 
 
 @dataclass(frozen=True)
@@ -111,6 +117,10 @@ class EquationsOfMotion:
         :math:`\omega = J_\omega\dot y`.
     stiffening : dict
         Per stiffened beam: its :class:`~symflex.eom.stiffening.StiffeningSymbols`.
+    calls : tuple of ContractionCall
+        Placeholder symbols in ``M``, ``h`` and ``potential`` that the numeric
+        layer evaluates by a function call (``Contractions.CALLED``); empty
+        when the expressions are self-contained.
     """
 
     system: System
@@ -134,6 +144,7 @@ class EquationsOfMotion:
     options: DeriveOptions = field(default_factory=DeriveOptions)
     jacobians: dict = field(default_factory=dict)
     stiffening: dict = field(default_factory=dict)
+    calls: tuple = ()
 
     @property
     def energy(self) -> sympy.Expr:
@@ -260,7 +271,8 @@ class _Deriver:
                 raise ModelError(f"flexible body {name!r} asks for stiffening but its invariants have no "
                                  "foreshortening data", source=system.source, item=f"bodies.{name}.modes",
                                  fix="compute them with symflex.pipeline.beam_body_data (stiffening on)")
-            self.stiff[name] = StiffeningSymbols.build(_sym(name), data, self.table)
+            self.stiff[name] = StiffeningSymbols.build(
+                _sym(name), data, self.table, numeric_factors=options.contractions is Contractions.CALLED)
 
     # ------------------------------------------------------------- kinematics
     def _eta_matrix(self, body: str, rows: Matrix) -> Matrix:
@@ -356,6 +368,7 @@ class _Deriver:
         potential = sympy.Integer(0)
         frames = {}
         blocks: list[BodyBlock] = []
+        calls: list[ContractionCall] = []
         ground = self.system.ground.name
         tree_parent = {tj.child: tj.parent for tj in self.topology.tree}
         for name, sym in self.symbols.items():
@@ -373,8 +386,12 @@ class _Deriver:
             body_M, body_f = terms.M, f_grav - terms.f
             potential -= (self.gravity.T * (sym.mass * st.r + A * Fz))[0]
             if name in self.stiff:
+                values = None
+                if self.stiff[name].numbers is not None:
+                    calls.append(contraction_call(self.stiff[name], _sym(name), eta, etad))
+                    values = calls[-1].values
                 fs = stiffening_terms(self.stiff[name], eta, etad, A.T * st.a_b, A.T * st.alpha_b,
-                                      omega_bar, g_bar)
+                                      omega_bar, g_bar, values)
                 body_M = body_M + fs.M
                 body_f = body_f + fs.f_gravity - fs.f
                 potential += fs.potential
@@ -402,7 +419,7 @@ class _Deriver:
             n_q=self.n_q, M=M, h=h, g=g, kinetic=kinetic, potential=potential, frames=frames,
             bodies=self.symbols, eta_slices=dict(self.eta_slices), constraint_names=g_names,
             options=self.options, jacobians={name: (states[name].Jv, states[name].Jw) for name in frames},
-            stiffening=dict(self.stiff))
+            stiffening=dict(self.stiff), calls=tuple(calls))
 
     def _assemble(self, states, blocks: list[BodyBlock]) -> tuple[Matrix, Matrix]:
         r"""``M`` and the projected body forces :math:`\sum_b L_b^T f_b` by the chosen :class:`Assembly`."""

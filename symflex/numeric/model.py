@@ -28,6 +28,7 @@ import sympy
 
 from symflex.errors import ModelError
 from symflex.eom.derive import EquationsOfMotion
+from symflex.numeric.contractions import define_calls
 from symflex.numeric.sympy_to_casadi import SympyToCasadi, make_function
 
 
@@ -244,7 +245,7 @@ def material_points(eom: EquationsOfMotion, samples: Mapping[str, tuple]) -> dic
 
 def casadi_model(eom: EquationsOfMotion, name: str | None = None,
                  samples: Mapping[str, tuple[np.ndarray, np.ndarray]] | None = None,
-                 points: Sequence[str] = ()) -> CasadiModel:
+                 points: Sequence[str] = (), inline_calls: bool = False) -> CasadiModel:
     r"""Convert the equations to a :class:`~symflex.numeric.model.CasadiModel`.
 
     Parameters
@@ -261,8 +262,13 @@ def casadi_model(eom: EquationsOfMotion, name: str | None = None,
         outputs ``"<body>.<point>.position"`` and ``"<body>.<point>.velocity"``,
         :math:`v_P = \partial r_P/\partial y\,\dot y + \partial r_P/\partial t`
         (world components).
+    inline_calls : bool
+        Expand the stiffening contractions of ``eom.calls`` into the scalar
+        graph instead of calling their function
+        (:func:`symflex.numeric.contractions.define_calls`; for comparison).
     """
     conv = SympyToCasadi({"y": list(eom.y), "yd": list(eom.yd), "t": [eom.t], "p": list(eom.p)})
+    define_calls(conv, eom.calls, inline=inline_calls)
     outputs = {}
     for key in points:
         body, point = eom.system.point_of(key, item="--points")
