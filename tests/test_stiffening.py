@@ -470,3 +470,24 @@ def test_dopri5_runs_the_called_contractions():
     idas = simulate(cm, 0.5, **kw)
     assert np.abs(explicit.y - idas.y).max() < 1e-7
     assert explicit.energy_drift_rel < 1e-8
+
+
+def test_exported_frames_of_a_called_model_are_self_contained():
+    """eom.frames (points, outputs, studies) hold no placeholders of the calls: symbols of y, p only,
+    and link2's origin equals link1's end B moved by Phi eta and the foreshortening -eta^T G(L) eta / 2."""
+    eom = derive(_dp_stiffened(4))
+    assert eom.calls
+    A1, r1 = eom.frames["link1"]
+    A2, r2 = eom.frames["link2"]
+    allowed = set(eom.y) | set(eom.p)
+    assert sympy.Matrix.hstack(A2, r2).free_symbols <= allowed
+    inv = flexible_invariants(_dp_stiffened(4))["link1"]
+    rng = np.random.default_rng(8)
+    y = 0.2 * rng.normal(size=eom.ny)
+    subs = dict(zip(eom.y, y)) | dict(zip(eom.p, eom.p_values))
+    eta = y[eom.eta_slices["link1"]]
+    node = inv.nodes["B"]
+    d = np.asarray(node.c, float).ravel() + np.asarray(node.Phi, float) @ eta
+    d[0] += -0.5 * eta @ inv.stiffening.nodes["B"] @ eta
+    ref = np.asarray(r1.xreplace(subs), float).ravel() + np.asarray(A1.xreplace(subs), float) @ d
+    assert np.allclose(np.asarray(r2.xreplace(subs), float).ravel(), ref, rtol=0, atol=1e-12)

@@ -255,6 +255,10 @@ class _Deriver:
                                  fix="compute them with symflex.pipeline.beam_body_data (stiffening on)")
             self.stiff[name] = StiffeningSymbols.build(
                 _sym(name), data, self.table, numeric_factors=options.contractions is Contractions.CALLED)
+        # placeholders of the called contractions (they also carry the joint nodes' foreshortening)
+        self.calls: dict[str, ContractionCall] = {
+            name: contraction_call(sym, _sym(name), self._eta(name), self.yd[self.eta_slices[name], :])
+            for name, sym in self.stiff.items() if sym.numbers is not None}
 
     # ------------------------------------------------------------- kinematics
     def _eta_matrix(self, body: str, rows: Matrix) -> Matrix:
@@ -265,13 +269,13 @@ class _Deriver:
             out[:, sl] = rows
         return out
 
-    def node_steps(self, body: str, point: str, joint_frame: np.ndarray) -> list:
+    def node_steps(self, body: str, point: str, joint_frame: np.ndarray, plain: bool = False) -> list:
         """Steps from a body's floating frame to the joint frame at one of its points."""
         if isinstance(self.system.body(body), Ground):
             c = Matrix(self.system.body(body).point(point))
             return [Translate(c, sympy.zeros(3, self.ny)), ConstantRotation(Matrix(joint_frame))]
         c, Phi, Psi = self.symbols[body].nodes[point]
-        steps = [Translate(c, self._eta_matrix(body, Phi), self._node_quadratic(body, point))]
+        steps = [self._node_translate(body, point, c, Phi, plain)]
         if Psi.shape[1]:
             for axis in (2, 1, 0):  # small rotation as a z-y-x sequence: first order I + (Psi eta)~
                 steps.append(Rotate(axis, self._eta_matrix(body, Psi[axis, :]).T))
@@ -286,6 +290,21 @@ class _Deriver:
         sl = self.eta_slices[body]
         H[sl, sl] = -self.stiff[body].nodes[point]
         return H
+
+    def _node_translate(self, body: str, point: str, c: Matrix, Phi: Matrix, plain: bool = False) -> Translate:
+        """The node step of a body point: ``c + Phi eta`` and, stiffened, the foreshortening (module doc).
+
+        With a called contraction the foreshortening's values are its placeholders,
+        unless ``plain`` (the exported frames, self-contained sympy).
+        """
+        H = self._node_quadratic(body, point)
+        values = self.calls[body].node_values(point) if body in self.calls and not plain else None
+        if values is None:
+            return Translate(c, self._eta_matrix(body, Phi), H)
+        Gp_eta, Gp_ee, Gp_dd = values
+        Hy = sympy.zeros(self.ny, 1)
+        Hy[self.eta_slices[body], :] = -Gp_eta
+        return Translate(c, self._eta_matrix(body, Phi), H, (Hy, -Gp_ee, -Gp_dd))
 
     def motion_steps(self, joint: Joint) -> list:
         """Joint motion: translations along the joint axes, then rotations in kind order."""
@@ -304,15 +323,18 @@ class _Deriver:
                 rotations.append(Rotate(coord.axis, k))
         return translations + rotations
 
-    def frames(self) -> dict[str, FrameState]:
-        """Frame states of all bodies; the steps from each tree parent are kept in ``self.edge_steps``."""
+    def frames(self, plain: bool = False) -> dict[str, FrameState]:
+        """Frame states of all bodies; the steps from each tree parent are kept in ``self.edge_steps``.
+
+        ``plain``: the nodes' foreshortening as sympy expressions, not as placeholders of the calls.
+        """
         states = {self.system.ground.name: FrameState.ground(self.ny)}
         self.edge_steps: dict[str, list] = {}
         for tj in self.topology.tree:
             joint = self.system.joint(tj.joint)
             motion = self.motion_steps(joint)
-            parent_side = self.node_steps(joint.parent, joint.parent_point, joint.frame(on_child=False))
-            child_side = self.node_steps(joint.child, joint.child_point, joint.frame(on_child=True))
+            parent_side = self.node_steps(joint.parent, joint.parent_point, joint.frame(on_child=False), plain)
+            child_side = self.node_steps(joint.child, joint.child_point, joint.frame(on_child=True), plain)
             if tj.reversed:
                 steps = child_side + inverse_steps(motion) + inverse_steps(parent_side)
             else:
@@ -343,6 +365,9 @@ class _Deriver:
 
     # -------------------------------------------------------------- dynamics
     def run(self) -> EquationsOfMotion:
+        # the frames handed out (EquationsOfMotion.frames: points, outputs, studies) are plain sympy;
+        # the dynamics use the called contractions' placeholders for the nodes' foreshortening
+        exported = self.frames(plain=True) if self.calls else None
         states = self.frames()
         ny = self.ny
         M = sympy.zeros(ny, ny)
@@ -350,7 +375,6 @@ class _Deriver:
         potential = sympy.Integer(0)
         frames = {}
         blocks: list[BodyBlock] = []
-        calls: list[ContractionCall] = []
         ground = self.system.ground.name
         tree_parent = {tj.child: tj.parent for tj in self.topology.tree}
         for name, sym in self.symbols.items():
@@ -368,10 +392,7 @@ class _Deriver:
             body_M, body_f = terms.M, f_grav - terms.f
             potential -= (self.gravity.T * (sym.mass * st.r + A * Fz))[0]
             if name in self.stiff:
-                values = None
-                if self.stiff[name].numbers is not None:
-                    calls.append(contraction_call(self.stiff[name], _sym(name), eta, etad))
-                    values = calls[-1].values
+                values = self.calls[name].values if name in self.calls else None
                 fs = stiffening_terms(self.stiff[name], eta, etad, A.T * st.a_b, A.T * st.alpha_b,
                                       omega_bar, g_bar, values)
                 body_M = body_M + fs.M
@@ -379,7 +400,7 @@ class _Deriver:
                 potential += fs.potential
             if sym.n:
                 potential += (eta.T * sym.Ke * eta)[0] / 2
-            frames[name] = (A, st.r)
+            frames[name] = (A, st.r) if exported is None else (exported[name].A, exported[name].r)
             sl = self.eta_slices.get(name, slice(0, 0))
             parent = tree_parent[name]
             blocks.append(BodyBlock(name=name, parent=None if parent == ground else parent, A=A, r=st.r, Jv=st.Jv, Jw=st.Jw,
@@ -400,7 +421,7 @@ class _Deriver:
             p=tuple(self.table.symbols), p_values=self.table.vector, coordinate_names=self.names,
             n_q=self.n_q, M=M, h=h, g=g, kinetic=kinetic, potential=potential, frames=frames,
             bodies=self.symbols, eta_slices=dict(self.eta_slices), constraint_names=g_names,
-            options=self.options, calls=tuple(calls))
+            options=self.options, calls=tuple(self.calls.values()))
 
     def _assemble(self, states, blocks: list[BodyBlock]) -> tuple[Matrix, Matrix]:
         r"""``M`` and the projected body forces :math:`\sum_b L_b^T f_b` by the chosen :class:`Assembly`."""

@@ -77,14 +77,20 @@ class Translate:
 
     The quadratic axial part (``H``, optional) is the foreshortening of a beam
     node (:mod:`symflex.eom.stiffening`); without it the step is affine.
+    ``quadratic``, optional, holds its values ``(H y, y^T H y, yd^T H yd)``
+    when they are computed elsewhere (placeholders of a
+    :class:`~symflex.eom.stiffening.ContractionCall`); ``H`` then still tells
+    which coordinates the step touches.
     """
 
     c: Matrix  # (3, 1)
     D: Matrix  # (3, ny)
     H: Matrix | None = None  # (ny, ny), symmetric
+    quadratic: tuple | None = None  # (Hy (ny, 1), y^T H y, yd^T H yd)
 
     def inverse(self) -> "Translate":
-        return Translate(-self.c, -self.D, None if self.H is None else -self.H)
+        quadratic = None if self.quadratic is None else tuple(-v for v in self.quadratic)
+        return Translate(-self.c, -self.D, None if self.H is None else -self.H, quadratic)
 
 
 @dataclass(frozen=True)
@@ -146,10 +152,14 @@ class FrameState:
         quad_bias = None
         if step.H is not None:
             # d_x += y^T H y / 2: Jacobian row (H y)^T, and d'' gains yd^T H yd along x
-            Hy = step.H * y
-            d = d + Matrix([(y.T * Hy)[0] / 2, 0, 0])
+            if step.quadratic is not None:
+                Hy, yHy, ydHyd = step.quadratic
+            else:
+                Hy = step.H * y
+                yHy, ydHyd = (y.T * Hy)[0], (yd.T * step.H * yd)[0]
+            d = d + Matrix([yHy / 2, 0, 0])
             D = D + Matrix.vstack(Hy.T, sympy.zeros(2, D.shape[1]))
-            quad_bias = self.A[:, 0] * (yd.T * step.H * yd)[0]
+            quad_bias = self.A[:, 0] * ydHyd
         rho = self.A * d
         if all(v == 0 for v in rho):
             return self

@@ -175,7 +175,7 @@ class StiffeningSymbols:
     C: tuple = ()          # curvature factors C_rho (n x n), exact form only
     sign: tuple = ()       # their signs sigma_rho (numbers)
     numbers: "FactorNumbers | None" = None   # the factors as numbers (Contractions.CALLED)
-    packed: tuple = ()     # the parameters of G1, G2 in registration order (consecutive in p)
+    packed: tuple = ()     # the parameters of G1, G2, nodes' G in registration order (consecutive in p)
 
     @property
     def factored(self) -> bool:
@@ -191,15 +191,15 @@ class StiffeningSymbols:
         constants of the generated contraction functions: they are derived
         data of the mode shapes, and as parameters every one of them would be
         a column of the Jacobians with respect to ``p`` the generated DAE
-        code carries (n = 12: 2.5k parameters). ``G1``, ``G2`` stay
-        parameters (``packed``, the functions' input ``q``).
+        code carries (n = 12: 2.5k parameters). ``G1``, ``G2`` and the nodes'
+        ``G`` stay parameters (``packed``, the functions' input ``q``).
         """
         n = np.asarray(data.G1).shape[0]
         first = len(table.symbols)
         G1 = table.symmetric(f"{name}_G1", data.G1, n)
         G2 = table.symmetric(f"{name}_G2", data.G2, n)
-        packed = tuple(table.symbols[first:])      # G1, G2: consecutive in p
         nodes = {p: table.symmetric(f"{name}_{p}_G", G, n) for p, G in sorted(data.nodes.items())}
+        packed = tuple(table.symbols[first:])      # G1, G2, the nodes' G: consecutive in p
         form = data.form
         if numeric_factors and form is StiffeningForm.EXACT and data.factors is not None and data.factors.rank:
             return cls(G1, G2, nodes, {}, {}, form, numbers=FactorNumbers.of(data, table.zero_tol), packed=packed)
@@ -409,8 +409,12 @@ class ContractionCall:
     numbers : FactorNumbers
     G1, G2 : Matrix (n x n)
         Entries symbols of ``packed``, numbers when baked, or 0.
+    nodes : tuple of str
+        The body's points with :math:`G(x_p) \ne 0`; ``node_G`` their
+        :math:`G(x_p)` (n x n Matrix, entries as ``G1``).
     packed : tuple of Symbol
-        The parameters of ``G1``, ``G2``, consecutive in ``p`` (the functions' input ``q``).
+        The parameters of ``G1``, ``G2`` and ``node_G``, consecutive in ``p``
+        (the functions' input ``q``).
     values : dict
         Output name -> Matrix of placeholders (0 where structurally zero).
     """
@@ -421,8 +425,18 @@ class ContractionCall:
     numbers: FactorNumbers
     G1: Matrix
     G2: Matrix
+    nodes: tuple
+    node_G: tuple
     packed: tuple
     values: dict = field(repr=False)
+
+    def node_values(self, point: str) -> tuple | None:
+        r"""Placeholders :math:`(G(x_p)\eta,\ \eta^TG(x_p)\eta,\ \dot\eta^TG(x_p)\dot\eta)` of a joint node
+        (``None`` where :math:`G(x_p) = 0`)."""
+        if point not in self.nodes:
+            return None
+        i = self.nodes.index(point)
+        return self.values[f"N{i}_eta"], self.values[f"N{i}_ee"][0], self.values[f"N{i}_dd"][0]
 
     @property
     def rows(self) -> list[int]:
@@ -466,7 +480,14 @@ def contraction_call(sym: StiffeningSymbols, name: str, eta: Matrix, etad: Matri
         values[key] = Matrix(n, 1, lambda k, _: ph(key, k))
     for key in ("W0", "W1", "W0d", "W1d", "G1dd"):
         values[key] = Matrix([ph(key, 0)])
-    return ContractionCall(name, eta, etad, num, sym.G1, sym.G2, sym.packed, values)
+    # nodes whose G(x_p) is not zero (the anchor's is: its foreshortening vanishes, and sympy drops it)
+    nodes = tuple(p for p in sorted(sym.nodes) if any(v != 0 for v in sym.nodes[p]))
+    for i, _ in enumerate(nodes):
+        values[f"N{i}_eta"] = Matrix(n, 1, lambda k, _: ph(f"N{i}_eta", k))
+        values[f"N{i}_ee"] = Matrix([ph(f"N{i}_ee", 0)])
+        values[f"N{i}_dd"] = Matrix([ph(f"N{i}_dd", 0)])
+    return ContractionCall(name, eta, etad, num, sym.G1, sym.G2, nodes, tuple(sym.nodes[p] for p in nodes),
+                           sym.packed, values)
 
 
 def _contract3(sym: StiffeningSymbols, n: int, a: Matrix) -> list:

@@ -47,7 +47,7 @@ import sympy as sp
 from symflex.eom.stiffening import ContractionCall
 from symflex.errors import ModelError
 
-__all__ = ["POSITION_OUTPUTS", "VELOCITY_OUTPUTS", "contraction_functions", "define_calls"]
+__all__ = ["POSITION_OUTPUTS", "VELOCITY_OUTPUTS", "contraction_functions", "define_calls", "output_names"]
 
 #: Outputs that depend on the coordinates only (the mass matrix and the potential use only these).
 POSITION_OUTPUTS = ("C_ee", "D_ee", "Px", "F", "Feta", "W2", "V4", "dV4", "G1eta", "G2eta", "W0", "W1")
@@ -91,6 +91,13 @@ def _stacked(factors: np.ndarray) -> ca.DM:
     r""":math:`[B_1; \dots; B_R]` ((R n) x n) of factors (R, n, n)."""
     R, n, _ = factors.shape
     return ca.DM(np.ascontiguousarray(factors).reshape(R * n, n))
+
+
+def output_names(call: ContractionCall) -> tuple[list[str], list[str]]:
+    """Outputs of the position and the speed function: the fixed ones and those of every joint node."""
+    nodes = range(len(call.nodes))
+    return ([*POSITION_OUTPUTS, *(f"N{i}_{k}" for i in nodes for k in ("eta", "ee"))],
+            [*VELOCITY_OUTPUTS, *(f"N{i}_dd" for i in nodes)])
 
 
 def contraction_functions(call: ContractionCall) -> tuple[ca.Function, ca.Function]:
@@ -138,10 +145,15 @@ def contraction_functions(call: ContractionCall) -> tuple[ca.Function, ca.Functi
            "D_de": by_rows({a: ca.mtimes(beta, ca.mtimes(Hs[a].T, etad)) for a in rows}),
            "Eeta": ca.mtimes(beta, d), "wdw": ca.dot(x, s) / 2, "W0d": -ca.dot(etad, G1eta),
            "W1d": -ca.dot(etad, G2eta), "G1dd": ca.dot(etad, ca.mtimes(G1, etad))}
-    f_pos = ca.Function(f"{call.name}_fs_pos", [eta, q], [pos[k] for k in POSITION_OUTPUTS], ["eta", "q"],
-                        list(POSITION_OUTPUTS))
-    f_vel = ca.Function(f"{call.name}_fs_vel", [eta, etad, q], [vel[k] for k in VELOCITY_OUTPUTS],
-                        ["eta", "etad", "q"], list(VELOCITY_OUTPUTS))
+    for i, G in enumerate(call.node_G):           # joint nodes: G(x_p) eta, eta^T G eta, etad^T G etad
+        Gp = _unpack([G[k, l] for l in range(n) for k in range(n)], index, q, (n, n))
+        pos[f"N{i}_eta"] = ca.mtimes(Gp, eta)
+        pos[f"N{i}_ee"] = ca.dot(eta, pos[f"N{i}_eta"])
+        vel[f"N{i}_dd"] = ca.dot(etad, ca.mtimes(Gp, etad))
+    pos_names, vel_names = output_names(call)
+    f_pos = ca.Function(f"{call.name}_fs_pos", [eta, q], [pos[k] for k in pos_names], ["eta", "q"], pos_names)
+    f_vel = ca.Function(f"{call.name}_fs_vel", [eta, etad, q], [vel[k] for k in vel_names],
+                        ["eta", "etad", "q"], vel_names)
     return f_pos, f_vel
 
 
@@ -161,6 +173,7 @@ def define_calls(conv, calls, inline: bool = False) -> None:
         eta, etad = conv.convert(call.eta), conv.convert(call.etad)
         # a consecutive slice of p: the generated C passes a pointer into p, it copies nothing
         q = conv.convert(sp.Matrix(list(call.packed))) if call.packed else ca.SX(0, 1)
-        results = dict(zip(POSITION_OUTPUTS, f_pos.call([eta, q], inline, not inline)))
-        results.update(zip(VELOCITY_OUTPUTS, f_vel.call([eta, etad, q], inline, not inline)))
+        pos_names, vel_names = output_names(call)
+        results = dict(zip(pos_names, f_pos.call([eta, q], inline, not inline)))
+        results.update(zip(vel_names, f_vel.call([eta, etad, q], inline, not inline)))
         conv.define({sym: results[key][i, j] for sym, (key, i, j) in call.placeholders.items()})
