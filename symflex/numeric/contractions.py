@@ -123,7 +123,8 @@ def contraction_functions(call: ContractionCall) -> tuple[ca.Function, ca.Functi
     pos = {"C_ee": by_rows({a: ca.mtimes(Hs[a], s) for a in rows}),
            "D_ee": by_rows({a: ca.mtimes(beta, ca.mtimes(Hs[a].T, eta)) for a in rows}),
            "Px": ca.mtimes(Hs[0], beta.T) if 0 in rows else ca.MX(n, n),
-           "F": ca.mtimes(beta, beta.T), "Feta": ca.mtimes(beta, s), "W2": ca.dot(s, s) / 4}
+           # F symmetric: its upper triangle (the placeholders name k <= l) is all the call returns
+           "F": ca.triu(ca.mtimes(beta, beta.T)), "Feta": ca.mtimes(beta, s), "W2": ca.dot(s, s) / 4}
     if Rc:
         gamma = ca.reshape(ca.mtimes(_stacked(num.C), eta), n, Rc)    # column r: C_r eta
         t = ca.mtimes(gamma.T, eta)
