@@ -362,8 +362,15 @@ def test_factored_and_full_invariants_give_the_same_equations(n):
 
 
 # ----------------------------------------------------------------- contractions called from the generated code
+@pytest.fixture
+def always_called(monkeypatch):
+    """Calls even for the small products that casadi_model inlines by default (INLINE_UP_TO)."""
+    import symflex.numeric.contractions as contractions
+    monkeypatch.setattr(contractions, "INLINE_UP_TO", 0)
+
+
 @pytest.mark.parametrize("n", [3, 5])
-def test_called_and_expanded_contractions_give_the_same_equations(n):
+def test_called_and_expanded_contractions_give_the_same_equations(n, always_called):
     """M, h and T + V with the contractions as a function call equal the expanded sympy ones (1e-12 relative)."""
     from symflex.eom import Contractions, DeriveOptions
     system = _dp_stiffened(n)
@@ -384,12 +391,13 @@ def test_called_and_expanded_contractions_give_the_same_equations(n):
             assert np.abs(a - b).max() <= 1e-12 * np.abs(b).max()
 
 
-def test_called_contractions_keep_the_mass_matrix_free_of_the_speeds():
+def test_called_contractions_keep_the_mass_matrix_free_of_the_speeds(always_called):
     """The position function's outputs (M, V) do not depend on yd through the call; h does."""
     from symflex.eom.stiffening import CONTRACTION_OUTPUTS, MOMENT_OUTPUTS
     from symflex.numeric.contractions import POSITION_OUTPUTS, VELOCITY_OUTPUTS
     assert sorted(POSITION_OUTPUTS + VELOCITY_OUTPUTS) == sorted(CONTRACTION_OUTPUTS + MOMENT_OUTPUTS)
     cm = casadi_model(derive(_dp_stiffened(4)))
+    assert "fs_pos" in str(cm.M) and "fs_vel" in str(cm.h)      # called, not inlined
     assert not casadi.depends_on(cm.M, cm.yd)
     assert not casadi.depends_on(casadi.substitute(cm.energy, cm.yd, 0 * cm.yd), cm.yd)
     assert casadi.depends_on(cm.h, cm.yd)
@@ -461,10 +469,11 @@ def test_curvature_energy_is_conserved_in_a_free_swing():
     assert tr.energy_drift_rel < 1e-7
 
 
-def test_dopri5_runs_the_called_contractions():
+def test_dopri5_runs_the_called_contractions(always_called):
     """The compiled Dormand-Prince loop on a stiffened model (its functions call the contraction functions,
     which need argument arrays past their inputs): same motion as IDAS, energy conserved."""
     cm = casadi_model(derive(_dp_stiffened(3)))
+    assert "fs_vel" in str(cm.h)
     kw = dict(n_out=51, reltol=1e-10, abstol=1e-12)
     explicit = simulate(cm, 0.5, integrator="dopri5", **kw)
     idas = simulate(cm, 0.5, **kw)

@@ -49,6 +49,12 @@ from symflex.errors import ModelError
 
 __all__ = ["POSITION_OUTPUTS", "VELOCITY_OUTPUTS", "contraction_functions", "define_calls", "output_names"]
 
+#: Largest factor product (R n^2 multiply-adds) whose calls are inlined into the SX graph by default:
+#: there the scalar code is small anyway, and CasADi's virtual machine (IDAS without ``compiled``)
+#: pays a per-call overhead that dominates small products (spin-up beam, 2 modes, 20 s simulated:
+#: 31 s with the calls, 3.0 s inlined). n <= 6 pinned-free modes (R = 2n + 3) are inlined.
+INLINE_UP_TO = 600
+
 #: Outputs that depend on the coordinates only (the mass matrix and the potential use only these).
 POSITION_OUTPUTS = ("C_ee", "D_ee", "Px", "F", "Feta", "W2", "V4", "dV4", "G1eta", "G2eta", "W0", "W1")
 #: Outputs that depend on the speeds too.
@@ -167,14 +173,17 @@ def define_calls(conv, calls, inline: bool = False) -> None:
         With the groups ``y`` and ``yd`` that hold the calls' inputs.
     calls : sequence of ContractionCall
     inline : bool
-        Expand the functions into the SX graph (scalar code) instead of calling them.
+        Expand the functions into the SX graph (scalar code) instead of calling them; small
+        products (:data:`INLINE_UP_TO`) are always inlined.
     """
     for call in calls:
         f_pos, f_vel = contraction_functions(call)
+        n, R, Rc = call.eta.shape[0], call.numbers.B.shape[0], call.numbers.C.shape[0]
+        inline_this = inline or max(R, Rc) * n * n <= INLINE_UP_TO
         eta, etad = conv.convert(call.eta), conv.convert(call.etad)
         # a consecutive slice of p: the generated C passes a pointer into p, it copies nothing
         q = conv.convert(sp.Matrix(list(call.packed))) if call.packed else ca.SX(0, 1)
         pos_names, vel_names = output_names(call)
-        results = dict(zip(pos_names, f_pos.call([eta, q], inline, not inline)))
-        results.update(zip(vel_names, f_vel.call([eta, etad, q], inline, not inline)))
+        results = dict(zip(pos_names, f_pos.call([eta, q], inline_this, not inline_this)))
+        results.update(zip(vel_names, f_vel.call([eta, etad, q], inline_this, not inline_this)))
         conv.define({sym: results[key][i, j] for sym, (key, i, j) in call.placeholders.items()})
