@@ -362,8 +362,15 @@ def test_factored_and_full_invariants_give_the_same_equations(n):
 
 
 # ----------------------------------------------------------------- contractions called from the generated code
+@pytest.fixture
+def always_called(monkeypatch):
+    """Calls even for the small products that casadi_model inlines by default (INLINE_UP_TO)."""
+    import symflex.numeric.contractions as contractions
+    monkeypatch.setattr(contractions, "INLINE_UP_TO", 0)
+
+
 @pytest.mark.parametrize("n", [3, 5])
-def test_called_and_expanded_contractions_give_the_same_equations(n):
+def test_called_and_expanded_contractions_give_the_same_equations(n, always_called):
     """M, h and T + V with the contractions as a function call equal the expanded sympy ones (1e-12 relative)."""
     from symflex.eom import Contractions, DeriveOptions
     system = _dp_stiffened(n)
@@ -384,12 +391,13 @@ def test_called_and_expanded_contractions_give_the_same_equations(n):
             assert np.abs(a - b).max() <= 1e-12 * np.abs(b).max()
 
 
-def test_called_contractions_keep_the_mass_matrix_free_of_the_speeds():
+def test_called_contractions_keep_the_mass_matrix_free_of_the_speeds(always_called):
     """The position function's outputs (M, V) do not depend on yd through the call; h does."""
     from symflex.eom.stiffening import CONTRACTION_OUTPUTS, MOMENT_OUTPUTS
     from symflex.numeric.contractions import POSITION_OUTPUTS, VELOCITY_OUTPUTS
     assert sorted(POSITION_OUTPUTS + VELOCITY_OUTPUTS) == sorted(CONTRACTION_OUTPUTS + MOMENT_OUTPUTS)
     cm = casadi_model(derive(_dp_stiffened(4)))
+    assert "fs_pos" in str(cm.M) and "fs_vel" in str(cm.h)      # called, not inlined
     assert not casadi.depends_on(cm.M, cm.yd)
     assert not casadi.depends_on(casadi.substitute(cm.energy, cm.yd, 0 * cm.yd), cm.yd)
     assert casadi.depends_on(cm.h, cm.yd)
@@ -461,12 +469,34 @@ def test_curvature_energy_is_conserved_in_a_free_swing():
     assert tr.energy_drift_rel < 1e-7
 
 
-def test_dopri5_runs_the_called_contractions():
+def test_dopri5_runs_the_called_contractions(always_called):
     """The compiled Dormand-Prince loop on a stiffened model (its functions call the contraction functions,
     which need argument arrays past their inputs): same motion as IDAS, energy conserved."""
     cm = casadi_model(derive(_dp_stiffened(3)))
+    assert "fs_vel" in str(cm.h)
     kw = dict(n_out=51, reltol=1e-10, abstol=1e-12)
     explicit = simulate(cm, 0.5, integrator="dopri5", **kw)
     idas = simulate(cm, 0.5, **kw)
     assert np.abs(explicit.y - idas.y).max() < 1e-7
     assert explicit.energy_drift_rel < 1e-8
+
+
+def test_exported_frames_of_a_called_model_are_self_contained():
+    """eom.frames (points, outputs, studies) hold no placeholders of the calls: symbols of y, p only,
+    and link2's origin equals link1's end B moved by Phi eta and the foreshortening -eta^T G(L) eta / 2."""
+    eom = derive(_dp_stiffened(4))
+    assert eom.calls
+    A1, r1 = eom.frames["link1"]
+    A2, r2 = eom.frames["link2"]
+    allowed = set(eom.y) | set(eom.p)
+    assert sympy.Matrix.hstack(A2, r2).free_symbols <= allowed
+    inv = flexible_invariants(_dp_stiffened(4))["link1"]
+    rng = np.random.default_rng(8)
+    y = 0.2 * rng.normal(size=eom.ny)
+    subs = dict(zip(eom.y, y)) | dict(zip(eom.p, eom.p_values))
+    eta = y[eom.eta_slices["link1"]]
+    node = inv.nodes["B"]
+    d = np.asarray(node.c, float).ravel() + np.asarray(node.Phi, float) @ eta
+    d[0] += -0.5 * eta @ inv.stiffening.nodes["B"] @ eta
+    ref = np.asarray(r1.xreplace(subs), float).ravel() + np.asarray(A1.xreplace(subs), float) @ d
+    assert np.allclose(np.asarray(r2.xreplace(subs), float).ravel(), ref, rtol=0, atol=1e-12)

@@ -47,7 +47,13 @@ import sympy as sp
 from symflex.eom.stiffening import ContractionCall
 from symflex.errors import ModelError
 
-__all__ = ["POSITION_OUTPUTS", "VELOCITY_OUTPUTS", "contraction_functions", "define_calls"]
+__all__ = ["POSITION_OUTPUTS", "VELOCITY_OUTPUTS", "contraction_functions", "define_calls", "output_names"]
+
+#: Largest factor product (R n^2 multiply-adds) whose calls are inlined into the SX graph by default:
+#: there the scalar code is small anyway, and CasADi's virtual machine (IDAS without ``compiled``)
+#: pays a per-call overhead that dominates small products (spin-up beam, 2 modes, 20 s simulated:
+#: 31 s with the calls, 3.0 s inlined). n <= 6 pinned-free modes (R = 2n + 3) are inlined.
+INLINE_UP_TO = 600
 
 #: Outputs that depend on the coordinates only (the mass matrix and the potential use only these).
 POSITION_OUTPUTS = ("C_ee", "D_ee", "Px", "F", "Feta", "W2", "V4", "dV4", "G1eta", "G2eta", "W0", "W1")
@@ -93,6 +99,13 @@ def _stacked(factors: np.ndarray) -> ca.DM:
     return ca.DM(np.ascontiguousarray(factors).reshape(R * n, n))
 
 
+def output_names(call: ContractionCall) -> tuple[list[str], list[str]]:
+    """Outputs of the position and the speed function: the fixed ones and those of every joint node."""
+    nodes = range(len(call.nodes))
+    return ([*POSITION_OUTPUTS, *(f"N{i}_{k}" for i in nodes for k in ("eta", "ee"))],
+            [*VELOCITY_OUTPUTS, *(f"N{i}_dd" for i in nodes)])
+
+
 def contraction_functions(call: ContractionCall) -> tuple[ca.Function, ca.Function]:
     """The MX functions ``<name>_fs_pos(eta, q)`` and ``<name>_fs_vel(eta, etad, q)`` of the module docstring."""
     num = call.numbers
@@ -116,7 +129,8 @@ def contraction_functions(call: ContractionCall) -> tuple[ca.Function, ca.Functi
     pos = {"C_ee": by_rows({a: ca.mtimes(Hs[a], s) for a in rows}),
            "D_ee": by_rows({a: ca.mtimes(beta, ca.mtimes(Hs[a].T, eta)) for a in rows}),
            "Px": ca.mtimes(Hs[0], beta.T) if 0 in rows else ca.MX(n, n),
-           "F": ca.mtimes(beta, beta.T), "Feta": ca.mtimes(beta, s), "W2": ca.dot(s, s) / 4}
+           # F symmetric: its upper triangle (the placeholders name k <= l) is all the call returns
+           "F": ca.triu(ca.mtimes(beta, beta.T)), "Feta": ca.mtimes(beta, s), "W2": ca.dot(s, s) / 4}
     if Rc:
         gamma = ca.reshape(ca.mtimes(_stacked(num.C), eta), n, Rc)    # column r: C_r eta
         t = ca.mtimes(gamma.T, eta)
@@ -138,10 +152,15 @@ def contraction_functions(call: ContractionCall) -> tuple[ca.Function, ca.Functi
            "D_de": by_rows({a: ca.mtimes(beta, ca.mtimes(Hs[a].T, etad)) for a in rows}),
            "Eeta": ca.mtimes(beta, d), "wdw": ca.dot(x, s) / 2, "W0d": -ca.dot(etad, G1eta),
            "W1d": -ca.dot(etad, G2eta), "G1dd": ca.dot(etad, ca.mtimes(G1, etad))}
-    f_pos = ca.Function(f"{call.name}_fs_pos", [eta, q], [pos[k] for k in POSITION_OUTPUTS], ["eta", "q"],
-                        list(POSITION_OUTPUTS))
-    f_vel = ca.Function(f"{call.name}_fs_vel", [eta, etad, q], [vel[k] for k in VELOCITY_OUTPUTS],
-                        ["eta", "etad", "q"], list(VELOCITY_OUTPUTS))
+    for i, G in enumerate(call.node_G):           # joint nodes: G(x_p) eta, eta^T G eta, etad^T G etad
+        Gp = _unpack([G[k, l] for l in range(n) for k in range(n)], index, q, (n, n))
+        pos[f"N{i}_eta"] = ca.mtimes(Gp, eta)
+        pos[f"N{i}_ee"] = ca.dot(eta, pos[f"N{i}_eta"])
+        vel[f"N{i}_dd"] = ca.dot(etad, ca.mtimes(Gp, etad))
+    pos_names, vel_names = output_names(call)
+    f_pos = ca.Function(f"{call.name}_fs_pos", [eta, q], [pos[k] for k in pos_names], ["eta", "q"], pos_names)
+    f_vel = ca.Function(f"{call.name}_fs_vel", [eta, etad, q], [vel[k] for k in vel_names],
+                        ["eta", "etad", "q"], vel_names)
     return f_pos, f_vel
 
 
@@ -154,13 +173,17 @@ def define_calls(conv, calls, inline: bool = False) -> None:
         With the groups ``y`` and ``yd`` that hold the calls' inputs.
     calls : sequence of ContractionCall
     inline : bool
-        Expand the functions into the SX graph (scalar code) instead of calling them.
+        Expand the functions into the SX graph (scalar code) instead of calling them; small
+        products (:data:`INLINE_UP_TO`) are always inlined.
     """
     for call in calls:
         f_pos, f_vel = contraction_functions(call)
+        n, R, Rc = call.eta.shape[0], call.numbers.B.shape[0], call.numbers.C.shape[0]
+        inline_this = inline or max(R, Rc) * n * n <= INLINE_UP_TO
         eta, etad = conv.convert(call.eta), conv.convert(call.etad)
         # a consecutive slice of p: the generated C passes a pointer into p, it copies nothing
         q = conv.convert(sp.Matrix(list(call.packed))) if call.packed else ca.SX(0, 1)
-        results = dict(zip(POSITION_OUTPUTS, f_pos.call([eta, q], inline, not inline)))
-        results.update(zip(VELOCITY_OUTPUTS, f_vel.call([eta, etad, q], inline, not inline)))
+        pos_names, vel_names = output_names(call)
+        results = dict(zip(pos_names, f_pos.call([eta, q], inline_this, not inline_this)))
+        results.update(zip(vel_names, f_vel.call([eta, etad, q], inline_this, not inline_this)))
         conv.define({sym: results[key][i, j] for sym, (key, i, j) in call.placeholders.items()})
