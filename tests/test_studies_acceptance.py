@@ -79,7 +79,7 @@ def test_simeon_crank_as_the_issue_asks(capsys, tmp_path):
     assert A[-1] < A[0] / 4 and max(B) / min(B) < 1.25 and min(C) < C[0] / 2
 
 
-@pytest.mark.slow   # 2 bodies x (6 sets x 3 counts + 2 references), four-bars with 7 to 11 modes: minutes
+@pytest.mark.slow   # 2 bodies x (6 sets x 3 counts + 2 references), four-bars with 7 to 11 modes: 66 s
 def test_four_bar_with_two_flexible_bodies_by_default(capsys, tmp_path):
     docs = study_json(capsys, ROOT / "examples" / "four_bar_flexible.toml", "--out", tmp_path / "out")
     admissible = {"pinned-pinned", "pinned-free", "free-pinned", "free-free", "free-clamped", "clamped-free"}
@@ -111,7 +111,7 @@ def _compare(stored: dict, new: dict) -> float:
     return worst
 
 
-@pytest.mark.slow   # 134 runs with references of 16 modes: 4 min on an idle 2-core machine, 17 at load 10
+@pytest.mark.slow   # 134 runs with references of 16 modes: 8 min at load 5, 17 at load 10
 def test_study_all_gives_the_numbers_of_before(capsys, tmp_path):
     stored = json.loads((ROOT / "tests" / "data" / "study_all_before_model_files.json").read_text())["studies"]
     docs = {d["study"]: d for d in study_json(capsys, "all", "--jobs", "2", "--out", tmp_path / "out")}
