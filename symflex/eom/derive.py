@@ -32,7 +32,7 @@ the literal sum of projections (``Assembly.PROJECTION``) costs O(N^3).
 from __future__ import annotations
 
 import enum
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
 from typing import Mapping
 
 import numpy as np
@@ -45,6 +45,8 @@ from symflex.eom.latex import document
 from symflex.eom.frames import (ConstantRotation, FrameState, Rotate, Translate, inverse_steps,
                                 rotation_conditions, skew)
 from symflex.eom.parameters import ParameterTable
+from symflex.eom.recursive import RecursiveEquations, recursive_equations, unsupported
+from symflex.eom.steps import StepBuilder
 from symflex.eom.stiffening import (ContractionCall, Contractions, StiffeningSymbols, contraction_call,
                                    stiffening_terms)
 from symflex.flex.invariants import BodyData
@@ -68,6 +70,34 @@ class Assembly(enum.Enum):
 
     COMPOSITE = "composite"
     PROJECTION = "projection"
+    RECURSIVE = "recursive"
+    AUTO = "auto"
+
+
+#: ``Assembly.AUTO`` takes the recursive assembly from this many bodies on (when it covers the
+#: system, :func:`symflex.eom.recursive.unsupported`), the composite one below: measured on the
+#: chains of ``benchmarks/chain.py`` (docs/benchmark_notes.md, "Chains past N = 10").
+RECURSIVE_FROM_BODIES = 4
+
+
+def resolve_assembly(system: System, topology: Topology, options: "DeriveOptions") -> "DeriveOptions":
+    """``options`` with ``Assembly.AUTO`` replaced by the assembly it stands for on ``system``.
+
+    Raises
+    ------
+    ModelError
+        If ``Assembly.RECURSIVE`` is asked for a system it does not cover.
+    """
+    if options.assembly is Assembly.AUTO:
+        large = len(topology.tree) >= RECURSIVE_FROM_BODIES
+        chosen = Assembly.RECURSIVE if large and not unsupported(system, topology) else Assembly.COMPOSITE
+        return replace(options, assembly=chosen)
+    if options.assembly is Assembly.RECURSIVE:
+        missing = unsupported(system, topology)
+        if missing:
+            raise ModelError(f"the recursive assembly does not cover {', '.join(missing)}", source=system.source,
+                             item="assembly", fix="use the composite assembly (DeriveOptions(assembly=Assembly.COMPOSITE))")
+    return options
 
 
 @dataclass(frozen=True)
@@ -81,8 +111,13 @@ class DeriveOptions:
     bake : bool
         Numbers in the expressions instead of parameter symbols.
     assembly : Assembly
-        Composite-body (default) or per-body projection assembly of ``M`` and
-        the inertia, gravity and stiffening parts of ``h`` (same values).
+        Composite-body or per-body projection assembly of ``M`` and the
+        inertia, gravity and stiffening parts of ``h`` in sympy (same values),
+        or the recursive assembly of per-body templates called from CasADi
+        (``RECURSIVE``, :mod:`symflex.eom.recursive`: ``M`` and ``h`` exist
+        only as numeric functions, the generated code grows like N); ``AUTO``
+        (default) is ``RECURSIVE`` from :data:`RECURSIVE_FROM_BODIES` bodies
+        on where it covers the system, ``COMPOSITE`` otherwise.
     contractions : Contractions
         How the exact stiffening form's contractions enter: placeholders of a
         numeric function call (``CALLED``, default; needs the Gram factors) or
@@ -91,7 +126,7 @@ class DeriveOptions:
 
     inertia: InertiaOrder = InertiaOrder.EXACT
     bake: bool = False
-    assembly: Assembly = Assembly.COMPOSITE
+    assembly: Assembly = Assembly.AUTO
     contractions: Contractions = Contractions.CALLED
 
 
@@ -121,6 +156,11 @@ class EquationsOfMotion:
         Placeholder symbols in ``M``, ``h`` and ``potential`` that the numeric
         layer evaluates by a function call (``Contractions.CALLED``); empty
         when the expressions are self-contained.
+    recursive : RecursiveEquations or None
+        With ``Assembly.RECURSIVE``: the per-body templates and their calls
+        (:mod:`symflex.eom.recursive`); ``M``, ``h``, ``kinetic``,
+        ``potential`` are then ``None`` and ``frames``, ``jacobians`` empty
+        (the numeric layer assembles them).
     """
 
     system: System
@@ -145,11 +185,19 @@ class EquationsOfMotion:
     jacobians: dict = field(default_factory=dict)
     stiffening: dict = field(default_factory=dict)
     calls: tuple = ()
+    recursive: RecursiveEquations | None = None
 
     @property
     def energy(self) -> sympy.Expr:
         """Total mechanical energy :math:`T + V`."""
+        self._sympy_equations("energy")
         return self.kinetic + self.potential
+
+    def _sympy_equations(self, what: str) -> None:
+        """Refuse a sympy consumer of a recursive derivation (its ``M``, ``h`` are numeric only)."""
+        if self.recursive is not None:
+            raise ModelError(f"the recursive assembly has no sympy {what}", source=self.system.source,
+                             item="assembly", fix="derive with DeriveOptions(assembly=Assembly.COMPOSITE)")
 
     @property
     def ny(self) -> int:
@@ -164,6 +212,7 @@ class EquationsOfMotion:
         with the body frame ``(A, r)``, the node's ``c``, ``Phi`` (parameter
         symbols) and, for a ground point, its fixed position.
         """
+        self._sympy_equations("point positions")
         system_body = self.system.body(body)
         if isinstance(system_body, Ground):
             return Matrix(system_body.point(point))
@@ -180,6 +229,7 @@ class EquationsOfMotion:
 
     def latex(self) -> str:
         """A LaTeX document of the equations in block form (see :mod:`symflex.eom.latex`)."""
+        self._sympy_equations("LaTeX document")
         return document(self)
 
 
@@ -219,10 +269,11 @@ def derive(system: System, invariants: Mapping[str, BodyData] | None = None,
     topology = topology or analyse(system)
     check_declared_planar(system, topology)
     bodies = body_data(system, None if invariants is None else dict(invariants), topology)
+    options = resolve_assembly(system, topology, options)
     return _Deriver(system, topology, bodies, options).run()
 
 
-class _Deriver:
+class _Deriver(StepBuilder):
     """One derivation: holds the symbols while the equations are built."""
 
     def __init__(self, system: System, topology: Topology, bodies: dict[str, BodyData], options: DeriveOptions):
@@ -279,68 +330,6 @@ class _Deriver:
             for name, sym in self.stiff.items() if sym.numbers is not None}
 
     # ------------------------------------------------------------- kinematics
-    def _eta_matrix(self, body: str, rows: Matrix) -> Matrix:
-        """Place a (r x n) shape matrix of a body into r x ny columns."""
-        out = sympy.zeros(rows.shape[0], self.ny)
-        sl = self.eta_slices.get(body)
-        if sl is not None and rows.shape[1]:
-            out[:, sl] = rows
-        return out
-
-    def node_steps(self, body: str, point: str, joint_frame: np.ndarray, plain: bool = False) -> list:
-        """Steps from a body's floating frame to the joint frame at one of its points."""
-        if isinstance(self.system.body(body), Ground):
-            c = Matrix(self.system.body(body).point(point))
-            return [Translate(c, sympy.zeros(3, self.ny)), ConstantRotation(Matrix(joint_frame))]
-        c, Phi, Psi = self.symbols[body].nodes[point]
-        steps = [self._node_translate(body, point, c, Phi, plain)]
-        if Psi.shape[1]:
-            for axis in (2, 1, 0):  # small rotation as a z-y-x sequence: first order I + (Psi eta)~
-                steps.append(Rotate(axis, self._eta_matrix(body, Psi[axis, :]).T))
-        steps.append(ConstantRotation(Matrix(joint_frame)))
-        return steps
-
-    def _node_quadratic(self, body: str, point: str) -> Matrix | None:
-        r"""``H`` of the node's foreshortening :math:`u_x = y^T H y / 2 = -\eta^T G(x_p)\eta / 2`."""
-        if body not in self.stiff:
-            return None
-        H = sympy.zeros(self.ny, self.ny)
-        sl = self.eta_slices[body]
-        H[sl, sl] = -self.stiff[body].nodes[point]
-        return H
-
-    def _node_translate(self, body: str, point: str, c: Matrix, Phi: Matrix, plain: bool = False) -> Translate:
-        """The node step of a body point: ``c + Phi eta`` and, stiffened, the foreshortening (module doc).
-
-        With a called contraction the foreshortening's values are its placeholders,
-        unless ``plain`` (the exported frames, self-contained sympy).
-        """
-        H = self._node_quadratic(body, point)
-        values = self.calls[body].node_values(point) if body in self.calls and not plain else None
-        if values is None:
-            return Translate(c, self._eta_matrix(body, Phi), H)
-        Gp_eta, Gp_ee, Gp_dd = values
-        Hy = sympy.zeros(self.ny, 1)
-        Hy[self.eta_slices[body], :] = -Gp_eta
-        return Translate(c, self._eta_matrix(body, Phi), H, (Hy, -Gp_ee, -Gp_dd))
-
-    def motion_steps(self, joint: Joint) -> list:
-        """Joint motion: translations along the joint axes, then rotations in kind order."""
-        if joint.name not in self.q_index:
-            return []
-        i0 = self.q_index[joint.name]
-        translations, rotations = [], []
-        for offset, coord in enumerate(joint.kind.coordinates):
-            if coord.motion is Motion.TRANSLATION:
-                D = sympy.zeros(3, self.ny)
-                D[coord.axis, i0 + offset] = 1
-                translations.append(Translate(sympy.zeros(3, 1), D))
-            else:
-                k = sympy.zeros(self.ny, 1)
-                k[i0 + offset] = 1
-                rotations.append(Rotate(coord.axis, k))
-        return translations + rotations
-
     def frames(self, plain: bool = False) -> dict[str, FrameState]:
         """Frame states of all bodies; the steps from each tree parent are kept in ``self.edge_steps``.
 
@@ -383,6 +372,8 @@ class _Deriver:
 
     # -------------------------------------------------------------- dynamics
     def run(self) -> EquationsOfMotion:
+        if self.options.assembly is Assembly.RECURSIVE:
+            return self.run_recursive()
         # the frames handed out (EquationsOfMotion.frames: points, outputs, studies) are plain sympy;
         # the dynamics use the called contractions' placeholders for the nodes' foreshortening
         exported = self.frames(plain=True) if self.calls else None
@@ -441,6 +432,20 @@ class _Deriver:
             bodies=self.symbols, eta_slices=dict(self.eta_slices), constraint_names=g_names,
             options=self.options, jacobians={name: (states[name].Jv, states[name].Jw) for name in frames},
             stiffening=dict(self.stiff), calls=tuple(self.calls.values()))
+
+    def run_recursive(self) -> EquationsOfMotion:
+        """The equations as per-body templates (:mod:`symflex.eom.recursive`); no sympy ``M``, ``h``."""
+        index = {str(s): i for i, s in enumerate(self.table.symbols)}
+        y_index = {b: list(range(sl.start, sl.stop)) for b, sl in self.eta_slices.items()}
+        gravity = tuple(index[str(g)] if isinstance(g, sympy.Symbol) else float(g) for g in self.gravity)
+        rec = recursive_equations(self.system, self.topology, self.data, index, self.options.bake,
+                                  self.options.inertia, y_index, self.q_index, gravity)
+        return EquationsOfMotion(
+            system=self.system, topology=self.topology, y=self.y, yd=self.yd, t=self.t,
+            p=tuple(self.table.symbols), p_values=self.table.vector, coordinate_names=self.names,
+            n_q=self.n_q, M=None, h=None, g=sympy.zeros(0, 1), kinetic=None, potential=None, frames={},
+            bodies=self.symbols, eta_slices=dict(self.eta_slices), constraint_names=(),
+            options=self.options, recursive=rec)
 
     def _assemble(self, states, blocks: list[BodyBlock]) -> tuple[Matrix, Matrix]:
         r"""``M`` and the projected body forces :math:`\sum_b L_b^T f_b` by the chosen :class:`Assembly`."""

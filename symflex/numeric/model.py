@@ -29,6 +29,7 @@ import sympy
 from symflex.errors import ModelError
 from symflex.eom.derive import EquationsOfMotion
 from symflex.numeric.contractions import define_calls
+from symflex.numeric.recursive import recursive_functions
 from symflex.numeric.sympy_to_casadi import SympyToCasadi, make_function
 
 
@@ -81,6 +82,11 @@ class CasadiModel:
     constraint_names : tuple of str, optional
         One name per entry of ``g`` (e.g. ``"coupler_rocker.tx"``), used in
         error messages; empty when not known.
+    functions : Mapping[str, casadi.Function], optional
+        The functions ``M``, ``h`` and ``energy`` already built (the recursive
+        assembly, :mod:`symflex.numeric.recursive`: MX functions calling
+        per-body templates); then ``M``, ``h``, ``energy`` are SX calls of
+        them and :func:`model_functions` exports these functions.
     """
 
     name: str
@@ -97,6 +103,7 @@ class CasadiModel:
     outputs: Mapping[str, casadi.SX] = field(default_factory=dict)
     constraint_names: tuple[str, ...] = ()
     nonconservative: tuple[str, ...] = ()
+    functions: Mapping[str, casadi.Function] = field(default_factory=dict)
 
     @property
     def ny(self) -> int:
@@ -198,6 +205,7 @@ def validate_model(model: CasadiModel) -> CasadiModel:
         name=model.name, y=y, yd=yd, t=t, p=p, p_values=p_values, M=M, h=h, g=g,
         energy=energy, coordinate_names=names, outputs=outputs,
         constraint_names=constraint_names, nonconservative=tuple(str(k) for k in model.nonconservative),
+        functions=dict(model.functions),
     )
 
 
@@ -267,6 +275,8 @@ def casadi_model(eom: EquationsOfMotion, name: str | None = None,
         graph instead of calling their function
         (:func:`symflex.numeric.contractions.define_calls`; for comparison).
     """
+    if eom.recursive is not None:
+        return _recursive_model(eom, name, samples, points)
     conv = SympyToCasadi({"y": list(eom.y), "yd": list(eom.yd), "t": [eom.t], "p": list(eom.p)})
     define_calls(conv, eom.calls, inline=inline_calls)
     outputs = {}
@@ -302,6 +312,27 @@ def casadi_model(eom: EquationsOfMotion, name: str | None = None,
     )
 
 
+def _recursive_model(eom: EquationsOfMotion, name: str | None, samples, points) -> CasadiModel:
+    """The model of a recursive derivation: SX calls of the functions of :mod:`symflex.numeric.recursive`."""
+    name = name or eom.system.name
+    if samples or points:
+        raise ModelError("the recursive assembly has no sampled or named point outputs", source=eom.system.source,
+                         item="assembly", fix="derive with DeriveOptions(assembly=Assembly.COMPOSITE)")
+    fns = recursive_functions(eom.recursive, name, eom.ny, len(eom.p))
+    y, yd = casadi.SX.sym("y", eom.ny), casadi.SX.sym("yd", eom.ny)
+    t, p = casadi.SX.sym("t"), casadi.SX.sym("p", len(eom.p))
+
+    def call(key, *args):
+        return fns[key].call(list(args), False, True)[0]
+
+    return CasadiModel(
+        name=name, y=y, yd=yd, t=t, p=p, p_values=np.asarray(eom.p_values, float),
+        M=call("M", y, t, p), h=call("h", y, yd, t, p), g=casadi.SX(0, 1), energy=call("energy", y, yd, t, p),
+        coordinate_names=eom.coordinate_names, constraint_names=(),
+        nonconservative=eom.system.nonconservative_items(),
+        functions={k: fns[k] for k in ("M", "h", "energy")})
+
+
 def _energy_function(model: CasadiModel, M_fn: casadi.Function) -> casadi.Function:
     r"""``E = 1/2 yd^T M(y) yd + V(y)`` calling the mass-matrix function.
 
@@ -322,12 +353,22 @@ def model_functions(model: CasadiModel) -> list[casadi.Function]:
     """The named functions of the table in the module docstring."""
     y, yd, t, p = model.y, model.yd, model.t, model.p
     name = model.name
+    if model.functions:
+        return [model.functions[k] for k in ("M", "h", "energy")] + _constraint_and_point_functions(model)
     M_fn = make_function(f"{name}_M", [("y", y), ("t", t), ("p", p)], [("M", model.M)])
     fns = [
         M_fn,
         make_function(f"{name}_h", [("y", y), ("yd", yd), ("t", t), ("p", p)], [("h", model.h)]),
         _energy_function(model, M_fn),
     ]
+    return fns + _constraint_and_point_functions(model)
+
+
+def _constraint_and_point_functions(model: CasadiModel) -> list[casadi.Function]:
+    """``<name>_g``, ``<name>_G`` (closed loops, drivers) and ``<name>_points`` (sampled points), where present."""
+    y, yd, t, p = model.y, model.yd, model.t, model.p
+    name = model.name
+    fns = []
     if model.g.numel():
         fns.append(make_function(f"{name}_g", [("y", y), ("t", t), ("p", p)], [("g", model.g)]))
         fns.append(make_function(f"{name}_G", [("y", y), ("t", t), ("p", p)],
