@@ -229,7 +229,7 @@ def body_template(system: System, tree_edge, data: dict, bake: bool, order: Iner
     if n:
         potential += (eta.T * sym.Ke * eta)[0] / 2
     params = tuple(own_table.symbols)
-    if n_p:
+    if parent in symbols:
         params += tuple(_node_symbols(symbols[parent], joint.parent_point if not tree_edge.reversed
                                       else joint.child_point))
     position = {"R": R, "rho": rho, "X": X, "S": S, "Mb": terms.M, "gb": g_b, "gr": Matrix([g_r]),

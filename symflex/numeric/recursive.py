@@ -88,38 +88,54 @@ class _Assembly:
         self._position()
 
     def _position(self) -> None:
-        """Per body: the outputs of its position template and ``L_b`` (X_b L_p, the ancestors' part)."""
+        """Per body: the outputs of its position template and the top rows of ``L_b`` (dense, 6 x ny).
+
+        Dense rows share one sparsity pattern in the C (a sparse ``L_b`` has one per depth: O(N^2)
+        static data); the selections ``E`` are sparse constants of O(ny) each.
+        """
         y, p, ny = self.y, self.p, self.ny
-        self.pos, self.XL, self.Lfull, self.Sfull = [], [], [], []
+        self.pos, self.top, self.Sfull = [], [], []
         for c in self.rec.calls:
             f_pos = self.functions[c.template][0]
             parent = None if c.parent is None else self.index[c.parent]
             gp = self.gravity if parent is None else self.pos[parent]["gb"]
             grp = ca.MX(0.0) if parent is None else self.pos[parent]["gr"]
-            out = dict(zip(POSITION_OUTPUTS, f_pos(_gather(y, c.coords), gp, grp, _gather(p, c.params))))
+            out = dict(zip(POSITION_OUTPUTS, f_pos.call([_gather(y, c.coords), gp, grp, _gather(p, c.params)],
+                                                        False, True)))
             self.pos.append(out)
             u = c.joint_coords + c.own
             n, nq = len(c.own), len(c.joint_coords)
             top = ca.mtimes(out["S"], _selector(u, ny)) if u else ca.MX(6, ny)
-            XL = None
             if parent is not None:
-                XL = ca.mtimes(out["X"], self.Lfull[parent])
-                top = top + XL
-            self.XL.append(XL)
-            self.Lfull.append(ca.vertcat(top, _selector(c.own, ny)) if n else top)
+                top = top + self._times_L(out["X"], parent)
+            self.top.append(ca.densify(top))
             lower = ca.DM(ca.Sparsity.triplet(n, nq + n, list(range(n)), list(range(nq, nq + n))), 1.0)
             self.Sfull.append(ca.vertcat(out["S"], lower) if n else out["S"])
 
-    def _order(self) -> list[int]:
-        """Row permutation from the bodies' stacked ``u_b`` to the order of ``y``."""
-        rows = [i for c in self.rec.calls for i in c.joint_coords + c.own]
-        return [int(k) for k in np.argsort(rows)]
+    def _times_L(self, A: ca.MX, k: int) -> ca.MX:
+        """``A L_k`` for ``A`` of 6 + n_k columns: ``A[:, :6] top_k + A[:, 6:] E_own``."""
+        c = self.rec.calls[k]
+        out = ca.mtimes(A[:, :6], self.top[k])
+        if c.own:
+            out = out + ca.mtimes(A[:, 6:], _selector(c.own, self.ny))
+        return out
+
+    def _stacked(self, blocks: list) -> ca.MX:
+        """Rows per body ``(q_j, eta_b)`` -> the order of ``y``: every body's q rows, then every body's eta rows."""
+        calls = self.rec.calls
+        rows = [i for c in calls for i in c.joint_coords] + [i for c in calls for i in c.own]
+        q = [b[:len(c.joint_coords), :] for b, c in zip(blocks, calls) if c.joint_coords]
+        e = [b[len(c.joint_coords):, :] for b, c in zip(blocks, calls) if c.own]
+        out = ca.vertcat(*q, *e)
+        if rows != list(range(self.ny)):   # y is ordered so that this does not happen; kept correct anyway
+            out = out[[int(k) for k in np.argsort(rows)], :]
+        return out
 
     def mass_matrix(self) -> ca.MX:
-        """``M`` by composite inertias, lower blocks by rows of ``u_b``, the rest by symmetry."""
+        r"""``M = O + O^T``, :math:`O_{u_b} = S_b'^T I^c_b (L_b - \tfrac12 S'_b E_{u_b})` (half the diagonal block)."""
         calls = self.rec.calls
         Ic: list = [None] * len(calls)
-        off, diag = [None] * len(calls), [None] * len(calls)
+        rows = [None] * len(calls)
         for k in reversed(range(len(calls))):
             I = self.pos[k]["Mb"]
             for c in self.children.get(calls[k].body, []):
@@ -128,12 +144,13 @@ class _Assembly:
             Ic[k] = I
             S = self.Sfull[k]
             SI = ca.mtimes(S.T, I)
-            diag[k] = ca.mtimes(SI, S)
-            off[k] = ca.mtimes(SI[:, :6], self.XL[k]) if self.XL[k] is not None else ca.MX(S.shape[1], self.ny)
-        order = self._order()
-        O = ca.vertcat(*off)[order, :]
-        D = ca.diagcat(*diag)[order, order]
-        return O + O.T + D
+            u = calls[k].joint_coords + calls[k].own
+            O = self._times_L(SI, k) if u else ca.MX(0, self.ny)
+            if u:
+                O = O - ca.mtimes(0.5 * ca.mtimes(SI, S), _selector(u, self.ny))
+            rows[k] = O
+        O = ca.densify(self._stacked(rows))
+        return O + O.T
 
     def forces(self) -> ca.MX:
         """``h``: velocities and bias accelerations from the root, projected forces from the leaves."""
@@ -146,8 +163,8 @@ class _Assembly:
             gp = self.gravity if parent is None else self.pos[parent]["gb"]
             Vp = ca.MX(6, 1) if parent is None else V[parent]
             bp = ca.MX(6, 1) if parent is None else beta[parent]
-            out = dict(zip(VELOCITY_OUTPUTS, f_vel(_gather(y, c.coords), _gather(yd, c.coords), Vp, bp, gp,
-                                                   _gather(p, c.params))))
+            out = dict(zip(VELOCITY_OUTPUTS, f_vel.call([_gather(y, c.coords), _gather(yd, c.coords), Vp, bp, gp,
+                                                         _gather(p, c.params)], False, True)))
             V.append(out["V"])
             beta.append(out["beta"])
             fb.append(out["fb"])
@@ -159,7 +176,7 @@ class _Assembly:
                 f = f + ca.mtimes(self.pos[c]["X"].T, F[c][:6])
             F[k] = f
             hu[k] = ca.mtimes(self.Sfull[k].T, f)
-        return ca.vertcat(*hu)[self._order()]
+        return ca.densify(self._stacked(hu))
 
     def potential(self) -> ca.MX:
         """:math:`V = \\sum_b V_b` (gravity and elastic energy)."""
@@ -175,6 +192,8 @@ def recursive_functions(rec: RecursiveEquations, name: str, ny: int, n_p: int) -
     M_fn = ca.Function(f"{name}_M", [y, t, p], [a.mass_matrix()], ["y", "t", "p"], ["M"])
     h_fn = ca.Function(f"{name}_h", [y, yd, t, p], [a.forces()], ["y", "yd", "t", "p"], ["h"])
     V_fn = ca.Function(f"{name}_potential", [y, t, p], [a.potential()], ["y", "t", "p"], ["V"])
-    E = 0.5 * ca.dot(yd, ca.mtimes(M_fn(y, t, p), yd)) + V_fn(y, t, p)
+    # never_inline: an MX function called on MX is otherwise expanded in place (a second copy of M in the C)
+    M, V = M_fn.call([y, t, p], False, True)[0], V_fn.call([y, t, p], False, True)[0]
+    E = 0.5 * ca.dot(yd, ca.mtimes(M, yd)) + V
     E_fn = ca.Function(f"{name}_energy", [y, yd, t, p], [E], ["y", "yd", "t", "p"], ["E"])
     return {"M": M_fn, "h": h_fn, "potential": V_fn, "energy": E_fn}
