@@ -61,10 +61,15 @@ def call_inputs(function, model) -> list:
     return [values[function.name_in(i)] for i in range(function.n_in())]
 
 
-def symflex_pipeline(N: int, n: int, workdir: Path, *, time_calls: bool = True) -> dict:
-    """Build, convert, generate and compile one chain; stage times in seconds, sizes, call costs."""
+def symflex_pipeline(N: int, n: int, workdir: Path, *, time_calls: bool = True, assembly: str = "auto") -> dict:
+    """Build, convert, generate and compile one chain; stage times in seconds, sizes, call costs.
+
+    ``assembly``: the :class:`~symflex.eom.derive.Assembly` by value (``auto``, the default
+    of ``build``: recursive from ``RECURSIVE_FROM_BODIES`` bodies on; ``composite``; ``recursive``).
+    """
     from symflex.boundary import BoundaryWarning
     from symflex.build import build
+    from symflex.eom.derive import Assembly, DeriveOptions
     from symflex.numeric.codegen import compile_shared, default_flags, largest_function_statements, generate_c
     from symflex.numeric.model import model_functions
 
@@ -72,7 +77,7 @@ def symflex_pipeline(N: int, n: int, workdir: Path, *, time_calls: bool = True) 
     with warnings.catch_warnings():
         if n == 0:   # every link a rigid bar, as intended: the rule's note on each is no news here
             warnings.simplefilter("ignore", BoundaryWarning)
-        built = build(flexible_chain(N, n))
+        built = build(flexible_chain(N, n), options=DeriveOptions(assembly=Assembly(assembly)))
     stem = built.model.name
     t0 = time.perf_counter()
     fns = model_functions(built.model)
@@ -86,7 +91,7 @@ def symflex_pipeline(N: int, n: int, workdir: Path, *, time_calls: bool = True) 
     source = code.c_path.read_bytes()
     M, h = fns[0], fns[1]
     row = {
-        "N": N, "n": n, "ny": int(built.model.ny),
+        "N": N, "n": n, "ny": int(built.model.ny), "assembly": built.eom.options.assembly.value,
         "derive_s": built.seconds["bodies"] + built.seconds["derive"],
         "casadi_s": built.seconds["convert"] + (t1 - t0), "generate_s": t2 - t1, "compile_s": t3 - t2,
         "flags": " ".join(default_flags(source)),
@@ -174,6 +179,42 @@ def peer_pipeline(N: int, workdir: Path) -> dict:
     return row
 
 
+def _peer_child(N: int, workdir: str, queue) -> None:
+    """Run :func:`peer_pipeline` in a child process and send its row (or its error) back."""
+    try:
+        queue.put(peer_pipeline(N, Path(workdir)))
+    except Exception as exc:   # the parent records it; a peer failure must not hang the sweep
+        queue.put({"error": f"{type(exc).__name__}: {exc}"})
+
+
+def peer_limited(N: int, workdir: Path, limit_s: float | None) -> dict:
+    """:func:`peer_pipeline` in a fresh process, stopped after ``limit_s`` wall seconds (None: no limit).
+
+    A stopped case is ``{"N", "peer", "timeout_s"}`` without times: Kane's
+    method grows faster than symflex, so the sweep runs no larger peer case
+    after it (:func:`run`).
+    """
+    import multiprocessing as mp
+
+    if limit_s is None:
+        return peer_pipeline(N, workdir)
+    ctx = mp.get_context("fork")
+    queue = ctx.Queue()
+    proc = ctx.Process(target=_peer_child, args=(N, str(workdir), queue))
+    proc.start()
+    try:
+        row = queue.get(timeout=limit_s)
+    except Exception:   # queue.Empty: the limit passed
+        row = {"N": N, "peer": peer_label()[0], "timeout_s": limit_s}
+    proc.join(5)
+    if proc.is_alive():
+        proc.kill()
+        proc.join()
+    if "error" in row:
+        raise RuntimeError(f"peer at N={N}: {row['error']}")
+    return row
+
+
 def growth_exponent(x, y, least: float = 2) -> float | None:
     """Slope of ``log y`` against ``log x`` over the points with ``x >= least``."""
     x, y = np.asarray(x, float), np.asarray(y, float)
@@ -188,55 +229,103 @@ def _median_row(samples: list[dict], key: str) -> dict:
     return sorted(samples, key=lambda r: r[key])[(len(samples) - 1) // 2]
 
 
-def _against(sf: dict, pr: dict) -> dict:
-    """The peer's columns of a row: its times, ``ratio`` (CPU) and ``ratio_wall``."""
+def _against(sf: dict, pr: dict | None) -> dict:
+    """The peer's columns of a row: its times, ``ratio`` (CPU) and ``ratio_wall``.
+
+    A peer stopped at its limit gives ``ratio_wall_at_least`` (limit / symflex wall seconds: the
+    limit bounds the peer's wall time, not its CPU time); a peer not run (above the N where one was
+    stopped) gives ``None`` everywhere.
+    """
+    if pr is None:
+        return {"peer": None, "peer_s": None, "peer_cpu_s": None, "ratio": None, "ratio_wall": None}
+    if "timeout_s" in pr:
+        return {"peer": pr["peer"], "peer_s": None, "peer_cpu_s": None, "ratio": None, "ratio_wall": None,
+                "peer_timeout_s": pr["timeout_s"], "ratio_wall_at_least": pr["timeout_s"] / sf["symflex_s"]}
     return {"peer": pr["peer"], "peer_s": pr["peer_s"], "peer_cpu_s": pr["peer_cpu_s"],
             "ratio": pr["peer_cpu_s"] / sf["symflex_cpu_s"], "ratio_wall": pr["peer_s"] / sf["symflex_s"]}
 
 
-PLANS = {"full": {"n_fixed": 4, "N_sweep": tuple(range(1, 11)), "N_fixed": 3, "n_sweep": tuple(range(1, 9))},
-         "quick": {"n_fixed": 2, "N_sweep": (1, 2, 3), "N_fixed": 2, "n_sweep": (1, 2, 4)}}
+#: ``N_sweep``: chains of ``n_fixed`` modes per link; ``other_up_to``: up to this N the other assembly
+#: than the one ``auto`` picks is built too (composite against recursive, measured in the same run;
+#: the composite one's gcc time grows like N^3-4 past N = 10); ``peer_limit_s``: wall seconds after
+#: which a peer case is stopped and no larger one is run (None: no limit).
+PLANS = {"full": {"n_fixed": 4, "N_sweep": (*range(1, 11), 12, 14, 16, 20, 25, 30, 35, 40, 45, 50), "N_fixed": 3,
+                  "n_sweep": tuple(range(1, 9)), "other_up_to": 12, "peer_limit_s": 300.0},
+         "quick": {"n_fixed": 2, "N_sweep": (1, 2, 3, 5), "N_fixed": 2, "n_sweep": (1, 2, 4), "other_up_to": 5,
+                   "peer_limit_s": 300.0}}
+OTHER = {"composite": "recursive", "recursive": "composite"}
 
 
 def run(quick: bool, repeat: int, sweeps: dict | None = None) -> dict:
     """The rows of both sweeps and the growth exponents.
 
-    Sweeps: N = 1..10 at n = 4 modes, and n = 1..8 at N = 3 (quick: N = 1, 2, 3
-    at n = 2, n = 1, 2, 4 at N = 2). The peer is measured at every N of the N
-    sweep. Cases up to N = 4 are run ``repeat`` times and the run with the
-    median CPU time is kept; larger ones run once. ``sweeps`` overrides the plan (keys ``n_fixed, N_sweep, N_fixed,
-    n_sweep``).
+    Sweeps: N = 1..10, 12, 14, 16, 20, 25, ..., 50 at n = 4 modes, and n = 1..8
+    at N = 3 (quick: N = 1, 2, 3, 5 at n = 2, n = 1, 2, 4 at N = 2), every
+    case with the assembly ``build`` picks (``auto``); up to ``other_up_to``
+    also with the other one (``composite_cpu_s``, ``recursive_cpu_s``). The
+    peer is measured at every N of the N sweep until a case exceeds
+    ``peer_limit_s``. Cases up to N = 4 are run ``repeat`` times and the run
+    with the median CPU time is kept; larger ones run once. ``sweeps``
+    overrides the plan (keys of :data:`PLANS`).
     """
     plan = {**PLANS["quick" if quick else "full"], **(sweeps or {})}
     n_fixed, N_fixed = plan["n_fixed"], plan["N_fixed"]
     rows, n_rows, peers = [], [], {}
+    peer_stopped = None
     with tempfile.TemporaryDirectory(prefix="symflex-bench-") as tmp:
         work = Path(tmp)
         for N in plan["N_sweep"]:
             reps = repeat if N <= 4 else 1
             sf = _median_row([symflex_pipeline(N, n_fixed, work) for _ in range(reps)], "symflex_cpu_s")
+            both = {sf["assembly"]: sf}
+            if N <= plan.get("other_up_to", 0) and sf["assembly"] in OTHER:
+                other = OTHER[sf["assembly"]]
+                both[other] = _median_row([symflex_pipeline(N, n_fixed, work, assembly=other) for _ in range(reps)],
+                                          "symflex_cpu_s")
             rigid = _median_row([symflex_pipeline(N, 0, work, time_calls=False) for _ in range(reps)], "symflex_cpu_s")
-            pr = peers[N] = _median_row([peer_pipeline(N, work) for _ in range(reps)], "peer_cpu_s")
+            pr = None
+            if peer_stopped is None:
+                pr = _median_row([peer_limited(N, work, plan.get("peer_limit_s")) for _ in range(reps)],
+                                 "peer_cpu_s") if reps > 1 else peer_limited(N, work, plan.get("peer_limit_s"))
+                if "timeout_s" in pr:
+                    peer_stopped = N
+            peers[N] = pr
+            timed = pr is not None and "timeout_s" not in pr
             rows.append({**sf, **_against(sf, pr), "symflex_rigid_s": rigid["symflex_s"],
-                         "symflex_rigid_cpu_s": rigid["symflex_cpu_s"], "kane_s": pr["kane_s"], "pydy_s": pr["pydy_s"],
-                         "ratio_rigid": pr["peer_cpu_s"] / rigid["symflex_cpu_s"]})
+                         "symflex_rigid_cpu_s": rigid["symflex_cpu_s"],
+                         "kane_s": pr["kane_s"] if timed else None, "pydy_s": pr["pydy_s"] if timed else None,
+                         "ratio_rigid": pr["peer_cpu_s"] / rigid["symflex_cpu_s"] if timed else None,
+                         **{f"{a}_cpu_s": r["symflex_cpu_s"] for a, r in both.items()},
+                         **{f"{a}_M_call_s": r.get("M_call_s") for a, r in both.items()}})
         for n in plan["n_sweep"]:
             if N_fixed == n_fixed and any(r["N"] == N_fixed for r in rows) and n == n_fixed:
                 continue   # the N sweep has this case
             sf = symflex_pipeline(N_fixed, n, work)
-            pr = peers.get(N_fixed) or peer_pipeline(N_fixed, work)
+            pr = peers.get(N_fixed) or peer_limited(N_fixed, work, plan.get("peer_limit_s"))
             n_rows.append({**sf, **_against(sf, pr)})
     n_line = sorted([r for r in rows + n_rows if r["N"] == N_fixed], key=lambda r: r["n"])
     Ns = [r["N"] for r in rows]
     growth = {"n_fixed": n_fixed, "N_fixed": N_fixed}
     for key in ("symflex_s", "symflex_cpu_s", "derive_s", "casadi_s", "generate_s", "compile_s", "M_call_s",
-                "M_nodes", "symflex_rigid_cpu_s", "peer_cpu_s"):
-        series = [r[key] for r in rows]
-        growth[f"{key}_in_N"] = growth_exponent(Ns, series)
-        growth[f"{key}_in_N_tail"] = growth_exponent(Ns, series, least=5)
+                "M_nodes", "symflex_rigid_cpu_s", "peer_cpu_s", "composite_cpu_s", "recursive_cpu_s"):
+        have = [(r["N"], r[key]) for r in rows if r.get(key) is not None]
+        xs, series = [h[0] for h in have], [h[1] for h in have]
+        growth[f"{key}_in_N"] = growth_exponent(xs, series)
+        growth[f"{key}_in_N_tail"] = growth_exponent(xs, series, least=5)
+        growth[f"{key}_in_N_from10"] = growth_exponent(xs, series, least=10)
+    growth["peer_stopped_at_N"] = peer_stopped
     for key in ("symflex_s", "symflex_cpu_s", "M_nodes"):
         growth[f"{key}_in_n"] = growth_exponent([r["n"] for r in n_line], [r[key] for r in n_line])
     return {"rows": rows + n_rows, "growth": growth, "peer_note": peer_label()[1]}
+
+
+def _ratio_text(r: dict) -> str:
+    """``ratio``, or ``> x`` (wall) for a peer stopped at its limit, or ``-`` (not run)."""
+    if r.get("ratio") is not None:
+        return _g(r["ratio"])
+    if r.get("ratio_wall_at_least") is not None:
+        return f"> {_g(r['ratio_wall_at_least'])} (wall; peer stopped at {r['peer_timeout_s']:.0f} s)"
+    return "-"
 
 
 def _g(v, fmt="{:.3g}") -> str:
@@ -246,20 +335,24 @@ def _g(v, fmt="{:.3g}") -> str:
 def markdown(rows: list[dict], growth: dict) -> list[str]:
     """The part's tables: one row per chain, then the growth exponents."""
     us = lambda v: None if v is None else 1e6 * v
-    out = ["| N | n | ny | derive s | CasADi s | generate s | gcc s | gcc flags | total s | total CPU s "
-           "| M / h / energy us | peer CPU s | peer / symflex | symflex rigid CPU s | peer / symflex rigid |",
-           "|" + "---|" * 15]
+    out = ["| N | n | ny | assembly | derive s | CasADi s | generate s | gcc s | gcc flags | total s | total CPU s "
+           "| composite / recursive CPU s | M / h / energy us | peer CPU s | peer / symflex | symflex rigid CPU s "
+           "| peer / symflex rigid |",
+           "|" + "---|" * 17]
     for r in rows:
         flags = r["flags"].split(" -Wall")[0]
         calls = " / ".join(_g(us(r.get(f"{fn}_call_s"))) for fn in TIMED)
-        out.append(f"| {r['N']} | {r['n']} | {r['ny']} | {_g(r['derive_s'])} | {_g(r['casadi_s'])} | "
-                   f"{_g(r['generate_s'])} | {_g(r['compile_s'])} | {flags} | {_g(r['symflex_s'])} | "
-                   f"{_g(r['symflex_cpu_s'])} | {calls} | {_g(r['peer_cpu_s'])} | {_g(r['ratio'])} | "
-                   f"{_g(r.get('symflex_rigid_cpu_s'))} | {_g(r.get('ratio_rigid'))} |")
+        pair = f"{_g(r.get('composite_cpu_s'))} / {_g(r.get('recursive_cpu_s'))}"
+        out.append(f"| {r['N']} | {r['n']} | {r['ny']} | {r.get('assembly', '-')} | {_g(r['derive_s'])} | "
+                   f"{_g(r['casadi_s'])} | {_g(r['generate_s'])} | {_g(r['compile_s'])} | {flags} | "
+                   f"{_g(r['symflex_s'])} | {_g(r['symflex_cpu_s'])} | {pair} | {calls} | {_g(r['peer_cpu_s'])} | "
+                   f"{_ratio_text(r)} | {_g(r.get('symflex_rigid_cpu_s'))} | {_g(r.get('ratio_rigid'))} |")
     e = lambda k: "N^" + _g(growth.get(k), "{:.2f}")
-    out += ["", f"Growth in N at n = {growth['n_fixed']} (fit over N >= 2 / N >= 5): total CPU "
-            f"{e('symflex_cpu_s_in_N')} / {e('symflex_cpu_s_in_N_tail')}, wall {e('symflex_s_in_N')} / "
-            f"{e('symflex_s_in_N_tail')}; derive {e('derive_s_in_N')}, CasADi {e('casadi_s_in_N')}, generate "
+    out += ["", f"Growth in N at n = {growth['n_fixed']} (fit over N >= 2 / N >= 5 / N >= 10): total CPU "
+            f"{e('symflex_cpu_s_in_N')} / {e('symflex_cpu_s_in_N_tail')} / {e('symflex_cpu_s_in_N_from10')}, wall "
+            f"{e('symflex_s_in_N')} / {e('symflex_s_in_N_tail')} / {e('symflex_s_in_N_from10')}; composite CPU "
+            f"{e('composite_cpu_s_in_N')}, recursive CPU {e('recursive_cpu_s_in_N')} / "
+            f"{e('recursive_cpu_s_in_N_from10')}; derive {e('derive_s_in_N')}, CasADi {e('casadi_s_in_N')}, generate "
             f"{e('generate_s_in_N')}, gcc {e('compile_s_in_N')} / {e('compile_s_in_N_tail')}; M call "
             f"{e('M_call_s_in_N')}, M nodes {e('M_nodes_in_N')}; symflex rigid {e('symflex_rigid_cpu_s_in_N')}; "
             f"peer {e('peer_cpu_s_in_N')}. Growth in n at N = {growth['N_fixed']}: total CPU "
