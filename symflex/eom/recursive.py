@@ -28,7 +28,8 @@ a fixed parent frame: :math:`\omega_{rel} = J_\omega\dot x`,
 and the body's floating-frame terms (:func:`symflex.eom.bodyterms.body_terms`)
 :math:`M_b`, :math:`f_b = f_{grav} - f_{inertia}` at :math:`(a_b, \alpha_b,
 \omega_b)`, and its potential :math:`-m\,g\cdot r_b - g_b\cdot F z +
-\tfrac12\eta^TK_e\eta` with :math:`g\cdot r_b = g\cdot r_p + g_p\cdot\rho`. The numeric layer (:mod:`symflex.numeric.recursive`) turns
+\tfrac12\eta^TK_e\eta` with :math:`g\cdot r_b = g\cdot r_p + g_p\cdot\rho`.
+The numeric layer (:mod:`symflex.numeric.recursive`) turns
 each distinct template into one CasADi function and assembles ``M`` and ``h``
 from their calls by composite inertias (O(N) calls for N bodies).
 
@@ -61,7 +62,7 @@ VELOCITY_OUTPUTS = ("V", "beta", "fb")
 
 @dataclass(frozen=True)
 class BodyTemplate:
-    """The local equations of one body (module docstring), in canonical symbols.
+    r"""The local equations of one body (module docstring), in canonical symbols.
 
     Attributes
     ----------

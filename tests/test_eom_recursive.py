@@ -1,0 +1,171 @@
+"""The recursive assembly (per-body templates called from CasADi) against the composite one and Kane's method.
+
+The composite assembly (sympy ``M``, ``h``) is the reference: both must give
+the same ``M``, ``h`` and energy at random states. Independently of it, the
+rigid chain is compared with Kane's method of ``sympy.physics.mechanics``, and
+a simulated flexible chain must conserve its energy.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from symflex.build import build
+from symflex.eom import derive
+from symflex.eom.derive import RECURSIVE_FROM_BODIES, Assembly, DeriveOptions
+from symflex.errors import ModelError
+from symflex.model import (BeamSection, DeformationKind, FlexibleBeam, Ground, Joint, JointKind, ModeRequest,
+                           System, load_model)
+from symflex.numeric.codegen import generate_c
+from symflex.numeric.model import casadi_model, model_functions
+from symflex.simulate import simulate
+
+ROOT = Path(__file__).resolve().parents[1]
+RECURSIVE = DeriveOptions(assembly=Assembly.RECURSIVE)
+COMPOSITE = DeriveOptions(assembly=Assembly.COMPOSITE)
+
+
+def chain(n_bodies: int, n_modes: int) -> System:
+    """Beams (or, without modes, rigid bars) pinned tip to tip under gravity."""
+    section = BeamSection(rhoA=2.7, EIz=50.0, EA=7.0e7)
+    bodies = [Ground(name="ground", points={"O": (0.0, 0.0, 0.0)})]
+    joints = []
+    parent, point = "ground", "O"
+    for i in range(1, n_bodies + 1):
+        name = f"link{i}"
+        bodies.append(FlexibleBeam(name=name, length=1.0, section=section, points={"A": 0.0, "B": 1.0},
+                                   modes=ModeRequest(counts=((DeformationKind.BENDING_Y, n_modes),))))
+        joints.append(Joint(name=f"j{i}", kind=JointKind.REVOLUTE, parent=parent, parent_point=point,
+                            child=name, child_point="A"))
+        parent, point = name, "B"
+    return System(name=f"chain{n_bodies}x{n_modes}", bodies=tuple(bodies), joints=tuple(joints),
+                  gravity=(0.0, -9.81, 0.0))
+
+
+def functions(system: System, options: DeriveOptions):
+    eom = derive(system, options=options)
+    return eom, model_functions(casadi_model(eom))
+
+
+def max_differences(system: System, states: int = 4, seed: int = 3) -> tuple[float, float, float]:
+    """Largest relative differences of M, h, E between both assemblies over random states."""
+    eom_c, (M_c, h_c, E_c) = functions(system, COMPOSITE)
+    eom_r, (M_r, h_r, E_r) = functions(system, RECURSIVE)
+    assert eom_r.recursive is not None and eom_c.recursive is None
+    assert eom_r.p == eom_c.p and eom_r.coordinate_names == eom_c.coordinate_names
+    p = eom_c.p_values
+    rng = np.random.default_rng(seed)
+    dM = dh = dE = 0.0
+    for _ in range(states):
+        y, yd, t = rng.normal(size=eom_c.ny), rng.normal(size=eom_c.ny), float(rng.uniform())
+        Mc, Mr = np.array(M_c(y, t, p)), np.array(M_r(y, t, p))
+        hc, hr = np.array(h_c(y, yd, t, p)), np.array(h_r(y, yd, t, p))
+        Ec, Er = float(E_c(y, yd, t, p)), float(E_r(y, yd, t, p))
+        dM = max(dM, np.abs(Mr - Mc).max() / np.abs(Mc).max())
+        dh = max(dh, np.abs(hr - hc).max() / np.abs(hc).max())
+        dE = max(dE, abs(Er - Ec) / abs(Ec))
+    return dM, dh, dE
+
+
+def test_chain_of_three_flexible_beams_agrees_with_the_composite_form():
+    assert max(max_differences(chain(3, 4))) <= 1e-12
+
+
+@pytest.mark.parametrize("model", ["branched_tree", "spatial_beam", "double_pendulum"])
+def test_example_trees_agree_with_the_composite_form(model):
+    """Rigid and flexible bodies in a tree, spatial joints, beams bending in two planes."""
+    assert max(max_differences(load_model(ROOT / "examples" / f"{model}.toml"), states=3)) <= 1e-12
+
+
+def test_fe_body_on_a_ball_joint_agrees_with_the_composite_form():
+    system = dataclasses.replace(load_model(ROOT / "examples" / "fe_tower.toml"), output_points=())
+    assert max(max_differences(system, states=2)) <= 1e-12
+
+
+def test_rigid_chain_against_kane():
+    """M and h of the rigid 4-link pendulum against Kane's method (sympy.physics.mechanics)."""
+    import sympy as sm
+    import sympy.physics.mechanics as me
+
+    N, m, l, g = 4, 2.7, 1.0, 9.81
+    q, u = me.dynamicsymbols(f"q1:{N + 1}"), me.dynamicsymbols(f"u1:{N + 1}")
+    frame, O = me.ReferenceFrame("N"), me.Point("O")
+    O.set_vel(frame, 0)
+    bodies, loads, parent, joint = [], [], frame, O
+    for i in range(N):
+        A = parent.orientnew(f"A{i}", "Axis", (q[i], frame.z))
+        A.set_ang_vel(parent, u[i] * frame.z)
+        G = joint.locatenew(f"G{i}", l / 2 * A.x)
+        G.v2pt_theory(joint, frame, A)
+        tip = joint.locatenew(f"P{i}", l * A.x)
+        tip.v2pt_theory(joint, frame, A)
+        bodies.append(me.RigidBody(f"B{i}", G, A, m, (me.inertia(A, 0, m * l**2 / 12, m * l**2 / 12), G)))
+        loads.append((G, -m * g * frame.y))
+        parent, joint = A, tip
+    kane = me.KanesMethod(frame, q_ind=q, u_ind=u, kd_eqs=[qi.diff() - ui for qi, ui in zip(q, u)])
+    kane.kanes_equations(bodies, loads)
+    qs, us = sm.symbols(f"q0:{N}"), sm.symbols(f"u0:{N}")
+    subs = dict(zip(q, qs)) | dict(zip(u, us))
+    M_k = sm.lambdify([qs], kane.mass_matrix.subs(subs))
+    f_k = sm.lambdify([qs, us], kane.forcing.subs(subs))
+    with pytest.warns(Warning):   # every link a rigid bar: the rule says so
+        eom, (M_r, h_r, _) = functions(chain(N, 0), RECURSIVE)
+    rng = np.random.default_rng(11)
+    for _ in range(3):
+        y, yd = rng.normal(size=N), rng.normal(size=N)
+        Mk, fk = np.array(M_k(y), float), np.array(f_k(y, yd), float).ravel()
+        assert np.abs(np.array(M_r(y, 0.0, eom.p_values)) - Mk).max() <= 1e-12 * np.abs(Mk).max()
+        assert np.abs(np.array(h_r(y, yd, 0.0, eom.p_values)).ravel() - fk).max() <= 1e-12 * np.abs(fk).max()
+
+
+def test_templates_are_shared_by_equal_links():
+    """A chain of equal links: one template for the link on the ground, one for all the others."""
+    eom = derive(chain(6, 2), options=RECURSIVE)
+    assert len(eom.recursive.templates) == 2
+    assert [c.template for c in eom.recursive.calls] == [0, 1, 1, 1, 1, 1]
+
+
+def test_generated_code_grows_linearly(tmp_path):
+    """C of the recursive M, h, energy: twice the links, at most about twice the source (composite: ~4x)."""
+    size = {}
+    for N in (4, 8):
+        built = build(chain(N, 2), options=RECURSIVE)
+        size[N] = len(generate_c(model_functions(built.model), tmp_path / f"c{N}", name=f"c{N}").c_path.read_bytes())
+    assert size[8] <= 2.3 * size[4]
+
+
+def test_flexible_chain_conserves_energy():
+    """The recursive model simulated (IDAS on CasADi's VM) keeps T + V to the integrator's tolerance."""
+    built = build(chain(4, 2), options=RECURSIVE)
+    y0 = np.zeros(built.model.ny)
+    y0[:4] = (0.6, -0.3, 0.2, 0.1)
+    traj = simulate(built.model, 0.3, y0=y0, n_out=31, reltol=1e-10, abstol=1e-10)
+    assert traj.energy_drift_rel is not None and traj.energy_drift_rel <= 1e-7
+    assert np.ptp(traj.y[:, 0]) > 0.05   # it moved
+
+
+def test_auto_picks_by_size_and_coverage():
+    small, large = chain(RECURSIVE_FROM_BODIES - 1, 1), chain(RECURSIVE_FROM_BODIES, 1)
+    assert derive(small).options.assembly is Assembly.COMPOSITE
+    assert derive(large).options.assembly is Assembly.RECURSIVE
+    looped = load_model(ROOT / "examples" / "two_loop.toml")   # five bodies, but closed loops and drivers
+    assert derive(looped).options.assembly is Assembly.COMPOSITE
+
+
+def test_recursive_on_what_it_does_not_cover_is_refused():
+    with pytest.raises(ModelError, match="closed loops") as err:
+        derive(load_model(ROOT / "examples" / "slider_crank.toml"), options=RECURSIVE)
+    assert "composite" in err.value.fix
+
+
+def test_sympy_consumers_of_a_recursive_derivation_are_told_why():
+    eom = derive(chain(2, 1), options=RECURSIVE)
+    assert eom.M is None and eom.h is None
+    with pytest.raises(ModelError, match="no sympy"):
+        eom.latex()
+    with pytest.raises(ModelError, match="no sympy"):
+        _ = eom.energy
