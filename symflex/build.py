@@ -15,12 +15,12 @@ function of its module (:func:`symflex.topology.analyse`,
 from __future__ import annotations
 
 import time
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
 from typing import Mapping, Sequence
 
 from symflex.boundary import BoundaryChoice, choose
 from symflex.eom.cost import check_derivation
-from symflex.eom.derive import DeriveOptions, EquationsOfMotion, derive
+from symflex.eom.derive import Assembly, DeriveOptions, EquationsOfMotion, derive
 from symflex.errors import ModelError
 from symflex.flex.invariants import BodyData
 from symflex.model import System
@@ -126,6 +126,9 @@ def build(system: System, *, modes: int | None = None, samples: int = 0,
         bodies = {b.name: elastic_body_data(system, b, choice, topology) for b in system.elastic_bodies}
     bodies = dict(bodies)
     prepared = time.perf_counter()
+    if options.assembly is Assembly.AUTO and (samples or points):
+        # sampled and named points come from the sympy kinematics, which the recursive assembly does not build
+        options = replace(options, assembly=Assembly.COMPOSITE)
     eom = derive(system, bodies, options=options, topology=topology)
     derived = time.perf_counter()
     samples_at = {}

@@ -54,8 +54,11 @@ def assert_same_equations(system: System, states: int = 4) -> None:
         assert np.abs(hc - hp).max() <= 1e-10 * np.abs(hp).max()
 
 
-def test_composite_is_the_default():
-    assert DeriveOptions().assembly is Assembly.COMPOSITE
+def test_composite_is_the_default_below_the_recursive_threshold():
+    """``Assembly.AUTO`` (the default) is the composite assembly on the examples' small trees."""
+    assert DeriveOptions().assembly is Assembly.AUTO
+    eom = derive(load_model(ROOT / "examples" / "branched_tree.toml"))
+    assert eom.options.assembly is Assembly.COMPOSITE
 
 
 @pytest.mark.parametrize("model", ["branched_tree", "slider_crank", "spatial_beam"])

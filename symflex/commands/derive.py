@@ -24,7 +24,7 @@ import casadi
 
 from symflex.atomic import write_text
 from symflex.build import Built, build
-from symflex.eom import DeriveOptions
+from symflex.eom import Assembly, DeriveOptions
 from symflex.eom.cost import DERIVE_LIMIT_S
 from symflex.errors import ModelError
 from symflex.model import load_model
@@ -55,6 +55,11 @@ def add_force_argument(p) -> None:
     p.add_argument("--force", action="store_true",
                    help=f"derive even when the estimated derivation takes more than {DERIVE_LIMIT_S:.0f} s "
                         "(many modes; see symflex.eom.cost)")
+
+
+def _sympy_form(args) -> dict:
+    """The LaTeX document writes the sympy equations: the composite assembly has them (the recursive has none)."""
+    return {"assembly": Assembly.COMPOSITE} if args.latex else {}
 
 
 def as_dict(built: Built) -> dict:
@@ -93,7 +98,7 @@ def as_text(doc: dict) -> str:
 
 
 def run(args: argparse.Namespace) -> int:
-    built = build(load_model(args.model), modes=args.modes, options=DeriveOptions(bake=args.bake),
+    built = build(load_model(args.model), modes=args.modes, options=DeriveOptions(bake=args.bake, **_sympy_form(args)),
                   force=args.force)
     if args.latex:
         if not Path(args.latex).resolve().parent.is_dir():

@@ -188,9 +188,11 @@ def explicit_functions(model: CasadiModel, prefix: str = PREFIX) -> list[casadi.
     """
     y, yd, t, p = model.y, model.yd, model.t, model.p
     ng = model.ng
+    dense = casadi.densify   # the C integrator reads every output as a dense vector (C writes only nonzeros)
+    if model.functions and ng == 0:
+        return [_called_ode(model, prefix)]
     x = casadi.vertcat(y, yd)
     ab = casadi.SX.sym("ab", 2)
-    dense = casadi.densify   # the C integrator reads every output as a dense vector (C writes only nonzeros)
     mass = ldl(model.M)
     a0 = ldl_solve(mass, model.h)
     if ng == 0:
@@ -213,6 +215,24 @@ def explicit_functions(model: CasadiModel, prefix: str = PREFIX) -> list[casadi.
                           [dense(yd - casadi.mtimes(X, ldl_solve(schur, kin.gdot))), dense(casadi.norm_inf(kin.gdot))],
                           ["y", "yd", "t", "p"], ["yd_new", "gdot_max"])
     return [ode, pos, vel]
+
+
+def _called_ode(model: CasadiModel, prefix: str) -> casadi.Function:
+    r"""``<prefix>ode`` of a tree whose ``M``, ``h`` are functions (the recursive assembly): :math:`\ddot y = M^{-1}h`.
+
+    An MX function calling ``<name>_M`` and ``<name>_h`` and solving with CasADi's sparse
+    :math:`LDL^T` (``ldl``, generated C): the symbolic :func:`ldl` of a large dense ``M`` would be
+    :math:`n_y^3/6` scalar operations of straight-line code (2.6 million at :math:`n_y = 250`).
+    """
+    ny, n_p = model.ny, model.np
+    x, t = casadi.MX.sym("x", 2 * ny), casadi.MX.sym("t")
+    p, ab = casadi.MX.sym("p", n_p), casadi.MX.sym("ab", 2)
+    y, yd = x[:ny], x[ny:]
+    M = model.functions["M"].call([y, t, p], False, True)[0]
+    h = model.functions["h"].call([y, yd, t, p], False, True)[0]
+    ydd = casadi.solve(M, h, "ldl")
+    return casadi.Function(f"{prefix}ode", [x, t, p, ab], [casadi.densify(casadi.vertcat(yd, ydd)), casadi.MX(0, 1)],
+                           ["x", "t", "p", "ab"], ["xdot", "lam"])
 
 
 GLUE_C = """\

@@ -40,6 +40,7 @@ import casadi
 
 from symflex.atomic import atomic_open
 from symflex.build import build
+from symflex.eom import Assembly, DeriveOptions
 from symflex.errors import CacheWarning, SimulationError, StudyError
 from symflex.flex.invariants import beam_fields
 from symflex.flex.modes import ModeSet, modes_for_bc
@@ -304,8 +305,9 @@ def variant_model(system: System, variant: Variant):
     ms = variant_modeset(sysv, variant)
     beam = _beam(sysv, variant.body)
     anchor = anchor_of(beam, sysv, analyse(sysv))
+    # the composite assembly: the body's frame below is read from the sympy kinematics (eom.frames)
     built = build(sysv, bodies=_other_bodies(sysv, variant.body) | {
-        variant.body: beam_body_data(beam, (ms,), anchor=anchor)})
+        variant.body: beam_body_data(beam, (ms,), anchor=anchor)}, options=DeriveOptions(assembly=Assembly.COMPOSITE))
     eom = built.eom
     A, r = eom.frames[variant.body]
     conv = SympyToCasadi({"y": list(eom.y), "t": [eom.t], "p": list(eom.p)})
