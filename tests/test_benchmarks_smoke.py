@@ -71,6 +71,23 @@ def test_derivation_row_sums_its_stages(tiny_result):
     assert tiny_result["failed"] == {} and set(tiny_result["part_s"]) == {"derivation"}
 
 
+def test_derivation_row_has_both_assemblies(tiny_result):
+    """Up to the plan's ``other_up_to`` the assembly build does not pick is measured in the same run."""
+    (row,) = tiny_result["derivation"]
+    assert row["assembly"] == "composite"   # one link: below the recursive threshold
+    assert row["composite_cpu_s"] == row["symflex_cpu_s"]
+    assert math.isfinite(row["recursive_cpu_s"]) and row["recursive_cpu_s"] > 0
+
+
+def test_a_peer_over_its_limit_is_stopped_and_bounds_the_ratio(tmp_path):
+    import derivation
+
+    stopped = derivation.peer_limited(3, tmp_path, limit_s=0.01)
+    assert stopped["timeout_s"] == 0.01 and "peer_cpu_s" not in stopped
+    cols = derivation._against({"symflex_s": 0.002, "symflex_cpu_s": 0.001}, stopped)
+    assert cols["ratio"] is None and cols["ratio_wall_at_least"] == pytest.approx(5.0)
+
+
 def test_markdown_renders_the_derivation_table(tiny_result):
     text = bench_run.markdown(tiny_result)
     assert "### Derivation scale" in text
