@@ -330,7 +330,15 @@ def _recursive_model(eom: EquationsOfMotion, name: str | None, samples, points) 
         M=call("M", y, t, p), h=call("h", y, yd, t, p), g=casadi.SX(0, 1), energy=call("energy", y, yd, t, p),
         coordinate_names=eom.coordinate_names, constraint_names=(),
         nonconservative=eom.system.nonconservative_items(),
-        functions={k: fns[k] for k in ("M", "h", "energy")})
+        functions={k: fns[k] for k in ("M", "h", "energy", "kinetic")})
+
+
+def kinetic_energy(model: CasadiModel) -> casadi.SX:
+    r""":math:`T = \tfrac12\dot y^T M\dot y` of ``model`` as SX: a call of its ``kinetic`` function where it
+    has one (the recursive assembly: the product written out would be :math:`n_y^2` scalar operations)."""
+    if "kinetic" in model.functions:
+        return model.functions["kinetic"].call([model.y, model.yd, model.t, model.p], False, True)[0]
+    return 0.5 * casadi.mtimes([model.yd.T, model.M, model.yd])
 
 
 def _energy_function(model: CasadiModel, M_fn: casadi.Function) -> casadi.Function:

@@ -184,9 +184,9 @@ class _Assembly:
 
 
 def recursive_functions(rec: RecursiveEquations, name: str, ny: int, n_p: int) -> dict[str, ca.Function]:
-    r"""The MX functions ``<name>_M(y, t, p)``, ``<name>_h(y, yd, t, p)``, ``<name>_potential(y, t, p)``
-    and ``<name>_energy(y, yd, t, p)`` of the module docstring
-    (:math:`E = \tfrac12\dot y^T M\dot y + V` calling ``<name>_M``)."""
+    r"""The MX functions ``<name>_M(y, t, p)``, ``<name>_h(y, yd, t, p)``, ``<name>_potential(y, t, p)``,
+    ``<name>_energy(y, yd, t, p)`` and ``<name>_kinetic(y, yd, t, p)`` of the module docstring
+    (:math:`T = \tfrac12\dot y^T M\dot y` calling ``<name>_M``, :math:`E = T + V`)."""
     a = _Assembly(rec, name, ny, n_p)
     y, yd, t, p = a.y, a.yd, a.t, a.p
     M_fn = ca.Function(f"{name}_M", [y, t, p], [a.mass_matrix()], ["y", "t", "p"], ["M"])
@@ -194,6 +194,7 @@ def recursive_functions(rec: RecursiveEquations, name: str, ny: int, n_p: int) -
     V_fn = ca.Function(f"{name}_potential", [y, t, p], [a.potential()], ["y", "t", "p"], ["V"])
     # never_inline: an MX function called on MX is otherwise expanded in place (a second copy of M in the C)
     M, V = M_fn.call([y, t, p], False, True)[0], V_fn.call([y, t, p], False, True)[0]
-    E = 0.5 * ca.dot(yd, ca.mtimes(M, yd)) + V
-    E_fn = ca.Function(f"{name}_energy", [y, yd, t, p], [E], ["y", "yd", "t", "p"], ["E"])
-    return {"M": M_fn, "h": h_fn, "potential": V_fn, "energy": E_fn}
+    T = 0.5 * ca.dot(yd, ca.mtimes(M, yd))
+    E_fn = ca.Function(f"{name}_energy", [y, yd, t, p], [T + V], ["y", "yd", "t", "p"], ["E"])
+    T_fn = ca.Function(f"{name}_kinetic", [y, yd, t, p], [T], ["y", "yd", "t", "p"], ["T"])
+    return {"M": M_fn, "h": h_fn, "potential": V_fn, "energy": E_fn, "kinetic": T_fn}

@@ -33,7 +33,7 @@ from dataclasses import dataclass
 import casadi
 
 from symflex.errors import SimulationError
-from symflex.numeric.model import CasadiModel, validate_model
+from symflex.numeric.model import CasadiModel, kinetic_energy, validate_model
 from symflex.simulate.constraints import constraint_kinematics
 
 __all__ = ["Formulation", "Dae", "build_dae", "dae_functions"]
@@ -229,7 +229,7 @@ def dae_functions(model: CasadiModel, formulation: Formulation = Formulation.GGL
     )
     kin = constraint_kinematics(model)
     y, yd, t, p = model.y, model.yd, model.t, model.p
-    kinetic = 0.5 * casadi.mtimes([yd.T, model.M, yd])
+    kinetic = kinetic_energy(model)
     funcs = [
         casadi.Function(f"{n}_residual", [dae.x, dae.z, xdot, dae.t, dae.p], [res],
                         ["x", "z", "xdot", "t", "p"], ["res"]),

@@ -19,7 +19,7 @@ import casadi
 import numpy as np
 
 from symflex.simulate.constraints import constraint_kinematics
-from symflex.numeric.model import CasadiModel
+from symflex.numeric.model import CasadiModel, kinetic_energy
 
 __all__ = ["residuals", "post_function", "sample", "post_flat_function", "flat_sizes", "split_flat",
            "is_rheonomic", "constraint_power_function", "constraint_power", "multiplier_function", "multipliers"]
@@ -36,7 +36,7 @@ def residuals(f: casadi.Function, Y: np.ndarray, YD: np.ndarray, t: np.ndarray, 
 def post_function(model: CasadiModel) -> casadi.Function:
     """``post(y, yd, t, p) -> (g, gdot, energy, kinetic, *outputs)`` in the order of ``model.outputs``."""
     kin = constraint_kinematics(model)
-    kinetic = 0.5 * casadi.mtimes([model.yd.T, model.M, model.yd])
+    kinetic = kinetic_energy(model)
     exprs = [kin.g, kin.gdot, model.energy, kinetic, *(model.outputs[k] for k in model.outputs)]
     return casadi.Function("post", [model.y, model.yd, model.t, model.p], exprs)
 
