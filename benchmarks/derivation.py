@@ -106,6 +106,37 @@ def symflex_pipeline(N: int, n: int, workdir: Path, *, time_calls: bool = True, 
     return row
 
 
+def chain_simulation(N: int, n: int, t_end: float) -> dict:
+    r"""A short dopri5 run of the chain (built as ``build`` picks), from the first joint at 0.3 rad, at rest.
+
+    ``first_s``: the first ``simulate`` call, gcc of the integrator's library included
+    (an empty cache); ``run_cpu_s``: CPU seconds of a second call (the library kept);
+    the energy drift :math:`\max_t |E - E_0|` absolute, relative to the trajectory's energy scale
+    (``energy_drift_rel``: :math:`\max(|E_0|, \max T)`, here the potential) and to :math:`\max_t T`.
+    """
+    from symflex.build import build
+    from symflex.simulate import simulate
+
+    t0 = time.perf_counter()
+    built = build(flexible_chain(N, n))
+    t1 = time.perf_counter()
+    y0 = np.zeros(built.model.ny)
+    y0[0] = 0.3
+    kw = {"y0": y0, "n_out": 21, "reltol": 1e-8, "abstol": 1e-10, "integrator": "dopri5"}
+    traj = simulate(built.model, t_end, **kw)
+    t2 = time.perf_counter()
+    c0 = time.process_time()
+    again = simulate(built.model, t_end, **kw)
+    cpu = time.process_time() - c0
+    drift = float(np.max(np.abs(again.energy - again.energy[0])))
+    return {"N": N, "n": n, "t_end": t_end, "assembly": built.eom.options.assembly.value, "build_s": t1 - t0,
+            "first_s": t2 - t1, "run_cpu_s": cpu, "steps": again.stats.get("nsteps"), "rhs_evaluations": again.stats.get("nfevals"),
+            "energy_drift_abs": drift, "energy_drift_rel": again.energy_drift_rel,
+            "energy_drift_per_kinetic": drift / float(np.max(again.kinetic)), "max_kinetic": float(np.max(again.kinetic)),
+            "q1_end": float(again.y[-1, 0]), "eta_max": float(np.max(np.abs(again.y[:, N:]))),
+            "same_as_first": bool(np.array_equal(traj.y, again.y))}
+
+
 def kane_pendulum(N: int):
     r"""Rigid N-link pendulum of uniform bars by Kane's method (sympy.physics.mechanics).
 
@@ -250,9 +281,10 @@ def _against(sf: dict, pr: dict | None) -> dict:
 #: the composite one's gcc time grows like N^3-4 past N = 10); ``peer_limit_s``: wall seconds after
 #: which a peer case is stopped and no larger one is run (None: no limit).
 PLANS = {"full": {"n_fixed": 4, "N_sweep": (*range(1, 11), 12, 14, 16, 20, 25, 30, 35, 40, 45, 50), "N_fixed": 3,
-                  "n_sweep": tuple(range(1, 9)), "other_up_to": 12, "peer_limit_s": 300.0},
+                  "n_sweep": tuple(range(1, 9)), "other_up_to": 12, "peer_limit_s": 300.0,
+                  "simulate": (50, 0.1)},
          "quick": {"n_fixed": 2, "N_sweep": (1, 2, 3, 5), "N_fixed": 2, "n_sweep": (1, 2, 4), "other_up_to": 5,
-                   "peer_limit_s": 300.0}}
+                   "peer_limit_s": 300.0, "simulate": (5, 0.1)}}
 OTHER = {"composite": "recursive", "recursive": "composite"}
 
 
@@ -264,7 +296,8 @@ def run(quick: bool, repeat: int, sweeps: dict | None = None) -> dict:
     case with the assembly ``build`` picks (``auto``); up to ``other_up_to``
     also with the other one (``composite_cpu_s``, ``recursive_cpu_s``). The
     peer is measured at every N of the N sweep until a case exceeds
-    ``peer_limit_s``. Cases up to N = 4 are run ``repeat`` times and the run
+    ``peer_limit_s``; ``simulate = (N, t_end)``: :func:`chain_simulation` of that
+    chain (full: N = 50, 0.1 s; quick: N = 5). Cases up to N = 4 are run ``repeat`` times and the run
     with the median CPU time is kept; larger ones run once. ``sweeps``
     overrides the plan (keys of :data:`PLANS`).
     """
@@ -332,8 +365,8 @@ def _g(v, fmt="{:.3g}") -> str:
     return "-" if v is None else fmt.format(v)
 
 
-def markdown(rows: list[dict], growth: dict) -> list[str]:
-    """The part's tables: one row per chain, then the growth exponents."""
+def markdown(rows: list[dict], growth: dict, simulated: dict | None = None) -> list[str]:
+    """The part's tables: one row per chain, then the growth exponents and the short simulation."""
     us = lambda v: None if v is None else 1e6 * v
     out = ["| N | n | ny | assembly | derive s | CasADi s | generate s | gcc s | gcc flags | total s | total CPU s "
            "| composite / recursive CPU s | M / h / energy us | peer CPU s | peer / symflex | symflex rigid CPU s "
@@ -357,4 +390,13 @@ def markdown(rows: list[dict], growth: dict) -> list[str]:
             f"{e('M_call_s_in_N')}, M nodes {e('M_nodes_in_N')}; symflex rigid {e('symflex_rigid_cpu_s_in_N')}; "
             f"peer {e('peer_cpu_s_in_N')}. Growth in n at N = {growth['N_fixed']}: total CPU "
             f"n^{_g(growth.get('symflex_cpu_s_in_n'), '{:.2f}')}, M nodes n^{_g(growth.get('M_nodes_in_n'), '{:.2f}')}."]
+    if simulated:
+        sm = simulated
+        out += ["", f"Simulation of the chain N = {sm['N']} x {sm['n']} modes ({sm['assembly']} assembly), dopri5 at "
+                f"reltol 1e-8 over {sm['t_end']:g} s from the first joint at 0.3 rad: build {_g(sm['build_s'])} s, first run "
+                f"{_g(sm['first_s'])} s (gcc of the integrator included), again {_g(sm['run_cpu_s'])} CPU s, "
+                f"{sm['steps']} steps; energy drift {_g(sm['energy_drift_abs'])} J "
+                f"({_g(sm['energy_drift_rel'])} of the energy scale, {_g(sm['energy_drift_per_kinetic'])} of the largest "
+                f"kinetic energy, {_g(sm['max_kinetic'])} J); q1 {_g(sm['q1_end'])} rad at the end, largest |eta| "
+                f"{_g(sm['eta_max'])}."]
     return out

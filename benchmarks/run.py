@@ -45,6 +45,8 @@ def _derivation(out, quick, repeat, options):
 
     d = derivation.run(quick, repeat, options.get("derivation_sweeps"))
     out["derivation"], out["derivation_growth"] = d["rows"], d["growth"]
+    if d.get("simulation"):
+        out["derivation_simulation"] = d["simulation"]
     if d["peer_note"]:
         out["skipped"]["derivation peer"] = d["peer_note"]
 
@@ -160,7 +162,8 @@ def markdown(r: dict) -> str:
              + ("; quick mode" if r["quick"] else "") + f"; total {r['wall_s']:.0f} s"
              + (f"; load average {r['load_average_at_start'][0]:.1f} at the start, "
                 f"{r['load_average_at_end'][0]:.1f} at the end" if "load_average_at_end" in r else "") + ".", ""]
-    sections = (("derivation", "Derivation scale", lambda: derivation.markdown(r["derivation"], r["derivation_growth"])),
+    sections = (("derivation", "Derivation scale", lambda: derivation.markdown(r["derivation"], r["derivation_growth"],
+                                                                              r.get("derivation_simulation"))),
                 ("simulation", "Simulation at equal accuracy", lambda: simulation.markdown(r["simulation"])),
                 ("overhead", "Overhead against the C evaluation cost", lambda: overhead.markdown(r["overhead"])),
                 ("integrators", "dopri5 and IDAS against the mode count",
