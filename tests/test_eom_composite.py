@@ -85,7 +85,7 @@ def test_mass_matrix_grows_at_most_quadratically():
     N = np.array([2, 4, 8])
     nodes = []
     for n_bodies in N:
-        eom = derive(chain(int(n_bodies), 2))
+        eom = derive(chain(int(n_bodies), 2), options=DeriveOptions(assembly=Assembly.COMPOSITE))
         nodes.append(model_functions(casadi_model(eom))[0].n_nodes())
     exponent = np.polyfit(np.log(N), np.log(nodes), 1)[0]
     assert exponent <= 2.2, (nodes, exponent)
