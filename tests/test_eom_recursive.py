@@ -148,6 +148,18 @@ def test_flexible_chain_conserves_energy():
     assert np.ptp(traj.y[:, 0]) > 0.05   # it moved
 
 
+def test_simulation_follows_the_composite_form():
+    """IDAS on both models of the same chain: the trajectories agree to the integrator's tolerance."""
+    runs = []
+    for options in (RECURSIVE, COMPOSITE):
+        model = build(chain(4, 1), options=options).model
+        y0 = np.zeros(model.ny)
+        y0[:4] = (0.6, -0.3, 0.2, 0.1)
+        runs.append(simulate(model, 0.2, y0=y0, n_out=11, reltol=1e-10, abstol=1e-10).y)
+    assert np.abs(runs[0] - runs[1]).max() <= 1e-7
+    assert np.abs(runs[0][-1] - runs[0][0]).max() > 0.05
+
+
 def test_auto_picks_by_size_and_coverage():
     small, large = chain(RECURSIVE_FROM_BODIES - 1, 1), chain(RECURSIVE_FROM_BODIES, 1)
     assert derive(small).options.assembly is Assembly.COMPOSITE
