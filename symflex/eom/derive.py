@@ -24,9 +24,12 @@ with gravity :math:`Q_g`, springs/dampers :math:`Q_s`, applied loads
 g/\partial y`.
 
 The sums over the bodies are evaluated by composite bodies accumulated from the
-leaves (:mod:`symflex.eom.composite`, ``Assembly.COMPOSITE``, default): the
-same values with O(N^2) entries of O(1) size for a chain of N bodies, where
-the literal sum of projections (``Assembly.PROJECTION``) costs O(N^3).
+leaves (:mod:`symflex.eom.composite`, ``Assembly.COMPOSITE``): the same values
+with O(N^2) entries of O(1) size for a chain of N bodies, where the literal sum
+of projections (``Assembly.PROJECTION``) costs O(N^3). On large trees
+(``Assembly.AUTO``, the default) the system's ``M`` and ``h`` are not built in
+sympy at all: ``Assembly.RECURSIVE`` derives one template per distinct body
+(:mod:`symflex.eom.recursive`) and the numeric layer assembles them.
 """
 
 from __future__ import annotations
@@ -62,10 +65,15 @@ Matrix = sympy.Matrix
 class Assembly(enum.Enum):
     r"""How :math:`M = \sum_b L_b^T M_b L_b` and the projected forces are built.
 
-    ``COMPOSITE`` (default) accumulates composite inertias and forces from the
-    leaves (:mod:`symflex.eom.composite`): O(N^2) entries of O(1) size for a
-    chain of N bodies. ``PROJECTION`` forms every body's full Jacobian
-    product: O(N^3) for a chain; kept as the reference.
+    ``COMPOSITE`` accumulates composite inertias and forces from the leaves
+    (:mod:`symflex.eom.composite`): O(N^2) entries of O(1) size for a chain of
+    N bodies. ``PROJECTION`` forms every body's full Jacobian product: O(N^3)
+    for a chain; kept as the reference. ``RECURSIVE`` derives per-body
+    templates only (:mod:`symflex.eom.recursive`) that the numeric layer calls
+    from CasADi (:mod:`symflex.numeric.recursive`): no sympy ``M``, ``h``, and
+    C code that grows like N. ``AUTO`` (the default of :class:`DeriveOptions`)
+    is ``RECURSIVE`` from :data:`RECURSIVE_FROM_BODIES` tree bodies on where it
+    covers the system, ``COMPOSITE`` otherwise (:func:`resolve_assembly`).
     """
 
     COMPOSITE = "composite"
@@ -76,7 +84,7 @@ class Assembly(enum.Enum):
 
 #: ``Assembly.AUTO`` takes the recursive assembly from this many bodies on (when it covers the
 #: system, :func:`symflex.eom.recursive.unsupported`), the composite one below: measured on the
-#: chains of ``benchmarks/chain.py`` (docs/benchmark_notes.md, "Chains past N = 10").
+#: chains of ``benchmarks/chain.py`` (docs/benchmark_notes.md, "Past N = 10: the recursive assembly").
 RECURSIVE_FROM_BODIES = 4
 
 
