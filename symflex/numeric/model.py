@@ -83,10 +83,11 @@ class CasadiModel:
         One name per entry of ``g`` (e.g. ``"coupler_rocker.tx"``), used in
         error messages; empty when not known.
     functions : Mapping[str, casadi.Function], optional
-        The functions ``M``, ``h`` and ``energy`` already built (the recursive
-        assembly, :mod:`symflex.numeric.recursive`: MX functions calling
-        per-body templates); then ``M``, ``h``, ``energy`` are SX calls of
-        them and :func:`model_functions` exports these functions.
+        The functions ``M``, ``h``, ``energy`` and ``kinetic`` already built
+        (the recursive assembly, :mod:`symflex.numeric.recursive`: MX
+        functions calling per-body templates); then ``M``, ``h``, ``energy``
+        are SX calls of them and :func:`model_functions` exports ``M``, ``h``,
+        ``energy``.
     """
 
     name: str
