@@ -55,9 +55,10 @@ STATE_VALUE = 0.3
 
 
 def call_inputs(function, model) -> list:
-    """The inputs of one exported function: y = yd = 0.3, t = 0, the model's parameter values."""
+    """The inputs of one exported function: y = yd = 0.3, t = 0, the inputs' start values, the model's
+    parameter values."""
     values = {"y": np.full(model.ny, STATE_VALUE), "yd": np.full(model.ny, STATE_VALUE), "t": 0.0,
-              "p": np.asarray(model.p_values, float)}
+              "u": np.asarray(model.input_start, float), "p": np.asarray(model.p_values, float)}
     return [values[function.name_in(i)] for i in range(function.n_in())]
 
 

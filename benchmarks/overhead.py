@@ -61,7 +61,7 @@ def evaluation_costs(model, formulation: str, x0: np.ndarray) -> dict:
     # The state x = (y, yd) of the formulation, zero-padded if it carries more.
     x = np.zeros(nx)
     x[:min(nx, len(x0))] = np.asarray(x0, float)[:nx]
-    base = [x, np.zeros(nz), np.zeros(nx), 0.0, np.asarray(model.p_values, float)]
+    base = [x, np.zeros(nz), np.zeros(nx), 0.0, np.asarray(model.input_start, float), np.asarray(model.p_values, float)]
     cost = time_functions([res, jac], {res.name(): base, jac.name(): base + [CJ]}, name=f"{model.name}_dae")
     return {"t_res_s": cost[res.name()].median_s, "t_jac_s": cost[jac.name()].median_s}
 
@@ -75,11 +75,11 @@ def dopri5_costs(model, x0: np.ndarray) -> dict:
     from symflex.simulate.explicit import library_functions
 
     y, yd = np.asarray(x0[:model.ny], float), np.asarray(x0[model.ny:], float)
-    t, p = 0.0, np.asarray(model.p_values, float)
+    t, u, p = 0.0, np.asarray(model.input_start, float), np.asarray(model.p_values, float)
     fns = {f.name(): f for f in library_functions(model)}
-    fns["sfx_Mh"] = casadi.Function("sfx_Mh", [model.y, model.yd, model.t, model.p], [model.M, model.h])
-    inputs = {"sfx_ode": [x0, t, p, BAUMGARTE], "sfx_post": [y, yd, t, p], "sfx_Mh": [y, yd, t, p],
-              "sfx_proj_pos": [y, t, p], "sfx_proj_vel": [y, yd, t, p]}
+    fns["sfx_Mh"] = casadi.Function("sfx_Mh", [model.y, model.yd, model.t, model.u, model.p], [model.M, model.h])
+    inputs = {"sfx_ode": [x0, t, u, p, BAUMGARTE], "sfx_post": [y, yd, t, u, p], "sfx_Mh": [y, yd, t, u, p],
+              "sfx_proj_pos": [y, t, u, p], "sfx_proj_vel": [y, yd, t, u, p]}
     timed = [fns[k] for k in inputs if k in fns]
     cost = time_functions(timed, inputs, name="sfx_dopri5_timed")
     seconds = lambda k: cost[k].median_s if k in cost else 0.0

@@ -48,8 +48,9 @@ def assert_same_equations(system: System, states: int = 4) -> None:
     rng = np.random.default_rng(7)
     for _ in range(states):
         y, yd, t = rng.normal(size=eom_p.ny), rng.normal(size=eom_p.ny), float(rng.uniform())
-        Mp, Mc = np.array(M_p(y, t, eom_p.p_values)), np.array(M_c(y, t, eom_c.p_values))
-        hp, hc = np.array(h_p(y, yd, t, eom_p.p_values)), np.array(h_c(y, yd, t, eom_c.p_values))
+        u = np.zeros(0)   # no inputs: the empty u after t
+        Mp, Mc = np.array(M_p(y, t, u, eom_p.p_values)), np.array(M_c(y, t, u, eom_c.p_values))
+        hp, hc = np.array(h_p(y, yd, t, u, eom_p.p_values)), np.array(h_c(y, yd, t, u, eom_c.p_values))
         assert np.abs(Mc - Mp).max() <= 1e-10 * np.abs(Mp).max()
         assert np.abs(hc - hp).max() <= 1e-10 * np.abs(hp).max()
 

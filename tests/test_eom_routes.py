@@ -60,7 +60,7 @@ def test_sympy_equals_sx_equals_c(name, tmp_path, example):
     rng = np.random.default_rng(7)
     for _ in range(4):
         y, yd, t = _random_state(prep, rng)
-        values = {"y": y, "yd": yd, "t": t, "p": cm.p_values}
+        values = {"y": y, "yd": yd, "t": t, "u": np.zeros(0), "p": cm.p_values}
         for f in fns:
             key = f.name()[len(name) + 1:]
             if key not in lam:

@@ -534,8 +534,8 @@ def test_double_pendulum_M_and_h_equal_kanes(double_pendulum, kane, source):
     M_K, f_K = kane
     cm = double_pendulum.model
     if source == "casadi":
-        fM = casadi.Function("M", [cm.y, cm.t, cm.p], [cm.M])
-        fh = casadi.Function("h", [cm.y, cm.yd, cm.t, cm.p], [cm.h])
+        fM = casadi.Function("M", [cm.y, cm.t, cm.u, cm.p], [cm.M])
+        fh = casadi.Function("h", [cm.y, cm.yd, cm.t, cm.u, cm.p], [cm.h])
     else:
         fns = double_pendulum.exported_functions()
         fM, fh = fns["M"], fns["h"]
@@ -545,8 +545,8 @@ def test_double_pendulum_M_and_h_equal_kanes(double_pendulum, kane, source):
         q, u, t = rng.uniform(-np.pi, np.pi, 2), rng.uniform(-3.0, 3.0, 2), float(rng.uniform(0.0, 2.0))
         M_ref = np.asarray(M_K(*q, *u, t), float)
         h_ref = np.asarray(f_K(*q, *u, t), float).ravel()
-        M = np.array(fM(q, t, cm.p_values))
-        h = np.array(fh(q, u, t, cm.p_values)).ravel()
+        M = np.array(fM(q, t, [], cm.p_values))      # no inputs: the empty u after t
+        h = np.array(fh(q, u, t, [], cm.p_values)).ravel()
         worst_M = max(worst_M, np.max(np.abs(M - M_ref)) / np.max(np.abs(M_ref)))
         worst_h = max(worst_h, np.max(np.abs(h - h_ref)) / np.max(np.abs(h_ref)))
     # Measured: 5.7e-16 (M) and 4.0e-15 (h) relative to the largest entry, on both.
@@ -706,8 +706,8 @@ def test_energy_balance_with_forces_and_dampers(energy_cases, which, backend):
     run = bench.run(backend, EB_T_END, EB_N_OUT, y0, yd0, rtol=1e-12)
     t, Y, V = run.t, run.y, run.yd
     energy = (bench.exported_functions()["energy"] if backend == "c_export"
-              else casadi.Function("E", [cm.y, cm.yd, cm.t, cm.p], [cm.energy]))
-    E = np.array(energy.map(t.size)(Y.T, V.T, t, cm.p_values)).ravel()
+              else casadi.Function("E", [cm.y, cm.yd, cm.t, cm.u, cm.p], [cm.energy]))
+    E = np.array(energy.map(t.size)(Y.T, V.T, t, np.zeros((0, t.size)), cm.p_values)).ravel()
     F = applied_forces(t)
     rT, vT = kin["T"](Y, V)
     rP, vP = kin[mid](Y, V)

@@ -60,7 +60,7 @@ def test_example_sympy_sx_and_c_agree(name, tmp_path, example):
         y = rng.uniform(-1, 1, model.ny)
         yd = rng.uniform(-1, 1, model.ny)
         t = rng.uniform(0, 1)
-        values = {"y": y, "yd": yd, "t": t, "p": model.p_values}
+        values = {"y": y, "yd": yd, "t": t, "u": np.zeros(0), "p": model.p_values}
         for fname, expr in sym.items():
             f = by_name[fname]
             ext = load_external(fname, result.so_path)

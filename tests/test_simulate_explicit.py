@@ -42,7 +42,7 @@ def test_kkt_right_hand_side_matches_the_dense_solve():
     )
     ode = explicit_functions(model)[0]
     yv, vv = np.array([0.8, -1.02]), np.array([0.3, 0.2])
-    xdot, lam = (np.asarray(o, float).ravel() for o in ode(np.concatenate([yv, vv]), 0.0, [1.3], [10.0, 10.0]))
+    xdot, lam = (np.asarray(o, float).ravel() for o in ode(np.concatenate([yv, vv]), 0.0, [], [1.3], [10.0, 10.0]))
     M = np.array([[2.1, 0.1], [0.1, 3.1]])
     h = np.array([0.4 * yv[1], -9.81])
     G = 2 * yv.reshape(1, 2)

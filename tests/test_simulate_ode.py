@@ -71,7 +71,7 @@ def test_model_validation():
     good = oscillator()
     stray = ca.SX.sym("k")
     bad = CasadiModel(**{**good.__dict__, "h": -stray * good.y})
-    with pytest.raises(ModelError, match="symbols outside y, yd, t, p: k"):
+    with pytest.raises(ModelError, match="symbols outside y, yd, t, u, p: k"):
         simulate(bad, 1.0)
     bad = CasadiModel(**{**good.__dict__, "M": ca.reshape(1 + good.yd**2, 1, 1)})
     with pytest.raises(ModelError, match="depends on the speeds"):

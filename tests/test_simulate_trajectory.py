@@ -52,13 +52,13 @@ def test_dae_functions_named_and_consistent():
     model = validate_model(pendulum())
     funcs = {f.name(): f for f in dae_functions(model, Formulation.GGL)}
     res = funcs["pendulum_residual"]
-    assert res.name_in() == ["x", "z", "xdot", "t", "p"] and res.name_out() == ["res"]
+    assert res.name_in() == ["x", "z", "xdot", "t", "u", "p"] and res.name_out() == ["res"]
     assert funcs["pendulum_residual_jac"].name_in()[-1] == "cj"
     assert {"pendulum_ode", "pendulum_alg", "pendulum_constraints", "pendulum_energy", "pendulum_outputs"} <= set(funcs)
     iv = consistent_initial_values(model, [L * np.sin(THETA0), -L], fixed=["x"])
     x, z = np.r_[iv.y, iv.yd], np.r_[iv.ydd, iv.lam, 0.0]
-    xdot = np.asarray(funcs["pendulum_ode"](x, z, 0.0, model.p_values)).ravel()
-    assert np.max(np.abs(np.asarray(res(x, z, xdot, 0.0, model.p_values)))) <= 1e-12
+    xdot = np.asarray(funcs["pendulum_ode"](x, z, 0.0, [], model.p_values)).ravel()
+    assert np.max(np.abs(np.asarray(res(x, z, xdot, 0.0, [], model.p_values)))) <= 1e-12
     ca.CodeGenerator("pendulum_dae.c").add(res)  # exportable (SX, no free symbols)
 
 
@@ -77,10 +77,10 @@ def test_fixed_step_implicit_euler_from_exported_functions():
         w = np.r_[x, z]
         for _ in range(20):  # Newton on F(w, (x - x_n)/h) = 0
             xdot = (w[:nx] - x) / h
-            r = np.asarray(res(w[:nx], w[nx:], xdot, t, p)).ravel()
+            r = np.asarray(res(w[:nx], w[nx:], xdot, t, [], p)).ravel()
             if np.max(np.abs(r)) < 1e-12:
                 break
-            w = w - np.linalg.solve(np.asarray(jac(w[:nx], w[nx:], xdot, t, p, 1.0 / h)), r)
+            w = w - np.linalg.solve(np.asarray(jac(w[:nx], w[nx:], xdot, t, [], p, 1.0 / h)), r)
         x, z = w[:nx], w[nx:]
         g_max = max(g_max, abs(x[0] ** 2 + x[1] ** 2 - L**2))
     ref = simulate(model, 1.0, y0=[L * np.sin(THETA0), -L], fixed=["x"], n_out=2)

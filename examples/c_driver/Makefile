@@ -20,7 +20,15 @@ sim_$(MODEL): simulate.c $(DIR)/$(MODEL)_simulate.c $(DIR)/$(MODEL)_simulate.h $
 		-DMODEL_UP=$(MODEL_UP) simulate.c $(DIR)/$(MODEL)_simulate.c $(DIR)/$(MODEL)_sim.c \
 		$(DIR)/sfx_dopri5.c -o $@ -lm
 
+# A closed loop in C: a PD controller on the shoulder of a model with a shoulder-torque input
+# (symflex generate examples/double_pendulum_torque.toml --out DIR); warnings are errors.
+closed_loop_$(MODEL): closed_loop.c $(DIR)/$(MODEL)_simulate.c $(DIR)/$(MODEL)_simulate.h $(DIR)/$(MODEL)_sim.c \
+		$(DIR)/$(MODEL).c $(DIR)/$(MODEL).h $(DIR)/sfx_dopri5.c $(DIR)/sfx_dopri5.h $(DIR)/$(MODEL)_data.h
+	$(CC) -O2 -Wall -Wextra -Werror -I$(DIR) -include $(MODEL)_simulate.h -include $(MODEL).h \
+		-include $(MODEL)_data.h -DMODEL=$(MODEL) -DMODEL_UP=$(MODEL_UP) closed_loop.c $(DIR)/$(MODEL)_simulate.c \
+		$(DIR)/$(MODEL)_sim.c $(DIR)/$(MODEL).c $(DIR)/sfx_dopri5.c -o $@ -lm
+
 clean:
-	rm -f driver_* sim_*
+	rm -f driver_* sim_* closed_loop_*
 
 .PHONY: clean

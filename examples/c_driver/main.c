@@ -1,7 +1,7 @@
 /* Plain-C use of the code `symflex generate` writes: evaluate the mass matrix
- * M(y, t, p) and the right-hand side h(y, yd, t, p) of
+ * M(y, t, u, p) and the right-hand side h(y, yd, t, u, p) of
  *
- *     M(y) ydd = h(y, yd, t)          (a tree: no constraints)
+ *     M(y) ydd = h(y, yd, t, u)       (a tree: no constraints; u the inputs)
  *
  * and solve for the accelerations ydd by a Cholesky factorisation of M.
  *
@@ -9,7 +9,7 @@
  *     gcc -O2 -Wall -I$(DIR) -include $(MODEL).h -include $(MODEL)_data.h \
  *         -DMODEL=$(MODEL) main.c $(DIR)/$(MODEL).c -o driver -lm
  * Run:
- *     ./driver t y_1 .. y_ny yd_1 .. yd_ny      (default parameters p)
+ *     ./driver t y_1 .. y_ny yd_1 .. yd_ny      (default parameters p, inputs at their start values)
  *     ./driver                                  (a built-in state)
  * Prints three lines, "M" (row-major, dense), "h" and "ydd", values %.17g.
  * Exit status: 0 success, 1 evaluation or factorisation failed, 2 usage error.
@@ -130,11 +130,12 @@ int main(int argc, char** argv) {
     }
   }
   const double* p = CAT(MODEL, _p_default);
+  const double* u = CAT(MODEL, _u_start);                 /* the inputs u (none: an unused entry) */
 
-  const casadi_real* in_M[3] = {y, &t, p};                /* M(y, t, p) */
-  const casadi_real* in_h[4] = {y, yd, &t, p};            /* h(y, yd, t, p) */
-  if (call(FN_M, CAT(FN_M, _work), CAT(FN_M, _checkout), CAT(FN_M, _release), in_M, 3, M_nz) ||
-      call(FN_H, CAT(FN_H, _work), CAT(FN_H, _checkout), CAT(FN_H, _release), in_h, 4, h)) {
+  const casadi_real* in_M[4] = {y, &t, u, p};             /* M(y, t, u, p) */
+  const casadi_real* in_h[5] = {y, yd, &t, u, p};         /* h(y, yd, t, u, p) */
+  if (call(FN_M, CAT(FN_M, _work), CAT(FN_M, _checkout), CAT(FN_M, _release), in_M, 4, M_nz) ||
+      call(FN_H, CAT(FN_H, _work), CAT(FN_H, _checkout), CAT(FN_H, _release), in_h, 5, h)) {
     fprintf(stderr, "%s: evaluation failed\n", argv[0]);
     return 1;
   }

@@ -65,7 +65,9 @@ int main(int argc, char** argv) {
   sfx_options opt = {rtol, 1e-2 * rtol, 0.0, 0.0, 10000000L, 1, 1, 1e-12, 8, SFX_STOP_STIFF};
   sfx_stats stats;
   /* RAW = NULL: the residuals of the samples before their projection are not needed here. */
-  int status = SIMULATE(x0, CAT(MODEL, _p_default), ab, grid, n_out, &opt, X, LAM, NULL, work, w, iw, &stats);
+  /* The inputs u held at their start values over the run (see closed_loop.c for inputs set from C). */
+  int status = SIMULATE(x0, CAT(MODEL, _u_start), CAT(MODEL, _p_default), ab, grid, n_out, &opt, X, LAM, NULL, work,
+                        w, iw, &stats);
   if (status != SFX_OK) {
     fprintf(stderr, "%s: integration failed, status %d at t = %.9g\n", argv[0], status, stats.t_fail);
     return 1;

@@ -5,6 +5,11 @@
  *   3) user code: owned by the user
  *
  */
+/* symflex: every generated function has the signature (arg, res, iw, w, mem), used or not:
+ * no -Wunused-parameter warnings of -Wextra here. */
+#if defined(__GNUC__) || defined(__clang__)
+#pragma GCC diagnostic ignored "-Wunused-parameter"
+#endif
 #ifdef __cplusplus
 extern "C" {
 #endif
@@ -41,6 +46,7 @@ extern "C" {
 #define casadi_s1 CASADI_PREFIX(s1)
 #define casadi_s2 CASADI_PREFIX(s2)
 #define casadi_s3 CASADI_PREFIX(s3)
+#define casadi_s4 CASADI_PREFIX(s4)
 #define casadi_sq CASADI_PREFIX(sq)
 #define casadi_zeros CASADI_PREFIX(zeros)
 
@@ -119,45 +125,46 @@ CASADI_SYMBOL_EXPORT int double_pendulum_casadi_real_size(void) { return (int) s
 
 static const casadi_int casadi_s0[3] = {5, 1, 1};
 static const casadi_int casadi_s1[3] = {1, 1, 1};
-static const casadi_int casadi_s2[3] = {26, 1, 1};
-static const casadi_int casadi_s3[3] = {5, 5, 1};
+static const casadi_int casadi_s2[3] = {0, 1, 1};
+static const casadi_int casadi_s3[3] = {26, 1, 1};
+static const casadi_int casadi_s4[3] = {5, 5, 1};
 
 static const casadi_real casadi_zeros[26] = 
   {0.};
 
-/* double_pendulum_M:(y[5],t,p[26])->(M[5x5]) */
+/* double_pendulum_M:(y[5],t,u[0],p[26])->(M[5x5]) */
 static int casadi_f0(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem) {
   casadi_real a00, a01, a02, a03, a04, a05, a06, a07, a08, a09, a10, a11;
   casadi_real a12, a13, a14, a15, a16, a17, a18, a19, a20, a21, a22, a23;
   casadi_real a24, a25, a26, a27, a28, a29, a30, a31, a32, a33, a34, a35;
   casadi_real a36, a37, a38, a39, a40, a41, a42, a43, a44, a45, a46, a47;
   casadi_real a48, a49, a50, a51, a52, a53;
-  a00=arg[2]? arg[2][6] : 0;
-  a01=arg[2]? arg[2][25] : 0;
+  a00=arg[3]? arg[3][6] : 0;
+  a01=arg[3]? arg[3][25] : 0;
   a02=(a00+a01);
-  a03=arg[2]? arg[2][7] : 0;
+  a03=arg[3]? arg[3][7] : 0;
   a04=arg[0]? arg[0][2] : 0;
   a05=casadi_sq(a04);
   a05=(a03*a05);
   a02=(a02+a05);
-  a06=arg[2]? arg[2][8] : 0;
+  a06=arg[3]? arg[3][8] : 0;
   a07=arg[0]? arg[0][3] : 0;
   a08=casadi_sq(a07);
   a08=(a06*a08);
   a02=(a02+a08);
-  a09=arg[2]? arg[2][9] : 0;
+  a09=arg[3]? arg[3][9] : 0;
   a10=arg[0]? arg[0][4] : 0;
   a11=casadi_sq(a10);
   a11=(a09*a11);
   a02=(a02+a11);
-  a12=arg[2]? arg[2][24] : 0;
-  a13=arg[2]? arg[2][16] : 0;
-  a14=arg[2]? arg[2][13] : 0;
+  a12=arg[3]? arg[3][24] : 0;
+  a13=arg[3]? arg[3][16] : 0;
+  a14=arg[3]? arg[3][13] : 0;
   a15=(a14*a04);
-  a16=arg[2]? arg[2][14] : 0;
+  a16=arg[3]? arg[3][14] : 0;
   a17=(a16*a07);
   a15=(a15+a17);
-  a17=arg[2]? arg[2][15] : 0;
+  a17=arg[3]? arg[3][15] : 0;
   a18=(a17*a10);
   a15=(a15+a18);
   a18=cos(a15);
@@ -172,22 +179,22 @@ static int casadi_f0(const casadi_real** arg, casadi_real** res, casadi_int* iw,
   a23=(a19*a18);
   a24=(a20*a15);
   a23=(a23+a24);
-  a24=arg[2]? arg[2][17] : 0;
+  a24=arg[3]? arg[3][17] : 0;
   a25=(a24*a04);
-  a26=arg[2]? arg[2][18] : 0;
+  a26=arg[3]? arg[3][18] : 0;
   a27=(a26*a07);
   a25=(a25+a27);
-  a27=arg[2]? arg[2][19] : 0;
+  a27=arg[3]? arg[3][19] : 0;
   a28=(a27*a10);
   a25=(a25+a28);
   a28=(a23*a25);
   a22=(a22+a28);
-  a28=arg[2]? arg[2][20] : 0;
+  a28=arg[3]? arg[3][20] : 0;
   a04=(a28*a04);
-  a29=arg[2]? arg[2][21] : 0;
+  a29=arg[3]? arg[3][21] : 0;
   a07=(a29*a07);
   a04=(a04+a07);
-  a07=arg[2]? arg[2][22] : 0;
+  a07=arg[3]? arg[3][22] : 0;
   a10=(a07*a10);
   a04=(a04+a10);
   a10=cos(a04);
@@ -223,7 +230,7 @@ static int casadi_f0(const casadi_real** arg, casadi_real** res, casadi_int* iw,
   a31=(a31-a10);
   a10=(a12*a31);
   a02=(a02+a10);
-  a04=arg[2]? arg[2][23] : 0;
+  a04=arg[3]? arg[3][23] : 0;
   a35=(a30*a15);
   a36=(a34*a20);
   a35=(a35+a36);
@@ -548,7 +555,7 @@ CASADI_SYMBOL_EXPORT void double_pendulum_M_incref(void) {
 CASADI_SYMBOL_EXPORT void double_pendulum_M_decref(void) {
 }
 
-CASADI_SYMBOL_EXPORT casadi_int double_pendulum_M_n_in(void) { return 3;}
+CASADI_SYMBOL_EXPORT casadi_int double_pendulum_M_n_in(void) { return 4;}
 
 CASADI_SYMBOL_EXPORT casadi_int double_pendulum_M_n_out(void) { return 1;}
 
@@ -562,7 +569,8 @@ CASADI_SYMBOL_EXPORT const char* double_pendulum_M_name_in(casadi_int i) {
   switch (i) {
     case 0: return "y";
     case 1: return "t";
-    case 2: return "p";
+    case 2: return "u";
+    case 3: return "p";
     default: return 0;
   }
 }
@@ -579,19 +587,20 @@ CASADI_SYMBOL_EXPORT const casadi_int* double_pendulum_M_sparsity_in(casadi_int 
     case 0: return casadi_s0;
     case 1: return casadi_s1;
     case 2: return casadi_s2;
+    case 3: return casadi_s3;
     default: return 0;
   }
 }
 
 CASADI_SYMBOL_EXPORT const casadi_int* double_pendulum_M_sparsity_out(casadi_int i) {
   switch (i) {
-    case 0: return casadi_s3;
+    case 0: return casadi_s4;
     default: return 0;
   }
 }
 
 CASADI_SYMBOL_EXPORT int double_pendulum_M_work(casadi_int *sz_arg, casadi_int* sz_res, casadi_int *sz_iw, casadi_int *sz_w) {
-  if (sz_arg) *sz_arg = 3;
+  if (sz_arg) *sz_arg = 4;
   if (sz_res) *sz_res = 1;
   if (sz_iw) *sz_iw = 0;
   if (sz_w) *sz_w = 0;
@@ -599,28 +608,28 @@ CASADI_SYMBOL_EXPORT int double_pendulum_M_work(casadi_int *sz_arg, casadi_int* 
 }
 
 CASADI_SYMBOL_EXPORT int double_pendulum_M_work_bytes(casadi_int *sz_arg, casadi_int* sz_res, casadi_int *sz_iw, casadi_int *sz_w) {
-  if (sz_arg) *sz_arg = 3*sizeof(const casadi_real*);
+  if (sz_arg) *sz_arg = 4*sizeof(const casadi_real*);
   if (sz_res) *sz_res = 1*sizeof(casadi_real*);
   if (sz_iw) *sz_iw = 0*sizeof(casadi_int);
   if (sz_w) *sz_w = 0*sizeof(casadi_real);
   return 0;
 }
 
-/* double_pendulum_h:(y[5],yd[5],t,p[26])->(h[5]) */
+/* double_pendulum_h:(y[5],yd[5],t,u[0],p[26])->(h[5]) */
 static int casadi_f1(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem) {
   casadi_real a00, a01, a02, a03, a04, a05, a06, a07, a08, a09, a10, a11;
   casadi_real a12, a13, a14, a15, a16, a17, a18, a19, a20, a21, a22, a23;
   casadi_real a24, a25, a26, a27, a28, a29, a30, a31, a32, a33, a34, a35;
   casadi_real a36, a37, a38, a39, a40, a41, a42, a43, a44;
-  a00=arg[3]? arg[3][16] : 0;
-  a01=arg[3]? arg[3][13] : 0;
+  a00=arg[4]? arg[4][16] : 0;
+  a01=arg[4]? arg[4][13] : 0;
   a02=arg[0]? arg[0][2] : 0;
   a03=(a01*a02);
-  a04=arg[3]? arg[3][14] : 0;
+  a04=arg[4]? arg[4][14] : 0;
   a05=arg[0]? arg[0][3] : 0;
   a06=(a04*a05);
   a03=(a03+a06);
-  a06=arg[3]? arg[3][15] : 0;
+  a06=arg[4]? arg[4][15] : 0;
   a07=arg[0]? arg[0][4] : 0;
   a08=(a06*a07);
   a03=(a03+a08);
@@ -636,22 +645,22 @@ static int casadi_f1(const casadi_real** arg, casadi_real** res, casadi_int* iw,
   a13=(a09*a08);
   a14=(a10*a03);
   a13=(a13+a14);
-  a14=arg[3]? arg[3][17] : 0;
+  a14=arg[4]? arg[4][17] : 0;
   a15=(a14*a02);
-  a16=arg[3]? arg[3][18] : 0;
+  a16=arg[4]? arg[4][18] : 0;
   a17=(a16*a05);
   a15=(a15+a17);
-  a17=arg[3]? arg[3][19] : 0;
+  a17=arg[4]? arg[4][19] : 0;
   a18=(a17*a07);
   a15=(a15+a18);
   a18=(a13*a15);
   a12=(a12+a18);
-  a18=arg[3]? arg[3][20] : 0;
+  a18=arg[4]? arg[4][20] : 0;
   a19=(a18*a02);
-  a20=arg[3]? arg[3][21] : 0;
+  a20=arg[4]? arg[4][21] : 0;
   a21=(a20*a05);
   a19=(a19+a21);
-  a21=arg[3]? arg[3][22] : 0;
+  a21=arg[4]? arg[4][22] : 0;
   a22=(a21*a07);
   a19=(a19+a22);
   a22=cos(a19);
@@ -685,8 +694,8 @@ static int casadi_f1(const casadi_real** arg, casadi_real** res, casadi_int* iw,
   a22=(a22-a19);
   a22=(a26*a22);
   a24=(a24-a22);
-  a22=arg[3]? arg[3][0] : 0;
-  a19=arg[3]? arg[3][23] : 0;
+  a22=arg[4]? arg[4][0] : 0;
+  a19=arg[4]? arg[4][23] : 0;
   a28=(a22*a19);
   a29=(a23*a10);
   a30=(a27*a03);
@@ -749,7 +758,7 @@ static int casadi_f1(const casadi_real** arg, casadi_real** res, casadi_int* iw,
   a43=(a43+a44);
   a43=(a12*a43);
   a42=(a42-a43);
-  a43=arg[3]? arg[3][24] : 0;
+  a43=arg[4]? arg[4][24] : 0;
   a44=arg[1]? arg[1][1] : 0;
   a44=(a44+a35);
   a18=(a18-a01);
@@ -781,21 +790,21 @@ static int casadi_f1(const casadi_real** arg, casadi_real** res, casadi_int* iw,
   a32=(a41+a19);
   a39=(a43*a39);
   a32=(a32-a39);
-  a40=arg[3]? arg[3][7] : 0;
+  a40=arg[4]? arg[4][7] : 0;
   a31=(a31*a40);
   a31=(a31*a02);
-  a27=arg[3]? arg[3][8] : 0;
+  a27=arg[4]? arg[4][8] : 0;
   a33=(a33*a27);
   a33=(a33*a05);
   a31=(a31+a33);
-  a33=arg[3]? arg[3][9] : 0;
+  a33=arg[4]? arg[4][9] : 0;
   a34=(a34*a33);
   a34=(a34*a07);
   a31=(a31+a34);
   a30=(a30*a31);
   a30=(a30*a36);
   a32=(a32+a30);
-  a36=arg[3]? arg[3][2] : 0;
+  a36=arg[4]? arg[4][2] : 0;
   a36=(a22*a36);
   a36=(a36*a13);
   a32=(a32+a36);
@@ -803,12 +812,12 @@ static int casadi_f1(const casadi_real** arg, casadi_real** res, casadi_int* iw,
   a43=(a43*a29);
   a32=(a32+a43);
   a31=(a22*a11);
-  a34=arg[3]? arg[3][3] : 0;
+  a34=arg[4]? arg[4][3] : 0;
   a10=(a34*a02);
-  a03=arg[3]? arg[3][4] : 0;
+  a03=arg[4]? arg[4][4] : 0;
   a25=(a03*a05);
   a10=(a10+a25);
-  a25=arg[3]? arg[3][5] : 0;
+  a25=arg[4]? arg[4][5] : 0;
   a35=(a25*a07);
   a10=(a10+a35);
   a31=(a31*a10);
@@ -854,7 +863,7 @@ static int casadi_f1(const casadi_real** arg, casadi_real** res, casadi_int* iw,
   a14=(a14+a18);
   a14=(a38*a14);
   a43=(a43+a14);
-  a14=arg[3]? arg[3][10] : 0;
+  a14=arg[4]? arg[4][10] : 0;
   a14=(a14*a02);
   a43=(a43-a14);
   a30=(a30+a36);
@@ -883,7 +892,7 @@ static int casadi_f1(const casadi_real** arg, casadi_real** res, casadi_int* iw,
   a16=(a16+a20);
   a16=(a38*a16);
   a43=(a43+a16);
-  a16=arg[3]? arg[3][11] : 0;
+  a16=arg[4]? arg[4][11] : 0;
   a16=(a16*a05);
   a43=(a43-a16);
   a04=(a04*a30);
@@ -910,7 +919,7 @@ static int casadi_f1(const casadi_real** arg, casadi_real** res, casadi_int* iw,
   a17=(a17+a12);
   a38=(a38*a17);
   a24=(a24+a38);
-  a38=arg[3]? arg[3][12] : 0;
+  a38=arg[4]? arg[4][12] : 0;
   a38=(a38*a07);
   a24=(a24-a38);
   a06=(a06*a30);
@@ -942,7 +951,7 @@ CASADI_SYMBOL_EXPORT void double_pendulum_h_incref(void) {
 CASADI_SYMBOL_EXPORT void double_pendulum_h_decref(void) {
 }
 
-CASADI_SYMBOL_EXPORT casadi_int double_pendulum_h_n_in(void) { return 4;}
+CASADI_SYMBOL_EXPORT casadi_int double_pendulum_h_n_in(void) { return 5;}
 
 CASADI_SYMBOL_EXPORT casadi_int double_pendulum_h_n_out(void) { return 1;}
 
@@ -957,7 +966,8 @@ CASADI_SYMBOL_EXPORT const char* double_pendulum_h_name_in(casadi_int i) {
     case 0: return "y";
     case 1: return "yd";
     case 2: return "t";
-    case 3: return "p";
+    case 3: return "u";
+    case 4: return "p";
     default: return 0;
   }
 }
@@ -975,6 +985,7 @@ CASADI_SYMBOL_EXPORT const casadi_int* double_pendulum_h_sparsity_in(casadi_int 
     case 1: return casadi_s0;
     case 2: return casadi_s1;
     case 3: return casadi_s2;
+    case 4: return casadi_s3;
     default: return 0;
   }
 }
@@ -987,7 +998,7 @@ CASADI_SYMBOL_EXPORT const casadi_int* double_pendulum_h_sparsity_out(casadi_int
 }
 
 CASADI_SYMBOL_EXPORT int double_pendulum_h_work(casadi_int *sz_arg, casadi_int* sz_res, casadi_int *sz_iw, casadi_int *sz_w) {
-  if (sz_arg) *sz_arg = 4;
+  if (sz_arg) *sz_arg = 5;
   if (sz_res) *sz_res = 1;
   if (sz_iw) *sz_iw = 0;
   if (sz_w) *sz_w = 0;
@@ -995,43 +1006,43 @@ CASADI_SYMBOL_EXPORT int double_pendulum_h_work(casadi_int *sz_arg, casadi_int* 
 }
 
 CASADI_SYMBOL_EXPORT int double_pendulum_h_work_bytes(casadi_int *sz_arg, casadi_int* sz_res, casadi_int *sz_iw, casadi_int *sz_w) {
-  if (sz_arg) *sz_arg = 4*sizeof(const casadi_real*);
+  if (sz_arg) *sz_arg = 5*sizeof(const casadi_real*);
   if (sz_res) *sz_res = 1*sizeof(casadi_real*);
   if (sz_iw) *sz_iw = 0*sizeof(casadi_int);
   if (sz_w) *sz_w = 0*sizeof(casadi_real);
   return 0;
 }
 
-/* double_pendulum_potential:(y[5],t,p[26])->(V) */
+/* double_pendulum_potential:(y[5],t,u[0],p[26])->(V) */
 static int casadi_f3(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem) {
   casadi_real a00, a01, a02, a03, a04, a05, a06, a07, a08, a09, a10, a11;
   casadi_real a12;
   a00=5.0000000000000000e-01;
-  a01=arg[2]? arg[2][10] : 0;
+  a01=arg[3]? arg[3][10] : 0;
   a01=(a00*a01);
   a02=arg[0]? arg[0][2] : 0;
   a03=casadi_sq(a02);
   a01=(a01*a03);
-  a03=arg[2]? arg[2][11] : 0;
+  a03=arg[3]? arg[3][11] : 0;
   a03=(a00*a03);
   a04=arg[0]? arg[0][3] : 0;
   a05=casadi_sq(a04);
   a03=(a03*a05);
   a01=(a01+a03);
-  a03=arg[2]? arg[2][12] : 0;
+  a03=arg[3]? arg[3][12] : 0;
   a00=(a00*a03);
   a03=arg[0]? arg[0][4] : 0;
   a05=casadi_sq(a03);
   a00=(a00*a05);
   a01=(a01+a00);
-  a00=arg[2]? arg[2][0] : 0;
-  a05=arg[2]? arg[2][2] : 0;
-  a06=arg[2]? arg[2][13] : 0;
+  a00=arg[3]? arg[3][0] : 0;
+  a05=arg[3]? arg[3][2] : 0;
+  a06=arg[3]? arg[3][13] : 0;
   a06=(a06*a02);
-  a07=arg[2]? arg[2][14] : 0;
+  a07=arg[3]? arg[3][14] : 0;
   a07=(a07*a04);
   a06=(a06+a07);
-  a07=arg[2]? arg[2][15] : 0;
+  a07=arg[3]? arg[3][15] : 0;
   a07=(a07*a03);
   a06=(a06+a07);
   a07=cos(a06);
@@ -1046,25 +1057,25 @@ static int casadi_f3(const casadi_real** arg, casadi_real** res, casadi_int* iw,
   a08=(a08*a07);
   a09=(a09*a06);
   a08=(a08+a09);
-  a09=arg[2]? arg[2][3] : 0;
+  a09=arg[3]? arg[3][3] : 0;
   a09=(a09*a02);
-  a06=arg[2]? arg[2][4] : 0;
+  a06=arg[3]? arg[3][4] : 0;
   a06=(a06*a04);
   a09=(a09+a06);
-  a06=arg[2]? arg[2][5] : 0;
+  a06=arg[3]? arg[3][5] : 0;
   a06=(a06*a03);
   a09=(a09+a06);
   a09=(a08*a09);
   a05=(a05+a09);
   a05=(a00*a05);
   a01=(a01-a05);
-  a05=arg[2]? arg[2][24] : 0;
-  a09=arg[2]? arg[2][20] : 0;
+  a05=arg[3]? arg[3][24] : 0;
+  a09=arg[3]? arg[3][20] : 0;
   a09=(a09*a02);
-  a06=arg[2]? arg[2][21] : 0;
+  a06=arg[3]? arg[3][21] : 0;
   a06=(a06*a04);
   a09=(a09+a06);
-  a06=arg[2]? arg[2][22] : 0;
+  a06=arg[3]? arg[3][22] : 0;
   a06=(a06*a03);
   a09=(a09+a06);
   a06=cos(a09);
@@ -1082,15 +1093,15 @@ static int casadi_f3(const casadi_real** arg, casadi_real** res, casadi_int* iw,
   a09=(a09*a11);
   a07=(a07+a09);
   a05=(a05*a07);
-  a07=arg[2]? arg[2][23] : 0;
-  a09=arg[2]? arg[2][16] : 0;
+  a07=arg[3]? arg[3][23] : 0;
+  a09=arg[3]? arg[3][16] : 0;
   a09=(a09*a10);
-  a10=arg[2]? arg[2][17] : 0;
+  a10=arg[3]? arg[3][17] : 0;
   a10=(a10*a02);
-  a02=arg[2]? arg[2][18] : 0;
+  a02=arg[3]? arg[3][18] : 0;
   a02=(a02*a04);
   a10=(a10+a02);
-  a02=arg[2]? arg[2][19] : 0;
+  a02=arg[3]? arg[3][19] : 0;
   a02=(a02*a03);
   a10=(a10+a02);
   a08=(a08*a10);
@@ -1103,10 +1114,10 @@ static int casadi_f3(const casadi_real** arg, casadi_real** res, casadi_int* iw,
   return 0;
 }
 
-/* double_pendulum_energy:(y[5],yd[5],t,p[26])->(E) */
+/* double_pendulum_energy:(y[5],yd[5],t,u[0],p[26])->(E) */
 static int casadi_f2(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem) {
-  casadi_real **res1=res+1, w0, *w1=w+54, *w2=w+59, *w3=w+64, w4, *w6=w+69, w7;
-  const casadi_real **arg1=arg+4, *wr5;
+  casadi_real **res1=res+1, w0, *w1=w+54, *w2=w+59, *w3=w+64, w4, *w7=w+69, w8;
+  const casadi_real **arg1=arg+5, *wr6;
   /* #0: @0 = 0.5 */
   w0 = 5.0000000000000000e-01;
   /* #1: @1 = input[1][0] */
@@ -1117,29 +1128,32 @@ static int casadi_f2(const casadi_real** arg, casadi_real** res, casadi_int* iw,
   casadi_copy(arg[0], 5, w3);
   /* #4: @4 = input[2][0] */
   w4 = arg[2] ? arg[2][0] : 0;
-  /* #5: @5 = input[3][0] */
-  wr5 = arg[3] ? arg[3] : casadi_zeros;
-  /* #6: @6 = double_pendulum_M(@3, @4, @5) */
+  /* #5: @5 = 0x1 */
+  /* #6: @6 = input[4][0] */
+  wr6 = arg[4] ? arg[4] : casadi_zeros;
+  /* #7: @7 = double_pendulum_M(@3, @4, @5, @6) */
   arg1[0]=w3;
   arg1[1]=(&w4);
-  arg1[2]=wr5;
-  res1[0]=w6;
+  arg1[2]=0;
+  arg1[3]=wr6;
+  res1[0]=w7;
   if (casadi_f0(arg1, res1, iw, w, 0)) return 1;
-  /* #7: @2 = mac(@6,@1,@2) */
-  casadi_mtimes_dense(w6, 5, 5, w1, 1, w2, 0);
-  /* #8: @7 = dot(@1, @2) */
-  w7 = casadi_dot(5, w1, w2);
-  /* #9: @0 = (@0*@7) */
-  w0 *= w7;
-  /* #10: @7 = double_pendulum_potential(@3, @4, @5) */
+  /* #8: @2 = mac(@7,@1,@2) */
+  casadi_mtimes_dense(w7, 5, 5, w1, 1, w2, 0);
+  /* #9: @8 = dot(@1, @2) */
+  w8 = casadi_dot(5, w1, w2);
+  /* #10: @0 = (@0*@8) */
+  w0 *= w8;
+  /* #11: @8 = double_pendulum_potential(@3, @4, @5, @6) */
   arg1[0]=w3;
   arg1[1]=(&w4);
-  arg1[2]=wr5;
-  res1[0]=(&w7);
+  arg1[2]=0;
+  arg1[3]=wr6;
+  res1[0]=(&w8);
   if (casadi_f3(arg1, res1, iw, w, 0)) return 1;
-  /* #11: @0 = (@0+@7) */
-  w0 += w7;
-  /* #12: output[0][0] = @0 */
+  /* #12: @0 = (@0+@8) */
+  w0 += w8;
+  /* #13: output[0][0] = @0 */
   if (res[0]) res[0][0] = w0;
   return 0;
 }
@@ -1161,7 +1175,7 @@ CASADI_SYMBOL_EXPORT void double_pendulum_energy_incref(void) {
 CASADI_SYMBOL_EXPORT void double_pendulum_energy_decref(void) {
 }
 
-CASADI_SYMBOL_EXPORT casadi_int double_pendulum_energy_n_in(void) { return 4;}
+CASADI_SYMBOL_EXPORT casadi_int double_pendulum_energy_n_in(void) { return 5;}
 
 CASADI_SYMBOL_EXPORT casadi_int double_pendulum_energy_n_out(void) { return 1;}
 
@@ -1176,7 +1190,8 @@ CASADI_SYMBOL_EXPORT const char* double_pendulum_energy_name_in(casadi_int i) {
     case 0: return "y";
     case 1: return "yd";
     case 2: return "t";
-    case 3: return "p";
+    case 3: return "u";
+    case 4: return "p";
     default: return 0;
   }
 }
@@ -1194,6 +1209,7 @@ CASADI_SYMBOL_EXPORT const casadi_int* double_pendulum_energy_sparsity_in(casadi
     case 1: return casadi_s0;
     case 2: return casadi_s1;
     case 3: return casadi_s2;
+    case 4: return casadi_s3;
     default: return 0;
   }
 }
@@ -1206,7 +1222,7 @@ CASADI_SYMBOL_EXPORT const casadi_int* double_pendulum_energy_sparsity_out(casad
 }
 
 CASADI_SYMBOL_EXPORT int double_pendulum_energy_work(casadi_int *sz_arg, casadi_int* sz_res, casadi_int *sz_iw, casadi_int *sz_w) {
-  if (sz_arg) *sz_arg = 7;
+  if (sz_arg) *sz_arg = 9;
   if (sz_res) *sz_res = 2;
   if (sz_iw) *sz_iw = 0;
   if (sz_w) *sz_w = 94;
@@ -1214,7 +1230,7 @@ CASADI_SYMBOL_EXPORT int double_pendulum_energy_work(casadi_int *sz_arg, casadi_
 }
 
 CASADI_SYMBOL_EXPORT int double_pendulum_energy_work_bytes(casadi_int *sz_arg, casadi_int* sz_res, casadi_int *sz_iw, casadi_int *sz_w) {
-  if (sz_arg) *sz_arg = 7*sizeof(const casadi_real*);
+  if (sz_arg) *sz_arg = 9*sizeof(const casadi_real*);
   if (sz_res) *sz_res = 2*sizeof(casadi_real*);
   if (sz_iw) *sz_iw = 0*sizeof(casadi_int);
   if (sz_w) *sz_w = 94*sizeof(casadi_real);

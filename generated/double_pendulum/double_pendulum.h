@@ -31,7 +31,7 @@ const casadi_int* double_pendulum_M_sparsity_in(casadi_int i);
 const casadi_int* double_pendulum_M_sparsity_out(casadi_int i);
 int double_pendulum_M_work(casadi_int *sz_arg, casadi_int* sz_res, casadi_int *sz_iw, casadi_int *sz_w);
 int double_pendulum_M_work_bytes(casadi_int *sz_arg, casadi_int* sz_res, casadi_int *sz_iw, casadi_int *sz_w);
-#define double_pendulum_M_SZ_ARG 3
+#define double_pendulum_M_SZ_ARG 4
 #define double_pendulum_M_SZ_RES 1
 #define double_pendulum_M_SZ_IW 0
 #define double_pendulum_M_SZ_W 0
@@ -49,7 +49,7 @@ const casadi_int* double_pendulum_h_sparsity_in(casadi_int i);
 const casadi_int* double_pendulum_h_sparsity_out(casadi_int i);
 int double_pendulum_h_work(casadi_int *sz_arg, casadi_int* sz_res, casadi_int *sz_iw, casadi_int *sz_w);
 int double_pendulum_h_work_bytes(casadi_int *sz_arg, casadi_int* sz_res, casadi_int *sz_iw, casadi_int *sz_w);
-#define double_pendulum_h_SZ_ARG 4
+#define double_pendulum_h_SZ_ARG 5
 #define double_pendulum_h_SZ_RES 1
 #define double_pendulum_h_SZ_IW 0
 #define double_pendulum_h_SZ_W 0
@@ -67,7 +67,7 @@ const casadi_int* double_pendulum_energy_sparsity_in(casadi_int i);
 const casadi_int* double_pendulum_energy_sparsity_out(casadi_int i);
 int double_pendulum_energy_work(casadi_int *sz_arg, casadi_int* sz_res, casadi_int *sz_iw, casadi_int *sz_w);
 int double_pendulum_energy_work_bytes(casadi_int *sz_arg, casadi_int* sz_res, casadi_int *sz_iw, casadi_int *sz_w);
-#define double_pendulum_energy_SZ_ARG 7
+#define double_pendulum_energy_SZ_ARG 9
 #define double_pendulum_energy_SZ_RES 2
 #define double_pendulum_energy_SZ_IW 0
 #define double_pendulum_energy_SZ_W 94

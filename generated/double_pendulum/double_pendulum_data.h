@@ -5,6 +5,7 @@
 #define DOUBLE_PENDULUM_NY 5
 #define DOUBLE_PENDULUM_NG 0
 #define DOUBLE_PENDULUM_NP 26
+#define DOUBLE_PENDULUM_NU 0
 
 /* Default parameter values p, in the order of the input p. */
 static const double double_pendulum_p_default[26] = {
@@ -36,6 +37,64 @@ static const double double_pendulum_p_default[26] = {
        0.33329999999999999, /* link2_P_00_0_0 */
 };
 
+/* Index of each parameter in p, by name. */
+#define DOUBLE_PENDULUM_P_GRAVITY_Y 0
+#define DOUBLE_PENDULUM_P_LINK1_M 1
+#define DOUBLE_PENDULUM_P_LINK1_F_0_0 2
+#define DOUBLE_PENDULUM_P_LINK1_F_1_1 3
+#define DOUBLE_PENDULUM_P_LINK1_F_1_2 4
+#define DOUBLE_PENDULUM_P_LINK1_F_1_3 5
+#define DOUBLE_PENDULUM_P_LINK1_P_00_0_0 6
+#define DOUBLE_PENDULUM_P_LINK1_P_11_1_1 7
+#define DOUBLE_PENDULUM_P_LINK1_P_11_2_2 8
+#define DOUBLE_PENDULUM_P_LINK1_P_11_3_3 9
+#define DOUBLE_PENDULUM_P_LINK1_K_0_0 10
+#define DOUBLE_PENDULUM_P_LINK1_K_1_1 11
+#define DOUBLE_PENDULUM_P_LINK1_K_2_2 12
+#define DOUBLE_PENDULUM_P_LINK1_A_PSI_2_0 13
+#define DOUBLE_PENDULUM_P_LINK1_A_PSI_2_1 14
+#define DOUBLE_PENDULUM_P_LINK1_A_PSI_2_2 15
+#define DOUBLE_PENDULUM_P_LINK1_B_C_0_0 16
+#define DOUBLE_PENDULUM_P_LINK1_B_PHI_1_0 17
+#define DOUBLE_PENDULUM_P_LINK1_B_PHI_1_1 18
+#define DOUBLE_PENDULUM_P_LINK1_B_PHI_1_2 19
+#define DOUBLE_PENDULUM_P_LINK1_B_PSI_2_0 20
+#define DOUBLE_PENDULUM_P_LINK1_B_PSI_2_1 21
+#define DOUBLE_PENDULUM_P_LINK1_B_PSI_2_2 22
+#define DOUBLE_PENDULUM_P_LINK2_M 23
+#define DOUBLE_PENDULUM_P_LINK2_F_0_0 24
+#define DOUBLE_PENDULUM_P_LINK2_P_00_0_0 25
+
+/* Names of the parameters p, in order. */
+static const char* const double_pendulum_parameter_names[26] = {
+  "gravity_y",
+  "link1_m",
+  "link1_F_0_0",
+  "link1_F_1_1",
+  "link1_F_1_2",
+  "link1_F_1_3",
+  "link1_P_00_0_0",
+  "link1_P_11_1_1",
+  "link1_P_11_2_2",
+  "link1_P_11_3_3",
+  "link1_K_0_0",
+  "link1_K_1_1",
+  "link1_K_2_2",
+  "link1_A_Psi_2_0",
+  "link1_A_Psi_2_1",
+  "link1_A_Psi_2_2",
+  "link1_B_c_0_0",
+  "link1_B_Phi_1_0",
+  "link1_B_Phi_1_1",
+  "link1_B_Phi_1_2",
+  "link1_B_Psi_2_0",
+  "link1_B_Psi_2_1",
+  "link1_B_Psi_2_2",
+  "link2_m",
+  "link2_F_0_0",
+  "link2_P_00_0_0",
+};
+
 /* Names of the coordinates y (and speeds yd), in order. */
 static const char* const double_pendulum_coordinate_names[5] = {
   "shoulder.rz",
@@ -43,6 +102,17 @@ static const char* const double_pendulum_coordinate_names[5] = {
   "link1.eta1",
   "link1.eta2",
   "link1.eta3",
+};
+
+/* Inputs u: names, units and start values (held by symflex simulate), in order. */
+static const char* const double_pendulum_input_names[1] = {
+  "",
+};
+static const char* const double_pendulum_input_units[1] = {
+  "",
+};
+static const double double_pendulum_u_start[1] = {
+  0.0,
 };
 
 #endif /* DOUBLE_PENDULUM_DATA_H */

@@ -5,6 +5,11 @@
  *   3) user code: owned by the user
  *
  */
+/* symflex: every generated function has the signature (arg, res, iw, w, mem), used or not:
+ * no -Wunused-parameter warnings of -Wextra here. */
+#if defined(__GNUC__) || defined(__clang__)
+#pragma GCC diagnostic ignored "-Wunused-parameter"
+#endif
 #ifdef __cplusplus
 extern "C" {
 #endif
@@ -65,11 +70,11 @@ CASADI_SYMBOL_EXPORT int double_pendulum_sim_casadi_real_size(void) { return (in
 
 static const casadi_int casadi_s0[3] = {10, 1, 1};
 static const casadi_int casadi_s1[3] = {1, 1, 1};
-static const casadi_int casadi_s2[3] = {26, 1, 1};
-static const casadi_int casadi_s3[3] = {2, 1, 1};
-static const casadi_int casadi_s4[3] = {0, 1, 1};
+static const casadi_int casadi_s2[3] = {0, 1, 1};
+static const casadi_int casadi_s3[3] = {26, 1, 1};
+static const casadi_int casadi_s4[3] = {2, 1, 1};
 
-/* double_pendulum_ode:(x[10],t,p[26],ab[2])->(xdot[10],lam[0]) */
+/* double_pendulum_ode:(x[10],t,u[0],p[26],ab[2])->(xdot[10],lam[0]) */
 static int casadi_f0(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem) {
   casadi_real a00, a01, a02, a03, a04, a05, a06, a07, a08, a09, a10, a11;
   casadi_real a12, a13, a14, a15, a16, a17, a18, a19, a20, a21, a22, a23;
@@ -87,15 +92,15 @@ static int casadi_f0(const casadi_real** arg, casadi_real** res, casadi_int* iw,
   if (res[0]!=0) res[0][3]=a03;
   a04=arg[0]? arg[0][9] : 0;
   if (res[0]!=0) res[0][4]=a04;
-  a05=arg[2]? arg[2][16] : 0;
-  a06=arg[2]? arg[2][13] : 0;
+  a05=arg[3]? arg[3][16] : 0;
+  a06=arg[3]? arg[3][13] : 0;
   a07=arg[0]? arg[0][2] : 0;
   a08=(a06*a07);
-  a09=arg[2]? arg[2][14] : 0;
+  a09=arg[3]? arg[3][14] : 0;
   a10=arg[0]? arg[0][3] : 0;
   a11=(a09*a10);
   a08=(a08+a11);
-  a11=arg[2]? arg[2][15] : 0;
+  a11=arg[3]? arg[3][15] : 0;
   a12=arg[0]? arg[0][4] : 0;
   a13=(a11*a12);
   a08=(a08+a13);
@@ -111,22 +116,22 @@ static int casadi_f0(const casadi_real** arg, casadi_real** res, casadi_int* iw,
   a18=(a14*a13);
   a19=(a15*a08);
   a18=(a18+a19);
-  a19=arg[2]? arg[2][17] : 0;
+  a19=arg[3]? arg[3][17] : 0;
   a20=(a19*a07);
-  a21=arg[2]? arg[2][18] : 0;
+  a21=arg[3]? arg[3][18] : 0;
   a22=(a21*a10);
   a20=(a20+a22);
-  a22=arg[2]? arg[2][19] : 0;
+  a22=arg[3]? arg[3][19] : 0;
   a23=(a22*a12);
   a20=(a20+a23);
   a23=(a18*a20);
   a17=(a17+a23);
-  a23=arg[2]? arg[2][20] : 0;
+  a23=arg[3]? arg[3][20] : 0;
   a24=(a23*a07);
-  a25=arg[2]? arg[2][21] : 0;
+  a25=arg[3]? arg[3][21] : 0;
   a26=(a25*a10);
   a24=(a24+a26);
-  a26=arg[2]? arg[2][22] : 0;
+  a26=arg[3]? arg[3][22] : 0;
   a27=(a26*a12);
   a24=(a24+a27);
   a27=cos(a24);
@@ -160,8 +165,8 @@ static int casadi_f0(const casadi_real** arg, casadi_real** res, casadi_int* iw,
   a27=(a27-a24);
   a27=(a31*a27);
   a29=(a29-a27);
-  a27=arg[2]? arg[2][0] : 0;
-  a24=arg[2]? arg[2][23] : 0;
+  a27=arg[3]? arg[3][0] : 0;
+  a24=arg[3]? arg[3][23] : 0;
   a33=(a27*a24);
   a34=(a28*a15);
   a35=(a32*a08);
@@ -220,7 +225,7 @@ static int casadi_f0(const casadi_real** arg, casadi_real** res, casadi_int* iw,
   a44=(a44+a45);
   a44=(a17*a44);
   a43=(a43-a44);
-  a44=arg[2]? arg[2][24] : 0;
+  a44=arg[3]? arg[3][24] : 0;
   a01=(a01+a00);
   a23=(a23-a06);
   a00=(a02*a23);
@@ -251,21 +256,21 @@ static int casadi_f0(const casadi_real** arg, casadi_real** res, casadi_int* iw,
   a41=(a42+a36);
   a40=(a44*a40);
   a41=(a41-a40);
-  a32=arg[2]? arg[2][7] : 0;
+  a32=arg[3]? arg[3][7] : 0;
   a02=(a02*a32);
   a02=(a02*a07);
-  a15=arg[2]? arg[2][8] : 0;
+  a15=arg[3]? arg[3][8] : 0;
   a03=(a03*a15);
   a03=(a03*a10);
   a02=(a02+a03);
-  a03=arg[2]? arg[2][9] : 0;
+  a03=arg[3]? arg[3][9] : 0;
   a04=(a04*a03);
   a04=(a04*a12);
   a02=(a02+a04);
   a35=(a35*a02);
   a35=(a35*a37);
   a41=(a41+a35);
-  a37=arg[2]? arg[2][2] : 0;
+  a37=arg[3]? arg[3][2] : 0;
   a37=(a27*a37);
   a37=(a37*a18);
   a41=(a41+a37);
@@ -273,18 +278,18 @@ static int casadi_f0(const casadi_real** arg, casadi_real** res, casadi_int* iw,
   a02=(a02*a34);
   a41=(a41+a02);
   a04=(a27*a16);
-  a08=arg[2]? arg[2][3] : 0;
+  a08=arg[3]? arg[3][3] : 0;
   a30=(a08*a07);
-  a00=arg[2]? arg[2][4] : 0;
+  a00=arg[3]? arg[3][4] : 0;
   a45=(a00*a10);
   a30=(a30+a45);
-  a45=arg[2]? arg[2][5] : 0;
+  a45=arg[3]? arg[3][5] : 0;
   a46=(a45*a12);
   a30=(a30+a46);
   a04=(a04*a30);
   a41=(a41-a04);
-  a30=arg[2]? arg[2][6] : 0;
-  a46=arg[2]? arg[2][25] : 0;
+  a30=arg[3]? arg[3][6] : 0;
+  a46=arg[3]? arg[3][25] : 0;
   a47=(a30+a46);
   a48=casadi_sq(a07);
   a48=(a32*a48);
@@ -454,7 +459,7 @@ static int casadi_f0(const casadi_real** arg, casadi_real** res, casadi_int* iw,
   a02=(a02+a40);
   a40=(a64*a61);
   a02=(a02+a40);
-  a40=arg[2]? arg[2][10] : 0;
+  a40=arg[3]? arg[3][10] : 0;
   a40=(a40*a07);
   a02=(a02-a40);
   a35=(a35+a37);
@@ -550,7 +555,7 @@ static int casadi_f0(const casadi_real** arg, casadi_real** res, casadi_int* iw,
   a43=(a43+a40);
   a40=(a64*a21);
   a43=(a43+a40);
-  a40=arg[2]? arg[2][11] : 0;
+  a40=arg[3]? arg[3][11] : 0;
   a40=(a40*a10);
   a43=(a43-a40);
   a40=(a09*a35);
@@ -658,7 +663,7 @@ static int casadi_f0(const casadi_real** arg, casadi_real** res, casadi_int* iw,
   a29=(a29+a66);
   a64=(a64*a22);
   a29=(a29+a64);
-  a64=arg[2]? arg[2][12] : 0;
+  a64=arg[3]? arg[3][12] : 0;
   a64=(a64*a12);
   a29=(a29-a64);
   a35=(a11*a35);
@@ -740,7 +745,7 @@ CASADI_SYMBOL_EXPORT void double_pendulum_ode_incref(void) {
 CASADI_SYMBOL_EXPORT void double_pendulum_ode_decref(void) {
 }
 
-CASADI_SYMBOL_EXPORT casadi_int double_pendulum_ode_n_in(void) { return 4;}
+CASADI_SYMBOL_EXPORT casadi_int double_pendulum_ode_n_in(void) { return 5;}
 
 CASADI_SYMBOL_EXPORT casadi_int double_pendulum_ode_n_out(void) { return 2;}
 
@@ -754,8 +759,9 @@ CASADI_SYMBOL_EXPORT const char* double_pendulum_ode_name_in(casadi_int i) {
   switch (i) {
     case 0: return "x";
     case 1: return "t";
-    case 2: return "p";
-    case 3: return "ab";
+    case 2: return "u";
+    case 3: return "p";
+    case 4: return "ab";
     default: return 0;
   }
 }
@@ -774,6 +780,7 @@ CASADI_SYMBOL_EXPORT const casadi_int* double_pendulum_ode_sparsity_in(casadi_in
     case 1: return casadi_s1;
     case 2: return casadi_s2;
     case 3: return casadi_s3;
+    case 4: return casadi_s4;
     default: return 0;
   }
 }
@@ -781,13 +788,13 @@ CASADI_SYMBOL_EXPORT const casadi_int* double_pendulum_ode_sparsity_in(casadi_in
 CASADI_SYMBOL_EXPORT const casadi_int* double_pendulum_ode_sparsity_out(casadi_int i) {
   switch (i) {
     case 0: return casadi_s0;
-    case 1: return casadi_s4;
+    case 1: return casadi_s2;
     default: return 0;
   }
 }
 
 CASADI_SYMBOL_EXPORT int double_pendulum_ode_work(casadi_int *sz_arg, casadi_int* sz_res, casadi_int *sz_iw, casadi_int *sz_w) {
-  if (sz_arg) *sz_arg = 4;
+  if (sz_arg) *sz_arg = 5;
   if (sz_res) *sz_res = 2;
   if (sz_iw) *sz_iw = 0;
   if (sz_w) *sz_w = 0;
@@ -795,7 +802,7 @@ CASADI_SYMBOL_EXPORT int double_pendulum_ode_work(casadi_int *sz_arg, casadi_int
 }
 
 CASADI_SYMBOL_EXPORT int double_pendulum_ode_work_bytes(casadi_int *sz_arg, casadi_int* sz_res, casadi_int *sz_iw, casadi_int *sz_w) {
-  if (sz_arg) *sz_arg = 4*sizeof(const casadi_real*);
+  if (sz_arg) *sz_arg = 5*sizeof(const casadi_real*);
   if (sz_res) *sz_res = 2*sizeof(casadi_real*);
   if (sz_iw) *sz_iw = 0*sizeof(casadi_int);
   if (sz_w) *sz_w = 0*sizeof(casadi_real);

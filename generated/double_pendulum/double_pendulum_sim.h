@@ -31,7 +31,7 @@ const casadi_int* double_pendulum_ode_sparsity_in(casadi_int i);
 const casadi_int* double_pendulum_ode_sparsity_out(casadi_int i);
 int double_pendulum_ode_work(casadi_int *sz_arg, casadi_int* sz_res, casadi_int *sz_iw, casadi_int *sz_w);
 int double_pendulum_ode_work_bytes(casadi_int *sz_arg, casadi_int* sz_res, casadi_int *sz_iw, casadi_int *sz_w);
-#define double_pendulum_ode_SZ_ARG 4
+#define double_pendulum_ode_SZ_ARG 5
 #define double_pendulum_ode_SZ_RES 2
 #define double_pendulum_ode_SZ_IW 0
 #define double_pendulum_ode_SZ_W 0

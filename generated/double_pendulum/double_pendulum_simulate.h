@@ -6,13 +6,15 @@
 #define DOUBLE_PENDULUM_SIM_NY 5
 #define DOUBLE_PENDULUM_SIM_NLAM 0
 #define DOUBLE_PENDULUM_SIM_NP 26
+#define DOUBLE_PENDULUM_SIM_NU 0
 #define DOUBLE_PENDULUM_SIM_WORK 140  /* doubles of the integrator's work array */
 #define DOUBLE_PENDULUM_SIM_SZ_W 71    /* doubles of the model functions' work array w */
 #define DOUBLE_PENDULUM_SIM_SZ_IW 0   /* integers of iw */
 
-/* Integrate x = (y, yd) from x0 at grid[0] over grid[0 .. n_grid-1] (see double_pendulum_simulate.c). */
-int double_pendulum_simulate(const double* x0, const double* p, const double* ab, const double* grid, long n_grid,
-                  const sfx_options* opt, double* X, double* LAM, double* RAW, double* work, double* w, sfx_int* iw,
-                  sfx_stats* stats);
+/* Integrate x = (y, yd) from x0 at grid[0] over grid[0 .. n_grid-1], the inputs u held
+ * (see double_pendulum_simulate.c). */
+int double_pendulum_simulate(const double* x0, const double* u, const double* p, const double* ab, const double* grid,
+                  long n_grid, const sfx_options* opt, double* X, double* LAM, double* RAW, double* work, double* w,
+                  sfx_int* iw, sfx_stats* stats);
 
 #endif

@@ -34,7 +34,7 @@ enum { STIFF_RUN = 15, NONSTIFF_RESET = 6 };
 
 static int eval_ode(const sfx_model* m, const double* x, double t, const double* p, const double* ab,
                     double* xdot, double* lam) {
-  const double* arg[4] = {x, &t, p, ab};
+  const double* arg[5] = {x, &t, m->u, p, ab};
   double* res[2] = {xdot, lam};
   return m->ode(arg, res, m->iw, m->w, 0);
 }
@@ -52,7 +52,7 @@ static int project(const sfx_model* m, double* x, double t, const double* p, con
   int it;
   *moved = 0;
   for (it = 0;; ++it) {
-    const double* arg[3] = {y, &t, p};
+    const double* arg[4] = {y, &t, m->u, p};
     double* res[2] = {tmp, &gmax};
     if (m->proj_pos(arg, res, m->iw, m->w, 0)) return SFX_MODEL_ERROR;
     s->n_proj_pos++;
@@ -66,7 +66,7 @@ static int project(const sfx_model* m, double* x, double t, const double* p, con
   }
   if (it > s->proj_max_iter) s->proj_max_iter = it;
   {
-    const double* arg[4] = {y, yd, &t, p};
+    const double* arg[5] = {y, yd, &t, m->u, p};
     double* res[2] = {tmp, &gdmax};
     if (m->proj_vel(arg, res, m->iw, m->w, 0)) return SFX_MODEL_ERROR;
     s->n_proj_vel++;
@@ -120,9 +120,13 @@ static int fail(sfx_stats* s, int status, double t) {
   return status;
 }
 
-int sfx_dopri5(const sfx_model* m, const double* x0, const double* p, const double* ab,
+int sfx_dopri5(const sfx_model* model, const double* x0, const double* u, const double* p, const double* ab,
                const double* grid, long n_grid, const sfx_options* o, double* X, double* LAM,
                double* RAW, double* work, sfx_stats* s) {
+  /* The model functions read the inputs, held over the call, from the model. */
+  sfx_model held = *model;
+  held.u = u;
+  const sfx_model* m = &held;
   const int nx = 2 * m->ny, nlam = m->nlam;
   const int has_proj = m->proj_pos != NULL && m->proj_vel != NULL;
   double *k1 = work, *k2 = k1 + nx, *k3 = k2 + nx, *k4 = k3 + nx, *k5 = k4 + nx, *k6 = k5 + nx,

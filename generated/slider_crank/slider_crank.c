@@ -5,6 +5,11 @@
  *   3) user code: owned by the user
  *
  */
+/* symflex: every generated function has the signature (arg, res, iw, w, mem), used or not:
+ * no -Wunused-parameter warnings of -Wextra here. */
+#if defined(__GNUC__) || defined(__clang__)
+#pragma GCC diagnostic ignored "-Wunused-parameter"
+#endif
 #ifdef __cplusplus
 extern "C" {
 #endif
@@ -45,6 +50,7 @@ extern "C" {
 #define casadi_s3 CASADI_PREFIX(s3)
 #define casadi_s4 CASADI_PREFIX(s4)
 #define casadi_s5 CASADI_PREFIX(s5)
+#define casadi_s6 CASADI_PREFIX(s6)
 #define casadi_sq CASADI_PREFIX(sq)
 #define casadi_zeros CASADI_PREFIX(zeros)
 
@@ -123,10 +129,11 @@ CASADI_SYMBOL_EXPORT int slider_crank_casadi_real_size(void) { return (int) size
 
 static const casadi_int casadi_s0[3] = {6, 1, 1};
 static const casadi_int casadi_s1[3] = {1, 1, 1};
-static const casadi_int casadi_s2[3] = {27, 1, 1};
-static const casadi_int casadi_s3[3] = {6, 6, 1};
-static const casadi_int casadi_s4[3] = {3, 1, 1};
-static const casadi_int casadi_s5[22] = 
+static const casadi_int casadi_s2[3] = {0, 1, 1};
+static const casadi_int casadi_s3[3] = {27, 1, 1};
+static const casadi_int casadi_s4[3] = {6, 6, 1};
+static const casadi_int casadi_s5[3] = {3, 1, 1};
+static const casadi_int casadi_s6[22] = 
   {3, 6, 0, 3, 5, 7, 9, 11,
   13, 0, 1, 2, 0, 1, 0, 1,
   0, 1, 0, 1, 0, 1};
@@ -134,18 +141,18 @@ static const casadi_int casadi_s5[22] =
 static const casadi_real casadi_zeros[27] = 
   {0.};
 
-/* slider_crank_M:(y[6],t,p[27])->(M[6x6]) */
+/* slider_crank_M:(y[6],t,u[0],p[27])->(M[6x6]) */
 static int casadi_f0(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem) {
   casadi_real a00, a01, a02, a03, a04, a05, a06, a07, a08, a09, a10, a11;
   casadi_real a12, a13, a14, a15, a16, a17, a18, a19, a20, a21, a22, a23;
   casadi_real a24, a25, a26, a27, a28, a29, a30, a31, a32, a33, a34, a35;
   casadi_real a36, a37, a38, a39, a40, a41, a42, a43, a44, a45, a46, a47;
   casadi_real a48, a49;
-  a00=arg[2]? arg[2][3] : 0;
-  a01=arg[2]? arg[2][10] : 0;
+  a00=arg[3]? arg[3][3] : 0;
+  a01=arg[3]? arg[3][10] : 0;
   a00=(a00+a01);
-  a02=arg[2]? arg[2][7] : 0;
-  a03=arg[2]? arg[2][4] : 0;
+  a02=arg[3]? arg[3][7] : 0;
+  a03=arg[3]? arg[3][4] : 0;
   a04=arg[0]? arg[0][0] : 0;
   a05=cos(a04);
   a06=arg[0]? arg[0][2] : 0;
@@ -155,14 +162,14 @@ static int casadi_f0(const casadi_real** arg, casadi_real** res, casadi_int* iw,
   a04=sin(a04);
   a09=(a06*a04);
   a08=(a08+a09);
-  a09=arg[2]? arg[2][20] : 0;
+  a09=arg[3]? arg[3][20] : 0;
   a10=arg[0]? arg[0][3] : 0;
   a11=(a09*a10);
-  a12=arg[2]? arg[2][21] : 0;
+  a12=arg[3]? arg[3][21] : 0;
   a13=arg[0]? arg[0][4] : 0;
   a14=(a12*a13);
   a11=(a11+a14);
-  a14=arg[2]? arg[2][22] : 0;
+  a14=arg[3]? arg[3][22] : 0;
   a15=arg[0]? arg[0][5] : 0;
   a16=(a14*a15);
   a11=(a11+a16);
@@ -187,26 +194,26 @@ static int casadi_f0(const casadi_real** arg, casadi_real** res, casadi_int* iw,
   a17=(a17+a06);
   a06=(a02*a17);
   a00=(a00+a06);
-  a21=arg[2]? arg[2][14] : 0;
+  a21=arg[3]? arg[3][14] : 0;
   a22=casadi_sq(a10);
   a22=(a21*a22);
   a00=(a00+a22);
-  a23=arg[2]? arg[2][15] : 0;
+  a23=arg[3]? arg[3][15] : 0;
   a13=casadi_sq(a13);
   a13=(a23*a13);
   a00=(a00+a13);
-  a24=arg[2]? arg[2][16] : 0;
+  a24=arg[3]? arg[3][16] : 0;
   a25=casadi_sq(a15);
   a25=(a24*a25);
   a00=(a00+a25);
-  a26=arg[2]? arg[2][6] : 0;
+  a26=arg[3]? arg[3][6] : 0;
   a27=(a26*a17);
   a27=(a02+a27);
   a28=(a27*a17);
   a00=(a00+a28);
-  a29=arg[2]? arg[2][8] : 0;
+  a29=arg[3]? arg[3][8] : 0;
   a30=(a29*a10);
-  a31=arg[2]? arg[2][9] : 0;
+  a31=arg[3]? arg[3][9] : 0;
   a32=(a31*a15);
   a30=(a30+a32);
   a32=(a08*a11);
@@ -260,7 +267,7 @@ static int casadi_f0(const casadi_real** arg, casadi_real** res, casadi_int* iw,
   a19=(a19*a05);
   a10=(a10-a19);
   if (res[0]!=0) res[0][2]=a10;
-  a16=arg[2]? arg[2][11] : 0;
+  a16=arg[3]? arg[3][11] : 0;
   a37=(a29*a17);
   a38=(a16+a37);
   a27=(a27*a17);
@@ -283,7 +290,7 @@ static int casadi_f0(const casadi_real** arg, casadi_real** res, casadi_int* iw,
   a40=(a40*a04);
   a38=(a38-a40);
   if (res[0]!=0) res[0][3]=a38;
-  a41=arg[2]? arg[2][12] : 0;
+  a41=arg[3]? arg[3][12] : 0;
   a42=(a12*a27);
   a43=(a41-a42);
   a44=(a03*a12);
@@ -295,7 +302,7 @@ static int casadi_f0(const casadi_real** arg, casadi_real** res, casadi_int* iw,
   a45=(a45*a04);
   a43=(a43-a45);
   if (res[0]!=0) res[0][4]=a43;
-  a46=arg[2]? arg[2][13] : 0;
+  a46=arg[3]? arg[3][13] : 0;
   a47=(a31*a17);
   a48=(a46+a47);
   a27=(a14*a27);
@@ -310,7 +317,7 @@ static int casadi_f0(const casadi_real** arg, casadi_real** res, casadi_int* iw,
   a48=(a48-a11);
   if (res[0]!=0) res[0][5]=a48;
   if (res[0]!=0) res[0][6]=a00;
-  a35=arg[2]? arg[2][5] : 0;
+  a35=arg[3]? arg[3][5] : 0;
   if (res[0]!=0) res[0][7]=a35;
   if (res[0]!=0) res[0][8]=a00;
   if (res[0]!=0) res[0][9]=a00;
@@ -646,7 +653,7 @@ CASADI_SYMBOL_EXPORT void slider_crank_M_incref(void) {
 CASADI_SYMBOL_EXPORT void slider_crank_M_decref(void) {
 }
 
-CASADI_SYMBOL_EXPORT casadi_int slider_crank_M_n_in(void) { return 3;}
+CASADI_SYMBOL_EXPORT casadi_int slider_crank_M_n_in(void) { return 4;}
 
 CASADI_SYMBOL_EXPORT casadi_int slider_crank_M_n_out(void) { return 1;}
 
@@ -660,7 +667,8 @@ CASADI_SYMBOL_EXPORT const char* slider_crank_M_name_in(casadi_int i) {
   switch (i) {
     case 0: return "y";
     case 1: return "t";
-    case 2: return "p";
+    case 2: return "u";
+    case 3: return "p";
     default: return 0;
   }
 }
@@ -677,19 +685,20 @@ CASADI_SYMBOL_EXPORT const casadi_int* slider_crank_M_sparsity_in(casadi_int i) 
     case 0: return casadi_s0;
     case 1: return casadi_s1;
     case 2: return casadi_s2;
+    case 3: return casadi_s3;
     default: return 0;
   }
 }
 
 CASADI_SYMBOL_EXPORT const casadi_int* slider_crank_M_sparsity_out(casadi_int i) {
   switch (i) {
-    case 0: return casadi_s3;
+    case 0: return casadi_s4;
     default: return 0;
   }
 }
 
 CASADI_SYMBOL_EXPORT int slider_crank_M_work(casadi_int *sz_arg, casadi_int* sz_res, casadi_int *sz_iw, casadi_int *sz_w) {
-  if (sz_arg) *sz_arg = 3;
+  if (sz_arg) *sz_arg = 4;
   if (sz_res) *sz_res = 1;
   if (sz_iw) *sz_iw = 0;
   if (sz_w) *sz_w = 0;
@@ -697,14 +706,14 @@ CASADI_SYMBOL_EXPORT int slider_crank_M_work(casadi_int *sz_arg, casadi_int* sz_
 }
 
 CASADI_SYMBOL_EXPORT int slider_crank_M_work_bytes(casadi_int *sz_arg, casadi_int* sz_res, casadi_int *sz_iw, casadi_int *sz_w) {
-  if (sz_arg) *sz_arg = 3*sizeof(const casadi_real*);
+  if (sz_arg) *sz_arg = 4*sizeof(const casadi_real*);
   if (sz_res) *sz_res = 1*sizeof(casadi_real*);
   if (sz_iw) *sz_iw = 0*sizeof(casadi_int);
   if (sz_w) *sz_w = 0*sizeof(casadi_real);
   return 0;
 }
 
-/* slider_crank_h:(y[6],yd[6],t,p[27])->(h[6]) */
+/* slider_crank_h:(y[6],yd[6],t,u[0],p[27])->(h[6]) */
 static int casadi_f1(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem) {
   casadi_real a00, a01, a02, a03, a04, a05, a06, a07, a08, a09, a10, a11;
   casadi_real a12, a13, a14, a15, a16, a17, a18, a19, a20, a21, a22, a23;
@@ -713,28 +722,28 @@ static int casadi_f1(const casadi_real** arg, casadi_real** res, casadi_int* iw,
   a01=arg[1]? arg[1][2] : 0;
   a01=(a00+a01);
   a02=arg[1]? arg[1][3] : 0;
-  a03=arg[3]? arg[3][20] : 0;
+  a03=arg[4]? arg[4][20] : 0;
   a04=(a02*a03);
   a01=(a01-a04);
   a04=arg[1]? arg[1][4] : 0;
-  a05=arg[3]? arg[3][21] : 0;
+  a05=arg[4]? arg[4][21] : 0;
   a06=(a04*a05);
   a01=(a01-a06);
   a06=arg[1]? arg[1][5] : 0;
-  a07=arg[3]? arg[3][22] : 0;
+  a07=arg[4]? arg[4][22] : 0;
   a08=(a06*a07);
   a01=(a01-a08);
   a08=casadi_sq(a01);
-  a09=arg[3]? arg[3][8] : 0;
+  a09=arg[4]? arg[4][8] : 0;
   a10=arg[0]? arg[0][3] : 0;
   a11=(a09*a10);
-  a12=arg[3]? arg[3][9] : 0;
+  a12=arg[4]? arg[4][9] : 0;
   a13=arg[0]? arg[0][5] : 0;
   a14=(a12*a13);
   a11=(a11+a14);
   a11=(a08*a11);
-  a14=arg[3]? arg[3][6] : 0;
-  a15=arg[3]? arg[3][4] : 0;
+  a14=arg[4]? arg[4][6] : 0;
+  a15=arg[4]? arg[4][4] : 0;
   a00=casadi_sq(a00);
   a16=(a15*a00);
   a17=arg[0]? arg[0][0] : 0;
@@ -795,7 +804,7 @@ static int casadi_f1(const casadi_real** arg, casadi_real** res, casadi_int* iw,
   a29=(a15*a29);
   a29=(a29*a18);
   a32=(a32+a29);
-  a29=arg[3]? arg[3][7] : 0;
+  a29=arg[4]? arg[4][7] : 0;
   a21=(a29*a08);
   a33=(a15*a00);
   a19=(a19*a22);
@@ -826,14 +835,14 @@ static int casadi_f1(const casadi_real** arg, casadi_real** res, casadi_int* iw,
   a30=(a30*a33);
   a00=(a00-a30);
   a33=-2.;
-  a24=arg[3]? arg[3][14] : 0;
+  a24=arg[4]? arg[4][14] : 0;
   a02=(a02*a24);
   a02=(a02*a10);
-  a19=arg[3]? arg[3][15] : 0;
+  a19=arg[4]? arg[4][15] : 0;
   a04=(a04*a19);
   a04=(a04*a23);
   a02=(a02+a04);
-  a04=arg[3]? arg[3][16] : 0;
+  a04=arg[4]? arg[4][16] : 0;
   a06=(a06*a04);
   a06=(a06*a13);
   a02=(a02+a06);
@@ -861,7 +870,7 @@ static int casadi_f1(const casadi_real** arg, casadi_real** res, casadi_int* iw,
   a31=(a31-a26);
   if (res[0]!=0) res[0][2]=a31;
   a09=(a09*a16);
-  a31=arg[3]? arg[3][17] : 0;
+  a31=arg[4]? arg[4][17] : 0;
   a31=(a31*a10);
   a09=(a09-a31);
   a11=(a11*a28);
@@ -886,7 +895,7 @@ static int casadi_f1(const casadi_real** arg, casadi_real** res, casadi_int* iw,
   if (res[0]!=0) res[0][3]=a09;
   a19=(a19*a23);
   a19=(a19*a08);
-  a09=arg[3]? arg[3][18] : 0;
+  a09=arg[4]? arg[4][18] : 0;
   a09=(a09*a23);
   a23=(a05*a11);
   a09=(a09+a23);
@@ -901,7 +910,7 @@ static int casadi_f1(const casadi_real** arg, casadi_real** res, casadi_int* iw,
   a19=(a19-a05);
   if (res[0]!=0) res[0][4]=a19;
   a12=(a12*a16);
-  a16=arg[3]? arg[3][19] : 0;
+  a16=arg[4]? arg[4][19] : 0;
   a16=(a16*a13);
   a12=(a12-a16);
   a11=(a07*a11);
@@ -938,7 +947,7 @@ CASADI_SYMBOL_EXPORT void slider_crank_h_incref(void) {
 CASADI_SYMBOL_EXPORT void slider_crank_h_decref(void) {
 }
 
-CASADI_SYMBOL_EXPORT casadi_int slider_crank_h_n_in(void) { return 4;}
+CASADI_SYMBOL_EXPORT casadi_int slider_crank_h_n_in(void) { return 5;}
 
 CASADI_SYMBOL_EXPORT casadi_int slider_crank_h_n_out(void) { return 1;}
 
@@ -953,7 +962,8 @@ CASADI_SYMBOL_EXPORT const char* slider_crank_h_name_in(casadi_int i) {
     case 0: return "y";
     case 1: return "yd";
     case 2: return "t";
-    case 3: return "p";
+    case 3: return "u";
+    case 4: return "p";
     default: return 0;
   }
 }
@@ -971,6 +981,7 @@ CASADI_SYMBOL_EXPORT const casadi_int* slider_crank_h_sparsity_in(casadi_int i) 
     case 1: return casadi_s0;
     case 2: return casadi_s1;
     case 3: return casadi_s2;
+    case 4: return casadi_s3;
     default: return 0;
   }
 }
@@ -983,7 +994,7 @@ CASADI_SYMBOL_EXPORT const casadi_int* slider_crank_h_sparsity_out(casadi_int i)
 }
 
 CASADI_SYMBOL_EXPORT int slider_crank_h_work(casadi_int *sz_arg, casadi_int* sz_res, casadi_int *sz_iw, casadi_int *sz_w) {
-  if (sz_arg) *sz_arg = 4;
+  if (sz_arg) *sz_arg = 5;
   if (sz_res) *sz_res = 1;
   if (sz_iw) *sz_iw = 0;
   if (sz_w) *sz_w = 0;
@@ -991,29 +1002,29 @@ CASADI_SYMBOL_EXPORT int slider_crank_h_work(casadi_int *sz_arg, casadi_int* sz_
 }
 
 CASADI_SYMBOL_EXPORT int slider_crank_h_work_bytes(casadi_int *sz_arg, casadi_int* sz_res, casadi_int *sz_iw, casadi_int *sz_w) {
-  if (sz_arg) *sz_arg = 4*sizeof(const casadi_real*);
+  if (sz_arg) *sz_arg = 5*sizeof(const casadi_real*);
   if (sz_res) *sz_res = 1*sizeof(casadi_real*);
   if (sz_iw) *sz_iw = 0*sizeof(casadi_int);
   if (sz_w) *sz_w = 0*sizeof(casadi_real);
   return 0;
 }
 
-/* slider_crank_potential:(y[6],t,p[27])->(V) */
+/* slider_crank_potential:(y[6],t,u[0],p[27])->(V) */
 static int casadi_f3(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem) {
   casadi_real a0, a1, a2, a3;
   a0=5.0000000000000000e-01;
-  a1=arg[2]? arg[2][17] : 0;
+  a1=arg[3]? arg[3][17] : 0;
   a1=(a0*a1);
   a2=arg[0]? arg[0][3] : 0;
   a2=casadi_sq(a2);
   a1=(a1*a2);
-  a2=arg[2]? arg[2][18] : 0;
+  a2=arg[3]? arg[3][18] : 0;
   a2=(a0*a2);
   a3=arg[0]? arg[0][4] : 0;
   a3=casadi_sq(a3);
   a2=(a2*a3);
   a1=(a1+a2);
-  a2=arg[2]? arg[2][19] : 0;
+  a2=arg[3]? arg[3][19] : 0;
   a0=(a0*a2);
   a2=arg[0]? arg[0][5] : 0;
   a2=casadi_sq(a2);
@@ -1023,10 +1034,10 @@ static int casadi_f3(const casadi_real** arg, casadi_real** res, casadi_int* iw,
   return 0;
 }
 
-/* slider_crank_energy:(y[6],yd[6],t,p[27])->(E) */
+/* slider_crank_energy:(y[6],yd[6],t,u[0],p[27])->(E) */
 static int casadi_f2(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem) {
-  casadi_real **res1=res+1, w0, *w1=w+50, *w2=w+56, *w3=w+62, w4, *w6=w+68, w7;
-  const casadi_real **arg1=arg+4, *wr5;
+  casadi_real **res1=res+1, w0, *w1=w+50, *w2=w+56, *w3=w+62, w4, *w7=w+68, w8;
+  const casadi_real **arg1=arg+5, *wr6;
   /* #0: @0 = 0.5 */
   w0 = 5.0000000000000000e-01;
   /* #1: @1 = input[1][0] */
@@ -1037,29 +1048,32 @@ static int casadi_f2(const casadi_real** arg, casadi_real** res, casadi_int* iw,
   casadi_copy(arg[0], 6, w3);
   /* #4: @4 = input[2][0] */
   w4 = arg[2] ? arg[2][0] : 0;
-  /* #5: @5 = input[3][0] */
-  wr5 = arg[3] ? arg[3] : casadi_zeros;
-  /* #6: @6 = slider_crank_M(@3, @4, @5) */
+  /* #5: @5 = 0x1 */
+  /* #6: @6 = input[4][0] */
+  wr6 = arg[4] ? arg[4] : casadi_zeros;
+  /* #7: @7 = slider_crank_M(@3, @4, @5, @6) */
   arg1[0]=w3;
   arg1[1]=(&w4);
-  arg1[2]=wr5;
-  res1[0]=w6;
+  arg1[2]=0;
+  arg1[3]=wr6;
+  res1[0]=w7;
   if (casadi_f0(arg1, res1, iw, w, 0)) return 1;
-  /* #7: @2 = mac(@6,@1,@2) */
-  casadi_mtimes_dense(w6, 6, 6, w1, 1, w2, 0);
-  /* #8: @7 = dot(@1, @2) */
-  w7 = casadi_dot(6, w1, w2);
-  /* #9: @0 = (@0*@7) */
-  w0 *= w7;
-  /* #10: @7 = slider_crank_potential(@3, @4, @5) */
+  /* #8: @2 = mac(@7,@1,@2) */
+  casadi_mtimes_dense(w7, 6, 6, w1, 1, w2, 0);
+  /* #9: @8 = dot(@1, @2) */
+  w8 = casadi_dot(6, w1, w2);
+  /* #10: @0 = (@0*@8) */
+  w0 *= w8;
+  /* #11: @8 = slider_crank_potential(@3, @4, @5, @6) */
   arg1[0]=w3;
   arg1[1]=(&w4);
-  arg1[2]=wr5;
-  res1[0]=(&w7);
+  arg1[2]=0;
+  arg1[3]=wr6;
+  res1[0]=(&w8);
   if (casadi_f3(arg1, res1, iw, w, 0)) return 1;
-  /* #11: @0 = (@0+@7) */
-  w0 += w7;
-  /* #12: output[0][0] = @0 */
+  /* #12: @0 = (@0+@8) */
+  w0 += w8;
+  /* #13: output[0][0] = @0 */
   if (res[0]) res[0][0] = w0;
   return 0;
 }
@@ -1081,7 +1095,7 @@ CASADI_SYMBOL_EXPORT void slider_crank_energy_incref(void) {
 CASADI_SYMBOL_EXPORT void slider_crank_energy_decref(void) {
 }
 
-CASADI_SYMBOL_EXPORT casadi_int slider_crank_energy_n_in(void) { return 4;}
+CASADI_SYMBOL_EXPORT casadi_int slider_crank_energy_n_in(void) { return 5;}
 
 CASADI_SYMBOL_EXPORT casadi_int slider_crank_energy_n_out(void) { return 1;}
 
@@ -1096,7 +1110,8 @@ CASADI_SYMBOL_EXPORT const char* slider_crank_energy_name_in(casadi_int i) {
     case 0: return "y";
     case 1: return "yd";
     case 2: return "t";
-    case 3: return "p";
+    case 3: return "u";
+    case 4: return "p";
     default: return 0;
   }
 }
@@ -1114,6 +1129,7 @@ CASADI_SYMBOL_EXPORT const casadi_int* slider_crank_energy_sparsity_in(casadi_in
     case 1: return casadi_s0;
     case 2: return casadi_s1;
     case 3: return casadi_s2;
+    case 4: return casadi_s3;
     default: return 0;
   }
 }
@@ -1126,7 +1142,7 @@ CASADI_SYMBOL_EXPORT const casadi_int* slider_crank_energy_sparsity_out(casadi_i
 }
 
 CASADI_SYMBOL_EXPORT int slider_crank_energy_work(casadi_int *sz_arg, casadi_int* sz_res, casadi_int *sz_iw, casadi_int *sz_w) {
-  if (sz_arg) *sz_arg = 7;
+  if (sz_arg) *sz_arg = 9;
   if (sz_res) *sz_res = 2;
   if (sz_iw) *sz_iw = 0;
   if (sz_w) *sz_w = 104;
@@ -1134,14 +1150,14 @@ CASADI_SYMBOL_EXPORT int slider_crank_energy_work(casadi_int *sz_arg, casadi_int
 }
 
 CASADI_SYMBOL_EXPORT int slider_crank_energy_work_bytes(casadi_int *sz_arg, casadi_int* sz_res, casadi_int *sz_iw, casadi_int *sz_w) {
-  if (sz_arg) *sz_arg = 7*sizeof(const casadi_real*);
+  if (sz_arg) *sz_arg = 9*sizeof(const casadi_real*);
   if (sz_res) *sz_res = 2*sizeof(casadi_real*);
   if (sz_iw) *sz_iw = 0*sizeof(casadi_int);
   if (sz_w) *sz_w = 104*sizeof(casadi_real);
   return 0;
 }
 
-/* slider_crank_g:(y[6],t,p[27])->(g[3]) */
+/* slider_crank_g:(y[6],t,u[0],p[27])->(g[3]) */
 static int casadi_f4(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem) {
   casadi_real a00, a01, a02, a03, a04, a05, a06, a07, a08, a09, a10, a11;
   casadi_real a12, a13, a14, a15, a16, a17;
@@ -1154,14 +1170,14 @@ static int casadi_f4(const casadi_real** arg, casadi_real** res, casadi_int* iw,
   a02=sin(a02);
   a06=(a05*a02);
   a04=(a04-a06);
-  a06=arg[2]? arg[2][20] : 0;
+  a06=arg[3]? arg[3][20] : 0;
   a07=arg[0]? arg[0][3] : 0;
   a06=(a06*a07);
-  a08=arg[2]? arg[2][21] : 0;
+  a08=arg[3]? arg[3][21] : 0;
   a09=arg[0]? arg[0][4] : 0;
   a08=(a08*a09);
   a06=(a06+a08);
-  a08=arg[2]? arg[2][22] : 0;
+  a08=arg[3]? arg[3][22] : 0;
   a10=arg[0]? arg[0][5] : 0;
   a08=(a08*a10);
   a06=(a06+a08);
@@ -1173,12 +1189,12 @@ static int casadi_f4(const casadi_real** arg, casadi_real** res, casadi_int* iw,
   a06=sin(a06);
   a13=(a12*a06);
   a13=(a11+a13);
-  a14=arg[2]? arg[2][24] : 0;
+  a14=arg[3]? arg[3][24] : 0;
   a14=(a14*a07);
-  a07=arg[2]? arg[2][25] : 0;
+  a07=arg[3]? arg[3][25] : 0;
   a07=(a07*a09);
   a14=(a14+a07);
-  a07=arg[2]? arg[2][26] : 0;
+  a07=arg[3]? arg[3][26] : 0;
   a07=(a07*a10);
   a14=(a14+a07);
   a07=cos(a14);
@@ -1190,10 +1206,10 @@ static int casadi_f4(const casadi_real** arg, casadi_real** res, casadi_int* iw,
   a12=(a09*a14);
   a10=(a10+a12);
   a12=arg[0]? arg[0][1] : 0;
-  a15=arg[2]? arg[2][23] : 0;
+  a15=arg[3]? arg[3][23] : 0;
   a16=(a15*a13);
   a12=(a12-a16);
-  a16=arg[2]? arg[2][4] : 0;
+  a16=arg[3]? arg[3][4] : 0;
   a17=(a16*a01);
   a12=(a12-a17);
   a10=(a10*a12);
@@ -1224,7 +1240,7 @@ static int casadi_f4(const casadi_real** arg, casadi_real** res, casadi_int* iw,
   a15=(a15*a11);
   a09=(a09-a15);
   if (res[0]!=0) res[0][1]=a09;
-  a09=arg[2]? arg[2][0] : 0;
+  a09=arg[3]? arg[3][0] : 0;
   a15=arg[1]? arg[1][0] : 0;
   a09=(a09*a15);
   a00=(a00-a09);
@@ -1249,7 +1265,7 @@ CASADI_SYMBOL_EXPORT void slider_crank_g_incref(void) {
 CASADI_SYMBOL_EXPORT void slider_crank_g_decref(void) {
 }
 
-CASADI_SYMBOL_EXPORT casadi_int slider_crank_g_n_in(void) { return 3;}
+CASADI_SYMBOL_EXPORT casadi_int slider_crank_g_n_in(void) { return 4;}
 
 CASADI_SYMBOL_EXPORT casadi_int slider_crank_g_n_out(void) { return 1;}
 
@@ -1263,7 +1279,8 @@ CASADI_SYMBOL_EXPORT const char* slider_crank_g_name_in(casadi_int i) {
   switch (i) {
     case 0: return "y";
     case 1: return "t";
-    case 2: return "p";
+    case 2: return "u";
+    case 3: return "p";
     default: return 0;
   }
 }
@@ -1280,19 +1297,20 @@ CASADI_SYMBOL_EXPORT const casadi_int* slider_crank_g_sparsity_in(casadi_int i) 
     case 0: return casadi_s0;
     case 1: return casadi_s1;
     case 2: return casadi_s2;
+    case 3: return casadi_s3;
     default: return 0;
   }
 }
 
 CASADI_SYMBOL_EXPORT const casadi_int* slider_crank_g_sparsity_out(casadi_int i) {
   switch (i) {
-    case 0: return casadi_s4;
+    case 0: return casadi_s5;
     default: return 0;
   }
 }
 
 CASADI_SYMBOL_EXPORT int slider_crank_g_work(casadi_int *sz_arg, casadi_int* sz_res, casadi_int *sz_iw, casadi_int *sz_w) {
-  if (sz_arg) *sz_arg = 3;
+  if (sz_arg) *sz_arg = 4;
   if (sz_res) *sz_res = 1;
   if (sz_iw) *sz_iw = 0;
   if (sz_w) *sz_w = 0;
@@ -1300,21 +1318,21 @@ CASADI_SYMBOL_EXPORT int slider_crank_g_work(casadi_int *sz_arg, casadi_int* sz_
 }
 
 CASADI_SYMBOL_EXPORT int slider_crank_g_work_bytes(casadi_int *sz_arg, casadi_int* sz_res, casadi_int *sz_iw, casadi_int *sz_w) {
-  if (sz_arg) *sz_arg = 3*sizeof(const casadi_real*);
+  if (sz_arg) *sz_arg = 4*sizeof(const casadi_real*);
   if (sz_res) *sz_res = 1*sizeof(casadi_real*);
   if (sz_iw) *sz_iw = 0*sizeof(casadi_int);
   if (sz_w) *sz_w = 0*sizeof(casadi_real);
   return 0;
 }
 
-/* slider_crank_G:(y[6],t,p[27])->(G[3x6,13nz]) */
+/* slider_crank_G:(y[6],t,u[0],p[27])->(G[3x6,13nz]) */
 static int casadi_f5(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem) {
   casadi_real a00, a01, a02, a03, a04, a05, a06, a07, a08, a09, a10, a11;
   casadi_real a12, a13, a14, a15, a16, a17, a18, a19, a20, a21, a22, a23;
   casadi_real a24, a25, a26, a27, a28, a29, a30, a31, a32, a33, a34, a35;
   casadi_real a36, a37;
   a00=arg[0]? arg[0][1] : 0;
-  a01=arg[2]? arg[2][23] : 0;
+  a01=arg[3]? arg[3][23] : 0;
   a02=arg[0]? arg[0][0] : 0;
   a03=cos(a02);
   a04=arg[0]? arg[0][2] : 0;
@@ -1324,14 +1342,14 @@ static int casadi_f5(const casadi_real** arg, casadi_real** res, casadi_int* iw,
   a08=sin(a04);
   a09=(a07*a08);
   a06=(a06-a09);
-  a09=arg[2]? arg[2][20] : 0;
+  a09=arg[3]? arg[3][20] : 0;
   a10=arg[0]? arg[0][3] : 0;
   a11=(a09*a10);
-  a12=arg[2]? arg[2][21] : 0;
+  a12=arg[3]? arg[3][21] : 0;
   a13=arg[0]? arg[0][4] : 0;
   a14=(a12*a13);
   a11=(a11+a14);
-  a14=arg[2]? arg[2][22] : 0;
+  a14=arg[3]? arg[3][22] : 0;
   a15=arg[0]? arg[0][5] : 0;
   a16=(a14*a15);
   a11=(a11+a16);
@@ -1345,15 +1363,15 @@ static int casadi_f5(const casadi_real** arg, casadi_real** res, casadi_int* iw,
   a20=(a17+a20);
   a21=(a01*a20);
   a00=(a00-a21);
-  a21=arg[2]? arg[2][4] : 0;
+  a21=arg[3]? arg[3][4] : 0;
   a22=(a21*a03);
   a00=(a00-a22);
-  a22=arg[2]? arg[2][24] : 0;
+  a22=arg[3]? arg[3][24] : 0;
   a10=(a22*a10);
-  a23=arg[2]? arg[2][25] : 0;
+  a23=arg[3]? arg[3][25] : 0;
   a13=(a23*a13);
   a10=(a10+a13);
-  a13=arg[2]? arg[2][26] : 0;
+  a13=arg[3]? arg[3][26] : 0;
   a15=(a13*a15);
   a10=(a10+a15);
   a15=cos(a10);
@@ -1704,7 +1722,7 @@ CASADI_SYMBOL_EXPORT void slider_crank_G_incref(void) {
 CASADI_SYMBOL_EXPORT void slider_crank_G_decref(void) {
 }
 
-CASADI_SYMBOL_EXPORT casadi_int slider_crank_G_n_in(void) { return 3;}
+CASADI_SYMBOL_EXPORT casadi_int slider_crank_G_n_in(void) { return 4;}
 
 CASADI_SYMBOL_EXPORT casadi_int slider_crank_G_n_out(void) { return 1;}
 
@@ -1718,7 +1736,8 @@ CASADI_SYMBOL_EXPORT const char* slider_crank_G_name_in(casadi_int i) {
   switch (i) {
     case 0: return "y";
     case 1: return "t";
-    case 2: return "p";
+    case 2: return "u";
+    case 3: return "p";
     default: return 0;
   }
 }
@@ -1735,19 +1754,20 @@ CASADI_SYMBOL_EXPORT const casadi_int* slider_crank_G_sparsity_in(casadi_int i) 
     case 0: return casadi_s0;
     case 1: return casadi_s1;
     case 2: return casadi_s2;
+    case 3: return casadi_s3;
     default: return 0;
   }
 }
 
 CASADI_SYMBOL_EXPORT const casadi_int* slider_crank_G_sparsity_out(casadi_int i) {
   switch (i) {
-    case 0: return casadi_s5;
+    case 0: return casadi_s6;
     default: return 0;
   }
 }
 
 CASADI_SYMBOL_EXPORT int slider_crank_G_work(casadi_int *sz_arg, casadi_int* sz_res, casadi_int *sz_iw, casadi_int *sz_w) {
-  if (sz_arg) *sz_arg = 3;
+  if (sz_arg) *sz_arg = 4;
   if (sz_res) *sz_res = 1;
   if (sz_iw) *sz_iw = 0;
   if (sz_w) *sz_w = 0;
@@ -1755,7 +1775,7 @@ CASADI_SYMBOL_EXPORT int slider_crank_G_work(casadi_int *sz_arg, casadi_int* sz_
 }
 
 CASADI_SYMBOL_EXPORT int slider_crank_G_work_bytes(casadi_int *sz_arg, casadi_int* sz_res, casadi_int *sz_iw, casadi_int *sz_w) {
-  if (sz_arg) *sz_arg = 3*sizeof(const casadi_real*);
+  if (sz_arg) *sz_arg = 4*sizeof(const casadi_real*);
   if (sz_res) *sz_res = 1*sizeof(casadi_real*);
   if (sz_iw) *sz_iw = 0*sizeof(casadi_int);
   if (sz_w) *sz_w = 0*sizeof(casadi_real);

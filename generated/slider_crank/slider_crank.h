@@ -31,7 +31,7 @@ const casadi_int* slider_crank_M_sparsity_in(casadi_int i);
 const casadi_int* slider_crank_M_sparsity_out(casadi_int i);
 int slider_crank_M_work(casadi_int *sz_arg, casadi_int* sz_res, casadi_int *sz_iw, casadi_int *sz_w);
 int slider_crank_M_work_bytes(casadi_int *sz_arg, casadi_int* sz_res, casadi_int *sz_iw, casadi_int *sz_w);
-#define slider_crank_M_SZ_ARG 3
+#define slider_crank_M_SZ_ARG 4
 #define slider_crank_M_SZ_RES 1
 #define slider_crank_M_SZ_IW 0
 #define slider_crank_M_SZ_W 0
@@ -49,7 +49,7 @@ const casadi_int* slider_crank_h_sparsity_in(casadi_int i);
 const casadi_int* slider_crank_h_sparsity_out(casadi_int i);
 int slider_crank_h_work(casadi_int *sz_arg, casadi_int* sz_res, casadi_int *sz_iw, casadi_int *sz_w);
 int slider_crank_h_work_bytes(casadi_int *sz_arg, casadi_int* sz_res, casadi_int *sz_iw, casadi_int *sz_w);
-#define slider_crank_h_SZ_ARG 4
+#define slider_crank_h_SZ_ARG 5
 #define slider_crank_h_SZ_RES 1
 #define slider_crank_h_SZ_IW 0
 #define slider_crank_h_SZ_W 0
@@ -67,7 +67,7 @@ const casadi_int* slider_crank_energy_sparsity_in(casadi_int i);
 const casadi_int* slider_crank_energy_sparsity_out(casadi_int i);
 int slider_crank_energy_work(casadi_int *sz_arg, casadi_int* sz_res, casadi_int *sz_iw, casadi_int *sz_w);
 int slider_crank_energy_work_bytes(casadi_int *sz_arg, casadi_int* sz_res, casadi_int *sz_iw, casadi_int *sz_w);
-#define slider_crank_energy_SZ_ARG 7
+#define slider_crank_energy_SZ_ARG 9
 #define slider_crank_energy_SZ_RES 2
 #define slider_crank_energy_SZ_IW 0
 #define slider_crank_energy_SZ_W 104
@@ -85,7 +85,7 @@ const casadi_int* slider_crank_g_sparsity_in(casadi_int i);
 const casadi_int* slider_crank_g_sparsity_out(casadi_int i);
 int slider_crank_g_work(casadi_int *sz_arg, casadi_int* sz_res, casadi_int *sz_iw, casadi_int *sz_w);
 int slider_crank_g_work_bytes(casadi_int *sz_arg, casadi_int* sz_res, casadi_int *sz_iw, casadi_int *sz_w);
-#define slider_crank_g_SZ_ARG 3
+#define slider_crank_g_SZ_ARG 4
 #define slider_crank_g_SZ_RES 1
 #define slider_crank_g_SZ_IW 0
 #define slider_crank_g_SZ_W 0
@@ -103,7 +103,7 @@ const casadi_int* slider_crank_G_sparsity_in(casadi_int i);
 const casadi_int* slider_crank_G_sparsity_out(casadi_int i);
 int slider_crank_G_work(casadi_int *sz_arg, casadi_int* sz_res, casadi_int *sz_iw, casadi_int *sz_w);
 int slider_crank_G_work_bytes(casadi_int *sz_arg, casadi_int* sz_res, casadi_int *sz_iw, casadi_int *sz_w);
-#define slider_crank_G_SZ_ARG 3
+#define slider_crank_G_SZ_ARG 4
 #define slider_crank_G_SZ_RES 1
 #define slider_crank_G_SZ_IW 0
 #define slider_crank_G_SZ_W 0

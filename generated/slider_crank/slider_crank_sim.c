@@ -5,6 +5,11 @@
  *   3) user code: owned by the user
  *
  */
+/* symflex: every generated function has the signature (arg, res, iw, w, mem), used or not:
+ * no -Wunused-parameter warnings of -Wextra here. */
+#if defined(__GNUC__) || defined(__clang__)
+#pragma GCC diagnostic ignored "-Wunused-parameter"
+#endif
 #ifdef __cplusplus
 extern "C" {
 #endif
@@ -40,6 +45,7 @@ extern "C" {
 #define casadi_s3 CASADI_PREFIX(s3)
 #define casadi_s4 CASADI_PREFIX(s4)
 #define casadi_s5 CASADI_PREFIX(s5)
+#define casadi_s6 CASADI_PREFIX(s6)
 #define casadi_sq CASADI_PREFIX(sq)
 
 /* Symbol visibility in DLLs */
@@ -88,12 +94,13 @@ CASADI_SYMBOL_EXPORT int slider_crank_sim_casadi_real_size(void) { return (int) 
 
 static const casadi_int casadi_s0[3] = {12, 1, 1};
 static const casadi_int casadi_s1[3] = {1, 1, 1};
-static const casadi_int casadi_s2[3] = {27, 1, 1};
-static const casadi_int casadi_s3[3] = {2, 1, 1};
-static const casadi_int casadi_s4[3] = {3, 1, 1};
-static const casadi_int casadi_s5[3] = {6, 1, 1};
+static const casadi_int casadi_s2[3] = {0, 1, 1};
+static const casadi_int casadi_s3[3] = {27, 1, 1};
+static const casadi_int casadi_s4[3] = {2, 1, 1};
+static const casadi_int casadi_s5[3] = {3, 1, 1};
+static const casadi_int casadi_s6[3] = {6, 1, 1};
 
-/* slider_crank_ode:(x[12],t,p[27],ab[2])->(xdot[12],lam[3]) */
+/* slider_crank_ode:(x[12],t,u[0],p[27],ab[2])->(xdot[12],lam[3]) */
 static int casadi_f0(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem) {
   casadi_real a000, a001, a002, a003, a004, a005, a006, a007, a008, a009, a010, a011;
   casadi_real a012, a013, a014, a015, a016, a017, a018, a019, a020, a021, a022, a023;
@@ -122,26 +129,26 @@ static int casadi_f0(const casadi_real** arg, casadi_real** res, casadi_int* iw,
   a005=arg[0]? arg[0][11] : 0;
   if (res[0]!=0) res[0][5]=a005;
   a006=(a000+a002);
-  a007=arg[2]? arg[2][20] : 0;
+  a007=arg[3]? arg[3][20] : 0;
   a008=(a003*a007);
   a006=(a006-a008);
-  a008=arg[2]? arg[2][21] : 0;
+  a008=arg[3]? arg[3][21] : 0;
   a009=(a004*a008);
   a006=(a006-a009);
-  a009=arg[2]? arg[2][22] : 0;
+  a009=arg[3]? arg[3][22] : 0;
   a010=(a005*a009);
   a006=(a006-a010);
   a010=casadi_sq(a006);
-  a011=arg[2]? arg[2][8] : 0;
+  a011=arg[3]? arg[3][8] : 0;
   a012=arg[0]? arg[0][3] : 0;
   a013=(a011*a012);
-  a014=arg[2]? arg[2][9] : 0;
+  a014=arg[3]? arg[3][9] : 0;
   a015=arg[0]? arg[0][5] : 0;
   a016=(a014*a015);
   a013=(a013+a016);
   a013=(a010*a013);
-  a016=arg[2]? arg[2][6] : 0;
-  a017=arg[2]? arg[2][4] : 0;
+  a016=arg[3]? arg[3][6] : 0;
+  a017=arg[3]? arg[3][4] : 0;
   a018=casadi_sq(a000);
   a019=(a017*a018);
   a020=arg[0]? arg[0][0] : 0;
@@ -202,7 +209,7 @@ static int casadi_f0(const casadi_real** arg, casadi_real** res, casadi_int* iw,
   a035=(a017*a035);
   a035=(a035*a021);
   a041=(a041+a035);
-  a035=arg[2]? arg[2][7] : 0;
+  a035=arg[3]? arg[3][7] : 0;
   a039=(a035*a010);
   a042=(a017*a018);
   a043=(a036*a032);
@@ -233,22 +240,22 @@ static int casadi_f0(const casadi_real** arg, casadi_real** res, casadi_int* iw,
   a042=(a045*a042);
   a038=(a038-a042);
   a046=-2.;
-  a047=arg[2]? arg[2][14] : 0;
+  a047=arg[3]? arg[3][14] : 0;
   a048=(a003*a047);
   a048=(a048*a012);
-  a049=arg[2]? arg[2][15] : 0;
+  a049=arg[3]? arg[3][15] : 0;
   a050=(a004*a049);
   a050=(a050*a028);
   a048=(a048+a050);
-  a050=arg[2]? arg[2][16] : 0;
+  a050=arg[3]? arg[3][16] : 0;
   a051=(a005*a050);
   a051=(a051*a015);
   a048=(a048+a051);
   a046=(a046*a048);
   a046=(a046*a006);
   a038=(a038+a046);
-  a006=arg[2]? arg[2][3] : 0;
-  a048=arg[2]? arg[2][10] : 0;
+  a006=arg[3]? arg[3][3] : 0;
+  a048=arg[3]? arg[3][10] : 0;
   a006=(a006+a048);
   a051=(a035*a034);
   a006=(a006+a051);
@@ -376,7 +383,7 @@ static int casadi_f0(const casadi_real** arg, casadi_real** res, casadi_int* iw,
   a065=(a061*a066);
   a068=(a068-a065);
   a065=(a040/a068);
-  a071=arg[2]? arg[2][11] : 0;
+  a071=arg[3]? arg[3][11] : 0;
   a072=(a011*a034);
   a073=(a071+a072);
   a055=(a055*a034);
@@ -449,7 +456,7 @@ static int casadi_f0(const casadi_real** arg, casadi_real** res, casadi_int* iw,
   a073=(a073-a052);
   a052=(a073/a068);
   a051=(a011*a019);
-  a058=arg[2]? arg[2][17] : 0;
+  a058=arg[3]? arg[3][17] : 0;
   a058=(a058*a012);
   a051=(a051-a058);
   a013=(a013*a034);
@@ -520,7 +527,7 @@ static int casadi_f0(const casadi_real** arg, casadi_real** res, casadi_int* iw,
   a059=(a059-a045);
   a054=(a054*a059);
   a054=(a054*a021);
-  a045=arg[2]? arg[2][12] : 0;
+  a045=arg[3]? arg[3][12] : 0;
   a016=(a008*a048);
   a057=(a045-a016);
   a046=(a017*a008);
@@ -578,7 +585,7 @@ static int casadi_f0(const casadi_real** arg, casadi_real** res, casadi_int* iw,
   a058=(a054/a047);
   a046=(a049*a028);
   a046=(a046*a010);
-  a055=arg[2]? arg[2][18] : 0;
+  a055=arg[3]? arg[3][18] : 0;
   a055=(a055*a028);
   a074=(a008*a013);
   a055=(a055+a074);
@@ -630,7 +637,7 @@ static int casadi_f0(const casadi_real** arg, casadi_real** res, casadi_int* iw,
   a059=(a059-a035);
   a039=(a039*a059);
   a039=(a039*a021);
-  a035=arg[2]? arg[2][13] : 0;
+  a035=arg[3]? arg[3][13] : 0;
   a056=(a014*a034);
   a074=(a035+a056);
   a048=(a009*a048);
@@ -715,7 +722,7 @@ static int casadi_f0(const casadi_real** arg, casadi_real** res, casadi_int* iw,
   a039=(a039-a057);
   a057=(a039/a049);
   a019=(a014*a019);
-  a054=arg[2]? arg[2][19] : 0;
+  a054=arg[3]? arg[3][19] : 0;
   a054=(a054*a015);
   a019=(a019-a054);
   a013=(a009*a013);
@@ -792,17 +799,17 @@ static int casadi_f0(const casadi_real** arg, casadi_real** res, casadi_int* iw,
   a062=(a062+a039);
   a060=(a060-a062);
   a062=arg[0]? arg[0][1] : 0;
-  a039=arg[2]? arg[2][23] : 0;
+  a039=arg[3]? arg[3][23] : 0;
   a016=(a039*a030);
   a062=(a062-a016);
   a016=(a017*a021);
   a062=(a062-a016);
-  a016=arg[2]? arg[2][24] : 0;
+  a016=arg[3]? arg[3][24] : 0;
   a012=(a016*a012);
-  a034=arg[2]? arg[2][25] : 0;
+  a034=arg[3]? arg[3][25] : 0;
   a028=(a034*a028);
   a012=(a012+a028);
-  a028=arg[2]? arg[2][26] : 0;
+  a028=arg[3]? arg[3][26] : 0;
   a015=(a028*a015);
   a012=(a012+a015);
   a015=cos(a012);
@@ -1563,7 +1570,7 @@ static int casadi_f0(const casadi_real** arg, casadi_real** res, casadi_int* iw,
   a124=(a124-a123);
   a124=(a005*a124);
   a038=(a038+a124);
-  a124=arg[3]? arg[3][0] : 0;
+  a124=arg[4]? arg[4][0] : 0;
   a124=(2.*a124);
   a123=(a040*a000);
   a138=(a013*a001);
@@ -1578,7 +1585,7 @@ static int casadi_f0(const casadi_real** arg, casadi_real** res, casadi_int* iw,
   a123=(a123+a138);
   a123=(a124*a123);
   a038=(a038+a123);
-  a123=arg[3]? arg[3][1] : 0;
+  a123=arg[4]? arg[4][1] : 0;
   a123=casadi_sq(a123);
   a138=(a013*a062);
   a067=(a011*a067);
@@ -1596,7 +1603,7 @@ static int casadi_f0(const casadi_real** arg, casadi_real** res, casadi_int* iw,
   a138=(a138+a067);
   a038=(a038+a138);
   a040=(a040*a064);
-  a138=arg[2]? arg[2][5] : 0;
+  a138=arg[3]? arg[3][5] : 0;
   a067=(a013/a138);
   a013=(a013*a067);
   a040=(a040+a013);
@@ -2028,7 +2035,7 @@ static int casadi_f0(const casadi_real** arg, casadi_real** res, casadi_int* iw,
   a147=(a040*a147);
   a147=(a062-a147);
   a098=(a147/a098);
-  a036=arg[2]? arg[2][0] : 0;
+  a036=arg[3]? arg[3][0] : 0;
   a000=(a000-a036);
   a124=(a124*a000);
   a000=arg[1]? arg[1][0] : 0;
@@ -2155,7 +2162,7 @@ CASADI_SYMBOL_EXPORT void slider_crank_ode_incref(void) {
 CASADI_SYMBOL_EXPORT void slider_crank_ode_decref(void) {
 }
 
-CASADI_SYMBOL_EXPORT casadi_int slider_crank_ode_n_in(void) { return 4;}
+CASADI_SYMBOL_EXPORT casadi_int slider_crank_ode_n_in(void) { return 5;}
 
 CASADI_SYMBOL_EXPORT casadi_int slider_crank_ode_n_out(void) { return 2;}
 
@@ -2169,8 +2176,9 @@ CASADI_SYMBOL_EXPORT const char* slider_crank_ode_name_in(casadi_int i) {
   switch (i) {
     case 0: return "x";
     case 1: return "t";
-    case 2: return "p";
-    case 3: return "ab";
+    case 2: return "u";
+    case 3: return "p";
+    case 4: return "ab";
     default: return 0;
   }
 }
@@ -2189,6 +2197,7 @@ CASADI_SYMBOL_EXPORT const casadi_int* slider_crank_ode_sparsity_in(casadi_int i
     case 1: return casadi_s1;
     case 2: return casadi_s2;
     case 3: return casadi_s3;
+    case 4: return casadi_s4;
     default: return 0;
   }
 }
@@ -2196,13 +2205,13 @@ CASADI_SYMBOL_EXPORT const casadi_int* slider_crank_ode_sparsity_in(casadi_int i
 CASADI_SYMBOL_EXPORT const casadi_int* slider_crank_ode_sparsity_out(casadi_int i) {
   switch (i) {
     case 0: return casadi_s0;
-    case 1: return casadi_s4;
+    case 1: return casadi_s5;
     default: return 0;
   }
 }
 
 CASADI_SYMBOL_EXPORT int slider_crank_ode_work(casadi_int *sz_arg, casadi_int* sz_res, casadi_int *sz_iw, casadi_int *sz_w) {
-  if (sz_arg) *sz_arg = 4;
+  if (sz_arg) *sz_arg = 5;
   if (sz_res) *sz_res = 2;
   if (sz_iw) *sz_iw = 0;
   if (sz_w) *sz_w = 0;
@@ -2210,14 +2219,14 @@ CASADI_SYMBOL_EXPORT int slider_crank_ode_work(casadi_int *sz_arg, casadi_int* s
 }
 
 CASADI_SYMBOL_EXPORT int slider_crank_ode_work_bytes(casadi_int *sz_arg, casadi_int* sz_res, casadi_int *sz_iw, casadi_int *sz_w) {
-  if (sz_arg) *sz_arg = 4*sizeof(const casadi_real*);
+  if (sz_arg) *sz_arg = 5*sizeof(const casadi_real*);
   if (sz_res) *sz_res = 2*sizeof(casadi_real*);
   if (sz_iw) *sz_iw = 0*sizeof(casadi_int);
   if (sz_w) *sz_w = 0*sizeof(casadi_real);
   return 0;
 }
 
-/* slider_crank_proj_pos:(y[6],t,p[27])->(y_new[6],g_max) */
+/* slider_crank_proj_pos:(y[6],t,u[0],p[27])->(y_new[6],g_max) */
 static int casadi_f1(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem) {
   casadi_real a000, a001, a002, a003, a004, a005, a006, a007, a008, a009, a010, a011;
   casadi_real a012, a013, a014, a015, a016, a017, a018, a019, a020, a021, a022, a023;
@@ -2230,7 +2239,7 @@ static int casadi_f1(const casadi_real** arg, casadi_real** res, casadi_int* iw,
   casadi_real a096, a097, a098, a099, a100, a101, a102, a103;
   a000=arg[0]? arg[0][0] : 0;
   a001=arg[0]? arg[0][1] : 0;
-  a002=arg[2]? arg[2][23] : 0;
+  a002=arg[3]? arg[3][23] : 0;
   a003=cos(a000);
   a004=arg[0]? arg[0][2] : 0;
   a005=cos(a004);
@@ -2239,14 +2248,14 @@ static int casadi_f1(const casadi_real** arg, casadi_real** res, casadi_int* iw,
   a008=sin(a004);
   a009=(a007*a008);
   a006=(a006-a009);
-  a009=arg[2]? arg[2][20] : 0;
+  a009=arg[3]? arg[3][20] : 0;
   a010=arg[0]? arg[0][3] : 0;
   a011=(a009*a010);
-  a012=arg[2]? arg[2][21] : 0;
+  a012=arg[3]? arg[3][21] : 0;
   a013=arg[0]? arg[0][4] : 0;
   a014=(a012*a013);
   a011=(a011+a014);
-  a014=arg[2]? arg[2][22] : 0;
+  a014=arg[3]? arg[3][22] : 0;
   a015=arg[0]? arg[0][5] : 0;
   a016=(a014*a015);
   a011=(a011+a016);
@@ -2260,15 +2269,15 @@ static int casadi_f1(const casadi_real** arg, casadi_real** res, casadi_int* iw,
   a020=(a017+a020);
   a021=(a002*a020);
   a021=(a001-a021);
-  a022=arg[2]? arg[2][4] : 0;
+  a022=arg[3]? arg[3][4] : 0;
   a023=(a022*a003);
   a021=(a021-a023);
-  a023=arg[2]? arg[2][24] : 0;
+  a023=arg[3]? arg[3][24] : 0;
   a024=(a023*a010);
-  a025=arg[2]? arg[2][25] : 0;
+  a025=arg[3]? arg[3][25] : 0;
   a026=(a025*a013);
   a024=(a024+a026);
-  a026=arg[2]? arg[2][26] : 0;
+  a026=arg[3]? arg[3][26] : 0;
   a027=(a026*a015);
   a024=(a024+a027);
   a027=cos(a024);
@@ -2334,10 +2343,10 @@ static int casadi_f1(const casadi_real** arg, casadi_real** res, casadi_int* iw,
   a033=(a030*a033);
   a028=(a028+a033);
   a034=(a034-a028);
-  a028=arg[2]? arg[2][3] : 0;
-  a033=arg[2]? arg[2][10] : 0;
+  a028=arg[3]? arg[3][3] : 0;
+  a033=arg[3]? arg[3][10] : 0;
   a028=(a028+a033);
-  a044=arg[2]? arg[2][7] : 0;
+  a044=arg[3]? arg[3][7] : 0;
   a045=(a018*a016);
   a045=(a045-a043);
   a045=(a022*a045);
@@ -2350,26 +2359,26 @@ static int casadi_f1(const casadi_real** arg, casadi_real** res, casadi_int* iw,
   a045=(a045+a046);
   a046=(a044*a045);
   a028=(a028+a046);
-  a047=arg[2]? arg[2][14] : 0;
+  a047=arg[3]? arg[3][14] : 0;
   a048=casadi_sq(a010);
   a048=(a047*a048);
   a028=(a028+a048);
-  a049=arg[2]? arg[2][15] : 0;
+  a049=arg[3]? arg[3][15] : 0;
   a050=casadi_sq(a013);
   a050=(a049*a050);
   a028=(a028+a050);
-  a051=arg[2]? arg[2][16] : 0;
+  a051=arg[3]? arg[3][16] : 0;
   a052=casadi_sq(a015);
   a052=(a051*a052);
   a028=(a028+a052);
-  a053=arg[2]? arg[2][6] : 0;
+  a053=arg[3]? arg[3][6] : 0;
   a054=(a053*a045);
   a054=(a044+a054);
   a055=(a054*a045);
   a028=(a028+a055);
-  a056=arg[2]? arg[2][8] : 0;
+  a056=arg[3]? arg[3][8] : 0;
   a057=(a056*a010);
-  a058=arg[2]? arg[2][9] : 0;
+  a058=arg[3]? arg[3][9] : 0;
   a059=(a058*a015);
   a057=(a057+a059);
   a059=(a018*a019);
@@ -2513,7 +2522,7 @@ static int casadi_f1(const casadi_real** arg, casadi_real** res, casadi_int* iw,
   a066=(a062*a067);
   a073=(a073-a066);
   a066=(a070/a073);
-  a077=arg[2]? arg[2][11] : 0;
+  a077=arg[3]? arg[3][11] : 0;
   a078=(a056*a045);
   a079=(a077+a078);
   a054=(a054*a045);
@@ -2676,7 +2685,7 @@ static int casadi_f1(const casadi_real** arg, casadi_real** res, casadi_int* iw,
   a060=(a060-a059);
   a052=(a052*a060);
   a052=(a052*a003);
-  a059=arg[2]? arg[2][12] : 0;
+  a059=arg[3]? arg[3][12] : 0;
   a053=(a012*a033);
   a037=(a059-a053);
   a087=(a022*a012);
@@ -2809,7 +2818,7 @@ static int casadi_f1(const casadi_real** arg, casadi_real** res, casadi_int* iw,
   a060=(a060-a044);
   a091=(a091*a060);
   a091=(a091*a003);
-  a044=arg[2]? arg[2][13] : 0;
+  a044=arg[3]? arg[3][13] : 0;
   a055=(a058*a045);
   a102=(a044+a055);
   a033=(a014*a033);
@@ -2995,7 +3004,7 @@ static int casadi_f1(const casadi_real** arg, casadi_real** res, casadi_int* iw,
   a041=(a030*a041);
   a012=(a012-a041);
   a034=(a034*a061);
-  a041=arg[2]? arg[2][5] : 0;
+  a041=arg[3]? arg[3][5] : 0;
   a091=(a029/a041);
   a029=(a029*a091);
   a034=(a034+a029);
@@ -3184,7 +3193,7 @@ static int casadi_f1(const casadi_real** arg, casadi_real** res, casadi_int* iw,
   a032=(a034*a032);
   a032=(a036-a032);
   a039=(a032/a039);
-  a098=arg[2]? arg[2][0] : 0;
+  a098=arg[3]? arg[3][0] : 0;
   a084=arg[1]? arg[1][0] : 0;
   a098=(a098*a084);
   a098=(a000-a098);
@@ -3308,7 +3317,7 @@ CASADI_SYMBOL_EXPORT void slider_crank_proj_pos_incref(void) {
 CASADI_SYMBOL_EXPORT void slider_crank_proj_pos_decref(void) {
 }
 
-CASADI_SYMBOL_EXPORT casadi_int slider_crank_proj_pos_n_in(void) { return 3;}
+CASADI_SYMBOL_EXPORT casadi_int slider_crank_proj_pos_n_in(void) { return 4;}
 
 CASADI_SYMBOL_EXPORT casadi_int slider_crank_proj_pos_n_out(void) { return 2;}
 
@@ -3322,7 +3331,8 @@ CASADI_SYMBOL_EXPORT const char* slider_crank_proj_pos_name_in(casadi_int i) {
   switch (i) {
     case 0: return "y";
     case 1: return "t";
-    case 2: return "p";
+    case 2: return "u";
+    case 3: return "p";
     default: return 0;
   }
 }
@@ -3337,23 +3347,24 @@ CASADI_SYMBOL_EXPORT const char* slider_crank_proj_pos_name_out(casadi_int i) {
 
 CASADI_SYMBOL_EXPORT const casadi_int* slider_crank_proj_pos_sparsity_in(casadi_int i) {
   switch (i) {
-    case 0: return casadi_s5;
+    case 0: return casadi_s6;
     case 1: return casadi_s1;
     case 2: return casadi_s2;
+    case 3: return casadi_s3;
     default: return 0;
   }
 }
 
 CASADI_SYMBOL_EXPORT const casadi_int* slider_crank_proj_pos_sparsity_out(casadi_int i) {
   switch (i) {
-    case 0: return casadi_s5;
+    case 0: return casadi_s6;
     case 1: return casadi_s1;
     default: return 0;
   }
 }
 
 CASADI_SYMBOL_EXPORT int slider_crank_proj_pos_work(casadi_int *sz_arg, casadi_int* sz_res, casadi_int *sz_iw, casadi_int *sz_w) {
-  if (sz_arg) *sz_arg = 3;
+  if (sz_arg) *sz_arg = 4;
   if (sz_res) *sz_res = 2;
   if (sz_iw) *sz_iw = 0;
   if (sz_w) *sz_w = 0;
@@ -3361,14 +3372,14 @@ CASADI_SYMBOL_EXPORT int slider_crank_proj_pos_work(casadi_int *sz_arg, casadi_i
 }
 
 CASADI_SYMBOL_EXPORT int slider_crank_proj_pos_work_bytes(casadi_int *sz_arg, casadi_int* sz_res, casadi_int *sz_iw, casadi_int *sz_w) {
-  if (sz_arg) *sz_arg = 3*sizeof(const casadi_real*);
+  if (sz_arg) *sz_arg = 4*sizeof(const casadi_real*);
   if (sz_res) *sz_res = 2*sizeof(casadi_real*);
   if (sz_iw) *sz_iw = 0*sizeof(casadi_int);
   if (sz_w) *sz_w = 0*sizeof(casadi_real);
   return 0;
 }
 
-/* slider_crank_proj_vel:(y[6],yd[6],t,p[27])->(yd_new[6],gdot_max) */
+/* slider_crank_proj_vel:(y[6],yd[6],t,u[0],p[27])->(yd_new[6],gdot_max) */
 static int casadi_f2(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem) {
   casadi_real a00, a01, a02, a03, a04, a05, a06, a07, a08, a09, a10, a11;
   casadi_real a12, a13, a14, a15, a16, a17, a18, a19, a20, a21, a22, a23;
@@ -3381,7 +3392,7 @@ static int casadi_f2(const casadi_real** arg, casadi_real** res, casadi_int* iw,
   casadi_real a96, a97, a98;
   a00=arg[1]? arg[1][0] : 0;
   a01=arg[0]? arg[0][1] : 0;
-  a02=arg[3]? arg[3][23] : 0;
+  a02=arg[4]? arg[4][23] : 0;
   a03=arg[0]? arg[0][0] : 0;
   a04=cos(a03);
   a05=arg[0]? arg[0][2] : 0;
@@ -3391,14 +3402,14 @@ static int casadi_f2(const casadi_real** arg, casadi_real** res, casadi_int* iw,
   a09=sin(a05);
   a10=(a08*a09);
   a07=(a07-a10);
-  a10=arg[3]? arg[3][20] : 0;
+  a10=arg[4]? arg[4][20] : 0;
   a11=arg[0]? arg[0][3] : 0;
   a12=(a10*a11);
-  a13=arg[3]? arg[3][21] : 0;
+  a13=arg[4]? arg[4][21] : 0;
   a14=arg[0]? arg[0][4] : 0;
   a15=(a13*a14);
   a12=(a12+a15);
-  a15=arg[3]? arg[3][22] : 0;
+  a15=arg[4]? arg[4][22] : 0;
   a16=arg[0]? arg[0][5] : 0;
   a17=(a15*a16);
   a12=(a12+a17);
@@ -3412,15 +3423,15 @@ static int casadi_f2(const casadi_real** arg, casadi_real** res, casadi_int* iw,
   a21=(a18+a21);
   a22=(a02*a21);
   a01=(a01-a22);
-  a22=arg[3]? arg[3][4] : 0;
+  a22=arg[4]? arg[4][4] : 0;
   a23=(a22*a04);
   a01=(a01-a23);
-  a23=arg[3]? arg[3][24] : 0;
+  a23=arg[4]? arg[4][24] : 0;
   a24=(a23*a11);
-  a25=arg[3]? arg[3][25] : 0;
+  a25=arg[4]? arg[4][25] : 0;
   a26=(a25*a14);
   a24=(a24+a26);
-  a26=arg[3]? arg[3][26] : 0;
+  a26=arg[4]? arg[4][26] : 0;
   a27=(a26*a16);
   a24=(a24+a27);
   a27=cos(a24);
@@ -3486,10 +3497,10 @@ static int casadi_f2(const casadi_real** arg, casadi_real** res, casadi_int* iw,
   a32=(a03*a32);
   a28=(a28+a32);
   a33=(a33-a28);
-  a28=arg[3]? arg[3][3] : 0;
-  a32=arg[3]? arg[3][10] : 0;
+  a28=arg[4]? arg[4][3] : 0;
+  a32=arg[4]? arg[4][10] : 0;
   a28=(a28+a32);
-  a43=arg[3]? arg[3][7] : 0;
+  a43=arg[4]? arg[4][7] : 0;
   a44=(a19*a17);
   a44=(a44-a42);
   a44=(a22*a44);
@@ -3502,26 +3513,26 @@ static int casadi_f2(const casadi_real** arg, casadi_real** res, casadi_int* iw,
   a44=(a44+a45);
   a45=(a43*a44);
   a28=(a28+a45);
-  a46=arg[3]? arg[3][14] : 0;
+  a46=arg[4]? arg[4][14] : 0;
   a47=casadi_sq(a11);
   a47=(a46*a47);
   a28=(a28+a47);
-  a48=arg[3]? arg[3][15] : 0;
+  a48=arg[4]? arg[4][15] : 0;
   a14=casadi_sq(a14);
   a14=(a48*a14);
   a28=(a28+a14);
-  a49=arg[3]? arg[3][16] : 0;
+  a49=arg[4]? arg[4][16] : 0;
   a50=casadi_sq(a16);
   a50=(a49*a50);
   a28=(a28+a50);
-  a51=arg[3]? arg[3][6] : 0;
+  a51=arg[4]? arg[4][6] : 0;
   a52=(a51*a44);
   a52=(a43+a52);
   a53=(a52*a44);
   a28=(a28+a53);
-  a54=arg[3]? arg[3][8] : 0;
+  a54=arg[4]? arg[4][8] : 0;
   a55=(a54*a11);
-  a56=arg[3]? arg[3][9] : 0;
+  a56=arg[4]? arg[4][9] : 0;
   a57=(a56*a16);
   a55=(a55+a57);
   a57=(a19*a20);
@@ -3665,7 +3676,7 @@ static int casadi_f2(const casadi_real** arg, casadi_real** res, casadi_int* iw,
   a62=(a58*a63);
   a68=(a68-a62);
   a62=(a05/a68);
-  a72=arg[3]? arg[3][11] : 0;
+  a72=arg[4]? arg[4][11] : 0;
   a73=(a54*a44);
   a74=(a72+a73);
   a52=(a52*a44);
@@ -3828,7 +3839,7 @@ static int casadi_f2(const casadi_real** arg, casadi_real** res, casadi_int* iw,
   a16=(a16-a57);
   a50=(a50*a16);
   a50=(a50*a04);
-  a57=arg[3]? arg[3][12] : 0;
+  a57=arg[4]? arg[4][12] : 0;
   a51=(a13*a32);
   a36=(a57-a51);
   a82=(a22*a13);
@@ -3961,7 +3972,7 @@ static int casadi_f2(const casadi_real** arg, casadi_real** res, casadi_int* iw,
   a16=(a16-a43);
   a86=(a86*a16);
   a86=(a86*a04);
-  a43=arg[3]? arg[3][13] : 0;
+  a43=arg[4]? arg[4][13] : 0;
   a53=(a56*a44);
   a97=(a43+a53);
   a32=(a15*a32);
@@ -4160,7 +4171,7 @@ static int casadi_f2(const casadi_real** arg, casadi_real** res, casadi_int* iw,
   a56=(a10*a08);
   a13=(a13+a56);
   a33=(a33*a11);
-  a56=arg[3]? arg[3][5] : 0;
+  a56=arg[4]? arg[4][5] : 0;
   a15=(a29/a56);
   a29=(a29*a15);
   a33=(a33+a29);
@@ -4357,7 +4368,7 @@ static int casadi_f2(const casadi_real** arg, casadi_real** res, casadi_int* iw,
   a31=(a33*a31);
   a31=(a27-a31);
   a38=(a31/a38);
-  a93=arg[3]? arg[3][0] : 0;
+  a93=arg[4]? arg[4][0] : 0;
   a93=(a00-a93);
   a79=(a33*a13);
   a02=(a38*a02);
@@ -4479,7 +4490,7 @@ CASADI_SYMBOL_EXPORT void slider_crank_proj_vel_incref(void) {
 CASADI_SYMBOL_EXPORT void slider_crank_proj_vel_decref(void) {
 }
 
-CASADI_SYMBOL_EXPORT casadi_int slider_crank_proj_vel_n_in(void) { return 4;}
+CASADI_SYMBOL_EXPORT casadi_int slider_crank_proj_vel_n_in(void) { return 5;}
 
 CASADI_SYMBOL_EXPORT casadi_int slider_crank_proj_vel_n_out(void) { return 2;}
 
@@ -4494,7 +4505,8 @@ CASADI_SYMBOL_EXPORT const char* slider_crank_proj_vel_name_in(casadi_int i) {
     case 0: return "y";
     case 1: return "yd";
     case 2: return "t";
-    case 3: return "p";
+    case 3: return "u";
+    case 4: return "p";
     default: return 0;
   }
 }
@@ -4509,24 +4521,25 @@ CASADI_SYMBOL_EXPORT const char* slider_crank_proj_vel_name_out(casadi_int i) {
 
 CASADI_SYMBOL_EXPORT const casadi_int* slider_crank_proj_vel_sparsity_in(casadi_int i) {
   switch (i) {
-    case 0: return casadi_s5;
-    case 1: return casadi_s5;
+    case 0: return casadi_s6;
+    case 1: return casadi_s6;
     case 2: return casadi_s1;
     case 3: return casadi_s2;
+    case 4: return casadi_s3;
     default: return 0;
   }
 }
 
 CASADI_SYMBOL_EXPORT const casadi_int* slider_crank_proj_vel_sparsity_out(casadi_int i) {
   switch (i) {
-    case 0: return casadi_s5;
+    case 0: return casadi_s6;
     case 1: return casadi_s1;
     default: return 0;
   }
 }
 
 CASADI_SYMBOL_EXPORT int slider_crank_proj_vel_work(casadi_int *sz_arg, casadi_int* sz_res, casadi_int *sz_iw, casadi_int *sz_w) {
-  if (sz_arg) *sz_arg = 4;
+  if (sz_arg) *sz_arg = 5;
   if (sz_res) *sz_res = 2;
   if (sz_iw) *sz_iw = 0;
   if (sz_w) *sz_w = 0;
@@ -4534,7 +4547,7 @@ CASADI_SYMBOL_EXPORT int slider_crank_proj_vel_work(casadi_int *sz_arg, casadi_i
 }
 
 CASADI_SYMBOL_EXPORT int slider_crank_proj_vel_work_bytes(casadi_int *sz_arg, casadi_int* sz_res, casadi_int *sz_iw, casadi_int *sz_w) {
-  if (sz_arg) *sz_arg = 4*sizeof(const casadi_real*);
+  if (sz_arg) *sz_arg = 5*sizeof(const casadi_real*);
   if (sz_res) *sz_res = 2*sizeof(casadi_real*);
   if (sz_iw) *sz_iw = 0*sizeof(casadi_int);
   if (sz_w) *sz_w = 0*sizeof(casadi_real);

@@ -31,7 +31,7 @@ const casadi_int* slider_crank_ode_sparsity_in(casadi_int i);
 const casadi_int* slider_crank_ode_sparsity_out(casadi_int i);
 int slider_crank_ode_work(casadi_int *sz_arg, casadi_int* sz_res, casadi_int *sz_iw, casadi_int *sz_w);
 int slider_crank_ode_work_bytes(casadi_int *sz_arg, casadi_int* sz_res, casadi_int *sz_iw, casadi_int *sz_w);
-#define slider_crank_ode_SZ_ARG 4
+#define slider_crank_ode_SZ_ARG 5
 #define slider_crank_ode_SZ_RES 2
 #define slider_crank_ode_SZ_IW 0
 #define slider_crank_ode_SZ_W 0
@@ -49,7 +49,7 @@ const casadi_int* slider_crank_proj_pos_sparsity_in(casadi_int i);
 const casadi_int* slider_crank_proj_pos_sparsity_out(casadi_int i);
 int slider_crank_proj_pos_work(casadi_int *sz_arg, casadi_int* sz_res, casadi_int *sz_iw, casadi_int *sz_w);
 int slider_crank_proj_pos_work_bytes(casadi_int *sz_arg, casadi_int* sz_res, casadi_int *sz_iw, casadi_int *sz_w);
-#define slider_crank_proj_pos_SZ_ARG 3
+#define slider_crank_proj_pos_SZ_ARG 4
 #define slider_crank_proj_pos_SZ_RES 2
 #define slider_crank_proj_pos_SZ_IW 0
 #define slider_crank_proj_pos_SZ_W 0
@@ -67,7 +67,7 @@ const casadi_int* slider_crank_proj_vel_sparsity_in(casadi_int i);
 const casadi_int* slider_crank_proj_vel_sparsity_out(casadi_int i);
 int slider_crank_proj_vel_work(casadi_int *sz_arg, casadi_int* sz_res, casadi_int *sz_iw, casadi_int *sz_w);
 int slider_crank_proj_vel_work_bytes(casadi_int *sz_arg, casadi_int* sz_res, casadi_int *sz_iw, casadi_int *sz_w);
-#define slider_crank_proj_vel_SZ_ARG 4
+#define slider_crank_proj_vel_SZ_ARG 5
 #define slider_crank_proj_vel_SZ_RES 2
 #define slider_crank_proj_vel_SZ_IW 0
 #define slider_crank_proj_vel_SZ_W 0

@@ -6,13 +6,15 @@
 #define SLIDER_CRANK_SIM_NY 6
 #define SLIDER_CRANK_SIM_NLAM 3
 #define SLIDER_CRANK_SIM_NP 27
+#define SLIDER_CRANK_SIM_NU 0
 #define SLIDER_CRANK_SIM_WORK 168  /* doubles of the integrator's work array */
 #define SLIDER_CRANK_SIM_SZ_W 157    /* doubles of the model functions' work array w */
 #define SLIDER_CRANK_SIM_SZ_IW 0   /* integers of iw */
 
-/* Integrate x = (y, yd) from x0 at grid[0] over grid[0 .. n_grid-1] (see slider_crank_simulate.c). */
-int slider_crank_simulate(const double* x0, const double* p, const double* ab, const double* grid, long n_grid,
-                  const sfx_options* opt, double* X, double* LAM, double* RAW, double* work, double* w, sfx_int* iw,
-                  sfx_stats* stats);
+/* Integrate x = (y, yd) from x0 at grid[0] over grid[0 .. n_grid-1], the inputs u held
+ * (see slider_crank_simulate.c). */
+int slider_crank_simulate(const double* x0, const double* u, const double* p, const double* ab, const double* grid,
+                  long n_grid, const sfx_options* opt, double* X, double* LAM, double* RAW, double* work, double* w,
+                  sfx_int* iw, sfx_stats* stats);
 
 #endif

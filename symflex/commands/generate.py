@@ -6,8 +6,11 @@ Writes to ``DIR``, all files or none (atomic):
   :func:`symflex.numeric.model.model_functions` (``<name>_M``, ``<name>_h``,
   ``<name>_energy`` and, with constraints, ``<name>_g``, ``<name>_G``);
 * ``<fn>.casadi``: each function serialised (``casadi.Function.load``);
-* ``<name>_data.h``: the sizes, the default parameter vector ``p`` and the
-  coordinate names, for C programs calling the functions;
+* ``<name>_data.h``: the sizes (``NY``, ``NG``, ``NP``, ``NU``), the default
+  parameter vector ``p``, the parameters' names and indices
+  (``<NAME>_P_<PARAMETER>``), the coordinate names and the inputs' names,
+  units and start values, for C programs calling the functions (every
+  function takes the inputs ``u`` right after ``t``);
 * a complete simulator in C (:func:`symflex.simulate.explicit.render_export`):
   ``<name>_sim.c/.h`` (the right-hand side ``<name>_ode`` of
   :mod:`symflex.simulate.explicit` and, with constraints, the projections
@@ -65,24 +68,48 @@ def register(subparsers) -> None:
     p.set_defaults(func=run)
 
 
+def _c_name(name: str) -> str:
+    """A parameter's name as the tail of a C macro: letters, digits and underscores, upper case."""
+    return "".join(c if c.isalnum() else "_" for c in name).upper()
+
+
 def data_header(prep: Built) -> bytes:
-    """``<name>_data.h``: sizes, default parameters and coordinate names as C."""
+    """``<name>_data.h``: sizes, default parameters, their names and indices, coordinate and input names as C.
+
+    The parameters are tunable by name: ``<NAME>_P_<PARAMETER>`` is the index
+    of a parameter in ``p`` (``p[DOUBLE_PENDULUM_P_LINK2_M] = 1.2``), and
+    ``<name>_parameter_names`` lists them in order.
+    """
     cm = prep.model
     name = cm.name
     up = name.upper()
-    p_names = [str(s) for s in prep.eom.p]
+    p_names = list(cm.parameter_names) or [str(s) for s in prep.eom.p]
     lines = [f"/* Data of the generated model '{name}', written by symflex generate. */",
              f"#ifndef {up}_DATA_H", f"#define {up}_DATA_H", "",
-             f"#define {up}_NY {cm.ny}", f"#define {up}_NG {cm.ng}", f"#define {up}_NP {cm.np}", "",
+             f"#define {up}_NY {cm.ny}", f"#define {up}_NG {cm.ng}", f"#define {up}_NP {cm.np}",
+             f"#define {up}_NU {cm.nu}", "",
              "/* Default parameter values p, in the order of the input p. */",
              f"static const double {name}_p_default[{max(cm.np, 1)}] = {{"]
     values = list(cm.p_values) or [0.0]
     for i, v in enumerate(values):
         label = p_names[i] if i < len(p_names) else "(no parameters)"
         lines.append(f"  {'%.17g' % float(v):>24}, /* {label} */")  # %.17g round-trips a double
+    lines += ["};", "", "/* Index of each parameter in p, by name. */"]
+    lines += [f"#define {up}_P_{_c_name(n)} {i}" for i, n in enumerate(p_names)]
+    lines += ["", "/* Names of the parameters p, in order. */",
+              f"static const char* const {name}_parameter_names[{max(cm.np, 1)}] = {{"]
+    lines += [f"  {json.dumps(n)}," for n in p_names] or ["  \"\","]
     lines += ["};", "", "/* Names of the coordinates y (and speeds yd), in order. */",
               f"static const char* const {name}_coordinate_names[{cm.ny}] = {{"]
     lines += [f"  {json.dumps(n)}," for n in cm.coordinate_names]
+    lines += ["};", "", "/* Inputs u: names, units and start values (held by symflex simulate), in order. */",
+              f"static const char* const {name}_input_names[{max(cm.nu, 1)}] = {{"]
+    lines += [f"  {json.dumps(n)}," for n in cm.input_names] or ["  \"\","]
+    lines += ["};", f"static const char* const {name}_input_units[{max(cm.nu, 1)}] = {{"]
+    units = list(cm.input_units) or [""] * cm.nu
+    lines += [f"  {json.dumps(n)}," for n in units] or ["  \"\","]
+    lines += ["};", f"static const double {name}_u_start[{max(cm.nu, 1)}] = {{"]
+    lines += [f"  {'%.17g' % float(v):>24}," for v in cm.input_start] or ["  0.0,"]
     lines += ["};", "", f"#endif /* {up}_DATA_H */", ""]
     return "\n".join(lines).encode()
 

@@ -17,11 +17,14 @@ equations (:mod:`symflex.eom.bodyterms`) with its velocity Jacobian
     M(y) = \sum_b L_b^T M_b L_b, \qquad
     h(y, \dot y, t) = -\sum_b L_b^T f_b + Q_g + Q_s + Q_a,
 
-    M \ddot y = h + G^T\lambda, \qquad g(y, t) = 0,
+    M \ddot y = h + G^T\lambda, \qquad g(y, t, u) = 0,
 
 with gravity :math:`Q_g`, springs/dampers :math:`Q_s`, applied loads
-:math:`Q_a`, cut-joint and driver constraints :math:`g`, :math:`G = \partial
-g/\partial y`.
+:math:`Q_a` (forces and the load inputs :math:`u`), cut-joint, driver and
+motion-input constraints :math:`g`, :math:`G = \partial g/\partial y`.
+The inputs' time derivatives are linear in them,
+:math:`\dot u = R u` (:attr:`EquationsOfMotion.input_rates`: a motion
+input's position moves with its speed, its speed with its acceleration).
 
 The sums over the bodies are evaluated by composite bodies accumulated from the
 leaves (:mod:`symflex.eom.composite`, ``Assembly.COMPOSITE``, default): the
@@ -48,7 +51,7 @@ from symflex.eom.parameters import ParameterTable
 from symflex.eom.stiffening import (ContractionCall, Contractions, StiffeningSymbols, contraction_call,
                                    stiffening_terms)
 from symflex.flex.invariants import BodyData
-from symflex.model import Ground, Joint, Motion, System
+from symflex.model import Ground, InputKind, Joint, Motion, System
 from symflex.model.system import expression
 from symflex.pipeline import body_data
 from symflex.planar import check_declared_planar
@@ -121,6 +124,11 @@ class EquationsOfMotion:
         Placeholder symbols in ``M``, ``h`` and ``potential`` that the numeric
         layer evaluates by a function call (``Contractions.CALLED``); empty
         when the expressions are self-contained.
+    u : Matrix
+        The input symbols (nu x 1, nu >= 0), named ``input_names``.
+    input_rates : numpy.ndarray
+        ``R`` (nu x nu): :math:`\dot u = R u` (ones from a motion input's
+        position to its speed and from its speed to its acceleration).
     """
 
     system: System
@@ -145,6 +153,9 @@ class EquationsOfMotion:
     jacobians: dict = field(default_factory=dict)
     stiffening: dict = field(default_factory=dict)
     calls: tuple = ()
+    u: Matrix = field(default_factory=lambda: sympy.zeros(0, 1))
+    input_names: tuple[str, ...] = ()
+    input_rates: np.ndarray = field(default_factory=lambda: np.zeros((0, 0)))
 
     @property
     def energy(self) -> sympy.Expr:
@@ -257,6 +268,16 @@ class _Deriver:
         self.y = Matrix([sympy.Symbol(_sym(n), real=True) for n in names]) if ny else sympy.zeros(0, 1)
         self.yd = Matrix([sympy.Symbol("d_" + _sym(n), real=True) for n in names]) if ny else sympy.zeros(0, 1)
         self.ny = ny
+        # inputs: symbols u[k] (brackets: no parameter can have such a name), u-dot = R u
+        self.input_names = system.input_names
+        nu = len(self.input_names)
+        self.u = Matrix([sympy.Symbol(f"u[{k}]", real=True) for k in range(nu)]) if nu else sympy.zeros(0, 1)
+        self.input_rates = np.zeros((nu, nu))
+        self.input_at: dict[str, int] = {}
+        for inp in system.inputs:
+            self.input_at[inp.name] = k = self.input_names.index(inp.entry_names[0])
+            if inp.kind is InputKind.MOTION:
+                self.input_rates[k, k + 1] = self.input_rates[k + 1, k + 2] = 1.0
         self.user = {k: self.table.named(k, v) for k, v in system.parameters}
         self.gravity = Matrix([self.table.scalar(f"gravity_{'xyz'[i]}", system.gravity[i]) for i in range(3)])
         self.symbols = {name: BodySymbols.build(_sym(name), d, self.table) for name, d in self.data.items()}
@@ -440,7 +461,8 @@ class _Deriver:
             n_q=self.n_q, M=M, h=h, g=g, kinetic=kinetic, potential=potential, frames=frames,
             bodies=self.symbols, eta_slices=dict(self.eta_slices), constraint_names=g_names,
             options=self.options, jacobians={name: (states[name].Jv, states[name].Jw) for name in frames},
-            stiffening=dict(self.stiff), calls=tuple(self.calls.values()))
+            stiffening=dict(self.stiff), calls=tuple(self.calls.values()), u=self.u,
+            input_names=self.input_names, input_rates=self.input_rates)
 
     def _assemble(self, states, blocks: list[BodyBlock]) -> tuple[Matrix, Matrix]:
         r"""``M`` and the projected body forces :math:`\sum_b L_b^T f_b` by the chosen :class:`Assembly`."""
@@ -499,7 +521,37 @@ class _Deriver:
             _, J = self.point(states, f.body, f.point)
             F = Matrix([expression(c, self.user, self.t, f"forces.{f.name}.components") for c in f.components])
             h += J.T * F
+        return h + self._input_loads(states)
+
+    def _input_loads(self, states) -> Matrix:
+        r"""Generalised forces of the load inputs: :math:`Q_i = u_k` on a joint coordinate,
+        :math:`J_P^T u` for a force at a point, :math:`J_{\omega,P}^T u` for a torque (world components).
+
+        A torque acts on the section at the point: its angular velocity is the
+        body's plus the small rotation rate :math:`A\,\Psi(c)\,\dot\eta` of a flexible body.
+        """
+        h = sympy.zeros(self.ny, 1)
+        for inp in self.system.inputs:
+            k = self.input_at[inp.name]
+            if inp.kind is InputKind.JOINT:
+                h[self._input_coordinate(inp), 0] += self.u[k]
+            elif inp.kind in (InputKind.FORCE, InputKind.TORQUE) and not isinstance(
+                    self.system.body(inp.body), Ground):   # a load on the ground does no work
+                if inp.kind is InputKind.FORCE:
+                    _, J = self.point(states, inp.body, inp.point)
+                else:
+                    st = states[inp.body]
+                    J = st.Jw + st.A * self._eta_matrix(inp.body, self.symbols[inp.body].nodes[inp.point][2])
+                h += J.T * self.u[k:k + 3, 0]
         return h
+
+    def _input_coordinate(self, inp) -> int:
+        """Index in ``y`` of the coordinate a joint or motion input acts on (tree joints only)."""
+        if inp.joint not in self.q_index:
+            raise ModelError(f"input on cut joint {inp.joint!r}: cut joints have no coordinates",
+                             source=self.system.source, item=f"inputs.{inp.name}.joint",
+                             fix="put the input on a joint of the spanning tree (symflex bcs shows the tree)")
+        return self.q_index[inp.joint] + inp.coordinate
 
     def _constraints(self, states) -> tuple[Matrix, tuple[str, ...]]:
         rows, names = [], []
@@ -530,6 +582,10 @@ class _Deriver:
             i = self.q_index[drv.joint] + drv.coordinate
             rows.append(self.y[i] - expression(drv.motion, self.user, self.t, f"drivers.{drv.name}.motion"))
             names.append(f"driver.{drv.name}")
+        for inp in self.system.inputs:
+            if inp.kind is InputKind.MOTION:
+                rows.append(self.y[self._input_coordinate(inp)] - self.u[self.input_at[inp.name]])
+                names.append(f"input.{inp.name}")
         return (Matrix(rows) if rows else sympy.zeros(0, 1)), tuple(names)
 
 

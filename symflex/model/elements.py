@@ -8,6 +8,7 @@ happens in its constructor; validation across items in
 
 from __future__ import annotations
 
+import enum
 import functools
 import math
 from dataclasses import dataclass, field
@@ -697,3 +698,99 @@ class Force:
     body: str
     point: str
     components: tuple[str, str, str] = ("0", "0", "0")
+
+
+class InputKind(enum.Enum):
+    """What an input of the model acts on (``[[inputs]] kind``).
+
+    ``JOINT``: a generalised force on one joint coordinate (a force along a
+    prismatic axis, a torque about a revolute one), one entry of ``u``.
+    ``FORCE`` / ``TORQUE``: a force or torque vector at a body point, world
+    components, three entries. ``MOTION``: the prescribed motion of one joint
+    coordinate, three entries (position, speed, acceleration) given by the host.
+    """
+
+    JOINT = "joint"
+    FORCE = "force"
+    TORQUE = "torque"
+    MOTION = "motion"
+
+    @classmethod
+    def parse(cls, word, item: str) -> "InputKind":
+        """Map a model-file word to the enum (one line naming the words for an unknown one)."""
+        try:
+            return cls(str(word).strip().lower())
+        except ValueError:
+            raise ModelError(f"unknown input kind {word!r}", item=item,
+                             fix=f"use one of: {', '.join(k.value for k in cls)}") from None
+
+
+#: Entries of ``u`` an input of each kind adds, by their suffix (``"<input>.<suffix>"``; a joint input is ``u`` itself).
+INPUT_COMPONENTS = {InputKind.JOINT: ("",), InputKind.FORCE: ("x", "y", "z"), InputKind.TORQUE: ("x", "y", "z"),
+                    InputKind.MOTION: ("position", "speed", "acceleration")}
+
+
+@dataclass(frozen=True)
+class Input:
+    """An input of the model: a load or a motion whose value the host supplies at run time.
+
+    Parameters
+    ----------
+    name : str
+    kind : InputKind
+    joint, coordinate : str, int
+        The joint coordinate (``JOINT`` and ``MOTION``).
+    body, point : str
+        The body point (``FORCE`` and ``TORQUE``).
+    start : tuple of float
+        The value used when no host sets it (one per entry: 1 for ``JOINT``,
+        3 otherwise); ``symflex simulate`` holds it.
+    unit : str
+        The unit of the entries (annotation only; SI, not converted). Default
+        by kind: ``N`` or ``N m`` (by the coordinate's motion, set when the
+        system is checked), ``N``, ``N m``; a motion input's three entries
+        have the units of the coordinate and its rates.
+    """
+
+    name: str
+    kind: InputKind
+    joint: str | None = None
+    coordinate: int = 0
+    body: str | None = None
+    point: str | None = None
+    start: tuple[float, ...] = ()
+    unit: str = ""
+
+    def __post_init__(self):
+        item = f"inputs.{self.name}"
+        if not isinstance(self.kind, InputKind):
+            object.__setattr__(self, "kind", InputKind.parse(self.kind, f"{item}.kind"))
+        on_joint = self.kind in (InputKind.JOINT, InputKind.MOTION)
+        if on_joint and (self.joint is None or self.body is not None):
+            raise ModelError(f"a {self.kind.value} input acts on a joint coordinate", item=item,
+                             fix="give 'joint' (and 'coordinate'), not 'at'")
+        if not on_joint and (self.body is None or self.point is None or self.joint is not None):
+            raise ModelError(f"a {self.kind.value} input acts at a body point", item=item,
+                             fix='give at = "body.point", not \'joint\'')
+        if isinstance(self.coordinate, bool) or not isinstance(self.coordinate, int):
+            raise ModelError(f"expected a whole number, got {self.coordinate!r}", item=f"{item}.coordinate",
+                             fix="write the index of the joint's coordinate, e.g. 0")
+        n = len(INPUT_COMPONENTS[self.kind])
+        start = (0.0,) * n if self.start in ((), None) else self.start
+        start = (start,) if isinstance(start, (int, float)) else start
+        try:
+            values = tuple(float(v) for v in start)
+        except (TypeError, ValueError):
+            values = ()
+        if len(values) != n or not all(math.isfinite(v) for v in values) or any(isinstance(v, bool) for v in start):
+            raise ModelError(f"expected {n} finite number{'s' if n > 1 else ''}, got {self.start!r}",
+                             item=f"{item}.start", fix="write " + ("start = 0.0" if n == 1 else
+                                                                  f"start = [{', '.join(['0.0'] * n)}]"))
+        object.__setattr__(self, "start", values)
+        if not isinstance(self.unit, str):
+            raise ModelError(f"expected a string, got {self.unit!r}", item=f"{item}.unit", fix='write unit = "N m"')
+
+    @property
+    def entry_names(self) -> tuple[str, ...]:
+        """Names of this input's entries of ``u``: ``"<name>"``, ``"<name>.x"`` ... or ``"<name>.position"`` ..."""
+        return tuple(f"{self.name}.{s}" if s else self.name for s in INPUT_COMPONENTS[self.kind])

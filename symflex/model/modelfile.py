@@ -11,13 +11,16 @@ from pathlib import Path
 from typing import Any
 
 from symflex.errors import ModelError
-from symflex.model.elements import (BeamSection, Driver, FEBody, FEModes, FlexibleBeam, Force, Ground, Joint,
-                                    ModeRequest, PiecewiseSection, RigidBody, SpringDamper)
+from symflex.model.elements import (BeamSection, Driver, FEBody, FEModes, FlexibleBeam, Force, Ground, Input,
+                                    InputKind, Joint, ModeRequest, PiecewiseSection, RigidBody, SpringDamper)
 from symflex.model.kinds import DeformationKind, JointKind, ModeMethod
 from symflex.model.system import INTEGRATORS, PublishedTables, SimulationSettings, StudySettings, System, study_value
 
 _TOP_KEYS = {"name", "gravity", "parameters", "bodies", "joints", "drivers", "springs", "forces",
-             "initial", "initial_speeds", "fixed_initial", "planar", "simulation", "study", "description", "outputs"}
+             "initial", "initial_speeds", "fixed_initial", "planar", "simulation", "study", "description", "outputs",
+             "inputs"}
+_INPUT_KEYS = {"name", "kind", "joint", "coordinate", "at", "start", "unit"}
+_OUTPUT_KEYS = {"points", "coordinates", "speeds", "reactions", "modal"}
 _BODY_KEYS = {
     "ground": {"name", "type", "points"},
     "rigid": {"name", "type", "mass", "com", "inertia", "points"},
@@ -142,11 +145,9 @@ def system_from_dict(data: dict[str, Any], *, source: str = "api", default_name:
     sim = data.get("simulation", {})
     _check_keys(sim, _SIM_KEYS, "simulation")
     outputs = _table(data, "outputs")
-    _check_keys(outputs, {"points"}, "outputs")
-    points = outputs.get("points", [])
-    if not isinstance(points, list) or not all(isinstance(v, str) for v in points):
-        raise ModelError(f"expected a list of 'body.point' names, got {points!r}", item="outputs.points",
-                         fix='write points = ["rod.M", "link2.T"]')
+    _check_keys(outputs, _OUTPUT_KEYS, "outputs")
+    points = _names(outputs.get("points", []), "outputs.points", 'points = ["rod.M", "link2.T"]')
+    inputs = [_input(u, i) for i, u in enumerate(_table_list(data, "inputs"))]
     return System(
         name=str(data.get("name", default_name)),
         bodies=tuple(bodies),
@@ -164,6 +165,14 @@ def system_from_dict(data: dict[str, Any], *, source: str = "api", default_name:
         simulation=SimulationSettings(**{k: _simulation_value(k, v) for k, v in sim.items()}),
         study=_study(data["study"]) if "study" in data else None,
         output_points=tuple(points),
+        inputs=tuple(inputs),
+        output_coordinates=_names(outputs.get("coordinates", []), "outputs.coordinates",
+                                  'coordinates = true, or coordinates = ["shoulder.rz"]', every=True),
+        output_speeds=_names(outputs.get("speeds", []), "outputs.speeds",
+                             'speeds = true, or speeds = ["shoulder.rz"]', every=True),
+        output_reactions=_names(outputs.get("reactions", []), "outputs.reactions", 'reactions = ["pin"]'),
+        output_modal=_names(outputs.get("modal", []), "outputs.modal", 'modal = true, or modal = ["link1"]',
+                            every=True),
         source=source,
     )
 
@@ -362,6 +371,43 @@ def _force(f: dict, index: int) -> Force:
         raise ModelError("a force needs three components", item=f"forces.{name}.components",
                          fix="write components = [Fx, Fy, Fz]")
     return Force(name=name, body=body, point=point, components=tuple(str(c) for c in comps))
+
+
+def _input(u: dict, index: int) -> Input:
+    """One ``[[inputs]]`` entry; ``kind`` defaults to ``joint`` with a ``joint`` key, ``force`` with ``at``."""
+    name = _req(u, "name", f"inputs[{index}]")
+    item = f"inputs.{name}"
+    _check_keys(u, _INPUT_KEYS, item)
+    kind = InputKind.parse(u["kind"], f"{item}.kind") if "kind" in u else (
+        InputKind.FORCE if "at" in u else InputKind.JOINT)
+    kw: dict[str, Any] = dict(name=name, kind=kind, start=u.get("start", ()), unit=u.get("unit", ""))
+    if kind in (InputKind.FORCE, InputKind.TORQUE):
+        if "joint" in u or "coordinate" in u:
+            raise ModelError(f"a {kind.value} input acts at a body point", item=item,
+                             fix='write at = "body.point" instead of joint and coordinate')
+        kw["body"], kw["point"] = _body_point(_req(u, "at", item), f"{item}.at")
+    else:
+        if "at" in u:
+            raise ModelError(f"a {kind.value} input acts on a joint coordinate", item=item,
+                             fix="write joint = \"...\" and coordinate = 0 instead of at")
+        kw["joint"] = _req(u, "joint", item)
+        kw["coordinate"] = _whole(u.get("coordinate", 0), f"{item}.coordinate")
+    start = kw["start"]
+    if "start" in u and (not isinstance(start, (int, float, list)) or isinstance(start, bool)):
+        raise ModelError(f"expected a number or a list of numbers, got {start!r}", item=f"{item}.start",
+                         fix="write start = 0.0, or start = [0.0, 0.0, 0.0]")
+    kw["start"] = tuple(start) if isinstance(start, list) else start
+    return Input(**kw)
+
+
+def _names(value, item: str, example: str, every: bool = False):
+    """A list of names in ``[outputs]``; ``every``: ``true`` stands for all of them (``false``: none)."""
+    if every and isinstance(value, bool):
+        return True if value else ()
+    if not isinstance(value, list) or not all(isinstance(v, str) for v in value):
+        raise ModelError(f"expected a list of names{' or true' if every else ''}, got {value!r}", item=item,
+                         fix=f"write {example}")
+    return tuple(value)
 
 
 # ---------------------------------------------------------------------------- helpers

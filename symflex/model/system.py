@@ -10,8 +10,9 @@ import sympy
 
 from symflex.errors import ModelError
 from symflex.model.expressions import check_parameter_name, parse_expression
-from symflex.model.elements import (Body, Driver, FEBody, FlexibleBeam, Force, Ground, Joint, SpringDamper,
-                                    _vec3)
+from symflex.model.elements import (Body, Driver, FEBody, FlexibleBeam, Force, Ground, Input, InputKind, Joint,
+                                    SpringDamper, _vec3)
+from symflex.model.kinds import Motion
 
 
 #: The integrators of :func:`symflex.simulate.simulate` (and the model file's ``[simulation] integrator``).
@@ -249,6 +250,16 @@ class System:
     output_points : sequence of str
         Points ``"body.point"`` whose absolute positions and velocities are
         recorded (the model file's ``[outputs] points``).
+    inputs : sequence of Input
+        The model's inputs (``[[inputs]]``): loads and motions the host sets.
+    output_coordinates, output_speeds : True or sequence of str
+        Coordinates ``y`` / speeds ``yd`` recorded as outputs ``"y.<name>"`` /
+        ``"yd.<name>"`` (``True``: all of them; ``[outputs] coordinates``, ``speeds``).
+    output_reactions : sequence of str
+        Cut joints, drivers and motion inputs whose reaction loads (their
+        multipliers ``lam``) are outputs ``"<name>.reaction"``.
+    output_modal : True or sequence of str
+        Elastic bodies whose modal coordinates are outputs ``"<body>.eta"`` (``True``: every one).
     source : str
         The model file, or ``"api"``; used in error messages.
     """
@@ -268,6 +279,11 @@ class System:
     simulation: SimulationSettings = field(default_factory=SimulationSettings)
     study: StudySettings | None = None
     output_points: tuple[str, ...] = ()
+    inputs: tuple[Input, ...] = ()
+    output_coordinates: bool | tuple[str, ...] = ()
+    output_speeds: bool | tuple[str, ...] = ()
+    output_reactions: tuple[str, ...] = ()
+    output_modal: bool | tuple[str, ...] = ()
     source: str = field(default="api", compare=False)  # where it came from is not part of the model
 
     def __post_init__(self):
@@ -282,6 +298,11 @@ class System:
         if self.fixed_initial is not None:
             object.__setattr__(self, "fixed_initial", tuple(self.fixed_initial))
         object.__setattr__(self, "output_points", tuple(dict.fromkeys(self.output_points)))
+        object.__setattr__(self, "inputs", tuple(self.inputs))
+        for key in ("output_coordinates", "output_speeds", "output_modal"):
+            value = getattr(self, key)
+            object.__setattr__(self, key, True if value is True else tuple(dict.fromkeys(value or ())))
+        object.__setattr__(self, "output_reactions", tuple(dict.fromkeys(self.output_reactions)))
         try:
             object.__setattr__(self, "gravity", _vec3(self.gravity, "gravity"))
             self._validate()
@@ -334,7 +355,8 @@ class System:
 
         Spring dampers (``damping != 0``), the modal damping of beams with
         elastic modes (``damping_ratio > 0``) and the applied forces (their
-        potential, if any, is not in :math:`V`). Empty: the energy changes
+        potential, if any, is not in :math:`V`). The load inputs are added by
+        the run that applies them (a zero input does no work). Empty: the energy changes
         only by the work of the driver reactions
         (:attr:`symflex.simulate.Trajectory.energy_drift_rel`).
         """
@@ -343,6 +365,31 @@ class System:
                   if b.modes.damping_ratio > 0 and any(n for _, n in b.modes.counts)]
         items += [f"forces.{f.name}" for f in self.forces]
         return tuple(items)
+
+    @property
+    def input_names(self) -> tuple[str, ...]:
+        """The entries of the input vector ``u``, input after input (:attr:`Input.entry_names`)."""
+        return tuple(n for i in self.inputs for n in i.entry_names)
+
+    def input_units(self) -> tuple[str, ...]:
+        """The unit of every entry of ``u``: the input's ``unit``, or SI by kind and coordinate."""
+        units = []
+        for i in self.inputs:
+            n = len(i.entry_names)
+            if i.unit:
+                units += [i.unit] * n
+                continue
+            if i.kind is InputKind.FORCE:
+                units += ["N"] * 3
+            elif i.kind is InputKind.TORQUE:
+                units += ["N.m"] * 3
+            else:
+                angle = self.joint(i.joint).kind.coordinates[i.coordinate].motion is Motion.ROTATION
+                if i.kind is InputKind.JOINT:
+                    units.append("N.m" if angle else "N")
+                else:
+                    units += ["rad", "rad/s", "rad/s2"] if angle else ["m", "m/s", "m/s2"]
+        return tuple(units)
 
     def joints_of(self, body: str) -> tuple[Joint, ...]:
         """Joints attached to ``body`` (as parent or child)."""
@@ -411,11 +458,65 @@ class System:
                 _check_expression(c, self.parameters, f"{item}.components")
         for name in self.output_points:
             self.point_of(name, item="outputs.points")
+        self._validate_inputs(names, joints, driven)
+        self._validate_outputs(joints)
         coordinate_names = {c for j in self.joints for c in j.coordinate_names}
         for key, _ in self.initial + self.initial_speeds:
             if key not in coordinate_names:
                 raise ModelError(f"initial value for unknown coordinate {key!r}", item="initial",
                                  fix=f"use one of: {', '.join(sorted(coordinate_names)) or '(none)'}")
+
+    def _validate_inputs(self, names, joints, driven) -> None:
+        """Inputs: known joints and coordinates, known points, one driver or motion input per coordinate."""
+        _unique((i.name for i in self.inputs), "input")
+        entries = {n: i.name for i in self.inputs for n in i.entry_names}
+        if len(entries) != len(self.input_names):
+            raise ModelError("two inputs give an entry of u the same name", item="inputs",
+                             fix="give the inputs names that differ by more than a '.x' suffix")
+        for i in self.inputs:
+            item = f"inputs.{i.name}"
+            if i.kind in (InputKind.FORCE, InputKind.TORQUE):
+                self._check_point(names, i.body, i.point, f"{item}.at")
+                continue
+            if i.joint not in joints:
+                raise ModelError(f"input acts on unknown joint {i.joint!r}", item=f"{item}.joint",
+                                 fix=f"use one of: {', '.join(joints)}")
+            dof = joints[i.joint].kind.dof
+            if not 0 <= i.coordinate < dof:
+                have = f"use 0..{dof - 1}" if dof else "choose a joint with a degree of freedom"
+                raise ModelError(f"joint {i.joint!r} ({joints[i.joint].kind.value}) has no coordinate "
+                                 f"{i.coordinate}", item=f"{item}.coordinate", fix=have)
+            if i.kind is InputKind.MOTION:
+                other = driven.setdefault((i.joint, i.coordinate), i.name)
+                if other != i.name:
+                    coordinate = joints[i.joint].coordinate_names[i.coordinate]
+                    raise ModelError(f"{other!r} and input {i.name!r} both prescribe coordinate {coordinate!r}",
+                                     item=item, fix="keep one driver or motion input per coordinate")
+
+    def _validate_outputs(self, joints) -> None:
+        """Outputs: known coordinates (joint coordinates here; modal ones when the equations are built),
+        elastic bodies, reaction items that are joints, drivers or motion inputs."""
+        coordinates = {c for j in self.joints for c in j.coordinate_names}
+        elastic = {b.name for b in self.elastic_bodies}
+        for key in ("coordinates", "speeds"):
+            chosen = getattr(self, f"output_{key}")
+            for name in () if chosen is True else chosen:
+                body, _, label = name.rpartition(".")
+                modal = body in elastic and label.startswith("eta") and label[3:].isdigit()
+                if name not in coordinates and not modal:
+                    raise ModelError(f"no coordinate named {name!r}", item=f"outputs.{key}",
+                                     fix=f"use joint coordinates ({', '.join(sorted(coordinates)) or 'none'}) or "
+                                         "'<body>.eta<k>', or write true for all")
+        for name in () if self.output_modal is True else self.output_modal:
+            if name not in elastic:
+                raise ModelError(f"{name!r} is not a body with modal coordinates", item="outputs.modal",
+                                 fix=f"use one of: {', '.join(sorted(elastic)) or '(none: the model has no elastic body)'}")
+        motions = {i.name for i in self.inputs if i.kind is InputKind.MOTION}
+        drivers = {d.name for d in self.drivers}
+        for name in self.output_reactions:
+            if name not in joints and name not in drivers and name not in motions:
+                raise ModelError(f"no joint, driver or motion input named {name!r}", item="outputs.reactions",
+                                 fix=f"use one of: {', '.join(sorted(set(joints) | drivers | motions))}")
 
     def point_of(self, name: str, item: str = "outputs.points") -> tuple[str, str]:
         """``(body, point)`` of a point named ``"body.point"``, checked against the bodies.

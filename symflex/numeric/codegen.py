@@ -271,7 +271,25 @@ def render_c(
             content = Path(tmp, fname).read_bytes()
             # Defensive: never let the private directory leak into output.
             files[fname] = content.replace(tmp_bytes + os.sep.encode(), b"").replace(tmp_bytes, b"")
+    files[f"{name}.c"] = _quiet_unused_parameters(files[f"{name}.c"])
     return files
+
+
+#: Put after CasADi's banner: its functions keep the whole calling convention (arg, res, iw, w, mem) whether
+#: they use every argument or not, which gcc's and clang's -Wextra report as unused parameters.
+UNUSED_PARAMETERS_PRAGMA = (b"/* symflex: every generated function has the signature (arg, res, iw, w, mem), used or not:\n"
+                            b" * no -Wunused-parameter warnings of -Wextra here. */\n"
+                            b"#if defined(__GNUC__) || defined(__clang__)\n"
+                            b"#pragma GCC diagnostic ignored \"-Wunused-parameter\"\n"
+                            b"#endif\n")
+
+
+def _quiet_unused_parameters(source: bytes) -> bytes:
+    """``source`` with :data:`UNUSED_PARAMETERS_PRAGMA` after its banner comment (so that the generated code
+    builds with ``-Wall -Wextra -Werror``); the banner stays the file's first text."""
+    end = source.find(b"*/\n")
+    at = end + 3 if end >= 0 else 0
+    return source[:at] + UNUSED_PARAMETERS_PRAGMA + source[at:]
 
 
 def generate_c(

@@ -8,13 +8,20 @@ writes and what users call:
 ==================  =========================  ==============
 function            inputs                     outputs
 ==================  =========================  ==============
-``<name>_M``        ``y, t, p``                ``M``
-``<name>_h``        ``y, yd, t, p``            ``h``
-``<name>_g``        ``y, t, p``                ``g``
-``<name>_G``        ``y, t, p``                ``G`` (= dg/dy)
-``<name>_energy``   ``y, yd, t, p``            ``E``
-``<name>_points``   ``y, yd, t, p``            ``r`` (material points)
+``<name>_M``        ``y, t, u, p``             ``M``
+``<name>_h``        ``y, yd, t, u, p``         ``h``
+``<name>_g``        ``y, t, u, p``             ``g``
+``<name>_G``        ``y, t, u, p``             ``G`` (= dg/dy)
+``<name>_energy``   ``y, yd, t, u, p``         ``E``
+``<name>_points``   ``y, yd, t, u, p``         ``r`` (material points)
+``<name>_outputs``  ``y, yd, t, u, p``         one per named output
 ==================  =========================  ==============
+
+``u`` is the input vector (``nu >= 0`` entries, :attr:`CasadiModel.input_names`):
+every function takes it right after ``t``, also when ``nu = 0`` (an empty
+input). ``<name>_outputs`` exists when the model has named outputs (points,
+coordinates, speeds, modal coordinates; reaction loads are the multipliers
+``lam``, see :attr:`CasadiModel.reactions`).
 """
 
 from __future__ import annotations
@@ -38,8 +45,8 @@ class CasadiModel:
 
     .. math::
 
-        M(y, t, p)\\,\\ddot y = h(y, \\dot y, t, p) + G^T \\lambda, \\qquad
-        g(y, t, p) = 0, \\qquad G = \\frac{\\partial g}{\\partial y}
+        M(y, t, u, p)\\,\\ddot y = h(y, \\dot y, t, u, p) + G^T \\lambda, \\qquad
+        g(y, t, u, p) = 0, \\qquad G = \\frac{\\partial g}{\\partial y}, \\qquad \\dot u = R u
 
     Parameters
     ----------
@@ -81,6 +88,26 @@ class CasadiModel:
     constraint_names : tuple of str, optional
         One name per entry of ``g`` (e.g. ``"coupler_rocker.tx"``), used in
         error messages; empty when not known.
+    u : casadi.SX, optional
+        ``(nu, 1)`` purely symbolic inputs (default: none, ``(0, 1)``).
+    input_names : tuple of str
+        One name per entry of ``u``.
+    input_rates : numpy.ndarray, optional
+        ``R`` (nu x nu, default zero): the time derivative of the inputs,
+        :math:`\\dot u = R u`, which the constraints' time derivatives use
+        (:mod:`symflex.simulate.constraints`): a motion input's position
+        moves with its speed and the speed with its acceleration.
+    input_start : numpy.ndarray, optional
+        The value of ``u`` when no host sets it (default zero).
+    input_units : tuple of str
+        The unit of every entry of ``u`` (empty: not known).
+    parameter_names : tuple of str
+        One name per entry of ``p`` (``gravity_y``, ``link2_m``, a user
+        parameter's own name, ...): the name -> index map of tunable
+        parameters (:func:`parameter_index`); empty when not known.
+    reactions : mapping of str to tuple of int
+        Reaction-load outputs: an item (cut joint, driver, motion input) ->
+        its rows of ``g``, whose multipliers ``lam`` are its reaction loads.
     """
 
     name: str
@@ -97,6 +124,28 @@ class CasadiModel:
     outputs: Mapping[str, casadi.SX] = field(default_factory=dict)
     constraint_names: tuple[str, ...] = ()
     nonconservative: tuple[str, ...] = ()
+    u: casadi.SX | None = None
+    input_names: tuple[str, ...] = ()
+    input_rates: np.ndarray | None = None
+    input_start: np.ndarray | None = None
+    input_units: tuple[str, ...] = ()
+    parameter_names: tuple[str, ...] = ()
+    reactions: Mapping[str, tuple[int, ...]] = field(default_factory=dict)
+
+    def __post_init__(self):
+        # A model built without inputs has the empty input: every function still takes u after t.
+        if self.u is None:
+            object.__setattr__(self, "u", casadi.SX(0, 1))
+        nu = int(casadi.SX(self.u).numel())
+        if self.input_rates is None:
+            object.__setattr__(self, "input_rates", np.zeros((nu, nu)))
+        if self.input_start is None:
+            object.__setattr__(self, "input_start", np.zeros(nu))
+
+    @property
+    def nu(self) -> int:
+        """Number of inputs (0 for a model without inputs)."""
+        return int(self.u.numel())
 
     @property
     def ny(self) -> int:
@@ -149,6 +198,8 @@ def validate_model(model: CasadiModel) -> CasadiModel:
 
     y, yd, t = casadi.SX(model.y), casadi.SX(model.yd), casadi.SX(model.t)
     p = _column(model.p)
+    u = _column(model.u)
+    nu = u.numel()
     ny = y.numel()
     if ny == 0 or y.shape != (ny, 1):
         raise fail("y", f"must be a non-empty column, got shape {y.shape}", "use casadi.SX.sym('y', ny)")
@@ -156,7 +207,7 @@ def validate_model(model: CasadiModel) -> CasadiModel:
         raise fail("yd", f"must have shape ({ny}, 1), got {yd.shape}", "one speed per coordinate")
     if t.shape != (1, 1):
         raise fail("t", f"must be a scalar, got shape {t.shape}", "use casadi.SX.sym('t')")
-    for item, sym in (("y", y), ("yd", yd), ("t", t), ("p", p)):
+    for item, sym in (("y", y), ("yd", yd), ("t", t), ("u", u), ("p", p)):
         if sym.numel() and not sym.is_valid_input():
             raise fail(item, "must be purely symbolic", "build it with casadi.SX.sym")
     p_values = np.asarray(model.p_values, dtype=float).reshape(-1)
@@ -181,16 +232,33 @@ def validate_model(model: CasadiModel) -> CasadiModel:
         raise fail("constraint_names", f"has {len(constraint_names)} names for {g.numel()} constraints",
                    "one name per constraint, or none")
 
+    input_names = tuple(model.input_names) or tuple(f"u{k}" for k in range(nu))
+    if len(input_names) != nu or len(set(input_names)) != nu:
+        raise fail("input_names", f"needs {nu} distinct names, got {input_names!r}", "one unique name per input")
+    rates = np.asarray(model.input_rates, dtype=float)
+    start = np.asarray(model.input_start, dtype=float).reshape(-1)
+    if rates.shape != (nu, nu) or start.size != nu:
+        raise fail("input_rates", f"needs shape ({nu}, {nu}) and {nu} start values, got {rates.shape}, "
+                                  f"{start.size}", "one row, column and start value per input")
+    parameter_names = tuple(model.parameter_names)
+    if parameter_names and len(parameter_names) != p.numel():
+        raise fail("parameter_names", f"has {len(parameter_names)} names for {p.numel()} parameters",
+                   "one name per parameter, or none")
+    reactions = {str(k): tuple(int(i) for i in v) for k, v in dict(model.reactions).items()}
+    if any(not 0 <= i < g.numel() for v in reactions.values() for i in v):
+        raise fail("reactions", f"names rows outside the {g.numel()} constraints", "use rows of g")
+
     # Free symbols would make every casadi.Function construction fail later
     # with a message far from the cause; report them here by name.
     exprs = {"M": M, "h": h, "g": g, "energy": energy, **{f"outputs[{k!r}]": v for k, v in outputs.items()}}
     for item, expr in exprs.items():
-        f = casadi.Function("check", [y, yd, t, p], [expr], {"allow_free": True})
+        f = casadi.Function("check", [y, yd, t, u, p], [expr], {"allow_free": True})
         if f.has_free():
             free = ", ".join(str(s) for s in f.free_sx())
-            raise fail(item, f"uses symbols outside y, yd, t, p: {free}", "add them to p (with values) or substitute them")
+            raise fail(item, f"uses symbols outside y, yd, t, u, p: {free}",
+                       "add them to p (with values) or substitute them")
     if casadi.depends_on(M, yd):
-        raise fail("M", "depends on the speeds yd", "the mass matrix may depend on y, t and p only")
+        raise fail("M", "depends on the speeds yd", "the mass matrix may depend on y, t, u and p only")
     if g.numel() and casadi.depends_on(g, yd):
         raise fail("g", "depends on the speeds yd", "only holonomic constraints g(y, t, p) are supported")
 
@@ -198,7 +266,32 @@ def validate_model(model: CasadiModel) -> CasadiModel:
         name=model.name, y=y, yd=yd, t=t, p=p, p_values=p_values, M=M, h=h, g=g,
         energy=energy, coordinate_names=names, outputs=outputs,
         constraint_names=constraint_names, nonconservative=tuple(str(k) for k in model.nonconservative),
+        u=u, input_names=input_names, input_rates=rates, input_start=start,
+        input_units=tuple(model.input_units), parameter_names=parameter_names, reactions=reactions,
     )
+
+
+def parameter_index(model: CasadiModel) -> dict[str, int]:
+    """The tunable parameters by name: ``{name: index in p}`` (:attr:`CasadiModel.parameter_names`)."""
+    return {n: i for i, n in enumerate(model.parameter_names)}
+
+
+def parameter_vector(model: CasadiModel, values: Mapping[str, float] | None = None) -> np.ndarray:
+    """``model.p_values`` with the named entries replaced: :math:`p_{i(n)} = v_n`.
+
+    Raises
+    ------
+    ModelError
+        For a name that is not a parameter of the model (the fix lists a few).
+    """
+    p = np.array(model.p_values, dtype=float).reshape(-1)
+    index = parameter_index(model)
+    for name, value in dict(values or {}).items():
+        if name not in index:
+            raise ModelError(f"no parameter named {name!r}", item="parameters",
+                             fix=f"use one of the {len(index)} names of p, e.g. {', '.join(list(index)[:5])}")
+        p[index[name]] = float(value)
+    return p
 
 
 def _deformation(sample: tuple, eta: sympy.Matrix) -> list:
@@ -266,8 +359,15 @@ def casadi_model(eom: EquationsOfMotion, name: str | None = None,
         Expand the stiffening contractions of ``eom.calls`` into the scalar
         graph instead of calling their function
         (:func:`symflex.numeric.contractions.define_calls`; for comparison).
+
+    Notes
+    -----
+    The system's other outputs (``[outputs] coordinates, speeds, modal``) are
+    outputs ``"y.<name>"``, ``"yd.<name>"`` and ``"<body>.eta"``; its
+    ``reactions`` the map :attr:`CasadiModel.reactions` to rows of ``g``.
     """
-    conv = SympyToCasadi({"y": list(eom.y), "yd": list(eom.yd), "t": [eom.t], "p": list(eom.p)})
+    conv = SympyToCasadi({"y": list(eom.y), "yd": list(eom.yd), "t": [eom.t], "u": list(eom.u),
+                          "p": list(eom.p)})
     define_calls(conv, eom.calls, inline=inline_calls)
     outputs = {}
     for key in points:
@@ -276,6 +376,7 @@ def casadi_model(eom: EquationsOfMotion, name: str | None = None,
         y, yd, t = conv.sx["y"], conv.sx["yd"], conv.sx["t"]
         outputs[f"{key}.position"] = r
         outputs[f"{key}.velocity"] = casadi.jtimes(r, y, yd) + casadi.jacobian(r, t)
+    outputs.update(_state_outputs(eom, conv.sx["y"], conv.sx["yd"]))
     if samples:
         for body, expr in material_points(eom, samples).items():
             outputs[f"{body}.r"] = conv.convert(expr)
@@ -288,8 +389,9 @@ def casadi_model(eom: EquationsOfMotion, name: str | None = None,
     # energy: that is one long sum with almost nothing shared, and compiling it
     # cost gcc more than M itself (10-link chain: 30 s of 41 s).
     energy = 0.5 * casadi.dot(yd, casadi.mtimes(M, yd)) + conv.convert(eom.potential)
+    system = eom.system
     return CasadiModel(
-        name=name or eom.system.name,
+        name=name or system.name,
         y=conv.sx["y"], yd=yd, t=conv.sx["t"], p=conv.sx["p"],
         p_values=np.asarray(eom.p_values, float),
         M=M, h=conv.convert(eom.h),
@@ -298,8 +400,59 @@ def casadi_model(eom: EquationsOfMotion, name: str | None = None,
         coordinate_names=eom.coordinate_names,
         outputs=outputs,
         constraint_names=tuple(eom.constraint_names),
-        nonconservative=eom.system.nonconservative_items(),
+        nonconservative=system.nonconservative_items(),
+        u=conv.sx["u"], input_names=tuple(eom.input_names), input_rates=np.asarray(eom.input_rates, float),
+        input_start=np.array([v for i in system.inputs for v in i.start], dtype=float),
+        input_units=system.input_units(), parameter_names=tuple(str(s) for s in eom.p),
+        reactions=_reaction_rows(eom),
     )
+
+
+def _chosen(chosen, every: Sequence[str]) -> Sequence[str]:
+    """``every`` for ``True``, else the chosen names."""
+    return every if chosen is True else chosen
+
+
+def _state_outputs(eom: EquationsOfMotion, y: casadi.SX, yd: casadi.SX) -> dict[str, casadi.SX]:
+    """Outputs ``y.<name>``, ``yd.<name>`` (``[outputs] coordinates, speeds``) and ``<body>.eta`` (``modal``)."""
+    system, names = eom.system, eom.coordinate_names
+    out = {}
+    for prefix, chosen, vector in (("y", system.output_coordinates, y), ("yd", system.output_speeds, yd)):
+        for name in _chosen(chosen, names):
+            if name not in names:
+                raise ModelError(f"no coordinate named {name!r} in the equations", source=system.source,
+                                 item=f"outputs.{'coordinates' if prefix == 'y' else 'speeds'}",
+                                 fix=f"use one of: {', '.join(names)}")
+            out[f"{prefix}.{name}"] = vector[names.index(name)]
+    for body in _chosen(system.output_modal, [b.name for b in system.elastic_bodies]):
+        sl = eom.eta_slices.get(body)
+        if sl is None:
+            if system.output_modal is True:
+                continue   # a beam with no modes left (treated as rigid)
+            raise ModelError(f"body {body!r} has no modal coordinates (no modes)", source=system.source,
+                             item="outputs.modal", fix="give the body modes, or leave it out of modal")
+        out[f"{body}.eta"] = y[sl.start:sl.stop]
+    return out
+
+
+def _reaction_rows(eom: EquationsOfMotion) -> dict[str, tuple[int, ...]]:
+    """Rows of ``g`` of each ``[outputs] reactions`` item: a cut joint's conditions, a driver's or motion input's row."""
+    system = eom.system
+    names = list(eom.constraint_names)
+    out = {}
+    for item in system.output_reactions:
+        rows = tuple(i for i, n in enumerate(names) if n.rpartition(".")[0] == item and not n.startswith(
+            ("driver.", "input."))) or tuple(i for i, n in enumerate(names) if n in (f"driver.{item}", f"input.{item}"))
+        if not rows:
+            tree = item in {j.name for j in system.joints}
+            raise ModelError(f"{item!r} has no multipliers: "
+                             + ("it is a joint of the spanning tree (its load is not a constraint)" if tree
+                                else "its constraints vanish identically"),
+                             source=system.source, item="outputs.reactions",
+                             fix="name a cut joint (symflex bcs shows which joints close loops), a driver or a "
+                                 "motion input")
+        out[item] = rows
+    return out
 
 
 def _energy_function(model: CasadiModel, M_fn: casadi.Function) -> casadi.Function:
@@ -311,30 +464,42 @@ def _energy_function(model: CasadiModel, M_fn: casadi.Function) -> casadi.Functi
     :math:`V` is the energy at zero speeds.
     """
     V = casadi.substitute(model.energy, model.yd, casadi.SX.zeros(model.yd.shape))
-    V_fn = casadi.Function(f"{model.name}_potential", [model.y, model.t, model.p], [V], ["y", "t", "p"], ["V"])
+    V_fn = casadi.Function(f"{model.name}_potential", [model.y, model.t, model.u, model.p], [V],
+                           ["y", "t", "u", "p"], ["V"])
     y, yd = casadi.MX.sym("y", model.y.shape), casadi.MX.sym("yd", model.yd.shape)
-    t, p = casadi.MX.sym("t", model.t.shape), casadi.MX.sym("p", model.p.shape)
-    E = 0.5 * casadi.dot(yd, casadi.mtimes(M_fn(y, t, p), yd)) + V_fn(y, t, p)
-    return casadi.Function(f"{model.name}_energy", [y, yd, t, p], [E], ["y", "yd", "t", "p"], ["E"])
+    t, u, p = (casadi.MX.sym(n, s.shape) for n, s in (("t", model.t), ("u", model.u), ("p", model.p)))
+    E = 0.5 * casadi.dot(yd, casadi.mtimes(M_fn(y, t, u, p), yd)) + V_fn(y, t, u, p)
+    return casadi.Function(f"{model.name}_energy", [y, yd, t, u, p], [E], ["y", "yd", "t", "u", "p"], ["E"])
+
+
+def named_outputs(model: CasadiModel) -> list[str]:
+    """The outputs of ``<name>_outputs``: every output but the sampled fields ``<body>.r`` and ``<body>.u``."""
+    return [k for k in model.outputs if not k.endswith((".r", ".u")) or k.count(".") > 1]
 
 
 def model_functions(model: CasadiModel) -> list[casadi.Function]:
     """The named functions of the table in the module docstring."""
-    y, yd, t, p = model.y, model.yd, model.t, model.p
+    y, yd, t, u, p = model.y, model.yd, model.t, model.u, model.p
     name = model.name
-    M_fn = make_function(f"{name}_M", [("y", y), ("t", t), ("p", p)], [("M", model.M)])
+    ytup = [("y", y), ("t", t), ("u", u), ("p", p)]
+    full = [("y", y), ("yd", yd), ("t", t), ("u", u), ("p", p)]
+    M_fn = make_function(f"{name}_M", ytup, [("M", model.M)])
     fns = [
         M_fn,
-        make_function(f"{name}_h", [("y", y), ("yd", yd), ("t", t), ("p", p)], [("h", model.h)]),
+        make_function(f"{name}_h", full, [("h", model.h)]),
         _energy_function(model, M_fn),
     ]
     if model.g.numel():
-        fns.append(make_function(f"{name}_g", [("y", y), ("t", t), ("p", p)], [("g", model.g)]))
-        fns.append(make_function(f"{name}_G", [("y", y), ("t", t), ("p", p)],
-                                 [("G", casadi.jacobian(model.g, y))]))
+        fns.append(make_function(f"{name}_g", ytup, [("g", model.g)]))
+        fns.append(make_function(f"{name}_G", ytup, [("G", casadi.jacobian(model.g, y))]))
     if model.outputs:
-        stacked = casadi.vertcat(*[model.outputs[k] for k in sorted(model.outputs) if k.endswith(".r")])
+        stacked = casadi.vertcat(*[model.outputs[k] for k in sorted(model.outputs) if k.endswith(".r")
+                                   and k.count(".") == 1])
         if stacked.numel():
-            fns.append(make_function(f"{name}_points", [("y", y), ("yd", yd), ("t", t), ("p", p)],
-                                     [("r", stacked)]))
+            fns.append(make_function(f"{name}_points", full, [("r", stacked)]))
+        named = named_outputs(model)
+        if named:
+            fns.append(casadi.Function(f"{name}_outputs", [y, yd, t, u, p],
+                                       [casadi.densify(model.outputs[k]) for k in named],
+                                       ["y", "yd", "t", "u", "p"], named))
     return fns

@@ -35,6 +35,7 @@ from symflex.simulate.compiled import compiled_dae_function
 from symflex.simulate.explicit import ExplicitLibrary, explicit_library
 from symflex.simulate.formulation import Dae, Formulation, build_dae
 from symflex.simulate.initial import ConsistencySolver
+from symflex.simulate.inputs import held_model
 from symflex.numeric.model import CasadiModel, validate_model
 
 __all__ = ["Bounded", "DaeSetup", "ModelSetup", "model_setup", "clear"]
@@ -90,9 +91,21 @@ class ModelSetup:
     ----------
     model : CasadiModel
         Validated model.
+
+    Attributes
+    ----------
+    source : CasadiModel
+        ``model``.
+    model : CasadiModel
+        Its held form (:func:`~symflex.simulate.inputs.held_model`), which
+        every integrator, solver and sampling function is built from: its
+        input vector is the held values ``(u_k, t_k)`` (``model`` itself
+        without inputs).
     """
 
     def __init__(self, model: CasadiModel):
+        self.source = model
+        model = held_model(model)
         self.model = model
         self.solver = ConsistencySolver(model)
         self._base: dict[str, casadi.Function] = {}

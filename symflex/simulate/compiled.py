@@ -2,10 +2,11 @@ r"""IDAS on compiled C: the DAE right-hand side and its Jacobian as a shared lib
 
 The semi-explicit DAE of :func:`~symflex.simulate.formulation.build_dae`,
 
-.. math:: \dot x = f(t, x, z, p), \qquad 0 = a(t, x, z, p),
+.. math:: \dot x = f(t, x, z, u, p), \qquad 0 = a(t, x, z, u, p),
 
 is written as one CasADi function with the integrator's standard inputs
-``(t, x, z, p, u)`` and outputs ``(ode, alg, quad, zero)``, generated to C
+``(t, x, z, p, u)`` (its ``p`` is the DAE's ``(u, p)``, the inputs held over a call; the
+integrator's own piecewise-constant ``u`` is not used) and outputs ``(ode, alg, quad, zero)``, generated to C
 together with its Jacobian ``jac_<name>`` (so IDAS gets exact derivatives
 from the compiled code too), compiled once with gcc and loaded with
 ``casadi.external``. The library is cached under a name derived from the
@@ -112,7 +113,7 @@ def _oracle(dae: Dae, name: str) -> casadi.Function:
     compiled library (symflex computes none).
     """
     empty = casadi.SX(0, 1)
-    return casadi.Function(name, [dae.t, dae.x, dae.z, dae.p, empty], [dae.ode, dae.alg, empty, empty],
+    return casadi.Function(name, [dae.t, dae.x, dae.z, dae.up, empty], [dae.ode, dae.alg, empty, empty],
                            casadi.dyn_in(), casadi.dyn_out(), {"is_diff_in": [True, True, True, False, True]})
 
 

@@ -75,14 +75,17 @@ class Formulation(enum.Enum):
 
 @dataclass(frozen=True)
 class Dae:
-    """A semi-explicit DAE ``xdot = ode(x, z, t, p)``, ``0 = alg(x, z, t, p)``.
+    """A semi-explicit DAE ``xdot = ode(x, z, t, u, p)``, ``0 = alg(x, z, t, u, p)``.
 
     Attributes
     ----------
     formulation : Formulation
         The formulation that produced it.
-    x, z, t, p : casadi.SX
-        Differential states ``(y, yd)``, algebraic states, time, parameters.
+    x, z, t, u, p : casadi.SX
+        Differential states ``(y, yd)``, algebraic states, time, inputs, parameters.
+        IDAS sees the inputs and the parameters as one parameter vector
+        :attr:`up` ``= (u, p)``: the inputs are held over each call (see
+        :func:`symflex.simulate.run.simulate`).
     ode, alg : casadi.SX
         Right-hand sides.
     ny, ng : int
@@ -98,6 +101,12 @@ class Dae:
     alg: casadi.SX
     ny: int
     ng: int
+    u: casadi.SX = casadi.SX(0, 1)
+
+    @property
+    def up(self) -> casadi.SX:
+        """The parameter vector of the integrator: the inputs, then the parameters."""
+        return casadi.vertcat(self.u, self.p)
 
     @property
     def lam_slice(self) -> slice:
@@ -113,7 +122,7 @@ class Dae:
 
     def as_dict(self) -> dict:
         """The DAE as the dict ``casadi.integrator`` expects."""
-        return {"x": self.x, "z": self.z, "t": self.t, "p": self.p, "ode": self.ode, "alg": self.alg}
+        return {"x": self.x, "z": self.z, "t": self.t, "p": self.up, "ode": self.ode, "alg": self.alg}
 
 
 def build_dae(model: CasadiModel, formulation: Formulation = Formulation.GGL,
@@ -159,13 +168,13 @@ def build_dae(model: CasadiModel, formulation: Formulation = Formulation.GGL,
         position constraint.
     """
     formulation = Formulation.from_word(formulation)
-    y, v, t, p = model.y, model.yd, model.t, model.p
+    y, v, t, u, p = model.y, model.yd, model.t, model.u, model.p
     ny, ng = model.ny, model.ng
     a = casadi.SX.sym("ydd", ny)
     x = casadi.vertcat(y, v)
     dynamics = casadi.mtimes(model.M, a) - model.h
     if ng == 0:
-        return Dae(formulation, x, a, t, p, casadi.vertcat(v, a), dynamics, ny, 0)
+        return Dae(formulation, x, a, t, p, casadi.vertcat(v, a), dynamics, ny, 0, u)
 
     kin = constraint_kinematics(model)
     lam = casadi.SX.sym("lam", ng)
@@ -181,7 +190,7 @@ def build_dae(model: CasadiModel, formulation: Formulation = Formulation.GGL,
         ode = casadi.vertcat(v, a)
         accel = casadi.mtimes(kin.G, a) + kin.gamma + 2.0 * alpha * kin.gdot + beta**2 * kin.g
         alg = casadi.vertcat(dynamics, accel)
-    return Dae(formulation, x, z, t, p, ode, alg, ny, ng)
+    return Dae(formulation, x, z, t, p, ode, alg, ny, ng, u)
 
 
 def dae_functions(model: CasadiModel, formulation: Formulation = Formulation.GGL,
@@ -202,19 +211,19 @@ def dae_functions(model: CasadiModel, formulation: Formulation = Formulation.GGL
     list of casadi.Function
         With ``n = model.name``:
 
-        ``{n}_residual(x, z, xdot, t, p) -> res``
-            Fully implicit residual :math:`F = (\\dot x - f(x, z, t, p),\\; a(x, z, t, p))`.
-        ``{n}_residual_jac(x, z, xdot, t, p, cj) -> jac``
+        ``{n}_residual(x, z, xdot, t, u, p) -> res``
+            Fully implicit residual :math:`F = (\\dot x - f(x, z, t, u, p),\\; a(x, z, t, u, p))`.
+        ``{n}_residual_jac(x, z, xdot, t, u, p, cj) -> jac``
             Iteration matrix :math:`\\partial F/\\partial (x, z) + c_j\\, \\partial F/\\partial (\\dot x, 0)`;
             a fixed-step BDF with :math:`\\dot x \\approx c_j x + \\ldots` solves
             :math:`F = 0` by Newton with this matrix.
-        ``{n}_ode(x, z, t, p) -> xdot`` and ``{n}_alg(x, z, t, p) -> alg``
+        ``{n}_ode(x, z, t, u, p) -> xdot`` and ``{n}_alg(x, z, t, u, p) -> alg``
             The semi-explicit parts.
-        ``{n}_constraints(y, yd, t, p) -> (g, gdot)``
+        ``{n}_constraints(y, yd, t, u, p) -> (g, gdot)``
             Position and velocity constraint residuals.
-        ``{n}_energy(y, yd, t, p) -> (energy, kinetic)``
+        ``{n}_energy(y, yd, t, u, p) -> (energy, kinetic)``
             Total and kinetic energy :math:`T = \\tfrac12 \\dot y^T M \\dot y`.
-        ``{n}_outputs(y, yd, t, p) -> (one output per model output)``
+        ``{n}_outputs(y, yd, t, u, p) -> (one output per model output)``
             Only when the model has outputs.
     """
     model = validate_model(model)
@@ -228,22 +237,22 @@ def dae_functions(model: CasadiModel, formulation: Formulation = Formulation.GGL
         casadi.jacobian(res, xdot), casadi.SX(res.numel(), dae.z.numel())
     )
     kin = constraint_kinematics(model)
-    y, yd, t, p = model.y, model.yd, model.t, model.p
+    y, yd, t, u, p = model.y, model.yd, model.t, model.u, model.p
     kinetic = 0.5 * casadi.mtimes([yd.T, model.M, yd])
     funcs = [
-        casadi.Function(f"{n}_residual", [dae.x, dae.z, xdot, dae.t, dae.p], [res],
-                        ["x", "z", "xdot", "t", "p"], ["res"]),
-        casadi.Function(f"{n}_residual_jac", [dae.x, dae.z, xdot, dae.t, dae.p, cj], [jac],
-                        ["x", "z", "xdot", "t", "p", "cj"], ["jac"]),
-        casadi.Function(f"{n}_ode", [dae.x, dae.z, dae.t, dae.p], [dae.ode], ["x", "z", "t", "p"], ["xdot"]),
-        casadi.Function(f"{n}_alg", [dae.x, dae.z, dae.t, dae.p], [dae.alg], ["x", "z", "t", "p"], ["alg"]),
-        casadi.Function(f"{n}_constraints", [y, yd, t, p], [kin.g, kin.gdot],
-                        ["y", "yd", "t", "p"], ["g", "gdot"]),
-        casadi.Function(f"{n}_energy", [y, yd, t, p], [model.energy, kinetic],
-                        ["y", "yd", "t", "p"], ["energy", "kinetic"]),
+        casadi.Function(f"{n}_residual", [dae.x, dae.z, xdot, dae.t, u, dae.p], [res],
+                        ["x", "z", "xdot", "t", "u", "p"], ["res"]),
+        casadi.Function(f"{n}_residual_jac", [dae.x, dae.z, xdot, dae.t, u, dae.p, cj], [jac],
+                        ["x", "z", "xdot", "t", "u", "p", "cj"], ["jac"]),
+        casadi.Function(f"{n}_ode", [dae.x, dae.z, dae.t, u, dae.p], [dae.ode], ["x", "z", "t", "u", "p"], ["xdot"]),
+        casadi.Function(f"{n}_alg", [dae.x, dae.z, dae.t, u, dae.p], [dae.alg], ["x", "z", "t", "u", "p"], ["alg"]),
+        casadi.Function(f"{n}_constraints", [y, yd, t, u, p], [kin.g, kin.gdot],
+                        ["y", "yd", "t", "u", "p"], ["g", "gdot"]),
+        casadi.Function(f"{n}_energy", [y, yd, t, u, p], [model.energy, kinetic],
+                        ["y", "yd", "t", "u", "p"], ["energy", "kinetic"]),
     ]
     if model.outputs:
         names = list(model.outputs)
-        funcs.append(casadi.Function(f"{n}_outputs", [y, yd, t, p], [model.outputs[k] for k in names],
-                                     ["y", "yd", "t", "p"], names))
+        funcs.append(casadi.Function(f"{n}_outputs", [y, yd, t, u, p], [model.outputs[k] for k in names],
+                                     ["y", "yd", "t", "u", "p"], names))
     return funcs

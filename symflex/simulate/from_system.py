@@ -18,7 +18,7 @@ from typing import Any
 
 from symflex.build import Built, build
 from symflex.errors import ModelError, SimulationError
-from symflex.model import System
+from symflex.model import InputKind, System
 from symflex.model.kinds import Motion
 from symflex.model.system import INTEGRATORS
 from symflex.numeric.model import CasadiModel
@@ -134,10 +134,13 @@ def initial_conditions(system: System, model: CasadiModel) -> dict:
     else:
         chosen = list(y0)
     fixed = list(dict.fromkeys(chosen + modal))
-    held = [] if system.drivers else chosen
-    if system.drivers:
+    # drivers and motion inputs prescribe their coordinates' speeds
+    prescribed = [(d.joint, d.coordinate) for d in system.drivers]
+    prescribed += [(i.joint, i.coordinate) for i in system.inputs if i.kind is InputKind.MOTION]
+    held = [] if prescribed else chosen
+    if prescribed:
         joints = {j.name: j for j in system.joints}
-        driven = {joints[d.joint].coordinate_names[d.coordinate] for d in system.drivers}
+        driven = {joints[j].coordinate_names[c] for j, c in prescribed}
         given = [k for k in yd0 if k not in driven]
     else:
         given = list(yd0)

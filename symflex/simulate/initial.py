@@ -172,6 +172,7 @@ def consistent_initial_values(
     fixed_speeds: Selection = None,
     t0: float = 0.0,
     p_values: Sequence[float] | None = None,
+    u: Sequence[float] | None = None,
     tol: float = 1e-12,
     max_iter: int = 100,
     solver: "ConsistencySolver | None" = None,
@@ -199,6 +200,8 @@ def consistent_initial_values(
         Initial time.
     p_values : array, optional
         Parameter values (default ``model.p_values``).
+    u : array, optional
+        The inputs at ``t0`` (default ``model.input_start``).
     tol : float
         Newton tolerance on :math:`\\max|g|`, relative to :math:`1 + \\max|y|`.
     max_iter : int
@@ -247,7 +250,7 @@ def consistent_initial_values(
     else:
         fixed_v = tuple(sorted(set(fixed_idx) | set(given_yd)))
     solver = solver if solver is not None else ConsistencySolver(model)
-    return solver.solve(y, yd, float(t0), p, fixed=fixed_idx, fixed_speeds=fixed_v,
+    return solver.solve(y, yd, float(t0), p, u=u, fixed=fixed_idx, fixed_speeds=fixed_v,
                         tol=tol, max_iter=max_iter, angles=angle_indices(model, angles),
                         elastic=elastic_indices(model, elastic), accelerations=accelerations)
 
@@ -267,13 +270,14 @@ class ConsistencySolver:
 
     def __init__(self, model: CasadiModel):
         self.model = model
+        self._u = np.asarray(model.input_start, dtype=float)
         self._pos, self._vel = position_velocity_functions(model)
         self._dyn = dynamics_function(model)
 
     def with_evaluators(self, pos, vel) -> "ConsistencySolver":
         """A copy that evaluates ``(g, G)`` and ``(gdot, G)`` with the given callables.
 
-        ``pos(y, yd, t, p)`` and ``vel(y, yd, t, p)`` return the same values as
+        ``pos(y, yd, t, u, p)`` and ``vel(y, yd, t, u, p)`` return the same values as
         this solver's CasADi functions (e.g. from a compiled library, see
         :meth:`symflex.simulate.explicit.ExplicitLibrary.constraint_evaluators`,
         which skips CasADi's per-call cost in the assembly's iterations).
@@ -283,10 +287,10 @@ class ConsistencySolver:
         return other
 
     def _eval(self, f: casadi.Function, y, yd, t, p) -> list[np.ndarray]:
-        return [np.asarray(v, dtype=float) for v in f(y, yd, t, p)]
+        return [np.asarray(v, dtype=float) for v in f(y, yd, t, self._u, p)]
 
     def solve(self, y: np.ndarray, yd: np.ndarray, t0: float, p: np.ndarray, *,
-              fixed: Sequence[int] = (), fixed_speeds: Sequence[int] = (),
+              u: Sequence[float] | None = None, fixed: Sequence[int] = (), fixed_speeds: Sequence[int] = (),
               tol: float = 1e-12, max_iter: int = 100, angles: Sequence[int] = (),
               elastic: Sequence[int] = (), accelerations: bool = True) -> InitialValues:
         """Correct ``y``, ``yd`` (except the fixed entries) and compute ``ydd``, ``lam``.
@@ -298,6 +302,7 @@ class ConsistencySolver:
         See :func:`consistent_initial_values` for the equations and errors.
         """
         model = self.model
+        self._u = np.asarray(model.input_start if u is None else u, dtype=float).reshape(-1)
         y, yd = np.array(y, dtype=float), np.array(yd, dtype=float)
         ny, ng = model.ny, model.ng
         names = model.coordinate_names

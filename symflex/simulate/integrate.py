@@ -137,7 +137,8 @@ def integrate_dae(
     t_grid : numpy.ndarray
         Strictly increasing output times, ``t_grid[0]`` the initial time.
     p : numpy.ndarray
-        Parameter values.
+        Values of the integrator's parameter vector ``dae.up``: the inputs
+        (held over the call), then the parameters.
     reltol, abstol : float
         IDAS tolerances (``abstol`` on the differential states).
     max_num_steps : int
@@ -186,7 +187,7 @@ def integrate_dae(
     """
     t_grid = np.asarray(t_grid, dtype=float).reshape(-1)
     p = np.asarray(p, dtype=float).reshape(-1)
-    ode = _kept(reuse, ("ode",), lambda: casadi.Function("ode", [dae.x, dae.z, dae.t, dae.p], [dae.ode]))
+    ode = _kept(reuse, ("ode",), lambda: casadi.Function("ode", [dae.x, dae.z, dae.t, dae.up], [dae.ode]))
     if algebraic_abstol is None:
         algebraic_abstol = 1e-3
     nx, nz = dae.x.numel(), dae.z.numel()

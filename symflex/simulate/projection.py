@@ -30,6 +30,7 @@ import casadi
 import numpy as np
 
 from symflex.simulate.constraints import projection_functions
+from symflex.simulate.sampling import input_columns
 from symflex.numeric.model import CasadiModel
 
 __all__ = ["ProjectedSamples", "project_samples", "projection_functions"]
@@ -75,7 +76,7 @@ def _correction(M: np.ndarray, G: np.ndarray, r: np.ndarray) -> np.ndarray:
 
 
 def project_samples(model: CasadiModel, Y: np.ndarray, YD: np.ndarray, t: np.ndarray, p: np.ndarray, *,
-                    tol: float = 1e-12, max_iter: int = 10,
+                    U: np.ndarray | None = None, tol: float = 1e-12, max_iter: int = 10,
                     functions: tuple[casadi.Function, casadi.Function] | None = None) -> ProjectedSamples:
     """Project samples ``(Y, YD)`` at times ``t`` onto ``g = 0`` and ``G yd + g_t = 0``.
 
@@ -89,6 +90,8 @@ def project_samples(model: CasadiModel, Y: np.ndarray, YD: np.ndarray, t: np.nda
         Times, shape ``(n,)``.
     p : numpy.ndarray
         Parameter values.
+    U : numpy.ndarray, optional
+        The inputs of every sample, shape ``(n, nu)`` (default: none).
     tol : float
         Newton tolerance on :math:`\\max|g|` per sample (absolute).
     max_iter : int
@@ -107,10 +110,11 @@ def project_samples(model: CasadiModel, Y: np.ndarray, YD: np.ndarray, t: np.nda
         functions = tuple(f.map(n) for f in projection_functions(model))
     pos, vel = functions
     T = t.reshape(1, -1)
+    Uc = input_columns(U, n)
     P = np.tile(np.asarray(p, dtype=float).reshape(-1, 1), (1, n))
 
     def constraints(Yc: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-        g, G, M = _batched(pos, Yc.T, T, P)
+        g, G, M = _batched(pos, Yc.T, T, Uc, P)
         # mapped outputs are concatenated horizontally, one block per sample
         return (g.reshape(ng, n).T, G.reshape(ng, n, ny).transpose(1, 0, 2),
                 M.reshape(ny, n, ny).transpose(1, 0, 2))
@@ -132,7 +136,7 @@ def project_samples(model: CasadiModel, Y: np.ndarray, YD: np.ndarray, t: np.nda
         active = take & (np.max(np.abs(g), axis=1) > tol)
     converged = bool(np.all(np.max(np.abs(g), axis=1) <= tol))
     YDp = np.array(YD, dtype=float)
-    gdot = _batched(vel, Yp.T, YDp.T, T, P)[0].reshape(ng, n).T
+    gdot = _batched(vel, Yp.T, YDp.T, T, Uc, P)[0].reshape(ng, n).T
     dyd = _correction(M, G, gdot)
     YDp -= dyd
     return ProjectedSamples(y=Yp, yd=YDp, iterations=it, max_dy=float(np.max(np.abs(Yp - Y0))),

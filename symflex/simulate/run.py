@@ -12,7 +12,8 @@ from symflex.model.system import INTEGRATORS
 from symflex.simulate.cache import model_setup
 from symflex.simulate.formulation import Formulation
 from symflex.simulate.initial import Selection, Values, consistent_initial_values
-from symflex.simulate.integrate import integrate_dae
+from symflex.simulate.inputs import InputSchedule, InputsArg, held_values, input_schedule
+from symflex.simulate.integrate import STAT_COUNTERS, integrate_dae
 from symflex.numeric.model import CasadiModel
 from symflex.simulate.limits import check_memory, doubles_per_sample, run_memory_bytes, sample_bytes
 from symflex.simulate.constraints import projection_functions, residual_function
@@ -107,6 +108,7 @@ def simulate(
     project: bool | None = None,
     angles: Selection = None,
     integrator: str = "idas",
+    inputs: InputsArg = None,
 ) -> Trajectory:
     """Simulate ``model`` from consistent initial values with IDAS or compiled Dormand-Prince.
 
@@ -114,7 +116,7 @@ def simulate(
 
     .. math::
 
-        M(y)\\,\\ddot y = h(y, \\dot y, t) + G^T \\lambda, \\qquad g(y, t) = 0
+        M(y)\\,\\ddot y = h(y, \\dot y, t, u) + G^T \\lambda, \\qquad g(y, t, u) = 0
 
     with IDAS in the stabilised form chosen by ``formulation`` (see
     :func:`~symflex.simulate.formulation.build_dae`), or, with
@@ -206,6 +208,15 @@ def simulate(
         ``stats["stiff"]``). With
         ``project`` (default on closed loops) every accepted step and every
         output sample is projected onto the constraints in C.
+    inputs : None, sequence, mapping or callable
+        The inputs ``u`` (:attr:`~symflex.numeric.model.CasadiModel.input_names`):
+        ``None`` their ``start`` values, a sequence or a mapping name -> value
+        held over the run, or a function ``u(t)`` sampled at the output times
+        and held until the next one (a motion input moved by its speed and
+        acceleration, :mod:`symflex.simulate.inputs`). Where a sample
+        changes the hold, the integration restarts from the state reached
+        (made consistent with the new inputs). The applied inputs are
+        outputs ``"u.<name>"`` of the trajectory.
 
     Returns
     -------
@@ -223,7 +234,7 @@ def simulate(
     # integrators are built once per model object and settings (see
     # symflex.simulate.cache); a repeated call only evaluates them.
     setup = model_setup(model)
-    model = setup.model
+    model = setup.model   # the held form: its inputs are the held values w = (u_k, t_k)
     formulation = Formulation.from_word(formulation)
     if integrator not in INTEGRATORS:
         raise SimulationError(f"unknown integrator {integrator!r}", item="integrator",
@@ -241,10 +252,11 @@ def simulate(
         raise SimulationError(f"has {p.size} entries for {model.np} parameters", item="p_values",
                               fix="give one value per parameter")
 
+    schedule = input_schedule(setup.source, inputs, grid)
     # dopri5's library holds the constraint functions too: its assembly calls them without CasADi.
     solver = setup.explicit_solver() if integrator == "dopri5" else setup.solver
     iv = consistent_initial_values(model, y0, yd0, fixed=fixed, fixed_speeds=fixed_speeds, t0=grid[0],
-                                   p_values=p, solver=solver, angles=angles,
+                                   p_values=p, u=schedule.w[0], solver=solver, angles=angles,
                                    accelerations=integrator == "idas")
     # Projection only means something with constraints; default on when there are some.
     project = bool(model.ng) if project is None else bool(project) and bool(model.ng)
@@ -253,7 +265,7 @@ def simulate(
                               fix="give the step limit per output interval, e.g. 100000")
     fine, rows = integration_grid(grid)
     if integrator == "dopri5":
-        return _simulate_dopri5(setup, iv, grid, p, start, reltol=reltol, abstol=abstol,
+        return _simulate_dopri5(setup, iv, grid, p, schedule, start, reltol=reltol, abstol=abstol,
                                 max_steps=int(max_num_steps) * (fine.size - 1), baumgarte=baumgarte,
                                 options=integrator_options, project=project)
     dae_setup = setup.dae(formulation, baumgarte)
@@ -263,53 +275,106 @@ def simulate(
     def state(v) -> tuple[np.ndarray, np.ndarray]:
         return np.concatenate([v.y, v.yd]), np.concatenate([v.ydd, v.lam, np.zeros(n_mu)])
 
-    def restart(t: float, x: np.ndarray, z: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-        # All coordinates free: the minimum-norm projection moves the state
-        # by no more than the integration error.
-        return state(solver.solve(x[:ny], x[ny:], t, p, tol=1e-13))
+    def restart_with(w: np.ndarray):
+        def restart(t: float, x: np.ndarray, z: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+            # All coordinates free: the minimum-norm projection moves the state
+            # by no more than the integration error (or onto a new hold of the inputs).
+            return state(solver.solve(x[:ny], x[ny:], t, p, u=w, tol=1e-13))
+        return restart
 
     x0, z0 = state(iv)
-    res = integrate_dae(dae, x0, z0, fine, p, reltol=reltol, abstol=abstol, max_num_steps=max_num_steps,
-                        n_chunks=n_chunks, options=integrator_options, name=model.name,
-                        restart=restart if model.ng else None, algebraic_abstol=algebraic_abstol,
-                        oracle=dae_setup.oracle() if compiled else None, reuse=dae_setup.reuse[bool(compiled)])
+    X = np.empty((fine.size, 2 * ny))
+    Z = np.empty((fine.size, dae.z.numel()))
+    stats: dict = {}
+    for k, ((i0, i1), w) in enumerate(zip(schedule.segments, schedule.w)):
+        f0, f1 = int(rows[i0]), int(rows[i1])
+        restart = restart_with(w)
+        if k:   # a new hold of the inputs: the state reached, made consistent with it
+            x0, z0 = restart(float(fine[f0]), X[f0], Z[f0])
+        res = integrate_dae(dae, x0, z0, fine[f0:f1 + 1], np.concatenate([w, p]), reltol=reltol, abstol=abstol,
+                            max_num_steps=max_num_steps, n_chunks=n_chunks, options=integrator_options,
+                            name=model.name, restart=restart if model.ng else None,
+                            algebraic_abstol=algebraic_abstol, oracle=dae_setup.oracle() if compiled else None,
+                            reuse=dae_setup.reuse[bool(compiled)])
+        X[f0:f1 + 1], Z[f0:f1 + 1] = res.x, res.z
+        stats = _add_stats(stats, res.stats)
+    stats["input_holds"] = len(schedule.segments)
 
-    X, Z = (res.x, res.z) if fine is grid else (res.x[rows], res.z[rows])
+    X, Z = (X, Z) if fine is grid else (X[rows], Z[rows])
     Y, YD = X[:, :ny], X[:, ny:]
     lam = Z[:, dae.lam_slice]
     extra: dict = {}
     raw: dict = {}
     n = grid.size
+    U = schedule.rows(n)
     if project:
-        raw = residuals(setup.mapped("residuals", n, lambda: residual_function(model)), Y, YD, grid, p)
+        raw = residuals(setup.mapped("residuals", n, lambda: residual_function(model)), Y, YD, grid, p, U)
         pos, vel = (setup.mapped(what, n, lambda i=i: projection_functions(model)[i])
                     for i, what in enumerate(("proj_pos", "proj_vel")))
-        proj = project_samples(model, Y, YD, grid, p, functions=(pos, vel))
+        proj = project_samples(model, Y, YD, grid, p, U=U, functions=(pos, vel))
         Y, YD = proj.y, proj.yd
         extra = {"projection_iterations": proj.iterations, "projection_max_dy": proj.max_dy,
                  "projection_max_dyd": proj.max_dyd, "projection_converged": proj.converged}
     if model.ng:
         # From the (projected) samples themselves: IDAS's interpolated multipliers can be far off.
-        lam = multipliers(setup.mapped("kkt", n, lambda: multiplier_function(model)), Y, YD, grid, p)
-    samples = sample(model, setup.mapped("post", n, lambda: post_function(model)), Y, YD, grid, p)
+        lam = multipliers(setup.mapped("kkt", n, lambda: multiplier_function(model)), Y, YD, grid, p, U)
+    samples = sample(model, setup.mapped("post", n, lambda: post_function(model)), Y, YD, grid, p, U)
     return Trajectory(
-        constraint_power=_power(setup, Y, grid, p, lam), nonconservative=model.nonconservative,
+        constraint_power=_power(setup, Y, grid, p, lam, U), nonconservative=_nonconservative(setup, schedule),
         name=model.name, coordinate_names=model.coordinate_names, t=grid, y=Y, yd=YD, lam=lam,
         position_residual=samples["g"], velocity_residual=samples["gdot"], energy=samples["energy"],
-        kinetic=samples["kinetic"], outputs=samples["outputs"],
-        stats={**res.stats, "newton_init": iv.newton_iterations, **extra},
+        kinetic=samples["kinetic"], outputs=_outputs(setup, samples["outputs"], lam, grid, schedule),
+        stats={**stats, "newton_init": iv.newton_iterations, **extra},
         wall_s=time.perf_counter() - start, formulation=formulation.value, projected=project,
         **({"position_residual_raw": raw["g"], "velocity_residual_raw": raw["gdot"]} if project else {}),
     )
 
 
-def _power(setup, Y: np.ndarray, grid: np.ndarray, p: np.ndarray, lam: np.ndarray) -> np.ndarray:
+def _power(setup, Y: np.ndarray, grid: np.ndarray, p: np.ndarray, lam: np.ndarray,
+           U: np.ndarray | None = None) -> np.ndarray:
     """The drivers' power at the samples (:func:`~symflex.simulate.sampling.constraint_power`); empty without drivers."""
     model = setup.model
     if not is_rheonomic(model):
         return np.empty(0)
     f = setup.mapped("power", grid.size, lambda: constraint_power_function(model))
-    return constraint_power(f, Y, grid, p, lam)
+    return constraint_power(f, Y, grid, p, lam, U)
+
+
+def _add_stats(total: dict, stats: Mapping[str, Any]) -> dict:
+    """Counters of several integrations (one per hold of the inputs) summed; the last one's step and order."""
+    out = dict(stats)
+    for key in (*STAT_COUNTERS, "chunks"):
+        out[key] = int(total.get(key, 0)) + int(stats.get(key, 0))
+    return out
+
+
+def _nonconservative(setup, schedule: InputSchedule) -> tuple[str, ...]:
+    """The model's nonconservative items, and ``"inputs"`` when a load input is non-zero at some hold
+    (its work is in no energy; a motion input works through its multiplier, as a driver)."""
+    source = setup.source
+    items = tuple(setup.model.nonconservative)
+    if source.nu:
+        R = np.asarray(source.input_rates)
+        loads = ~(np.any(R != 0, axis=0) | np.any(R != 0, axis=1))
+        if np.any(schedule.w[:, :source.nu][:, loads] != 0):
+            items += ("inputs",)
+    return items
+
+
+def _outputs(setup, outputs: Mapping[str, np.ndarray], lam: np.ndarray, grid: np.ndarray,
+             schedule: InputSchedule) -> dict:
+    """The sampled outputs, the reaction loads (columns of ``lam``, ``"<item>.reaction"``) and the applied
+    inputs (``"u.<name>"``, the held values at every output time)."""
+    out = dict(outputs)
+    for item, rows in setup.model.reactions.items():
+        out[f"{item}.reaction"] = lam[:, list(rows)].copy()
+    source = setup.source
+    if source.nu:
+        W = schedule.rows(grid.size)
+        applied = np.array([held_values(source, w, grid[j:j + 1])[0] for j, w in enumerate(W)])
+        for k, name in enumerate(source.input_names):
+            out[f"u.{name}"] = applied[:, k:k + 1]
+    return out
 
 
 def _check_run_memory(model: CasadiModel, integrator: str, n_samples) -> None:
@@ -332,10 +397,11 @@ _DOPRI5_OPTIONS = ("h0", "hmax", "proj_tol", "proj_maxit", "stop_stiff")
 _DOPRI5_TYPES = {"proj_maxit": int, "stop_stiff": bool}
 
 
-def _simulate_dopri5(setup, iv, grid: np.ndarray, p: np.ndarray, start: float, *, reltol: float, abstol: float,
-                     max_steps: int, baumgarte: tuple[float, float], options: Mapping[str, Any] | None,
-                     project: bool) -> Trajectory:
-    """The ``integrator="dopri5"`` branch of :func:`simulate`: one call into the compiled library."""
+def _simulate_dopri5(setup, iv, grid: np.ndarray, p: np.ndarray, schedule: InputSchedule, start: float, *,
+                     reltol: float, abstol: float, max_steps: int, baumgarte: tuple[float, float],
+                     options: Mapping[str, Any] | None, project: bool) -> Trajectory:
+    """The ``integrator="dopri5"`` branch of :func:`simulate`: one call into the compiled library per hold of
+    the inputs (one call without inputs, or with constant ones)."""
     model = setup.model
     options = dict(options or {})
     unknown = sorted(set(options) - set(_DOPRI5_OPTIONS))
@@ -343,26 +409,46 @@ def _simulate_dopri5(setup, iv, grid: np.ndarray, p: np.ndarray, start: float, *
         raise SimulationError(f"unknown dopri5 option(s) {', '.join(map(repr, unknown))}", item="integrator_options",
                               fix=f"use only {', '.join(_DOPRI5_OPTIONS)}")
     lib = setup.explicit()
-    res = lib.run(np.concatenate([iv.y, iv.yd]), grid, p, rtol=reltol, atol=abstol, baumgarte=baumgarte,
-                  max_steps=max_steps, project=project,
-                  **{k: _DOPRI5_TYPES.get(k, float)(v) for k, v in options.items()})
-    ny = model.ny
-    Y, YD = res.x[:, :ny], res.x[:, ny:]
-    st = res.stats
+    ny, n = model.ny, grid.size
+    X, LAM = np.empty((n, 2 * ny)), np.zeros((n, model.ng))
+    RAW = np.full((n, 2), np.nan)
+    totals: dict = {}
+    x0 = np.concatenate([iv.y, iv.yd])
+    span = float(grid[-1] - grid[0])
+    for k, ((i0, i1), w) in enumerate(zip(schedule.segments, schedule.w)):
+        if k:   # a new hold of the inputs: the state reached, made consistent with it
+            v = setup.explicit_solver().solve(X[i0, :ny], X[i0, ny:], float(grid[i0]), p, u=w, tol=1e-13,
+                                              accelerations=False)
+            x0 = np.concatenate([v.y, v.yd])
+        # the step budget of the run, shared by the holds in proportion to their time
+        budget = max(1, int(np.ceil(max_steps * float(grid[i1] - grid[i0]) / span)))
+        res = lib.run(x0, grid[i0:i1 + 1], p, u=w, rtol=reltol, atol=abstol, baumgarte=baumgarte,
+                      max_steps=budget, project=project,
+                      **{k: _DOPRI5_TYPES.get(k, float)(v) for k, v in options.items()})
+        X[i0:i1 + 1], LAM[i0:i1 + 1] = res.x, res.lam
+        if res.raw is not None:
+            RAW[i0:i1 + 1] = res.raw
+        for key, value in res.stats.items():
+            totals[key] = totals.get(key, 0) + value if key.startswith("n_") else value
+        x0 = res.x[-1]
+    Y, YD = X[:, :ny], X[:, ny:]
+    st = totals
     # The names summary() reads (IDAS's), then dopri5's own counters.
     stats = {"nsteps": st["n_accepted"], "nfevals": st["n_ode"], "nlinsetups": 0, "nniters": 0,
-             "netfails": st["n_rejected"], "nncfails": 0, "chunks": 1, "newton_init": iv.newton_iterations,
+             "netfails": st["n_rejected"], "nncfails": 0, "chunks": len(schedule.segments),
+             "newton_init": iv.newton_iterations, "input_holds": len(schedule.segments),
              **{f"dopri5_{k}": v for k, v in st.items() if k not in ("status", "t_fail")},
              "stiff": bool(st["stiff"]), "integrator": "dopri5"}
-    samples = lib.sample(res.x, grid, p)
+    U = schedule.rows(n)
+    samples = lib.sample(X, grid, p, U)
+    raw = project and lib.has_projection
     return Trajectory(
-        constraint_power=_power(setup, Y, grid, p, res.lam), nonconservative=model.nonconservative,
-        name=model.name, coordinate_names=model.coordinate_names, t=grid, y=Y, yd=YD, lam=res.lam,
+        constraint_power=_power(setup, Y, grid, p, LAM, U), nonconservative=_nonconservative(setup, schedule),
+        name=model.name, coordinate_names=model.coordinate_names, t=grid, y=Y, yd=YD, lam=LAM,
         position_residual=samples["g"], velocity_residual=samples["gdot"], energy=samples["energy"],
-        kinetic=samples["kinetic"], outputs=samples["outputs"], stats=stats,
+        kinetic=samples["kinetic"], outputs=_outputs(setup, samples["outputs"], LAM, grid, schedule), stats=stats,
         wall_s=time.perf_counter() - start, formulation="index1", projected=project,
-        **({"position_residual_raw": res.raw[:, 0].copy(), "velocity_residual_raw": res.raw[:, 1].copy()}
-           if res.raw is not None else {}),
+        **({"position_residual_raw": RAW[:, 0].copy(), "velocity_residual_raw": RAW[:, 1].copy()} if raw else {}),
     )
 
 

@@ -5,7 +5,7 @@ One CasADi function per model evaluates everything a
 
 .. math::
 
-    (y, \\dot y, t, p) \\mapsto \\bigl(g,\\ \\dot g = G\\dot y + g_t,\\
+    (y, \\dot y, t, u, p) \\mapsto \\bigl(g,\\ \\dot g = G\\dot y + g_t,\\
     E = T + V,\\ T = \\tfrac12 \\dot y^T M \\dot y,\\ \\text{outputs}\\bigr),
 
 mapped over the grid for IDAS's samples (CasADi's virtual machine) or
@@ -21,32 +21,43 @@ import numpy as np
 from symflex.simulate.constraints import constraint_kinematics
 from symflex.numeric.model import CasadiModel
 
-__all__ = ["residuals", "post_function", "sample", "post_flat_function", "flat_sizes", "split_flat",
+__all__ = ["input_columns", "residuals", "post_function", "sample", "post_flat_function", "flat_sizes", "split_flat",
            "is_rheonomic", "constraint_power_function", "constraint_power", "multiplier_function", "multipliers"]
 
 
-def residuals(f: casadi.Function, Y: np.ndarray, YD: np.ndarray, t: np.ndarray, p: np.ndarray) -> dict:
-    """:math:`\\max_i|g_i|` and :math:`\\max_i|\\dot g_i|` at every output time (``f``: :func:`symflex.simulate.constraints.residual_function` mapped)."""
+def input_columns(U: np.ndarray | None, n: int) -> np.ndarray:
+    """The inputs of ``n`` samples as the columns a mapped function takes: ``U`` is ``(n, nu)``, or ``None``
+    (no inputs, ``(0, n)``)."""
+    U = np.zeros((n, 0)) if U is None else np.asarray(U, dtype=float)
+    if U.size == 0:
+        return np.zeros((0, n))
+    return U.reshape(n, -1).T
+
+
+def residuals(f: casadi.Function, Y: np.ndarray, YD: np.ndarray, t: np.ndarray, p: np.ndarray,
+              U: np.ndarray | None = None) -> dict:
+    """:math:`\\max_i|g_i|` and :math:`\\max_i|\\dot g_i|` at every output time (``f``: :func:`symflex.simulate.constraints.residual_function` mapped;
+    ``U``: the inputs of each sample, rows)."""
     n = t.size
     g, gdot = (np.asarray(o, dtype=float).reshape(-1, n)
-               for o in f(Y.T, YD.T, t.reshape(1, -1), np.tile(p.reshape(-1, 1), (1, n))))
+               for o in f(Y.T, YD.T, t.reshape(1, -1), input_columns(U, n), np.tile(p.reshape(-1, 1), (1, n))))
     return {"g": np.max(np.abs(g), axis=0), "gdot": np.max(np.abs(gdot), axis=0)}
 
 
 def post_function(model: CasadiModel) -> casadi.Function:
-    """``post(y, yd, t, p) -> (g, gdot, energy, kinetic, *outputs)`` in the order of ``model.outputs``."""
+    """``post(y, yd, t, u, p) -> (g, gdot, energy, kinetic, *outputs)`` in the order of ``model.outputs``."""
     kin = constraint_kinematics(model)
     kinetic = 0.5 * casadi.mtimes([model.yd.T, model.M, model.yd])
     exprs = [kin.g, kin.gdot, model.energy, kinetic, *(model.outputs[k] for k in model.outputs)]
-    return casadi.Function("post", [model.y, model.yd, model.t, model.p], exprs)
+    return casadi.Function("post", [model.y, model.yd, model.t, model.u, model.p], exprs)
 
 
 def sample(model: CasadiModel, f: casadi.Function, Y: np.ndarray, YD: np.ndarray, t: np.ndarray,
-            p: np.ndarray) -> dict:
+            p: np.ndarray, U: np.ndarray | None = None) -> dict:
     """Residuals, energies and outputs at every output time (``f``: :func:`post_function` mapped)."""
     names = list(model.outputs)
     n = t.size
-    out = f(Y.T, YD.T, t.reshape(1, -1), np.tile(p.reshape(-1, 1), (1, n)))
+    out = f(Y.T, YD.T, t.reshape(1, -1), input_columns(U, n), np.tile(p.reshape(-1, 1), (1, n)))
     out = [np.asarray(o, dtype=float).reshape(-1, n) for o in out]
     level = (lambda a: np.max(np.abs(a), axis=0)) if model.ng else (lambda a: np.zeros(n))
     return {
@@ -63,7 +74,7 @@ def post_flat_function(model: CasadiModel, name: str = "post") -> casadi.Functio
     otherwise be missing from the column, and every later entry shifted.
     """
     f = post_function(model)
-    args = [model.y, model.yd, model.t, model.p]
+    args = [model.y, model.yd, model.t, model.u, model.p]
     return casadi.Function(name, args, [casadi.vertcat(*(casadi.vec(casadi.densify(o)) for o in f(*args)))])
 
 
@@ -93,7 +104,7 @@ def is_rheonomic(model: CasadiModel) -> bool:
 
 
 def constraint_power_function(model: CasadiModel) -> casadi.Function:
-    r"""``constraint_power(y, t, p, lam) -> P``, the power of the constraint reactions :math:`G^T\lambda`.
+    r"""``constraint_power(y, t, u, p, lam) -> P``, the power of the constraint reactions :math:`G^T\lambda`.
 
     .. math::
 
@@ -107,22 +118,25 @@ def constraint_power_function(model: CasadiModel) -> casadi.Function:
     """
     kin = constraint_kinematics(model)
     lam = casadi.SX.sym("lam", model.ng)
-    return casadi.Function("constraint_power", [model.y, model.t, model.p, lam], [-casadi.dot(lam, kin.g_t)])
+    return casadi.Function("constraint_power", [model.y, model.t, model.u, model.p, lam], [-casadi.dot(lam, kin.g_t)])
 
 
-def constraint_power(f: casadi.Function, Y: np.ndarray, t: np.ndarray, p: np.ndarray, lam: np.ndarray) -> np.ndarray:
+def constraint_power(f: casadi.Function, Y: np.ndarray, t: np.ndarray, p: np.ndarray, lam: np.ndarray,
+                     U: np.ndarray | None = None) -> np.ndarray:
     """:func:`constraint_power_function` at every output time (``f`` mapped over them), shape ``(n,)``."""
     n = t.size
-    return np.asarray(f(Y.T, t.reshape(1, -1), np.tile(p.reshape(-1, 1), (1, n)), lam.T), dtype=float).reshape(-1)
+    return np.asarray(f(Y.T, t.reshape(1, -1), input_columns(U, n), np.tile(p.reshape(-1, 1), (1, n)), lam.T),
+                      dtype=float).reshape(-1)
 
 
 def multiplier_function(model: CasadiModel) -> casadi.Function:
-    """``kkt(y, yd, t, p) -> (M, h, G, gamma)``: what :func:`multipliers` solves at a sample."""
+    """``kkt(y, yd, t, u, p) -> (M, h, G, gamma)``: what :func:`multipliers` solves at a sample."""
     kin = constraint_kinematics(model)
-    return casadi.Function("kkt", [model.y, model.yd, model.t, model.p], [model.M, model.h, kin.G, kin.gamma])
+    return casadi.Function("kkt", [model.y, model.yd, model.t, model.u, model.p], [model.M, model.h, kin.G, kin.gamma])
 
 
-def multipliers(f: casadi.Function, Y: np.ndarray, YD: np.ndarray, t: np.ndarray, p: np.ndarray) -> np.ndarray:
+def multipliers(f: casadi.Function, Y: np.ndarray, YD: np.ndarray, t: np.ndarray, p: np.ndarray,
+                U: np.ndarray | None = None) -> np.ndarray:
     r"""The multipliers of consistent samples from the index-1 equations, shape ``(n, ng)``.
 
     .. math::
@@ -138,7 +152,7 @@ def multipliers(f: casadi.Function, Y: np.ndarray, YD: np.ndarray, t: np.ndarray
     off by up to 1.5x of the torque, where these are exact to round-off.
     """
     n, ny = t.size, Y.shape[1]
-    M, h, G, gamma = (np.asarray(o, dtype=float) for o in f(Y.T, YD.T, t.reshape(1, -1),
+    M, h, G, gamma = (np.asarray(o, dtype=float) for o in f(Y.T, YD.T, t.reshape(1, -1), input_columns(U, n),
                                                             np.tile(p.reshape(-1, 1), (1, n))))
     ng = gamma.shape[0]
     # Mapped outputs come side by side: (rows, n * cols), column-major per sample.

@@ -7,7 +7,7 @@
  *
  * The model is the first-order system x = (y, yd),
  *
- *     xdot = f(x, t, p) = (yd, ydd(y, yd, t, p)),
+ *     xdot = f(x, t, u, p) = (yd, ydd(y, yd, t, u, p)),
  *
  * with ydd from the equations of motion (and, on closed loops, the
  * stabilised acceleration constraint), see symflex/simulate/explicit.py.
@@ -37,11 +37,13 @@ typedef struct {
   int ny;            /* coordinates; the state has nx = 2 ny entries        */
   int np;            /* parameters                                         */
   int nlam;          /* multipliers returned by ode (0 for trees)          */
-  sfx_fn ode;        /* (x[nx], t, p[np], ab[2]) -> (xdot[nx], lam[nlam])   */
-  sfx_fn proj_pos;   /* (y, t, p) -> (y_new, max|g(y)|), or NULL            */
-  sfx_fn proj_vel;   /* (y, yd, t, p) -> (yd_new, max|G yd + g_t|), or NULL */
+  sfx_fn ode;        /* (x[nx], t, u[nu], p[np], ab[2]) -> (xdot[nx], lam[nlam]) */
+  sfx_fn proj_pos;   /* (y, t, u, p) -> (y_new, max|g(y)|), or NULL         */
+  sfx_fn proj_vel;   /* (y, yd, t, u, p) -> (yd_new, max|G yd + g_t|), or NULL */
   double* w;         /* real work array, large enough for every function   */
   sfx_int* iw;       /* integer work array                                 */
+  int nu;            /* inputs                                             */
+  const double* u;   /* the inputs; sfx_dopri5 sets it to its argument u   */
 } sfx_model;
 
 typedef struct {
@@ -88,7 +90,9 @@ typedef struct {
   double h_last;     /* last step size                                 */
 } sfx_stats;
 
-/* Integrate from x0 at grid[0] to grid[n_grid - 1].
+/* Integrate from x0 at grid[0] to grid[n_grid - 1], the inputs u (nu values, may be
+ * NULL when nu = 0) held over the call: a host that changes them calls again from the
+ * state it has reached (e.g. once per communication step).
  *
  * X   (n_grid x 2 ny, row-major): the state at every grid time (dense output,
  *     projected when opt->project_samples and the model has a projection);
@@ -99,7 +103,7 @@ typedef struct {
  *     velocity step (after the position step); untouched otherwise.
  * work: at least 14 * 2 ny doubles.
  * Returns stats->status. */
-int sfx_dopri5(const sfx_model* m, const double* x0, const double* p, const double* ab,
+int sfx_dopri5(const sfx_model* m, const double* x0, const double* u, const double* p, const double* ab,
                const double* grid, long n_grid, const sfx_options* opt,
                double* X, double* LAM, double* RAW, double* work, sfx_stats* stats);
 
