@@ -455,3 +455,34 @@ def test_c_closed_loop_pd_brings_the_pendulum_to_rest(tmp_path):
     assert np.all(np.diff(E) <= 1e-9 * start)             # the loop only takes energy out (samples 0.5 s apart)
     assert abs(q1[-1] + np.pi / 2) < 0.02 and np.all(np.abs(qd[-1]) < 0.05)
     assert subprocess.run([str(exe), "1", "2"], capture_output=True).returncode == 2
+
+
+def test_data_header_names_parameters_and_inputs():
+    """<name>_data.h: NU, the inputs' names, units and start values, and <NAME>_P_<PARAMETER> = its index in p."""
+    import re
+    from symflex.commands.generate import data_header
+    built = build(system(CART + """
+[[inputs]]
+name = "drive"
+joint = "track"
+start = 1.25
+"""))
+    text = data_header(built).decode()
+    assert "#define CART_NU 1" in text and '"drive",' in text and '"N",' in text
+    assert re.search(r"cart_u_start\[1\] = \{\s+1\.25,", text)
+    macros = dict(re.findall(r"#define CART_P_(\w+) (\d+)", text))
+    names = built.model.parameter_names
+    assert len(macros) == len(names) == built.model.np
+    assert int(macros["GRAVITY_Y"]) == names.index("gravity_y") and int(macros["F0"]) == names.index("F0")
+
+
+def test_compiled_idas_with_inputs_equals_the_virtual_machine():
+    """The compiled DAE takes the held inputs in its parameter vector: the same step response (1e-10)."""
+    text = CART + """
+[[inputs]]
+name = "drive"
+joint = "track"
+"""
+    step = lambda t: [3.0 if t >= STEP - 1e-12 else 0.0]   # noqa: E731
+    a, b = run(text, inputs=step, compiled=True), run(text, inputs=step)
+    assert np.max(np.abs(a.y - b.y)) < 1e-10 and a.stats["input_holds"] == 2

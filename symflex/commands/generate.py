@@ -95,7 +95,11 @@ def data_header(prep: Built) -> bytes:
         label = p_names[i] if i < len(p_names) else "(no parameters)"
         lines.append(f"  {'%.17g' % float(v):>24}, /* {label} */")  # %.17g round-trips a double
     lines += ["};", "", "/* Index of each parameter in p, by name. */"]
-    lines += [f"#define {up}_P_{_c_name(n)} {i}" for i, n in enumerate(p_names)]
+    macros: dict[str, int] = {}
+    for i, n in enumerate(p_names):   # names that differ only in case or punctuation get their index appended
+        macro = _c_name(n)
+        macros[macro if macro not in macros else f"{macro}_{i}"] = i
+    lines += [f"#define {up}_P_{m} {i}" for m, i in macros.items()]
     lines += ["", "/* Names of the parameters p, in order. */",
               f"static const char* const {name}_parameter_names[{max(cm.np, 1)}] = {{"]
     lines += [f"  {json.dumps(n)}," for n in p_names] or ["  \"\","]
