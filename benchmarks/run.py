@@ -12,7 +12,9 @@ N-link chain, vs Kane + PyDy), ``simulation`` (speed at equal accuracy, vs
 lambdify + solve_ivp, Exudyn ANCF and Exudyn FFRF), ``overhead`` (wall time
 vs the pure C evaluation cost; runs ``simulation`` first), ``integrators``
 (dopri5 vs IDAS as the mode count grows), ``accuracy`` (converged symflex vs
-Exudyn's nonlinear ANCF beams), ``memory`` (peak resident memory of the
+Exudyn's nonlinear ANCF beams), ``fe_frame`` (an FE space truss on a hinge
+vs Exudyn's ``ObjectFFRFreducedOrder`` with the same K, M and interface
+conditions), ``memory`` (peak resident memory of the
 derivation and simulation cases, each in a fresh process, vs the peers).
 The peers come with the ``bench`` extra (``pip install -e ".[bench]"``); a
 peer that is not installed is recorded as skipped with the reason. A part
@@ -36,7 +38,7 @@ sys.path.insert(0, os.path.dirname(os.path.abspath(__file__)))
 
 import _env  # noqa: E402  (sets the BLAS thread variables before numpy is imported)
 
-PARTS = ("derivation", "simulation", "overhead", "integrators", "accuracy", "memory")
+PARTS = ("derivation", "simulation", "overhead", "integrators", "accuracy", "fe_frame", "memory")
 DEFAULT_OUT = os.path.join(os.path.dirname(os.path.abspath(__file__)), "last_run.json")
 
 
@@ -86,6 +88,16 @@ def _accuracy(out, quick, repeat, options):
     out["accuracy_symflex_reltol"] = a["symflex_reltol"]
 
 
+def _fe_frame(out, quick, repeat, options):
+    import fe_frame
+
+    f = fe_frame.run(quick)
+    if "skipped" in f:
+        out["skipped"]["fe_frame"] = f["skipped"]
+        return
+    out["fe_frame"] = f
+
+
 def _memory(out, quick, repeat, options):
     import memory
 
@@ -107,7 +119,8 @@ def _environ(name: str, value: str):
 
 
 RUNNERS = {"derivation": _derivation, "simulation": _simulation, "overhead": _overhead,
-           "integrators": _integrators, "accuracy": _accuracy, "memory": _memory}
+           "integrators": _integrators, "accuracy": _accuracy, "fe_frame": _fe_frame,
+           "memory": _memory}
 
 
 def measure(quick: bool, repeat: int, parts, derivation_sweeps: dict | None = None,
@@ -148,6 +161,7 @@ def markdown(r: dict) -> str:
     """The Markdown tables of a result (those of benchmarks/README.md)."""
     import accuracy
     import derivation
+    import fe_frame
     import integrators
     import memory
     import overhead
@@ -166,6 +180,8 @@ def markdown(r: dict) -> str:
                 ("integrators", "dopri5 and IDAS against the mode count",
                  lambda: integrators.markdown(r["integrators"])),
                 ("accuracy", "Accuracy against Exudyn ANCF", lambda: accuracy.markdown(r["accuracy"])),
+                ("fe_frame", "An FE space frame against Exudyn's ObjectFFRFreducedOrder",
+                 lambda: fe_frame.markdown(r["fe_frame"])),
                 ("memory", "Peak memory", lambda: memory.markdown(r["memory"])))
     for key, title, table in sections:
         if key in r:
