@@ -36,12 +36,14 @@ def test_benchmark_modules_import_and_no_research_scripts_are_left():
     import accuracy  # noqa: F401  (imports exudyn_models, which imports exudyn lazily)
     import ctiming  # noqa: F401
     import derivation  # noqa: F401
+    import fe_frame  # noqa: F401  (imports exudyn lazily)
     import integrators  # noqa: F401
     import memory  # noqa: F401
     import overhead  # noqa: F401
     import simulation  # noqa: F401
 
-    assert bench_run.PARTS == ("derivation", "simulation", "overhead", "integrators", "accuracy", "memory")
+    assert bench_run.PARTS == ("derivation", "simulation", "overhead", "integrators", "accuracy", "fe_frame",
+                               "memory")
     assert set(bench_run.RUNNERS) == set(bench_run.PARTS)
     assert not [p.name for p in BENCH.glob("*.py") if p.stem in ("accuracy_study", "compile_levels", "energy_from_m")]
 
@@ -264,7 +266,7 @@ def test_a_failing_part_is_recorded_and_the_run_goes_on(monkeypatch):
 
 
 def test_a_missing_peer_is_recorded_as_skipped(monkeypatch):
-    """Without Exudyn the accuracy part is skipped with the reason; without PyDy the peer is Kane alone."""
+    """Without Exudyn the accuracy and fe_frame parts are skipped with the reason; without PyDy the peer is Kane alone."""
     import importlib.util
 
     import derivation
@@ -274,6 +276,8 @@ def test_a_missing_peer_is_recorded_as_skipped(monkeypatch):
     result = bench_run.measure(True, 1, {"accuracy"})
     assert result["failed"] == {} and result["skipped"] == {"accuracy": "exudyn not installed (test)"}
     assert "accuracy" not in result and "Skipped: accuracy: exudyn not installed (test)." in bench_run.markdown(result)
+    result = bench_run.measure(True, 1, {"fe_frame"})
+    assert result["failed"] == {} and result["skipped"] == {"fe_frame": "exudyn not installed (test)"}
     real = importlib.util.find_spec
     monkeypatch.setattr(importlib.util, "find_spec", lambda name, *a: None if name == "pydy" else real(name, *a))
     label, why = derivation.peer_label()
