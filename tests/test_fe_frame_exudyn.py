@@ -26,7 +26,7 @@ sys.path.insert(0, str(ROOT / "examples"))
 
 import fe_frame  # noqa: E402  (benchmarks/fe_frame.py)
 
-from symflex.flex.structure import load_structure, structure_modes  # noqa: E402
+from symflex.flex.structure import load_structure  # noqa: E402
 from symflex.model import load_model  # noqa: E402
 from symflex.pipeline import fe_modes  # noqa: E402
 

@@ -22,7 +22,6 @@ from dataclasses import dataclass, replace
 import numpy as np
 import scipy.linalg as sla
 import scipy.sparse as sps
-import scipy.sparse.linalg as spla
 import sympy as sp
 
 from symflex.errors import ModeError
@@ -32,7 +31,7 @@ from symflex.flex.enums import DeformationKind
 from symflex.flex.frames import FrameCondition, declared_frames, frame_residual
 from symflex.flex.enums import ReferenceFrame
 from symflex.flex.modes import ModeSet, _as_pair, _kind_dofs, _FE_COMPONENTS
-from symflex.flex.ritz import _solve, constraint_modes, ritz_vectors  # noqa: F401 (re-exported)
+from symflex.flex.ritz import _solve, constraint_modes
 from symflex.flex.section import Section
 
 #: Largest accepted condition number of the normalised Gram (mass) matrix.

@@ -51,8 +51,7 @@ from __future__ import annotations
 
 import io
 import json
-import os
-from dataclasses import dataclass, field, replace
+from dataclasses import dataclass, field
 from pathlib import Path
 
 import numpy as np
