@@ -30,16 +30,18 @@ from dataclasses import replace
 import numpy as np
 
 from symflex.boundary import BoundaryChoice, FEBoundary, choose, fe_structure, is_sid
-from symflex.errors import ModelError
+from symflex.errors import ModeError, ModelError
 from symflex.flex.sid import body_data_from_sid
 from symflex.flex.analytic import gauss_panels
 from symflex.flex.invariants import (BodyData, NodeShapes, beam_bending, beam_fields, invariants_from_beam,
                                      modal_damping)
 from symflex.flex.modes import ModeSet, modes_for_bc
+from symflex.flex.reduction import ritz_modeset
 from symflex.flex.section import Section
 from symflex.flex.stiffening import stiffening_invariants
 from symflex.flex.structure import Interface, StructureModes, invariants_from_structure, structure_modes
 from symflex.model import DeformationKind, FEBody, FlexibleBeam, Ground, ModeMethod, RigidBody, System
+from symflex.model.elements import RITZ_L, RITZ_X, ritz_function
 from symflex.topology import Topology, analyse
 
 
@@ -94,6 +96,9 @@ def beam_mode_sets(beam: FlexibleBeam, choice: BoundaryChoice, system: System | 
         if n == 0:
             continue
         pair = boundary.end_pair(kind)
+        if method is ModeMethod.RITZ:
+            sets.append(ritz_mode_set(beam, kind, pair, boundary.of_kind(kind), system))
+            continue
         fem = beam.modes.fem_elements
         if fem is None and (method is not ModeMethod.EIGEN or not beam.section.uniform):
             fem = RITZ_BEAM_ELEMENTS     # the analytic modes are those of a uniform beam
@@ -112,6 +117,32 @@ def beam_mode_sets(beam: FlexibleBeam, choice: BoundaryChoice, system: System | 
         sets.append(modes_for_bc(beam.length, section_of(beam), pair, n, kind, fem=fem, method=method.value,
                                  interfaces=interfaces, loads=loads, nodes_at=beam.breaks))
     return tuple(sets)
+
+
+def ritz_mode_set(beam: FlexibleBeam, kind: DeformationKind, pair, ends, system: System | None = None) -> ModeSet:
+    """The user's Ritz functions of one kind of a beam, through the admissibility report
+    (:func:`symflex.flex.reduction.ritz_modeset`: independence, the rule's kinematic conditions), made
+    mass-orthogonal to the rigid modes the conditions leave and rotated onto the Ritz eigenvectors.
+
+    A bad set is one :class:`ModeError` naming the model file and ``bodies.<beam>.modes.functions.<kind>``.
+    """
+    texts = beam.modes.functions_of(kind)
+    item = f"bodies.{beam.name}.modes.functions.{kind.value}"
+    exprs = [ritz_function(t, f"{item}[{i}]").subs(RITZ_L, beam.length) for i, t in enumerate(texts)]
+
+    def end_name(x):
+        here = [e for e in ends if abs(e.x - x) <= 1e-9 * beam.length]
+        if not here:
+            return f"x = {x:g}"
+        e = here[0]
+        return f"{e.point} (x = {x:g}" + (f", joint {e.joint!r})" if e.joint else ")")
+
+    try:
+        return ritz_modeset(exprs, RITZ_X, beam.length, section_of(beam), pair, kind, orthonormalize=True,
+                            rigid=True, names=texts, ends=(end_name(0.0), end_name(beam.length)))
+    except ModeError as err:
+        raise ModeError(err.message, source=system.source if system is not None else "api", item=item,
+                        fix=err.fix) from None
 
 
 def rigid_body_data(body: RigidBody) -> BodyData:

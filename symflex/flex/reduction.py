@@ -26,13 +26,13 @@ import sympy as sp
 
 from symflex.errors import ModeError
 from symflex.flex import fem
-from symflex.flex.analytic import gauss_panels
+from symflex.flex.analytic import gauss_panels, rigid_polynomials
 from symflex.flex.enums import DeformationKind
 from symflex.flex.frames import FrameCondition, declared_frames, frame_residual
 from symflex.flex.enums import ReferenceFrame
-from symflex.flex.modes import ModeSet, _as_pair, _kind_dofs, _FE_COMPONENTS
+from symflex.flex.modes import ModeSet, _as_pair, _kind_dofs, _sign_convention, _FE_COMPONENTS
 from symflex.flex.ritz import _solve, constraint_modes
-from symflex.flex.section import Section
+from symflex.flex.section import Section, section_at
 
 #: Largest accepted condition number of the normalised Gram (mass) matrix.
 GRAM_CONDITION_LIMIT = 1e10
@@ -60,54 +60,77 @@ class RitzReport:
     dynamic: dict
 
 
-def ritz_modeset(functions, x: sp.Symbol, length: float, section: Section, bc_pair,
-                 kind: DeformationKind = DeformationKind.BENDING_Y, *, orthonormalize: bool = False) -> ModeSet:
-    """A mode set from user Ritz functions (sympy expressions in ``x``).
+def ritz_modeset(functions, x: sp.Symbol, length: float, section, bc_pair,
+                 kind: DeformationKind = DeformationKind.BENDING_Y, *, orthonormalize: bool = False,
+                 rigid: bool = False, names=None, ends=("x = 0", "x = L")) -> ModeSet:
+    r"""A mode set from user Ritz functions (sympy expressions in ``x``): the admissibility report.
 
-    Raises :class:`ModeError` when the functions are linearly dependent or break
-    a kinematic end condition; the dynamic ones are reported in ``ritz_report``.
-    With ``orthonormalize`` the functions are replaced by the Ritz eigenvectors
-    (:math:`M_e = I`, :math:`K_e = \\mathrm{diag}\\,\\omega^2`).
+    Checks, each failure one :class:`ModeError` naming the function: a
+    function identically zero; a kinematic end condition of ``bc_pair``
+    broken (:math:`|\phi^{(k)}(x_e)| > 10^{-10} \max_x |\phi^{(k)}|`); the
+    functions linearly dependent (condition of the normalised Gram matrix
+    :math:`D^{-1/2} M_e D^{-1/2}` above :data:`GRAM_CONDITION_LIMIT`; the first
+    function that depends on those before it is named). The dynamic
+    (natural) conditions are reported in ``ritz_report``, not enforced.
+
+    With ``rigid`` the rigid shapes the conditions leave (the mass-normalised
+    polynomials :math:`r_k` of :func:`~symflex.flex.analytic.rigid_polynomials`)
+    are taken out of every function,
+
+    .. math:: \tilde\phi_i = \phi_i - \sum_k r_k \int_0^L \mu\, r_k \phi_i\,dx ,
+
+    so the set meets the frame its conditions imply (partial Buckens at a pin,
+    Buckens free-free; verified) and the set carries the rigid shapes, as an
+    eigenmode set does; a function that is a rigid motion is refused. With
+    ``orthonormalize`` the functions are replaced by the Ritz eigenvectors
+    (:math:`M_e = I`, :math:`K_e = \mathrm{diag}\,\omega^2`).
+
+    Parameters
+    ----------
+    section : Section, or callable ``x -> Section`` (non-uniform)
+    names : sequence of str, optional
+        How the messages name the functions (default: their sympy text).
+    ends : (str, str)
+        How the messages name the two ends (e.g. the points and their joints).
     """
     pair = _as_pair(bc_pair, kind)
-    section.check(kind)
-    stiff, inert = section.stiffness_inertia(kind)
+    functions = list(functions)
+    if not functions:
+        raise ModeError("no Ritz functions given", item="functions", fix="give at least one function")
+    names = [str(f) for f in functions] if names is None else [str(n) for n in names]
     p = 2 if kind.is_bending else 1
     funcs = [[sp.lambdify(x, sp.diff(f, x, k), "numpy") for k in range(4)] for f in functions]
-    if not funcs:
-        raise ModeError("no Ritz functions given", item="functions", fix="give at least one function")
 
     def raw(xv, deriv):
         return np.array([np.broadcast_to(np.asarray(f[deriv](xv), dtype=float), xv.shape) for f in funcs])
 
     xq, wq = gauss_panels(length, 16)
-    Me = inert * np.einsum("g,ig,jg->ij", wq, raw(xq, 0), raw(xq, 0))
-    Ke = stiff * np.einsum("g,ig,jg->ij", wq, raw(xq, p), raw(xq, p))
-    d = np.sqrt(np.diag(Me))
-    if np.any(d == 0):
-        raise ModeError("a Ritz function is identically zero", item="functions", fix="remove it")
-    cond = float(np.linalg.cond(Me / np.outer(d, d)))
-    if cond > GRAM_CONDITION_LIMIT:
-        raise ModeError(f"Ritz functions are not linearly independent (Gram condition {cond:.1e})",
-                        item="functions", fix="remove dependent functions")
+    stiff, inert = _section_arrays(section, kind, xq)
+    Me = np.einsum("g,ig,jg->ij", wq * inert, raw(xq, 0), raw(xq, 0))
+    for i in np.nonzero(np.diag(Me) == 0)[0]:
+        raise ModeError(f"Ritz function {names[i]!r} is identically zero", item="functions", fix="remove it")
     xs = np.linspace(0.0, length, 401)
-    kin, dyn = {}, {}
-    for xe, bc in zip((0.0, float(length)), pair):
-        for k in bc.zero_derivatives:
-            scale = np.maximum(np.abs(raw(xs, k)).max(axis=1), 1e-300)
-            res = np.abs(raw(np.array([xe]), k)[:, 0]) / scale
-            res[np.abs(raw(xs, k)).max(axis=1) < 1e-300] = 0.0
-            key = f"x={xe:g}: d{k}"
-            if k in bc.kinematic_derivatives:
-                kin[key] = res
-            else:
-                dyn[key] = res
+    kin, dyn = _end_residuals(raw, xs, length, pair)
     for key, res in kin.items():
         bad = np.nonzero(res > KINEMATIC_TOL)[0]
         if bad.size:
-            raise ModeError(f"Ritz function {int(bad[0])} violates the kinematic condition {key} "
-                            f"(relative {res[bad[0]]:.1e})", item="functions",
-                            fix="use functions that meet the kinematic end conditions")
+            i = int(bad[0])
+            raise ModeError(f"Ritz function {names[i]!r} violates the kinematic condition "
+                            f"{_condition_words(key, kind, ends)} (relative {res[i]:.1e})", item="functions",
+                            fix="use functions that meet the kinematic conditions the joints hold")
+    rigid_fn = _rigid_shapes(pair, kind, length, xq, wq * inert) if rigid else None
+    r = 0 if rigid_fn is None else rigid_fn(xq, 0).shape[0]
+    proj = np.zeros((len(funcs), r))
+    if r:
+        proj = np.einsum("g,ig,kg->ik", wq * inert, raw(xq, 0), rigid_fn(xq, 0))
+
+    def plain(xv, deriv):
+        out = raw(xv, deriv)
+        return out - proj @ rigid_fn(xv, deriv) if r else out
+
+    Me = np.einsum("g,ig,jg->ij", wq * inert, plain(xq, 0), plain(xq, 0))
+    Ke = np.einsum("g,ig,jg->ij", wq * stiff, plain(xq, p), plain(xq, p))
+    cond = _check_independent(Me, names, r)
     coef = np.eye(len(funcs))
     lam, V = sla.eigh(Ke, Me)
     if orthonormalize:
@@ -115,16 +138,106 @@ def ritz_modeset(functions, x: sp.Symbol, length: float, section: Section, bc_pa
         Me, Ke = np.eye(len(funcs)), np.diag(lam)
 
     def scalar(xv, deriv):
-        return coef @ raw(xv, deriv)
+        return coef @ plain(xv, deriv)
 
+    if orthonormalize:
+        coef = coef * _sign_convention(scalar, length, len(funcs))[:, None]
     report = RitzReport(cond, kin, dyn)
+    no_rigid = (lambda xv, deriv: np.zeros((0, xv.size)))
     ms = ModeSet(kind, pair, float(length), section, np.sqrt(np.maximum(lam, 0.0)), None, Me, Ke,
-                 (FrameCondition(ReferenceFrame.NONE),), 0, "ritz", scalar,
-                 lambda xv, deriv: np.zeros((0, xv.size)), xq, wq, ritz_report=report)
-    # a Ritz set meets only the frame conditions that hold numerically
+                 (FrameCondition(ReferenceFrame.NONE),), r, "ritz", scalar, rigid_fn or no_rigid, xq, wq,
+                 ritz_report=report)
+    if rigid:  # the frame of the conditions holds by construction: verified
+        frames = declared_frames(pair, kind, length, r)
+        ms = replace(ms, frames=frames)
+        bad = [c for c in frames if frame_residual(ms, c) > 1e-9]
+        if bad:
+            raise ModeError(f"the Ritz set does not meet the {bad[0].frame.value} frame of its conditions",
+                            item="functions", fix="report this: the projection should make it hold")
+        return ms
+    # without the projection a Ritz set meets only the frame conditions that hold numerically
     met = tuple(c for c in declared_frames(pair, kind, length, 0)
                 if c.frame is not ReferenceFrame.PARTIAL_BUCKENS and frame_residual(ms, c) < 1e-10)
     return replace(ms, frames=met or (FrameCondition(ReferenceFrame.NONE),))
+
+
+def _section_arrays(section, kind: DeformationKind, xq: np.ndarray):
+    """Stiffness and inertia per length of ``kind`` at the points ``xq`` (a uniform or varying section)."""
+    if isinstance(section, Section):
+        section.check(kind)
+        stiff, inert = section.stiffness_inertia(kind)
+        return np.full(xq.shape, float(stiff)), np.full(xq.shape, float(inert))
+    pairs = []
+    for xv in xq:
+        sec = section_at(section, float(xv))
+        sec.check(kind)
+        pairs.append(sec.stiffness_inertia(kind))
+    arr = np.array(pairs, dtype=float)
+    return arr[:, 0], arr[:, 1]
+
+
+def _end_residuals(raw, xs: np.ndarray, length: float, pair):
+    """Relative residuals of every end condition, per function: (kinematic, dynamic) dicts ``"x=..: dk"``."""
+    kin, dyn = {}, {}
+    for xe, bc in zip((0.0, float(length)), pair):
+        for k in bc.zero_derivatives:
+            top = np.abs(raw(xs, k)).max(axis=1)
+            res = np.abs(raw(np.array([xe]), k)[:, 0]) / np.maximum(top, 1e-300)
+            res[top < 1e-300] = 0.0
+            key = f"x={xe:g}: d{k}"
+            (kin if k in bc.kinematic_derivatives else dyn)[key] = res
+    return kin, dyn
+
+
+def _condition_words(key: str, kind: DeformationKind, ends) -> str:
+    """``"x=0: d1"`` as words: ``w'(x) = 0 at x = 0`` (the kind's field, its derivative, the end)."""
+    where, order = key.split(": d")
+    field = {DeformationKind.AXIAL: "u", DeformationKind.TORSION: "theta"}.get(kind, "w")
+    end = ends[0] if where.strip() == "x=0" else ends[1]
+    return f"{field}{chr(39) * int(order)} = 0 at {end}"
+
+
+def _check_independent(Me: np.ndarray, names, r: int) -> float:
+    """Condition of the normalised Gram matrix; raises naming the first function that depends on those before it."""
+    d = np.sqrt(np.maximum(np.diag(Me), 0.0))
+    scale = np.sqrt(np.maximum(np.diag(Me), 0.0).max())
+    for i in np.nonzero(d <= 1e-7 * scale)[0] if r else ():
+        raise ModeError(f"Ritz function {names[i]!r} is a rigid motion the conditions leave (nothing elastic "
+                        "remains once the rigid modes are taken out)", item="functions",
+                        fix="remove it: the body frame carries the rigid motions")
+    G = Me / np.outer(d, d)
+    for k in range(1, len(d) + 1):
+        cond = float(np.linalg.cond(G[:k, :k]))
+        if cond > GRAM_CONDITION_LIMIT:
+            after = ", once the rigid modes are taken out" if r else ""
+            raise ModeError(f"Ritz functions are not linearly independent: {names[k - 1]!r} is a combination of "
+                            f"those before it{after} (Gram condition {cond:.1e})", item="functions",
+                            fix="remove dependent functions")
+    return cond
+
+
+def _rigid_shapes(pair, kind: DeformationKind, length: float, xq: np.ndarray, mq: np.ndarray):
+    """The rigid shapes of ``pair``, mass-orthonormal (Gram-Schmidt with the weights ``mq``); None if none.
+
+    Returns ``shapes(x, deriv) -> (r, m)``.
+    """
+    polys = rigid_polynomials(pair, kind)
+    if not polys:
+        return None
+    xi = sp.Symbol("xi", positive=True)          # the polynomials' variable, x / L: d^k/dx^k = L^-k d^k/dxi^k
+    fns = [[sp.lambdify(xi, sp.diff(p, xi, k) / length**k, "numpy") for k in range(4)] for p in polys]
+
+    def basis(xv, deriv):
+        return np.array([np.broadcast_to(np.asarray(f[deriv](xv / length), dtype=float), xv.shape) for f in fns])
+
+    B = basis(xq, 0)
+    G = np.einsum("g,ig,jg->ij", mq, B, B)
+    C = np.linalg.inv(np.linalg.cholesky(G))     # C G C^T = I: mass-orthonormal combinations
+
+    def shapes(xv, deriv):
+        return C @ basis(np.atleast_1d(np.asarray(xv, dtype=float)), deriv)
+
+    return shapes
 
 
 def attachment_modes(K, loaded) -> np.ndarray:

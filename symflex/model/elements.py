@@ -206,6 +206,28 @@ def _section_function(text: str, item: str):
     return sympy.lambdify((_X, _L), expr, "numpy")
 
 
+@functools.lru_cache(maxsize=256)
+def ritz_function(text: str, item: str) -> sympy.Expr:
+    """A user Ritz function: an expression in ``x`` (the axis position) and ``L`` (the beam length),
+    parsed by the whitelist parser (never evaluated as code).
+
+    Returns the sympy expression in the symbols :data:`RITZ_X` and :data:`RITZ_L`.
+    """
+    try:
+        expr = parse_expression(text, {"x": _X, "L": _L}, item=item)
+    except ModelError as err:  # the parser's fix speaks of t and [parameters]; a Ritz function uses x and L
+        raise ModelError(err.message, item=err.item, fix="write a formula in x (the axis position) and L (the beam "
+                         "length) with + - * / ** and sin, cos, exp, sqrt, ...") from None
+    if expr.free_symbols - {_X, _L}:
+        raise ModelError(f"a Ritz function may use x and L only, got {text!r}", item=item,
+                         fix="write it in x (the axis position) and L (the beam length)")
+    return expr
+
+
+#: The symbols of :func:`ritz_function`'s expressions.
+RITZ_X, RITZ_L = _X, _L
+
+
 @dataclass(frozen=True)
 class PiecewiseSection:
     """A beam's section in pieces: ``pieces = ((x0, BeamSection), (x1, BeamSection), ...)``, each
@@ -286,6 +308,10 @@ class ModeRequest:
         ``eigen+static``: the points of the unit loads (default: every point
         whose joint the conditions leave free, and every point a force or a
         spring acts at).
+    functions : mapping of DeformationKind to tuple of str
+        ``ritz``: the Ritz functions of each kind, expressions in ``x`` (the
+        axis position) and ``L`` (the length), parsed by the whitelist parser
+        (:func:`ritz_function`); the counts are then their numbers.
     """
 
     counts: tuple[tuple[DeformationKind, int], ...] = ((DeformationKind.BENDING_Y, 1),)
@@ -295,12 +321,14 @@ class ModeRequest:
     stiffening: bool = False
     method: ModeMethod = ModeMethod.EIGEN
     static_points: tuple[str, ...] | None = None
+    functions: tuple[tuple[DeformationKind, tuple[str, ...]], ...] = ()
 
     def __post_init__(self):
         if not isinstance(self.method, ModeMethod):
             object.__setattr__(self, "method", ModeMethod.parse(self.method, item="modes.method"))
         if self.static_points is not None:
             object.__setattr__(self, "static_points", tuple(str(p) for p in self.static_points))
+        self._check_functions()
         counts = dict(self.counts)
         for kind, n in counts.items():
             if not isinstance(kind, DeformationKind):
@@ -317,6 +345,36 @@ class ModeRequest:
                              item="modes.fem_elements", fix="write e.g. fem_elements = 20, or leave it out")
         object.__setattr__(self, "damping_ratio", _positive(self.damping_ratio, "modes.damping_ratio",
                                                             allow_zero=True))
+
+    def _check_functions(self) -> None:
+        """``ritz``: every kind's functions parse (whitelist, ``x`` and ``L`` only); the counts become their numbers."""
+        funcs = dict(self.functions)
+        if self.method is not ModeMethod.RITZ:
+            if funcs:
+                raise ModelError(f"Ritz functions are given but the method is {self.method.value!r}",
+                                 item="modes.functions", fix='write method = "ritz", or leave functions out')
+            return
+        if not any(funcs.values()):
+            raise ModelError('method = "ritz" needs Ritz functions', item="modes.functions",
+                             fix='write functions = ["x**2", "x**3"] (bending_y) or functions = { axial = ["x"] }')
+        clean = []
+        for kind, texts in funcs.items():
+            if not isinstance(kind, DeformationKind):
+                raise ModelError(f"not a deformation kind: {kind!r}", item="modes.functions",
+                                 fix="use symflex.DeformationKind")
+            if isinstance(texts, str) or not all(isinstance(t, str) for t in texts):
+                raise ModelError(f"expected a list of expressions in x, got {texts!r}",
+                                 item=f"modes.functions.{kind.value}", fix='write ["x**2", "x**3"]')
+            for i, text in enumerate(texts):
+                ritz_function(text, f"modes.functions.{kind.value}[{i}]")
+            clean.append((kind, tuple(texts)))
+        clean.sort(key=lambda kv: kv[0].value)
+        object.__setattr__(self, "functions", tuple(clean))
+        object.__setattr__(self, "counts", tuple((k, len(t)) for k, t in clean))
+
+    def functions_of(self, kind: DeformationKind) -> tuple[str, ...]:
+        """The ``ritz`` functions of ``kind`` (texts; empty for other methods)."""
+        return dict(self.functions).get(kind, ())
 
     def count(self, kind: DeformationKind) -> int:
         """Number of elastic modes requested for ``kind``."""
@@ -486,6 +544,9 @@ class FEModes:
             object.__setattr__(self, "count", int(self.count))
         if not isinstance(self.method, ModeMethod):
             object.__setattr__(self, "method", ModeMethod.parse(self.method, item="modes.method"))
+        if self.method is ModeMethod.RITZ:
+            raise ModelError("user Ritz functions are for beams: an FE body's modes come from its K and M",
+                             item="modes.method", fix="use eigen, craig-bampton or eigen+static")
         object.__setattr__(self, "damping_ratio", _positive(self.damping_ratio, "modes.damping_ratio",
                                                             allow_zero=True))
         over = dict(self.overrides)

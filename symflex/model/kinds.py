@@ -159,12 +159,16 @@ class ModeMethod(enum.Enum):
     joint held in all its directions) plus the static constraint modes of the
     interface directions the rule leaves free. ``EIGEN_STATIC``: the rule's
     eigenmodes plus static (attachment) modes, the deflection under unit loads
-    at the named points.
+    at the named points. ``RITZ`` (beams): the user's own Ritz functions,
+    expressions in ``x``, checked for admissibility (linear independence, the
+    rule's kinematic conditions) and made mass-orthogonal to the rigid modes
+    the conditions leave.
     """
 
     EIGEN = "eigen"
     CRAIG_BAMPTON = "craig-bampton"
     EIGEN_STATIC = "eigen+static"
+    RITZ = "ritz"
 
     @classmethod
     def parse(cls, word: str, *, source: str = "api", item: str = "") -> "ModeMethod":

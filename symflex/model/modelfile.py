@@ -26,8 +26,8 @@ _BODY_KEYS = {
     "fe": {"name", "type", "structure", "points", "modes"},
 }
 _FE_MODE_KEYS = {"count", "method", "damping_ratio", "override", "static_points"}
-_MODE_KEYS = ({"fem_elements", "damping_ratio", "stiffening", "override", "method", "static_points"}
-              | {k.value for k in DeformationKind})
+_MODE_OPTIONS = {"fem_elements", "damping_ratio", "stiffening", "override", "method", "static_points", "functions"}
+_MODE_KEYS = _MODE_OPTIONS | {k.value for k in DeformationKind}
 _JOINT_KEYS = {"name", "kind", "parent", "child", "axis", "axis2", "child_axis", "child_axis2"}
 _SIM_KEYS = {"t_end", "n_out", "reltol", "abstol", "integrator", "max_steps"}
 _STUDY_KEYS = {"name", "body", "sets", "other", "modes", "t_end", "n_out", "threshold", "stiffening", "probe",
@@ -267,7 +267,8 @@ def _modes(m: dict, item: str) -> ModeRequest:
         raise ModelError("modes must be a table", item=item, fix="write [bodies.modes] with e.g. bending_y = 3")
     _check_keys(m, _MODE_KEYS, item)
     counts = tuple((DeformationKind.parse(k, item=item), _whole(v, f"{item}.{k}")) for k, v in m.items()
-                   if k not in {"fem_elements", "damping_ratio", "stiffening", "override", "method", "static_points"})
+                   if k not in _MODE_OPTIONS)
+    functions = _ritz_functions(m.get("functions"), dict(counts), f"{item}.functions")
     overrides = []
     for point, per_kind in _table(m, "override", item).items():
         if isinstance(per_kind, str):  # shorthand: point = "free" sets bending in the x-y plane
@@ -285,9 +286,39 @@ def _modes(m: dict, item: str) -> ModeRequest:
                            damping_ratio=m.get("damping_ratio", 0.0), stiffening=bool(m.get("stiffening", False)),
                            method=ModeMethod.parse(m["method"], item=f"{item}.method") if "method" in m
                            else ModeMethod.EIGEN, static_points=_point_list(m.get("static_points"),
-                                                                             f"{item}.static_points"))
+                                                                             f"{item}.static_points"),
+                           functions=functions)
     except ModelError as err:  # ModeRequest names its items relative to "modes"; say which body's
         raise ModelError(err.message, item=err.item.replace("modes", item, 1), fix=err.fix) from None
+
+
+def _ritz_functions(value, counts: dict, item: str) -> tuple:
+    """``functions``: a list of expression texts (the ``bending_y`` functions) or a table kind -> list.
+
+    A count given next to them must be their number (``ritz`` takes its counts from the functions).
+    """
+    if value is None:
+        return ()
+    table = {"bending_y": value} if isinstance(value, list) else value
+    if not isinstance(table, dict):
+        raise ModelError(f"expected a list of expressions in x or a table of them per kind, got {value!r}", item=item,
+                         fix='write functions = ["x**2", "x**3"] or functions = { bending_y = ["x**2"], axial = ["x"] }')
+    out = []
+    for word, texts in table.items():
+        kind = DeformationKind.parse(word, item=item)
+        at = item if isinstance(value, list) else f"{item}.{word}"
+        if not isinstance(texts, list) or not texts or not all(isinstance(t, str) for t in texts):
+            raise ModelError(f"expected a non-empty list of expressions in x, got {texts!r}", item=at,
+                             fix='write e.g. ["x**2", "x**3"] (strings)')
+        if kind in counts and counts[kind] != len(texts):
+            raise ModelError(f"{kind.value} = {counts[kind]} but {len(texts)} Ritz functions are given", item=at,
+                             fix=f"leave {kind.value} out (the functions set the count) or give as many functions")
+        out.append((kind, tuple(texts)))
+    for kind, n in counts.items():
+        if n and kind not in dict(out):
+            raise ModelError(f"{kind.value} = {n} but no {kind.value} Ritz functions are given", item=item,
+                             fix=f"give functions = {{ {kind.value} = [...] }} or leave {kind.value} out")
+    return tuple(out)
 
 
 def _structure_path(value, base: Path, item: str) -> str:
