@@ -188,3 +188,21 @@ def test_a_bad_ritz_set_is_one_line_exit_2(tmp_path, capsys, functions, extra, w
     err = capsys.readouterr().err
     assert err.count("\n") == 1 and err.startswith(f"symflex: {path}: bodies.link1.modes.functions")
     assert what in err and "(fix: " in err
+
+
+def test_modes_override_keeps_the_first_functions_and_studies_refuse_a_ritz_body(tmp_path, capsys):
+    """--modes N on a ritz beam keeps its first N functions (nested spaces; more than it has: one line,
+    exit 2); a [study] of a ritz body is refused in one line (it compares eigenmode sets)."""
+    from symflex.model.system import with_modes
+
+    path = _ritz_model(tmp_path, "double_pendulum.toml", "link1", ["x**2", "x**3", "x**4"])
+    system = load_model(path)
+    link1 = with_modes(system, 2).body("link1")
+    assert link1.modes.functions_of(BENDING) == ("x**2", "x**3") and link1.modes.total == 2
+    assert with_modes(system, 0).body("link1").modes.total == 0
+    assert main(["simulate", str(path), "--modes", "4", "--t-end", "0.01"]) == 2
+    err = capsys.readouterr().err
+    assert err.count("\n") == 1 and "--modes 4, but beam 'link1' has only 3 bending_y Ritz functions" in err
+    assert main(["study", str(path)]) == 2
+    err = capsys.readouterr().err
+    assert err.count("\n") == 1 and "'link1' has user Ritz functions" in err

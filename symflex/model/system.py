@@ -10,6 +10,7 @@ import sympy
 
 from symflex.errors import ModelError
 from symflex.model.expressions import check_parameter_name, parse_expression
+from symflex.model.kinds import ModeMethod
 from symflex.model.elements import (Body, Driver, FEBody, FlexibleBeam, Force, Ground, Joint, SpringDamper,
                                     _vec3)
 
@@ -492,6 +493,19 @@ def expression(text: str, parameters: dict[str, sympy.Symbol], t: sympy.Symbol, 
     return parse_expression(text, parameters, item=item, t=t)
 
 
+def _first_ritz_functions(beam: FlexibleBeam, n: int, source: str):
+    """A ``ritz`` beam's modes with the first ``n`` functions of every kind (nested Ritz spaces); 0: no modes."""
+    if n == 0:
+        return dataclasses.replace(beam.modes, method=ModeMethod.EIGEN, functions=(),
+                                   counts=tuple((k, 0) for k, _ in beam.modes.counts))
+    short = [(k.value, len(f)) for k, f in beam.modes.functions if len(f) < n]
+    if short:
+        kind, have = short[0]
+        raise ModelError(f"--modes {n}, but beam {beam.name!r} has only {have} {kind} Ritz functions",
+                         source=source, item="--modes", fix=f"give at most {have}, or add functions")
+    return dataclasses.replace(beam.modes, functions=tuple((k, f[:n]) for k, f in beam.modes.functions))
+
+
 def with_modes(system: System, n: int | None) -> System:
     """``system`` with every requested deformation kind of every beam, and every FE body, set to ``n`` modes.
 
@@ -509,7 +523,9 @@ def with_modes(system: System, n: int | None) -> System:
                          item="--modes", fix="give 0 or more")
     bodies = []
     for b in system.bodies:
-        if isinstance(b, FlexibleBeam):
+        if isinstance(b, FlexibleBeam) and b.modes.method is ModeMethod.RITZ:
+            b = dataclasses.replace(b, modes=_first_ritz_functions(b, int(n), system.source))
+        elif isinstance(b, FlexibleBeam):
             counts = tuple((kind, int(n)) for kind, _ in b.modes.counts)
             b = dataclasses.replace(b, modes=dataclasses.replace(b.modes, counts=counts))
         elif isinstance(b, FEBody):

@@ -29,7 +29,7 @@ from typing import Mapping
 
 from symflex.boundary import BendingBC, BoundaryChoice, choose
 from symflex.errors import StudyError
-from symflex.model import DeformationKind, FlexibleBeam, StudySettings, System
+from symflex.model import DeformationKind, FlexibleBeam, ModeMethod, StudySettings, System
 from symflex.model.system import MAX_REFERENCE_MODES
 from symflex.studies.comparison import ComparisonStudy
 from symflex.studies.metrics import CommonFrame
@@ -78,6 +78,10 @@ def studies_of(system: System, settings: StudySettings | None = None, *,
             what = f"{name!r} is {kind}: a study compares the mode sets of a flexible body" \
                 if name in known else f"no body {name!r} in the model"
             raise StudyError(what, source=src, item=_item(items, "body"), fix="name one of: " + ", ".join(flexible))
+        if getattr(flexible[name].modes, "method", None) is ModeMethod.RITZ:
+            raise StudyError(f"{name!r} has user Ritz functions: a study compares the eigenmode sets of "
+                             "boundary conditions", source=src, item=_item(items, "body"),
+                             fix=f'give {name} method = "eigen" for the study, or study another body')
     n_max = max(settings.modes)
     if min(settings.reference) <= n_max:
         raise StudyError(f"the reference counts {settings.reference[0]}, {settings.reference[1]} must exceed the "
