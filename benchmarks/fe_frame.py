@@ -205,7 +205,8 @@ def exudyn_truss(system, n_steps: int, n_out: int | None = None, t_end: float | 
 
 
 def symflex_truss(system, reltol: float = SYMFLEX_RELTOL) -> dict:
-    """symflex's run of the same model (IDAS, undamped): apex, bob, hinge angle, deflection, energy drift."""
+    """symflex's run of the same model (IDAS, undamped): apex, bob, hinge interface, hinge angle, the apex's
+    deflection, energy drift."""
     from symflex.simulate import simulate_system
 
     t0 = time.process_time()
@@ -215,7 +216,8 @@ def symflex_truss(system, reltol: float = SYMFLEX_RELTOL) -> dict:
     tip = np.asarray(tr.outputs["mast.tip.position"])
     x_tip = np.asarray(_tip_reference(system), dtype=float)
     rigid = np.einsum("tij,j->ti", np.array([_rot_x(p) for p in phi]), x_tip)
-    return {"t": np.asarray(tr.t), "tip": tip, "bob": np.asarray(tr.outputs["bob.C.position"]), "phi": phi,
+    return {"t": np.asarray(tr.t), "tip": tip, "bob": np.asarray(tr.outputs["bob.C.position"]),
+            "hinge": np.asarray(tr.outputs["mast.hinge.position"]), "phi": phi,
             "deflection": tip - rigid, "energy_drift_rel": float(tr.energy_drift_rel), "cpu_s": cpu}
 
 

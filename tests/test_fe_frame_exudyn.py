@@ -90,6 +90,7 @@ def test_apex_and_bob_agree_with_exudyn_and_energy_is_conserved(system, sym):
     the pair agrees with symflex to 1e-4 of the apex's deflection peak (measured 2.5e-7 at a peak of
     0.13 mm; the bob 1.8e-8). symflex's undamped run: energy drift < 1e-8 (measured 2.4e-13)."""
     assert sym["energy_drift_rel"] < 1e-8
+    assert np.abs(sym["hinge"]).max() < 1e-10                  # the hinge interface stays on the axis (the origin)
     peak = np.linalg.norm(sym["deflection"], axis=1).max()
     assert peak > 1e-5                               # the mast does deflect: the error is measured against that
     runs = [fe_frame.exudyn_truss(system, n) for n in (12800, 25600)]

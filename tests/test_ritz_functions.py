@@ -83,6 +83,12 @@ def test_admissibility_report_names_the_bad_function():
     # x + x**2 is admissible at a pin: what is left after taking out the rotation about the pin is elastic
     ms = ritz_modeset([X + X**2, X**3], X, 1.0, SEC, "pinned-free", rigid=True)
     assert ms.n == 2 and max(ms.verify_frames().values()) < 1e-9
+    # the checks do not depend on the units: a 1 cm beam's x**6 is not "rigid" (its norm is 1e-8 of x**2's),
+    # and its frequencies are those of the 1 m beam times 1e4 (omega ~ 1/L^2)
+    funcs = [X**k for k in range(2, 7)]
+    short = ritz_modeset(funcs, X, 0.01, SEC, "pinned-free", rigid=True, orthonormalize=True)
+    unit = ritz_modeset(funcs, X, 1.0, SEC, "pinned-free", rigid=True, orthonormalize=True)
+    np.testing.assert_allclose(short.omega, 1e4 * unit.omega, rtol=1e-9)
 
 
 def test_ritz_request_in_the_api():

@@ -128,9 +128,10 @@ def ritz_modeset(functions, x: sp.Symbol, length: float, section, bc_pair,
         out = raw(xv, deriv)
         return out - proj @ rigid_fn(xv, deriv) if r else out
 
+    raw_norms = np.sqrt(np.diag(Me))
     Me = np.einsum("g,ig,jg->ij", wq * inert, plain(xq, 0), plain(xq, 0))
     Ke = np.einsum("g,ig,jg->ij", wq * stiff, plain(xq, p), plain(xq, p))
-    cond = _check_independent(Me, names, r)
+    cond = _check_independent(Me, names, raw_norms if r else None)
     coef = np.eye(len(funcs))
     lam, V = sla.eigh(Ke, Me)
     if orthonormalize:
@@ -197,11 +198,15 @@ def _condition_words(key: str, kind: DeformationKind, ends) -> str:
     return f"{field}{chr(39) * int(order)} = 0 at {end}"
 
 
-def _check_independent(Me: np.ndarray, names, r: int) -> float:
-    """Condition of the normalised Gram matrix; raises naming the first function that depends on those before it."""
+def _check_independent(Me: np.ndarray, names, raw_norms=None) -> float:
+    """Condition of the normalised Gram matrix; raises naming the first function that depends on those before it.
+
+    ``raw_norms``: the functions' mass norms before the rigid modes were taken out (``None``: nothing
+    taken out); a function keeping less than 1e-7 of its norm was a rigid motion.
+    """
     d = np.sqrt(np.maximum(np.diag(Me), 0.0))
-    scale = np.sqrt(np.maximum(np.diag(Me), 0.0).max())
-    for i in np.nonzero(d <= 1e-7 * scale)[0] if r else ():
+    r = raw_norms is not None
+    for i in np.nonzero(d <= 1e-7 * raw_norms)[0] if r else ():
         raise ModeError(f"Ritz function {names[i]!r} is a rigid motion the conditions leave (nothing elastic "
                         "remains once the rigid modes are taken out)", item="functions",
                         fix="remove it: the body frame carries the rigid motions")
