@@ -130,6 +130,7 @@ def exudyn_truss(system, n_steps: int, n_out: int | None = None, t_end: float | 
     """
     import exudyn as exu
     import exudyn.itemInterface as ii
+    import scipy.sparse as sps
     from exudyn.FEM import FEMinterface, ObjectFFRFreducedOrderInterface
     from exudyn_models import _settings, _solve
 
@@ -158,10 +159,14 @@ def exudyn_truss(system, n_steps: int, n_out: int | None = None, t_end: float | 
     mbs = SC.AddSystem()
     R0 = _rot_x(phi0)
     cms = ObjectFFRFreducedOrderInterface(fem)
+    # without user functions this adds Exudyn's C++ ObjectFFRFreducedOrder (its own FFRF terms from M and Psi)
     obj = cms.AddObjectFFRFreducedOrderWithUserFunctions(exu, mbs, positionRef=[0.0, 0.0, 0.0],
                                                          rotationMatrixRef=R0, gravity=[0.0, 0.0, 0.0])
     o_ffrf, n_rb = obj["oFFRFreducedOrder"], obj["nRigidBody"]
-    # Nodal gravity m_j g: (sum m_j) g on the mass-weighted mean of all nodes (its virtual work gives node j m_j g).
+    # Nodal gravity m_j g: (sum m_j) g on the mass-weighted mean of all nodes (its virtual work gives node j m_j g);
+    # the masses are the lumped M's diagonal.
+    if abs(M - sps.diags(M.diagonal())).max() > 0:
+        raise ValueError("the nodal gravity load here needs a lumped (diagonal) mass matrix")
     mnode = M.diagonal()[0::3]
     m_all = mbs.AddMarker(ii.MarkerSuperElementPosition(bodyNumber=o_ffrf, meshNodeNumbers=list(range(len(mnode))),
                                                         weightingFactors=list(mnode / mnode.sum())))
