@@ -162,3 +162,33 @@ def test_craig_bampton_and_eigen_static_converge_faster_on_the_loaded_elbow(tmp_
     for name in ("eigen+static", "craig-bampton"):
         assert err[(name, 5)] / err[(name, 7)] > 2 * rule_rate
     assert err[("eigen (clamped)", 7)] > 10 * err[("eigen (rule)", 7)]
+
+
+def test_static_modes_only_pinned_free_tip_load_against_the_analytic_deflection():
+    """Eigen+static with no eigenmode (n = 0, one unit tip force): the one mode is the static deflection
+    of the pinned-free beam under the tip force with inertia relief about the pin, solved analytically:
+    :math:`EI w'''' = -3 F x / L^2` (the d'Alembert load of the rotation the force would cause),
+    :math:`w(0) = w''(0) = w''(L) = 0`, :math:`EI w'''(L) = -F`, the free rotation fixed by
+    :math:`\\int \\rho A\\, x\\, w\\, dx = 0`. Its frequency is the Rayleigh quotient of that shape. (A
+    set of 0 eigenmodes used to raise IndexError.)"""
+    import sympy as sp
+    L, EI, rhoA = 1.2, 50.0, 2.7
+    X = sp.Symbol("x")
+    c = sp.symbols("c0:6")
+    w = sum(ci * X ** i for i, ci in enumerate(c))
+    eqs = [sp.expand(EI * sp.diff(w, X, 4) + 3 * X / L ** 2).coeff(X, k) for k in (0, 1)]
+    eqs += [w.subs(X, 0), sp.diff(w, X, 2).subs(X, 0), sp.diff(w, X, 2).subs(X, L),
+            EI * sp.diff(w, X, 3).subs(X, L) + 1, sp.integrate(rhoA * X * w, (X, 0, L))]
+    w = w.subs(sp.solve(eqs, c))
+    wf = sp.lambdify(X, w)
+    norm = float(sp.sqrt(sp.integrate(rhoA * w ** 2, (X, 0, L))))
+    omega = np.sqrt(float(sp.integrate(EI * sp.diff(w, X, 2) ** 2, (X, 0, L))) / norm ** 2)
+    ms = modes_for_bc(L, Section(rhoA=rhoA, EIz=EI), "pinned-free", 0, fem=24, method="eigen+static",
+                      loads=((L, 0),))
+    assert ms.n == 1
+    x = np.linspace(0.0, L, 37)
+    phi = ms.fields(x)[0][0, 1]                               # the bending_y displacement of the mode
+    exact = wf(x) / norm
+    phi *= np.sign(phi[-1] * exact[-1])
+    np.testing.assert_allclose(phi, exact, atol=1e-6 * np.abs(exact).max())
+    assert ms.omega[0] == pytest.approx(omega, rel=1e-6)

@@ -313,10 +313,13 @@ def _fe_set(length, section, pair, n, kind, n_el, omega_max, quadratic_axial, me
     if want > len(free):
         raise ModeError(f"{n} elastic modes requested but {n_el} elements give only {len(free) - r}",
                         item="n", fix=f"ask for at most {len(free) - r} modes or use more elements")
-    lam, vec = fem.generalized_eigen(Kf, Mf, want)
-    if r and lam[r - 1] > 1e-3 * abs(lam[r]):  # round-off of fine meshes is ~eps N^4
+    # one elastic pair beyond the rigid ones even for n = 0 (an eigen+static set of static modes
+    # only): the check below compares the rigid eigenvalues with the first elastic one
+    lam, vec = fem.generalized_eigen(Kf, Mf, min(max(want, r + 1), len(free)))
+    if r and len(lam) > r and lam[r - 1] > 1e-3 * abs(lam[r]):  # round-off of fine meshes is ~eps N^4
         raise ModeError("rigid modes of the FE model are not at zero frequency", item="fem",
                         fix="check the section data")
+    lam, vec = lam[:want], vec[:, :want]
     full = np.zeros((mesh.n_dof, want))
     full[free] = vec
     rigid_v, elastic_v = full[:, :r], full[:, r:]
