@@ -59,6 +59,8 @@ def register(subparsers) -> None:
     p.add_argument("--frame", help="common frame: chord, pinned-mean, tangent, mean (default: from the body's role)")
     p.add_argument("--probe", help="point whose deflection is plotted: a fraction of the length or a point name")
     p.add_argument("--no-stiffening", action="store_true", help="skip the runs with geometric stiffening")
+    p.add_argument("--no-static", action="store_true",
+                   help="do not rank the rule's set plus static modes at the loaded points (RULE+static)")
     p.add_argument("--out", default="study_out", help="output folder (default study_out/)")
     p.add_argument("--jobs", type=int, default=None, help="worker processes (default: the number of cores)")
     p.add_argument("--backend", default=None, choices=("processes", "serial", "dask"),
@@ -114,6 +116,9 @@ def overrides(args: argparse.Namespace) -> tuple[dict, dict]:
     if args.no_stiffening:
         values["stiffening"] = False
         items["stiffening"] = "--no-stiffening"
+    if args.no_static:
+        values["static"] = False
+        items["static"] = "--no-static"
     return values, items
 
 
@@ -225,6 +230,9 @@ def _print_study(study, result: dict) -> None:
                 else f">{ns[-1]}"
             print(f"  {name:<{width}} {need:>6} " + " ".join(f"{_pct(v):>7}" for v in r["rel"])
                   + f"  {r['omega1']:13.4g}  {r['seconds_per_run']:5.2g}")
+        for st in study.static_sets:
+            print(f"  {st.name}: n - {st.n_static} eigenmodes + {st.n_static} static mode"
+                  f"{'' if st.n_static == 1 else 's'} at {', '.join(st.points)} (n counts every coordinate)")
         if any(r.get("above_again") for r in ev["ranking"]):
             print("  * above the threshold again at a larger count: does not converge to the reference")
         for tab, d in ev["tables"].items():

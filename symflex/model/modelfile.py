@@ -30,8 +30,8 @@ _MODE_KEYS = ({"fem_elements", "damping_ratio", "stiffening", "override", "metho
               | {k.value for k in DeformationKind})
 _JOINT_KEYS = {"name", "kind", "parent", "child", "axis", "axis2", "child_axis", "child_axis2"}
 _SIM_KEYS = {"t_end", "n_out", "reltol", "abstol", "integrator", "max_steps"}
-_STUDY_KEYS = {"name", "body", "sets", "other", "modes", "t_end", "n_out", "threshold", "stiffening", "probe",
-               "reference", "frame", "angle_rate", "published"}
+_STUDY_KEYS = {"name", "body", "sets", "other", "modes", "t_end", "n_out", "threshold", "stiffening", "static",
+               "probe", "reference", "frame", "angle_rate", "published"}
 _PUBLISHED_KEYS = {"label", "threshold", "A", "B", "C"}
 
 

@@ -94,6 +94,9 @@ class StudySettings:
         Relative error that counts as accurate enough (0.05: 5 %).
     stiffening : bool
         Also compare with geometric stiffening.
+    static : bool
+        Also rank the rule's set plus static (attachment) modes at the body's loaded points,
+        ``<rule>+static`` (``eigen+static``), where it adds any, at equal numbers of modal coordinates.
     probe : float, str or None
         Point whose deflection is plotted: a fraction of the length or a point name of the body.
     reference : (int, int)
@@ -114,6 +117,7 @@ class StudySettings:
     n_out: int | None = None
     threshold: float = 0.05
     stiffening: bool = True
+    static: bool = True
     probe: float | str | None = None
     reference: tuple[int, int] = (12, 16)
     frame: str | None = None
@@ -187,9 +191,9 @@ def study_value(key: str, value, item: str | None = None):
             raise ModelError(f"n_out {value!r} must be a whole number of at least 5", item=item,
                              fix="give e.g. 1001 output times")
         return value
-    if key == "stiffening":
+    if key in ("stiffening", "static"):
         if not isinstance(value, bool):
-            raise ModelError(f"expected true or false, got {value!r}", item=item, fix="write stiffening = true or false")
+            raise ModelError(f"expected true or false, got {value!r}", item=item, fix=f"write {key} = true or false")
         return value
     if key == "probe":
         if isinstance(value, str) and value.strip():

@@ -35,6 +35,30 @@ from symflex.studies.runner import (Backend, RunCache, RunResult, RunSpec, Scena
 
 
 @dataclass(frozen=True)
+class StaticSet:
+    """A mode set of eigenmodes plus static (attachment) modes: ``bc``'s ``eigen+static`` set.
+
+    Parameters
+    ----------
+    name : str
+        Its name among the study's sets, ``"<bc>+static"``.
+    bc : str
+        The end conditions (the rule's).
+    points : tuple of str
+        The loaded points of the unit loads.
+    n_static : int
+        The static modes the loads give (:func:`symflex.studies.runner.static_loads`): at ``n`` modal
+        coordinates the set has ``n - n_static`` eigenmodes, so it is compared at equal coordinate count;
+        counts below ``n_static`` are not run.
+    """
+
+    name: str
+    bc: str
+    points: tuple[str, ...]
+    n_static: int
+
+
+@dataclass(frozen=True)
 class ComparisonStudy:
     """What to compare (see the module docstring).
 
@@ -77,6 +101,8 @@ class ComparisonStudy:
     reference_tol : float or None
         Largest relative difference of the reference and its check that counts as converged
         (None: a tenth of ``threshold``); beyond it the study refuses to report.
+    static_sets : tuple of StaticSet
+        The sets of ``bcs`` with static modes (by name); the others are eigenmodes of their conditions.
     """
 
     name: str
@@ -98,6 +124,7 @@ class ComparisonStudy:
     published_threshold: float | None = None
     published_label: str = "published"
     reference_tol: float | None = None
+    static_sets: tuple[StaticSet, ...] = ()
 
     def __post_init__(self):
         if not self.modes or min(self.modes) < 1:
@@ -107,9 +134,28 @@ class ComparisonStudy:
             raise StudyError("tables B and C need the 1-mode runs", item="modes", fix="start the range at 1")
         if self.rule_bc not in self.bcs or (self.other_bc is not None and self.other_bc not in self.bcs):
             raise StudyError("bcs must contain rule_bc and other_bc", item="bcs")
+        if any(s.name not in self.bcs for s in self.static_sets):
+            raise StudyError("bcs must contain the static sets", item="bcs")
+
+    def _static(self, name: str) -> StaticSet | None:
+        return next((s for s in self.static_sets if s.name == name), None)
+
+    def counts(self, name: str) -> list[int]:
+        """The compared counts at which set ``name`` is run (a static set: from its static modes on)."""
+        st = self._static(name)
+        return [n for n in self.modes if st is None or n >= st.n_static]
+
+    def variant(self, name: str, n: int, stiffening: bool) -> Variant | None:
+        """The run of set ``name`` with ``n`` modal coordinates (None: a count the set does not reach)."""
+        st = self._static(name)
+        if st is None:
+            return Variant(self.body, name, n, stiffening)
+        if n < st.n_static:
+            return None
+        return Variant(self.body, st.bc, n, stiffening, static_points=st.points)
 
     def variants(self, stiffening: bool) -> list[Variant]:
-        vs = [Variant(self.body, bc, n, stiffening) for bc in self.bcs for n in self.modes]
+        vs = [self.variant(bc, n, stiffening) for bc in self.bcs for n in self.counts(bc)]
         vs += [Variant(self.body, self.rule_bc, n, stiffening) for n in self.reference_n]
         return vs
 
@@ -161,7 +207,9 @@ def evaluate(study: ComparisonStudy, results: dict[Variant, RunResult], stiffeni
         :attr:`ComparisonStudy.tolerance` (the message says which count would do).
     """
     def get(bc, n):
-        v = Variant(study.body, bc, n, stiffening)
+        v = study.variant(bc, n, stiffening)
+        if v is None:       # a static set below its static-mode count: not a run
+            return None
         if v not in results:
             raise StudyError(f"run {v.label} missing", item="study")
         return results[v]
@@ -178,7 +226,8 @@ def evaluate(study: ComparisonStudy, results: dict[Variant, RunResult], stiffeni
         return cache[(bc, n)]
 
     def V(a, b):
-        if get(*a).error or get(*b).error:  # a failed integration has no V
+        ra, rb = get(*a), get(*b)
+        if ra is None or rb is None or ra.error or rb.error:  # not run, or a failed integration: no V
             return float("nan"), float("nan")
         fa, fb = F(*a), F(*b)
         return distance_V(fa.abs, fb.abs, wt, wx), distance_V(fa.rel, fb.rel, wt, wx)
@@ -203,12 +252,18 @@ def evaluate(study: ComparisonStudy, results: dict[Variant, RunResult], stiffeni
     errors = {}
     for bc in study.bcs:
         vals = [V((bc, n), (R, n_ref)) for n in ns]
+        run_ns = study.counts(bc)
         errors[bc] = {"n": ns, "V": [v[0] for v in vals], "V_frame": [v[1] for v in vals],
                       "rel": [v[0] / norm for v in vals], "rel_frame": [v[1] / norm for v in vals],
-                      "omega1": get(bc, 1).omega1,
-                      "omega1_by_n": [get(bc, n).omega1 for n in ns],
-                      "seconds_per_run": float(np.mean([sum(get(bc, n).seconds.values()) for n in ns])),
-                      "failed": {n: get(bc, n).error for n in ns if get(bc, n).error}}
+                      "omega1": _first_frequency(study, bc, get),
+                      "omega1_by_n": [get(bc, n).omega1 if n in run_ns else float("nan") for n in ns],
+                      "seconds_per_run": float(np.mean([sum(get(bc, n).seconds.values()) for n in run_ns])),
+                      "failed": {n: get(bc, n).error for n in run_ns if get(bc, n).error}}
+        st = study._static(bc)
+        if st is not None:
+            errors[bc]["static"] = {"points": list(st.points), "static_modes": st.n_static,
+                                    "eigenmodes": [n - st.n_static if n in run_ns else None for n in ns],
+                                    "not_run": [n for n in ns if n not in run_ns]}
     _check_converged(study, stiffening, v_chk[0] / norm, ns, errors[R]["rel"])
     need = {}
     for bc, e in errors.items():
@@ -235,7 +290,7 @@ def evaluate(study: ComparisonStudy, results: dict[Variant, RunResult], stiffeni
         checks[label] = dataclasses.asdict(q)
     series = {"t": t.tolist(), "reference": _series(study, get(R, n_ref)).tolist()}
     for bc in study.bcs:
-        for n in sorted({1, 3, ns[-1]} & set(ns)):
+        for n in sorted({1, 3, ns[-1]} & set(study.counts(bc))):
             if get(bc, n).error:
                 continue
             series[f"{bc} n={n}"] = _series(study, get(bc, n)).tolist()
@@ -251,6 +306,17 @@ def evaluate(study: ComparisonStudy, results: dict[Variant, RunResult], stiffeni
         "quadrature": checks,
         "series": series,
     }
+
+
+def _first_frequency(study: ComparisonStudy, bc: str, get) -> float:
+    """The set's first elastic frequency: of its 1-mode run, or for a static set of its first run with an
+    eigenmode (whose first Ritz frequency is then the FE eigenfrequency), else of its largest run."""
+    st = study._static(bc)
+    if st is None:
+        return get(bc, 1).omega1
+    counts = study.counts(bc)
+    n = next((m for m in counts if m > st.n_static), counts[-1] if counts else None)
+    return get(bc, n).omega1 if n is not None else float("nan")
 
 
 #: Doubles per output time a study keeps for one variant besides its modal coordinates: the

@@ -14,6 +14,10 @@ flexible body:
   reference;
 * the other set of tables A, B, C: the given one, or free-free (clamped-free
   where the rule gives free-free);
+* the rule's set plus static (attachment) modes at the body's loaded points
+  (``<rule>+static``, :func:`static_set`), by default where the loads give any
+  static mode the rule's conditions leave free, compared at equal numbers of
+  modal coordinates (``static = false`` or ``--no-static``: not);
 * the scenario: the model's initial values, drivers, forces and
   ``[simulation]`` settings, with the study's ``t_end`` and ``n_out``;
 * the common frame of the deformations, from the body's role: the chord
@@ -31,12 +35,13 @@ from symflex.boundary import BendingBC, BoundaryChoice, choose
 from symflex.errors import StudyError
 from symflex.model import DeformationKind, FlexibleBeam, StudySettings, System
 from symflex.model.system import MAX_REFERENCE_MODES
-from symflex.studies.comparison import ComparisonStudy
+from symflex.studies.comparison import ComparisonStudy, StaticSet
 from symflex.studies.metrics import CommonFrame
-from symflex.studies.runner import Scenario
-from symflex.studies.sets import Pair, admissible_sets, check_set, parse_set, rule_pair, set_name
+from symflex.studies.runner import Scenario, Variant, static_loads, variant_modeset
+from symflex.studies.sets import (STATIC_SUFFIX, Pair, admissible_sets, check_set, loaded_points, parse_set,
+                                  rule_pair, set_name)
 
-__all__ = ["studies_of", "held_system", "default_other", "common_frame"]
+__all__ = ["studies_of", "held_system", "default_other", "common_frame", "static_set"]
 
 
 def _item(items: Mapping[str, str], key: str) -> str:
@@ -93,6 +98,10 @@ def studies_of(system: System, settings: StudySettings | None = None, *,
         other = _other(system, beam, choice, settings, items, rule, sets)
         if other is not None and other not in sets:
             sets = sets + (other,)
+        static = static_set(system, beam, choice, settings, items)
+        names = tuple(set_name(p) for p in sets)
+        if static is not None:     # beside the rule's set, whose eigenmodes it extends
+            names = names[:1] + (static.name,) + names[1:]
         frame, frame_x, probe = common_frame(system, beam, choice, settings, items)
         sim = system.simulation
         scenario = Scenario(t_end=settings.t_end if settings.t_end is not None else sim.t_end,
@@ -103,7 +112,8 @@ def studies_of(system: System, settings: StudySettings | None = None, *,
         studies.append(ComparisonStudy(
             name=f"{label}-{name}" if len(flexible) > 1 else label,
             system=held_system(system, name, settings.reference[0]), body=name, rule_bc=set_name(rule),
-            other_bc=None if other is None else set_name(other), bcs=tuple(set_name(p) for p in sets),
+            other_bc=None if other is None else set_name(other), bcs=names,
+            static_sets=() if static is None else (static,),
             scenario=scenario, modes=tuple(settings.modes), reference_n=tuple(settings.reference),
             frame=frame, frame_x=frame_x, stiffening=(False, True) if settings.stiffening else (False,),
             threshold=settings.threshold, probe=probe, abscissa_speed=_angle_rate(system, settings, items),
@@ -120,9 +130,53 @@ def _sets(system: System, beam: FlexibleBeam, choice: BoundaryChoice, settings: 
         return admissible_sets(system, beam, choice)
     item = _item(items, "sets")
     given = [check_set(system, beam, parse_set(s, source=system.source, item=item), item=item)
-             for s in settings.sets]
+             for s in settings.sets if not s.lower().endswith(STATIC_SUFFIX)]
     rule = rule_pair(choice, beam)
     return tuple(dict.fromkeys([rule] + given))
+
+
+def static_set(system: System, beam: FlexibleBeam, choice: BoundaryChoice, settings: StudySettings,
+               items: Mapping[str, str]) -> StaticSet | None:
+    """The rule's set plus static modes at the loaded points (:func:`symflex.studies.sets.loaded_points`).
+
+    By default (no ``sets`` given, ``static`` on) it is compared where the unit loads at those points give
+    at least one static mode the rule's conditions leave free (a load on a held direction, the transverse
+    force at a pinned end, gives none); with ``sets`` given, where they name ``<rule>+static``.
+
+    Raises
+    ------
+    StudyError
+        For ``+static`` on a set other than the rule's, with ``static = false``, or where it adds no static
+        mode or more than the largest compared count.
+    """
+    item = _item(items, "sets")
+    rule = set_name(rule_pair(choice, beam))
+    named = [s for s in settings.sets if s.lower().endswith(STATIC_SUFFIX)]
+    for s in named:
+        base = s[: -len(STATIC_SUFFIX)]
+        if set_name(parse_set(base, source=system.source, item=item)) != rule:
+            raise StudyError(f"{s}: static modes are added to the rule's set only", source=system.source,
+                             item=f"{item} ({beam.name})", fix=f"write {rule}{STATIC_SUFFIX}")
+    if named and not settings.static:
+        raise StudyError(f"{named[0]} is asked for but static modes are switched off", source=system.source,
+                         item=_item(items, "static"), fix=f"drop {named[0]} from the sets, or switch static modes on (no --no-static)")
+    if not named and (settings.sets or not settings.static):
+        return None
+    points = loaded_points(system, beam, choice)
+    n_static = len(static_loads(system, beam, rule, points)) if points else 0
+    name = rule + STATIC_SUFFIX
+    if n_static == 0 or n_static > max(settings.modes):
+        if not named:
+            return None   # nothing to add (the rule already holds every loaded direction) or no count to compare
+        why = (f"the rule's {rule} set already holds every loaded direction"
+               + (f" at {', '.join(points)}" if points else " (no point of it carries a load besides the root)")
+               if n_static == 0 else f"its {n_static} static modes exceed the largest compared count")
+        raise StudyError(f"{name}: {why}", source=system.source, item=f"{item} ({beam.name})",
+                         fix=f"leave {name} out" if n_static == 0 else "compare more modes")
+    # the set must have its count: a static mode the eigenmodes already hold is dropped (checked at the
+    # largest count; the FE eigenproblem of a beam is quick)
+    variant_modeset(system, Variant(beam.name, rule, max(settings.modes), static_points=points))
+    return StaticSet(name, rule, points, n_static)
 
 
 def default_other(rule: Pair) -> Pair:

@@ -68,6 +68,8 @@ def csv_text(result: dict) -> str:
                 w.writerow([result["study"], key, tab, n, f"{v:.6e}", f"{vf:.6e}", f"{r:.6e}", ""])
         for bc, e in ev["errors"].items():
             for n, v, vf, r, om in zip(e["n"], e["V"], e["V_frame"], e["rel"], e["omega1_by_n"]):
+                if n in e.get("static", {}).get("not_run", ()):
+                    continue       # a count below the static set's static modes: no run
                 w.writerow([result["study"], key, f"{bc} vs reference", n, f"{v:.6e}", f"{vf:.6e}", f"{r:.6e}",
                             f"{om:.6g}"])
     return buf.getvalue()
@@ -105,7 +107,7 @@ def _pct(v) -> str:
 
 def markdown(study, result: dict, plots: dict[str, str]) -> str:
     """The Markdown section of one study: the ranking and the answer, tables A, B, C (beside published ones)."""
-    lines = [f"## {study.name}", ""]
+    lines: list = [f"## {study.name}", ""]
     lin = result["linear"]
     ref = lin["reference"]
     ns = list(study.modes)
@@ -115,7 +117,8 @@ def markdown(study, result: dict, plots: dict[str, str]) -> str:
     other = f"compared with **{study.other_bc}**" if study.other_bc else "no other admissible set for tables A, B, C"
     lines += [f"Body `{study.body}`; rule's mode set: **{study.rule_bc}**; {other}. Mode sets: "
               + ", ".join(study.bcs) + f". Common frame `{study.frame.value}`, {study.scenario.t_end:g} s, "
-              f"{study.scenario.n_out} output times.", "",
+              f"{study.scenario.n_out} output times.", ""] + [static_line(st) for st in study.static_sets] + [
+              "" if study.static_sets else None,
               f"Reference: {ref['bc']} with {ref['n']} modes; check with {ref['check_n']} modes: "
               f"V = {_v(ref['V_check'])}, relative {100 * ref['rel_check']:.3g} % "
               f"(common frame {100 * ref['rel_check_frame']:.3g} %; tolerance {100 * ref['tolerance']:.3g} %). "
@@ -164,7 +167,16 @@ def markdown(study, result: dict, plots: dict[str, str]) -> str:
               f"simulation {runs['simulate_s']:.1f} s summed over this study's runs.", ""]
     for title, path in plots.items():
         lines += [f"![{title}]({path})", ""]
-    return "\n".join(lines)
+    return "\n".join(x for x in lines if x is not None)
+
+
+def static_line(st) -> str:
+    """What a set with static modes is, and how its coordinates are counted."""
+    k = st.n_static
+    return (f"{st.name}: the rule's {st.bc} conditions on FE beam elements, the static (attachment) mode"
+            f"{'' if k == 1 else 's'} of the unit load{'' if k == 1 else 's'} at {', '.join(st.points)} (with "
+            f"inertia relief) and n - {k} eigenmodes: n counts every modal coordinate, so it is compared with the "
+            f"other sets at equal coordinate count (from n = {k}).")
 
 
 def _last_finite(values):

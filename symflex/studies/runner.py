@@ -39,14 +39,16 @@ import numpy as np
 import casadi
 
 from symflex.atomic import atomic_open
+from symflex.boundary import choose
 from symflex.build import build
 from symflex.errors import CacheWarning, SimulationError, StudyError
+from symflex.flex.enums import parse_bc_pair
 from symflex.flex.invariants import beam_fields
 from symflex.flex.modes import ModeSet, modes_for_bc
 from symflex.flex.stiffening import foreshortening_G
 from symflex.model import DeformationKind, FlexibleBeam, System
 from symflex.numeric import SympyToCasadi
-from symflex.pipeline import anchor_of, beam_body_data, flexible_invariants, section_of
+from symflex.pipeline import RITZ_BEAM_ELEMENTS, anchor_of, beam_body_data, flexible_invariants, section_of
 from symflex.simulate import initial_conditions, run_model
 from symflex.studies.metrics import material_points
 from symflex.topology import analyse
@@ -107,6 +109,11 @@ class Variant:
         Geometric-stiffening terms on (``ModeRequest.stiffening``).
     parameters : tuple of (name, value)
         Model parameters (``System.parameters``) replaced for this run.
+    static_points : tuple of str
+        Empty: the ``n`` eigenmodes of ``bc``. Else the ``eigen+static`` set of ``bc`` on FE beam
+        elements: static (attachment) modes of unit loads at these points (:func:`static_loads`)
+        and eigenmodes for the rest, so that ``n`` counts every modal coordinate,
+        :math:`n = n_{eigen} + n_{static}`.
     """
 
     body: str
@@ -114,11 +121,17 @@ class Variant:
     n: int
     stiffening: bool = False
     parameters: tuple[tuple[str, float], ...] = ()
+    static_points: tuple[str, ...] = ()
+
+    @property
+    def set_name(self) -> str:
+        """The mode set's name in a study: ``bc``, or ``bc+static`` with static modes."""
+        return f"{self.bc}+static" if self.static_points else self.bc
 
     @property
     def label(self) -> str:
         extra = "".join(f", {k}={v:g}" for k, v in self.parameters)
-        return f"{self.bc} n={self.n}{', stiffened' if self.stiffening else ''}{extra}"
+        return f"{self.set_name} n={self.n}{', stiffened' if self.stiffening else ''}{extra}"
 
 
 @dataclass(frozen=True)
@@ -269,20 +282,62 @@ def variant_system(system: System, variant: Variant) -> System:
     return dataclasses.replace(system, bodies=tuple(bodies))
 
 
-# Mode sets by (length, section, bc, n, fem): the evaluation of a study asks for each one many times
-# (every cached run comes back without its mode set), and analytic roots take a fraction of a second.
+# Mode sets by (length, section, bc, n, fem, loads): the evaluation of a study asks for each one many
+# times (every cached run comes back without its mode set), and analytic roots take a fraction of a second.
 _MODESETS: dict[str, ModeSet] = {}
 
 
+def static_loads(system: System, beam: FlexibleBeam, bc: str, points: Sequence[str]) -> list[tuple[float, int]]:
+    """The unit loads ``(x, order)`` of the static modes at ``points`` that the set ``bc`` leaves free.
+
+    At a point with a joint, the bending directions its joints transmit (0: the transverse force,
+    1: the moment; :attr:`symflex.boundary.EndCondition.transmits`); at a point without one (a force,
+    a spring), the transverse force. A load on a direction the set holds (``w = 0`` at a pinned end,
+    ``w' = 0`` at a clamped or sliding one) would do no work: it gives no mode and is left out.
+    """
+    pair = parse_bc_pair(bc, DeformationKind.BENDING_Y)
+    ends = {e.point: e for e in choose(system).body(beam.name).of_kind(DeformationKind.BENDING_Y)}
+    where = dict(beam.points)
+    loads = []
+    for point in points:
+        x = float(where[point])
+        e = ends.get(point)
+        orders = e.transmits if e is not None and e.joint is not None else (0,)
+        held = ()
+        if abs(x) <= 1e-12 * beam.length:
+            held = pair[0].kinematic_derivatives
+        elif abs(x - beam.length) <= 1e-12 * beam.length:
+            held = pair[1].kinematic_derivatives
+        loads += [(x, int(order)) for order in orders if order not in held]
+    return loads
+
+
 def variant_modeset(system: System, variant: Variant) -> ModeSet:
-    """The bending mode set of the variant's body."""
+    """The bending mode set of the variant's body (with static modes: ``variant.n`` coordinates in all)."""
     beam = _beam(system, variant.body)
     section = section_of(beam)
-    key = repr((beam.length, section, variant.bc, variant.n, beam.modes.fem_elements))
-    if key not in _MODESETS:
-        _MODESETS[key] = modes_for_bc(beam.length, section, variant.bc, variant.n, DeformationKind.BENDING_Y,
-                                      fem=beam.modes.fem_elements)
-    return _MODESETS[key]
+    loads = static_loads(system, beam, variant.bc, variant.static_points) if variant.static_points else []
+    key = repr((beam.length, section, variant.bc, variant.n, beam.modes.fem_elements, loads))
+    if key in _MODESETS:
+        return _MODESETS[key]
+    if not variant.static_points:
+        ms = modes_for_bc(beam.length, section, variant.bc, variant.n, DeformationKind.BENDING_Y,
+                          fem=beam.modes.fem_elements)
+    else:
+        n_eigen = variant.n - len(loads)
+        if n_eigen < 0 or not loads:
+            raise StudyError(f"{variant.label}: {len(loads)} static modes at {', '.join(variant.static_points)} "
+                             f"do not fit {variant.n} modal coordinates", item="variant.n",
+                             fix=f"compare from n = {max(len(loads), 1)}")
+        ms = modes_for_bc(beam.length, section, variant.bc, n_eigen, DeformationKind.BENDING_Y,
+                          fem=beam.modes.fem_elements or RITZ_BEAM_ELEMENTS, method="eigen+static", loads=loads,
+                          nodes_at=beam.breaks)
+        if ms.n != variant.n:   # a static mode the eigenmodes already hold is dropped: the count would lie
+            raise StudyError(f"{variant.label}: the static modes are not independent of the eigenmodes "
+                             f"({ms.n} coordinates, not {variant.n})", item="variant.static_points",
+                             fix="leave the static set out (static = false)")
+    _MODESETS[key] = ms
+    return ms
 
 
 # Derived numeric models within one process, per (model, variant): a study asks for

@@ -186,3 +186,27 @@ def check_set(system: System, beam: FlexibleBeam, pair: Pair, *, item: str = "se
                       "joints (more kinematic conditions than the two rigid modes take): its modes cannot show a "
                       "motion the joints allow and will not converge to the reference", StudyWarning, stacklevel=2)
     return pair
+
+
+#: The suffix of the rule's set plus static modes at the loaded points (``pinned-free+static``).
+STATIC_SUFFIX = "+static"
+
+
+def loaded_points(system: System, beam: FlexibleBeam, choice: BoundaryChoice) -> tuple[str, ...]:
+    """The points of ``beam`` that carry a load other than the root's: a joint other than the root-side
+    one, a force or a spring; along the axis.
+
+    The root-side joint is where the body hangs (:meth:`symflex.topology.Topology.role`); every other
+    joint passes the load of what it carries (the second link at the elbow, the slider at the pin).
+    """
+    root = choice.topology.role(beam.name).root_joint
+    points = set()
+    for j in system.joints_of(beam.name):
+        if j.name != root:
+            points.add(j.child_point if j.child == beam.name else j.parent_point)
+    points |= {f.point for f in system.forces if f.body == beam.name}
+    points |= {p for s in system.springs for b, p in ((s.body_a, s.point_a), (s.body_b, s.point_b))
+               if b == beam.name and p is not None}
+    where = dict(beam.points)
+    return tuple(sorted(points, key=lambda p: (where[p], p)))
+
