@@ -103,6 +103,9 @@ class ComparisonStudy:
         (None: a tenth of ``threshold``); beyond it the study refuses to report.
     static_sets : tuple of StaticSet
         The sets of ``bcs`` with static modes (by name); the others are eigenmodes of their conditions.
+    loaded_points : tuple of (str, float)
+        The body's loaded points and their axis positions (:func:`symflex.studies.sets.loaded_points`),
+        for the report's findings.
     """
 
     name: str
@@ -125,6 +128,7 @@ class ComparisonStudy:
     published_label: str = "published"
     reference_tol: float | None = None
     static_sets: tuple[StaticSet, ...] = ()
+    loaded_points: tuple[tuple[str, float], ...] = ()
 
     def __post_init__(self):
         if not self.modes or min(self.modes) < 1:

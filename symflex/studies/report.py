@@ -227,12 +227,63 @@ def findings(study, result: dict) -> list[str]:
                                         "the two families converge to different limits (the comparison is not "
                                         "consistent to first order in the axial load)."))
         ns = list(study.modes)
+        out += [f"{word.capitalize()} stiffening: {f}" for f in loaded_end_findings(study, ev)]
         out.append(f"{word.capitalize()} stiffening, modes for {100 * study.threshold:g} %: "
                    + ", ".join(f"{bc} {n if n else 'not within ' + str(ns[-1])}" for bc, n in need.items()) + ".")
     if "stiffened" in result:
         out.append("Physically consistent comparison: the one with geometric stiffening (the linear Ritz fields of "
                    "different floating frames differ at first order in the axial load; docs/studies.md).")
     return out
+
+
+def loaded_end_findings(study, ev: dict) -> list[str]:
+    r"""Why a set that holds an end the rule leaves free ranks above the rule, where a joint loads that end.
+
+    Stated for every set ranked above the rule's whose condition at an end is ``pinned`` or ``clamped``
+    where the rule's is ``free`` and a loaded point (``ComparisonStudy.loaded_points``) lies there; the
+    errors are compared at the rule's count for the threshold (else the largest count both reach).
+    """
+    ranking = ev["ranking"]
+    rule = next((r for r in ranking if r["rule"]), None)
+    if rule is None or not study.loaded_points:
+        return []
+    length = next(b.length for b in study.system.flexible_bodies if b.name == study.body)
+    rule_words = study.rule_bc.split("-")
+    static = [s.name for s in study.static_sets]
+    out = []
+    for r in ranking[:ranking.index(rule)]:
+        if r["set"] in static:
+            continue
+        words = r["set"].split("-")
+        for k, x_end in enumerate((0.0, length)):
+            points = [p for p, x in study.loaded_points if abs(x - x_end) <= 1e-9 * length]
+            if not (points and rule_words[k] == "free" and words[k] in ("pinned", "clamped")):
+                continue
+            n = rule["modes_needed"] or _last_both(r, rule)
+            if n is None:
+                continue
+            i = r["n"].index(n)
+            text = (f"{r['set']} ranks above the rule's {study.rule_bc} ({_pct(r['rel'][i])} % against "
+                    f"{_pct(rule['rel'][i])} % with {n} mode{'' if n == 1 else 's'}): it holds the end x = "
+                    f"{x_end:g} (point {', '.join(points)}), which the rule leaves free but a joint there loads. "
+                    "Modes free at an end carry no shear force there (w''' = 0), so a concentrated load at that "
+                    "end enters them slowly; a set pinned there takes it as a reaction of its frame, and what is "
+                    "left, the deflection relative to the chord under distributed loads, its modes hold after "
+                    "few terms (the rule chooses from the joints' freedoms, not from their loads; "
+                    "docs/studies.md, 'A loaded free end').")
+            for name in static:
+                e = ev["errors"][name]
+                v = e["rel"][e["n"].index(n)] if n in e["n"] else float("nan")
+                if v == v:
+                    text += (f" {name}, the rule's set with the static mode of that load, is at {_pct(v)} % "
+                             f"with {n} coordinates.")
+            out.append(text)
+    return out
+
+
+def _last_both(a: dict, b: dict):
+    both = [n for n, x, y in zip(a["n"], a["rel"], b["rel"]) if x == x and y == y]
+    return both[-1] if both else None
 
 
 def write_outputs(out_dir: Path, studies_and_results, plots_by_study: dict, notes: str = "") -> Path:
