@@ -162,3 +162,35 @@ def test_error_at_equal_coordinates_against_the_same_reference_and_a_hand_built_
         np.testing.assert_allclose(err[name]["rel"], np.asarray(err[name]["V"]) / norm, rtol=1e-12)
     # the two sets differ (the comparison can tell them apart): 1.5 % and 3.8 % at n = 2
     assert err["pinned-free+static"]["rel"][1] > 2 * err["pinned-free"]["rel"][1]
+
+
+def test_report_says_why_a_set_holding_the_loaded_free_end_beats_the_rule():
+    """The double pendulum's numbers (docs/studies.md, stiffened: pinned-pinned 1.15 % and pinned-free
+    3.98 % at n = 2): the report names the held end, its point, and the static set's error at that
+    count; the slider crank's rod (no end the rule leaves free) and a light second link (rule best) get
+    no such line."""
+    from symflex.studies.comparison import rank
+    from symflex.studies.report import loaded_end_findings
+
+    pend = load_model(EXAMPLES / "double_pendulum.toml")
+    (study,) = studies_of(pend, StudySettings(modes=(1, 2, 3)))
+    assert study.loaded_points == (("B", 1.0),)
+    ns = [1, 2, 3]
+    errors = {"pinned-free": {"n": ns, "rel": [0.125, 0.0398, 0.0153], "omega1": 66.3, "seconds_per_run": 1.0},
+              "pinned-pinned": {"n": ns, "rel": [0.0728, 0.0115, 0.00268], "omega1": 42.5, "seconds_per_run": 1.0},
+              "pinned-free+static": {"n": ns, "rel": [0.2, 0.03, 0.004], "omega1": 66.3, "seconds_per_run": 1.0},
+              "clamped-free": {"n": ns, "rel": [0.874, 0.0732, 0.0285], "omega1": 15.1, "seconds_per_run": 1.0}}
+    need = {"pinned-free": 2, "pinned-pinned": 2, "pinned-free+static": 2, "clamped-free": 3}
+    ev = {"ranking": rank(errors, need, "pinned-free", 0.05), "errors": errors}
+    (line,) = loaded_end_findings(study, ev)
+    assert line.startswith("pinned-pinned ranks above the rule's pinned-free (1.15 % against 3.98 % with 2 modes)")
+    assert "x = 1 (point B)" in line and "pinned-free+static, the rule's set with the static mode of that load, " \
+                                       "is at 3 % with 2 coordinates." in line
+    errors["pinned-pinned"]["rel"] = [0.296, 0.0478, 0.0121]      # link2 of 0.1 kg: the rule is best
+    assert loaded_end_findings(study, {"ranking": rank(errors, need, "pinned-free", 0.05), "errors": errors}) == []
+    crank = load_model(EXAMPLES / "slider_crank.toml")
+    (rod,) = studies_of(crank, StudySettings(modes=(1, 2, 3)))
+    errs = {"pinned-pinned": {"n": ns, "rel": [0.2, 0.1, 0.04], "omega1": 817.0, "seconds_per_run": 1.0},
+            "pinned-free": {"n": ns, "rel": [0.1, 0.02, 0.01], "omega1": 1276.0, "seconds_per_run": 1.0}}
+    ranked = rank(errs, {"pinned-pinned": 3, "pinned-free": 2}, "pinned-pinned", 0.05)
+    assert loaded_end_findings(rod, {"ranking": ranked, "errors": errs}) == []
