@@ -160,7 +160,8 @@ def static_set(system: System, beam: FlexibleBeam, choice: BoundaryChoice, setti
                              item=f"{item} ({beam.name})", fix=f"write {rule}{STATIC_SUFFIX}")
     if named and not settings.static:
         raise StudyError(f"{named[0]} is asked for but static modes are switched off", source=system.source,
-                         item=_item(items, "static"), fix=f"drop {named[0]} from the sets, or switch static modes on (no --no-static)")
+                         item=_item(items, "static"),
+                         fix=f"drop {named[0]} from the sets, or switch static modes on (no --no-static)")
     if not named and (settings.sets or not settings.static):
         return None
     points = loaded_points(system, beam, choice)
