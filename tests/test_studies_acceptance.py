@@ -111,8 +111,12 @@ def _compare(stored: dict, new: dict) -> float:
     return worst
 
 
-@pytest.mark.slow   # 134 runs with references of 16 modes: 8 min at load 5, 17 at load 10
+@pytest.mark.slow   # 134 runs with references of 16 modes: 4 min at load 2-5, 16 at load 10-17
 def test_study_all_gives_the_numbers_of_before(capsys, tmp_path):
+    """The linear tables are those of the code before the model-file studies (d9a8c6b); the stiffened ones
+    those of 569eda3, after the quartic curvature energy V4 changed the stiffened equations (the data file's
+    "about" says by how much, and that without V4 569eda3 gives d9a8c6b's numbers to the integrator's
+    tolerance)."""
     stored = json.loads((ROOT / "tests" / "data" / "study_all_before_model_files.json").read_text())["studies"]
     docs = {d["study"]: d for d in study_json(capsys, "all", "--jobs", "2", "--out", tmp_path / "out")}
     assert set(docs) == set(stored) == {"slider-crank", "double-pendulum"}
