@@ -194,3 +194,16 @@ def test_report_says_why_a_set_holding_the_loaded_free_end_beats_the_rule():
             "pinned-free": {"n": ns, "rel": [0.1, 0.02, 0.01], "omega1": 1276.0, "seconds_per_run": 1.0}}
     ranked = rank(errs, {"pinned-pinned": 3, "pinned-free": 2}, "pinned-pinned", 0.05)
     assert loaded_end_findings(rod, {"ranking": ranked, "errors": errs}) == []
+
+
+def test_published_tables_only_beside_their_own_other_set():
+    """Heckmann's double-pendulum tables compare clamped-free with the rule: with --other pinned-pinned
+    they are not shown beside the other comparison (they were, in the report and the V plot)."""
+    pend = load_model(ROOT / "symflex" / "data" / "double_pendulum.toml")
+    base = pend.study
+    (own,) = studies_of(pend, base)
+    assert own.other_bc == "clamped-free" and set(own.published_tables) == {"A", "B", "C"}
+    (other,) = studies_of(pend, dataclasses.replace(base, other="pinned-pinned"))
+    assert other.other_bc == "pinned-pinned" and other.published_tables == {} and other.published_threshold is None
+    (same,) = studies_of(pend, dataclasses.replace(base, other="clamped-free", modes=(1, 2)))
+    assert set(same.published_tables) == {"A", "B", "C"}

@@ -108,7 +108,7 @@ def studies_of(system: System, settings: StudySettings | None = None, *,
                             n_out=settings.n_out if settings.n_out is not None else sim.n_out,
                             reltol=sim.reltol, abstol=sim.abstol)
         label = settings.name or system.name
-        pub = settings.published
+        pub = _published(system, beam, choice, settings, rule, sets, other)
         studies.append(ComparisonStudy(
             name=f"{label}-{name}" if len(flexible) > 1 else label,
             system=held_system(system, name, settings.reference[0]), body=name, rule_bc=set_name(rule),
@@ -179,6 +179,21 @@ def static_set(system: System, beam: FlexibleBeam, choice: BoundaryChoice, setti
     # largest count; the FE eigenproblem of a beam is quick)
     variant_modeset(system, Variant(beam.name, rule, max(settings.modes), static_points=points))
     return StaticSet(name, rule, points, n_static)
+
+
+def _published(system: System, beam: FlexibleBeam, choice: BoundaryChoice, settings: StudySettings, rule: Pair,
+               sets: tuple[Pair, ...], other: Pair | None):
+    """The ``[study.published]`` tables, or None where the command line compares another set than the table's
+    (published tables A, B, C belong to the table's own other set)."""
+    pub = settings.published
+    table = system.study
+    if pub is None or table is None or settings.other == table.other:
+        return pub
+    try:
+        own = _other(system, beam, choice, table, {}, rule, sets)
+    except StudyError:
+        return None
+    return pub if own == other else None
 
 
 def default_other(rule: Pair) -> Pair:
