@@ -222,8 +222,25 @@ reactions = ["spin"]
     assert a.stats["input_holds"] == 2    # the parabola continues its hold to the step of the acceleration
     assert np.max(np.abs(a.y - b.y)) < 1e-8 and np.max(np.abs(a.yd - b.yd)) < 1e-8
     assert np.max(np.abs(a.y[:, 1] - 0.2)) > 1e-3      # the bead moved out
-    # the motor torque (the motion's multiplier) is the driver's
+    # the motor torque (the motion's multiplier) is the driver's, and so is its work (-lam g_t: the hold's g_t)
     assert np.max(np.abs(a.outputs["spin.reaction"][:, 0] - b.lam[:, 0])) < 1e-6 * np.abs(b.lam).max()
+    assert a.nonconservative == () and np.max(np.abs(a.constraint_work - b.constraint_work)) < 1e-8
+
+
+def test_latex_names_the_inputs():
+    """symflex derive --latex: the load inputs as Q_u in h, a motion input as its constraint row."""
+    doc = build(system(PLANAR_SLIDE + """
+[[inputs]]
+name = "spin"
+kind = "motion"
+joint = "motor"
+[[inputs]]
+name = "nudge"
+kind = "torque"
+at = "bead.P"
+""")).eom.latex()
+    assert r"Q_s + Q_u" in doc and r"J_{\omega,P}\T (u_{4}, u_{5}, u_{6})" in doc
+    assert r"g_{1} &= q_{\mathrm{motor},\mathrm{rz}} - u_{1}" in doc
 
 
 def test_motion_input_start_values_move_as_a_parabola():

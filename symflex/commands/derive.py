@@ -70,8 +70,9 @@ def as_dict(built: Built) -> dict:
         "constraints": list(eom.constraint_names),
         "parameters": {str(s): float(v) for s, v in zip(eom.p, eom.p_values)},
         "planar": is_planar(eom.system, eom.topology),
-        "n_nodes": {"M": n_nodes(cm.M, cm.y, cm.t, cm.p), "h": n_nodes(cm.h, cm.y, cm.yd, cm.t, cm.p),
-                    "g": n_nodes(cm.g, cm.y, cm.t, cm.p)},
+        "inputs": list(cm.input_names),
+        "n_nodes": {"M": n_nodes(cm.M, cm.y, cm.t, cm.u, cm.p), "h": n_nodes(cm.h, cm.y, cm.yd, cm.t, cm.u, cm.p),
+                    "g": n_nodes(cm.g, cm.y, cm.t, cm.u, cm.p)},
         "derive_s": built.seconds["bodies"] + built.seconds["derive"],
         "convert_s": built.seconds["convert"],
     }

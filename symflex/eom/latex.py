@@ -43,7 +43,7 @@ from sympy.simplify.fu import TR10i
 
 from symflex.eom.bodyterms import BodySymbols, InertiaOrder, body_terms, vex
 from symflex.eom.frames import rotation_conditions
-from symflex.model import FEBody, FlexibleBeam, Ground, Motion, RigidBody
+from symflex.model import FEBody, FlexibleBeam, Ground, InputKind, Motion, RigidBody
 from symflex.model.system import expression
 
 #: Expressions with more tree nodes than this are not simplified for display.
@@ -953,7 +953,9 @@ def _loads(ctx: _Context) -> str:
     system = ctx.system
     out = [r"\subsection*{4\quad Springs and applied loads}"]
     if not system.springs and not system.forces:
-        out.append(r"None: $f_{a,b} = 0$, $Q_s = 0$.")
+        out.append(r"None: $f_{a,b} = 0$, $Q_s = 0$." if not system.inputs else
+                   r"No springs or forces: $f_{a,b} = 0$, $Q_s = 0$.")
+        out += _input_loads(ctx)
         return "\n\n".join(out)
     out.append(r"A point $P$ of body $b$ is at $r_P = r_b + A_b s_P$, $s_P = c_P + \Phi_P\eta_b$, with the "
                r"velocity Jacobian $J_P = \partial r_P/\partial y$. A force $F$ (world components) at $P$ gives "
@@ -978,7 +980,30 @@ def _loads(ctx: _Context) -> str:
                        r"$Q_s \mathrel{+}= -(J_b - J_a)\T e\,N$, $N = k(\ell - \ell_0) + d\,\dot\ell$, "
                        r"$\ell = |r_b - r_a|$, $e = (r_b - r_a)/\ell$, "
                        rf"$k = {k}$, $d = {d}$, $\ell_0 = {rest}$.")
+    out += _input_loads(ctx)
     return "\n\n".join(out)
+
+
+def _input_loads(ctx: _Context) -> list[str]:
+    r"""The load inputs: entries of :math:`u` the host sets, added to :math:`h` as :math:`Q_u`."""
+    system, eom = ctx.system, ctx.eom
+    out = []
+    for inp in system.inputs:
+        k = eom.input_names.index(inp.entry_names[0])
+        if inp.kind is InputKind.JOINT:
+            name = system.joint(inp.joint).coordinate_names[inp.coordinate]
+            q = ctx.coord.get(name, _rm(name))
+            out.append(rf"Input {_tt(inp.name)} on {_tt(name)}: $(Q_u)_{{{q}}} \mathrel{{+}}= u_{{{k + 1}}}$.")
+        elif inp.kind is InputKind.FORCE:
+            out.append(rf"Input {_tt(inp.name)}, a force at {_point_name(inp.body, inp.point)}: "
+                       rf"$Q_u \mathrel{{+}}= J_P\T (u_{{{k + 1}}}, u_{{{k + 2}}}, u_{{{k + 3}}})$.")
+        elif inp.kind is InputKind.TORQUE:
+            out.append(rf"Input {_tt(inp.name)}, a torque at {_point_name(inp.body, inp.point)}: "
+                       rf"$Q_u \mathrel{{+}}= J_{{\omega,P}}\T (u_{{{k + 1}}}, u_{{{k + 2}}}, u_{{{k + 3}}})$, "
+                       r"$J_{\omega,P}$ the Jacobian of the section's angular velocity.")
+    if out:
+        out.insert(0, r"The inputs $u$ are set by the host at run time; their loads enter $h$ as $Q_u$.")
+    return out
 
 
 def _assembly(ctx: _Context) -> str:
@@ -986,6 +1011,8 @@ def _assembly(ctx: _Context) -> str:
     m_parts = [("+ " if k else "") + rf"L_{{{b}}}\T M_{{{b}}} L_{{{b}}}" for k, b in enumerate(names)]
     h_parts = [("+ " if k else "") + rf"L_{{{b}}}\T (h_{{\omega,{b}}} + h_{{g,{b}}} + h_{{e,{b}}} + f_{{a,{b}}} "
                rf"- M_{{{b}}}\beta_{{{b}}})" for k, b in enumerate(names)] + ["+ Q_s"]
+    if any(i.kind is not InputKind.MOTION for i in ctx.system.inputs):
+        h_parts.append("+ Q_u")
     out = [r"\subsection*{5\quad Assembly (Jourdain's principle)}",
            r"\[ M(y) = \sum_b L_b\T M_b L_b, \qquad "
            r"h(y, \dot y, t) = \sum_b L_b\T \big(h_{\omega,b} + h_{g,b} + h_{e,b} + f_{a,b} - M_b\,\beta_b\big)"
@@ -1050,6 +1077,16 @@ def _constraints(ctx: _Context) -> str:
             if e is not None:
                 lines += [r"&= " + row.partition("&= ")[2] if k == 0 else row
                           for k, row in enumerate(ctx.rows("", e))]
+        out.append(align(lines))
+    motions = [inp for inp in system.inputs if inp.kind is InputKind.MOTION]
+    if motions:
+        out.append(r"Motion inputs prescribe a joint coordinate from the host's values, $g = q - u$:")
+        lines = []
+        for inp in motions:
+            i = index[f"input.{inp.name}"]
+            coord = system.joint(inp.joint).coordinate_names[inp.coordinate]
+            k = eom.input_names.index(inp.entry_names[0])
+            lines.append(rf"g_{{{i + 1}}} &= {ctx.coord[coord]} - u_{{{k + 1}}} \quad \text{{({_tt('input.' + inp.name)})}}")
         out.append(align(lines))
     drivers = [n for n in eom.constraint_names if n.startswith("driver.")]
     if drivers:
