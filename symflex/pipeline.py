@@ -230,6 +230,7 @@ def static_points(system: System | None, body, ends) -> tuple[str, ...]:
     loaded = set()
     if system is not None:
         loaded = {f.point for f in system.forces if f.body == body.name}
+        loaded |= {i.point for i in system.inputs if i.body == body.name}   # force and torque inputs
         loaded |= {p for s in system.springs for b, p in ((s.body_a, s.point_a), (s.body_b, s.point_b))
                    if b == body.name}
     out = []

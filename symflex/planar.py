@@ -102,6 +102,8 @@ def planar_conflicts(system: System, topology: Topology) -> list[tuple[str, str]
         out.append(("gravity", f"gravity has a z component ({system.gravity[2]:g})"))
     names = {n: sympy.Symbol(n, real=True) for n, _ in system.parameters}
     for f in system.forces:
+        if f.joint is not None:
+            continue   # a generalised force on an in-plane coordinate
         z = parse_expression(f.components[2], names, item=f"forces.{f.name}.components")
         if z != 0:
             out.append((f"forces.{f.name}.components", f"the force has a z component ({f.components[2]})"))

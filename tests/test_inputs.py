@@ -503,3 +503,23 @@ joint = "track"
     step = lambda t: [3.0 if t >= STEP - 1e-12 else 0.0]   # noqa: E731
     a, b = run(text, inputs=step, compiled=True), run(text, inputs=step)
     assert np.max(np.abs(a.y - b.y)) < 1e-10 and a.stats["input_holds"] == 2
+
+
+@pytest.mark.parametrize("integrator", ["idas", "dopri5"])
+def test_step_torque_on_the_double_pendulum_shoulder_equals_a_joint_force(integrator):
+    """The issue's case: a step torque on the double pendulum's shoulder through the input shoulder_torque
+    (examples/double_pendulum_torque.toml, one mode) = the same torque written in the model file as a force
+    on the joint coordinate, value = "where(t < 0.3, 0, 2)": 1e-8 on every coordinate and speed."""
+    base = tomllib.loads((ROOT / "examples" / "double_pendulum_torque.toml").read_text())
+    base["bodies"][1]["modes"]["bending_y"] = 1
+    by_force = {k: v for k, v in base.items() if k != "inputs"}
+    by_force["forces"] = [{"name": "shoulder_torque", "joint": "shoulder", "coordinate": 0,
+                           "value": f"where(t < {STEP}, 0, 2)"}]
+    kw = dict(t_end=1.0, n_out=11, reltol=1e-11, abstol=1e-13, integrator=integrator)
+    a = simulate_system(system_from_dict(base), inputs=lambda t: [2.0 if t >= STEP - 1e-12 else 0.0], **kw)
+    b = simulate_system(system_from_dict(by_force), **kw)
+    ta, tb = a.trajectory, b.trajectory
+    assert ta.stats["input_holds"] == 2
+    assert np.max(np.abs(ta.y - tb.y)) < 1e-8 and np.max(np.abs(ta.yd - tb.yd)) < 1e-8
+    free = simulate_system(system_from_dict(base), **kw).trajectory
+    assert np.max(np.abs(ta.y[:, 0] - free.y[:, 0])) > 1e-2      # the torque acts

@@ -515,9 +515,18 @@ class _Deriver:
         return h, potential
 
     def _forces(self, states) -> Matrix:
-        r"""Generalised applied forces :math:`Q_a = \sum_f J_f^T F_f` (world components at the point)."""
+        r"""Generalised applied forces :math:`Q_a = \sum_f J_f^T F_f` (world components at the point;
+        a force on a joint coordinate adds to that coordinate's entry)."""
         h = sympy.zeros(self.ny, 1)
         for f in self.system.forces:
+            if f.joint is not None:   # a generalised force on a joint coordinate
+                if f.joint not in self.q_index:
+                    raise ModelError(f"force on cut joint {f.joint!r}: cut joints have no coordinates",
+                                     source=self.system.source, item=f"forces.{f.name}.joint",
+                                     fix="put the force on a joint of the spanning tree (symflex bcs shows the tree)")
+                h[self.q_index[f.joint] + f.coordinate, 0] += expression(f.components[0], self.user, self.t,
+                                                                         f"forces.{f.name}.value")
+                continue
             _, J = self.point(states, f.body, f.point)
             F = Matrix([expression(c, self.user, self.t, f"forces.{f.name}.components") for c in f.components])
             h += J.T * F

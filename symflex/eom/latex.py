@@ -963,6 +963,12 @@ def _loads(ctx: _Context) -> str:
                r"so that $L_b\T f_{a,b} = J_P\T F$.")
     user = {k: sympy.Symbol(re.sub(r"[^0-9A-Za-z_]", "_", k), real=True) for k, _ in system.parameters}
     for f in system.forces:
+        if f.joint is not None:
+            name = system.joint(f.joint).coordinate_names[f.coordinate]
+            q = ctx.coord.get(name, _rm(name))
+            value = ctx.tex(expression(f.components[0], user, ctx.eom.t, f"forces.{f.name}.value"))
+            out.append(rf"Force {_tt(f.name)} on {_tt(name)}: $(Q_a)_{{{q}}} \mathrel{{+}}= {value}$.")
+            continue
         comps = [expression(c, user, ctx.eom.t, f"forces.{f.name}.components") for c in f.components]
         out.append(rf"Force {_tt(f.name)} at {_point_name(f.body, f.point)}: "
                    rf"$F_{{{_rm(f.name)}}}(t) = {_vector([ctx.tex(c) for c in comps])}$.")

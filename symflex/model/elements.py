@@ -688,16 +688,31 @@ class SpringDamper:
 
 @dataclass(frozen=True)
 class Force:
-    """An applied force at a body point, components in the world frame.
+    """An applied force at a body point, components in the world frame; or a generalised force on a joint
+    coordinate (``joint`` set, ``body`` and ``point`` None, one component: a force along a slide, a torque
+    about a hinge).
 
     Each component is a sympy-parsable expression in ``t`` and the model's
     parameters (a number is fine).
     """
 
     name: str
-    body: str
-    point: str
-    components: tuple[str, str, str] = ("0", "0", "0")
+    body: str | None
+    point: str | None
+    components: tuple[str, ...] = ("0", "0", "0")
+    joint: str | None = None
+    coordinate: int = 0
+
+    def __post_init__(self):
+        item = f"forces.{self.name}"
+        on_joint = self.joint is not None
+        if on_joint != (self.body is None and self.point is None):
+            raise ModelError("a force acts either at a body point or on a joint coordinate", item=item,
+                             fix="give 'at', or 'joint' (and 'coordinate') with 'value'")
+        if len(self.components) != (1 if on_joint else 3):
+            raise ModelError(f"a force {'on a joint' if on_joint else 'at a point'} needs "
+                             f"{'one value' if on_joint else 'three components'}", item=item,
+                             fix="write value = F" if on_joint else "write components = [Fx, Fy, Fz]")
 
 
 class InputKind(enum.Enum):

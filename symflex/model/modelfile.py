@@ -365,6 +365,12 @@ def _spring(s: dict, index: int) -> SpringDamper:
 def _force(f: dict, index: int) -> Force:
     item = f"forces[{index}]"
     name = _req(f, "name", item)
+    if "joint" in f:   # a generalised force on a joint coordinate: value = expression
+        if "at" in f or "components" in f:
+            raise ModelError("a force on a joint has a value, not a point or components", item=f"forces.{name}",
+                             fix="write joint, coordinate and value = F, or at and components")
+        return Force(name=name, body=None, point=None, components=(str(_req(f, "value", f"forces.{name}")),),
+                     joint=f["joint"], coordinate=_whole(f.get("coordinate", 0), f"forces.{name}.coordinate"))
     body, point = _body_point(_req(f, "at", f"forces.{name}"), f"forces.{name}.at")
     comps = f.get("components", (0, 0, 0))
     if not isinstance(comps, list) or len(comps) != 3:

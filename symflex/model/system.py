@@ -453,7 +453,15 @@ class System:
                 self._check_point(names, s.body_b, s.point_b, f"{item}.b")
         for f in self.forces:
             item = f"forces.{f.name}"
-            self._check_point(names, f.body, f.point, item)
+            if f.joint is not None:
+                if f.joint not in joints:
+                    raise ModelError(f"force acts on unknown joint {f.joint!r}", item=f"{item}.joint",
+                                     fix=f"use one of: {', '.join(joints)}")
+                if not 0 <= f.coordinate < joints[f.joint].kind.dof:
+                    raise ModelError(f"joint {f.joint!r} has no coordinate {f.coordinate}", item=f"{item}.coordinate",
+                                     fix=f"use 0..{joints[f.joint].kind.dof - 1}")
+            else:
+                self._check_point(names, f.body, f.point, item)
             for c in f.components:
                 _check_expression(c, self.parameters, f"{item}.components")
         for name in self.output_points:
