@@ -523,3 +523,56 @@ def test_step_torque_on_the_double_pendulum_shoulder_equals_a_joint_force(integr
     assert np.max(np.abs(ta.y - tb.y)) < 1e-8 and np.max(np.abs(ta.yd - tb.yd)) < 1e-8
     free = simulate_system(system_from_dict(base), **kw).trajectory
     assert np.max(np.abs(ta.y[:, 0] - free.y[:, 0])) > 1e-2      # the torque acts
+
+
+def _pinned_beam(d: float, extra: str) -> str:
+    """A beam pinned at A with three bending modes and points M = L/2 and M -+ d."""
+    return 'name = "rodm"' + GROUND + f"""
+[[bodies]]
+name = "rod"
+type = "beam"
+length = 1.0
+rhoA = 1.0
+EI = 10.0
+points = {{ A = 0.0, M = 0.5, M1 = {0.5 - d}, M2 = {0.5 + d} }}
+[bodies.modes]
+bending_y = 3
+[[joints]]
+name = "pin"
+kind = "revolute"
+parent = "ground.O"
+child = "rod.A"
+""" + extra
+
+
+def test_torque_input_on_a_beam_is_the_limit_of_a_force_couple():
+    """A torque input T_z = 1 at the beam's mid-point loads its modes by the section rotation Psi(c) (the
+    generalised force J_w,P^T T): the limit of a couple of forces -+1/(2d) at c -+ d, whose generalised force is
+    (Phi(c + d) - Phi(c - d)) / (2d), second order in d. Measured at the undeformed state: relative
+    difference 5.1e-4 at d = 1e-2, 5.1e-6 at d = 1e-3 (ratio 100); the rigid rotation's entry is exact."""
+    diffs = []
+    for d in (1e-2, 1e-3):
+        torque = build(system(_pinned_beam(d, """
+[[inputs]]
+name = "tq"
+kind = "torque"
+at = "rod.M"
+start = [0.0, 0.0, 1.0]
+"""))).model
+        couple = build(system(_pinned_beam(d, f"""
+[[forces]]
+name = "a"
+at = "rod.M2"
+components = [0, {1 / (2 * d)}, 0]
+[[forces]]
+name = "b"
+at = "rod.M1"
+components = [0, {-1 / (2 * d)}, 0]
+"""))).model
+        zero = np.zeros(torque.ny)
+        h_t = np.array(model_functions(torque)[1](zero, zero, 0.0, torque.input_start, torque.p_values)).ravel()
+        h_c = np.array(model_functions(couple)[1](zero, zero, 0.0, [], couple.p_values)).ravel()
+        assert abs(h_t[0] - 1.0) < 1e-12 and abs(h_c[0] - 1.0) < 1e-12   # the moment about the pin
+        assert np.min(np.abs(h_t[1:])) > 1.0                            # the modes are loaded
+        diffs.append(np.max(np.abs(h_t - h_c)) / np.max(np.abs(h_t)))
+    assert diffs[1] < 1e-5 and 70 < diffs[0] / diffs[1] < 130
