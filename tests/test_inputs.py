@@ -576,3 +576,27 @@ components = [0, {-1 / (2 * d)}, 0]
         assert np.min(np.abs(h_t[1:])) > 1.0                            # the modes are loaded
         diffs.append(np.max(np.abs(h_t - h_c)) / np.max(np.abs(h_t)))
     assert diffs[1] < 1e-5 and 70 < diffs[0] / diffs[1] < 130
+
+
+def test_exported_right_hand_side_of_a_motion_input_uses_its_speed_and_acceleration():
+    """The exported index-1 right-hand side <name>_ode(x, t, u, p, ab), as a host calls it with u set at t:
+    on a state consistent with the motion (q = u_pos, qd = u_speed) the driven coordinate accelerates by
+    u_acc exactly (g_t = -u_speed, gamma = -u_acc by the input rates); off it, Baumgarte's terms pull back."""
+    from symflex.simulate.explicit import explicit_functions
+    model = build(system(PLANAR_SLIDE + """
+[[inputs]]
+name = "spin"
+kind = "motion"
+joint = "motor"
+""")).model
+    ode = explicit_functions(model, "x_")[0]
+    assert [ode.name_in(i) for i in range(ode.n_in())] == ["x", "t", "u", "p", "ab"]
+    u = np.array([0.4, 1.5, -2.0])
+    x = np.array([0.4, 0.25, 1.5, 0.3])          # (motor.rz, rail.tz, their speeds)
+    xdot, lam = (np.asarray(v, float).ravel() for v in ode(x, 0.7, u, model.p_values, [10.0, 10.0]))
+    assert abs(xdot[2] - u[2]) < 1e-12 and np.array_equal(xdot[:2], x[2:])
+    # the bead on the spinning rail: m (x'' - x w^2) = -k (x - rest)
+    m, k, rest = 0.3, 5.0, 0.2
+    assert abs(xdot[3] - (x[1] * u[1] ** 2 - k / m * (x[1] - rest))) < 1e-12
+    off = np.asarray(ode(x + np.array([0.01, 0, 0, 0]), 0.7, u, model.p_values, [10.0, 10.0])[0], float).ravel()
+    assert abs(off[2] - (u[2] - 10.0**2 * 0.01)) < 1e-12   # gamma + 2 alpha gdot + beta^2 g, gdot = 0 here
