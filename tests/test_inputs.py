@@ -600,3 +600,45 @@ joint = "motor"
     assert abs(xdot[3] - (x[1] * u[1] ** 2 - k / m * (x[1] - rest))) < 1e-12
     off = np.asarray(ode(x + np.array([0.01, 0, 0, 0]), 0.7, u, model.p_values, [10.0, 10.0])[0], float).ravel()
     assert abs(off[2] - (u[2] - 10.0**2 * 0.01)) < 1e-12   # gamma + 2 alpha gdot + beta^2 g, gdot = 0 here
+
+
+INCLINE = """
+name = "incline"
+gravity = [0.0, -9.81, 0.0]
+""" + GROUND + f"""
+[[bodies]]
+name = "block"
+mass = 1.5
+inertia = [0.01, 0.01, 0.01]
+points = {{ P = [0.0, 0.0, 0.0] }}
+[[joints]]               # the tree joint: free in the plane
+name = "float"
+kind = "planar"
+parent = "ground.O"
+child = "block.P"
+[[joints]]               # the cut joint: a frictionless slide down the incline, joint x axis its normal
+name = "slide"
+kind = "prismatic"
+parent = "ground.O"
+child = "block.P"
+axis = [{float(np.cos(0.3))!r}, {float(np.sin(0.3))!r}, 0.0]
+axis2 = [{-float(np.sin(0.3))!r}, {float(np.cos(0.3))!r}, 0.0]
+[outputs]
+reactions = ["slide"]
+"""
+
+
+@pytest.mark.parametrize("integrator", ["idas", "dopri5"])
+def test_block_on_an_incline_normal_force(integrator):
+    """A block sliding down a frictionless incline at 0.3 rad: the slide's reaction in its parent joint frame
+    is the normal force m g cos(alpha) along the joint's x axis (the incline's normal) and no moment about
+    the out-of-plane axis; the block slides as s = -g sin(alpha) t^2 / 2. 1e-9 of m g."""
+    run_ = simulate_system(system(INCLINE), t_end=1.0, n_out=11, integrator=integrator)
+    assert run_.model.constraint_names == ("slide.tx", "slide.ry")
+    traj = run_.trajectory
+    m, g, alpha = 1.5, 9.81, 0.3
+    R = traj.outputs["slide.reaction"]
+    assert np.max(np.abs(R[:, 0] - m * g * np.cos(alpha))) < 1e-9 * m * g
+    assert np.max(np.abs(R[:, 1])) < 1e-9 * m * g
+    s = traj.y[:, 0] * np.cos(alpha) + traj.y[:, 1] * np.sin(alpha)
+    assert np.max(np.abs(s + 0.5 * g * np.sin(alpha) * traj.t**2)) < 1e-8
