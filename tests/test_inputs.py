@@ -222,8 +222,25 @@ reactions = ["spin"]
     assert a.stats["input_holds"] == 2    # the parabola continues its hold to the step of the acceleration
     assert np.max(np.abs(a.y - b.y)) < 1e-8 and np.max(np.abs(a.yd - b.yd)) < 1e-8
     assert np.max(np.abs(a.y[:, 1] - 0.2)) > 1e-3      # the bead moved out
-    # the motor torque (the motion's multiplier) is the driver's
+    # the motor torque (the motion's multiplier) is the driver's, and so is its work (-lam g_t: the hold's g_t)
     assert np.max(np.abs(a.outputs["spin.reaction"][:, 0] - b.lam[:, 0])) < 1e-6 * np.abs(b.lam).max()
+    assert a.nonconservative == () and np.max(np.abs(a.constraint_work - b.constraint_work)) < 1e-8
+
+
+def test_latex_names_the_inputs():
+    """symflex derive --latex: the load inputs as Q_u in h, a motion input as its constraint row."""
+    doc = build(system(PLANAR_SLIDE + """
+[[inputs]]
+name = "spin"
+kind = "motion"
+joint = "motor"
+[[inputs]]
+name = "nudge"
+kind = "torque"
+at = "bead.P"
+""")).eom.latex()
+    assert r"Q_s + Q_u" in doc and r"J_{\omega,P}\T (u_{4}, u_{5}, u_{6})" in doc
+    assert r"g_{1} &= q_{\mathrm{motor},\mathrm{rz}} - u_{1}" in doc
 
 
 def test_motion_input_start_values_move_as_a_parabola():
@@ -486,3 +503,142 @@ joint = "track"
     step = lambda t: [3.0 if t >= STEP - 1e-12 else 0.0]   # noqa: E731
     a, b = run(text, inputs=step, compiled=True), run(text, inputs=step)
     assert np.max(np.abs(a.y - b.y)) < 1e-10 and a.stats["input_holds"] == 2
+
+
+@pytest.mark.parametrize("integrator", ["idas", "dopri5"])
+def test_step_torque_on_the_double_pendulum_shoulder_equals_a_joint_force(integrator):
+    """The issue's case: a step torque on the double pendulum's shoulder through the input shoulder_torque
+    (examples/double_pendulum_torque.toml, one mode) = the same torque written in the model file as a force
+    on the joint coordinate, value = "where(t < 0.3, 0, 2)": 1e-8 on every coordinate and speed."""
+    base = tomllib.loads((ROOT / "examples" / "double_pendulum_torque.toml").read_text())
+    base["bodies"][1]["modes"]["bending_y"] = 1
+    by_force = {k: v for k, v in base.items() if k != "inputs"}
+    by_force["forces"] = [{"name": "shoulder_torque", "joint": "shoulder", "coordinate": 0,
+                           "value": f"where(t < {STEP}, 0, 2)"}]
+    kw = dict(t_end=1.0, n_out=11, reltol=1e-11, abstol=1e-13, integrator=integrator)
+    a = simulate_system(system_from_dict(base), inputs=lambda t: [2.0 if t >= STEP - 1e-12 else 0.0], **kw)
+    b = simulate_system(system_from_dict(by_force), **kw)
+    ta, tb = a.trajectory, b.trajectory
+    assert ta.stats["input_holds"] == 2
+    assert np.max(np.abs(ta.y - tb.y)) < 1e-8 and np.max(np.abs(ta.yd - tb.yd)) < 1e-8
+    free = simulate_system(system_from_dict(base), **kw).trajectory
+    assert np.max(np.abs(ta.y[:, 0] - free.y[:, 0])) > 1e-2      # the torque acts
+
+
+def _pinned_beam(d: float, extra: str) -> str:
+    """A beam pinned at A with three bending modes and points M = L/2 and M -+ d."""
+    return 'name = "rodm"' + GROUND + f"""
+[[bodies]]
+name = "rod"
+type = "beam"
+length = 1.0
+rhoA = 1.0
+EI = 10.0
+points = {{ A = 0.0, M = 0.5, M1 = {0.5 - d}, M2 = {0.5 + d} }}
+[bodies.modes]
+bending_y = 3
+[[joints]]
+name = "pin"
+kind = "revolute"
+parent = "ground.O"
+child = "rod.A"
+""" + extra
+
+
+def test_torque_input_on_a_beam_is_the_limit_of_a_force_couple():
+    """A torque input T_z = 1 at the beam's mid-point loads its modes by the section rotation Psi(c) (the
+    generalised force J_w,P^T T): the limit of a couple of forces -+1/(2d) at c -+ d, whose generalised force is
+    (Phi(c + d) - Phi(c - d)) / (2d), second order in d. Measured at the undeformed state: relative
+    difference 5.1e-4 at d = 1e-2, 5.1e-6 at d = 1e-3 (ratio 100); the rigid rotation's entry is exact."""
+    diffs = []
+    for d in (1e-2, 1e-3):
+        torque = build(system(_pinned_beam(d, """
+[[inputs]]
+name = "tq"
+kind = "torque"
+at = "rod.M"
+start = [0.0, 0.0, 1.0]
+"""))).model
+        couple = build(system(_pinned_beam(d, f"""
+[[forces]]
+name = "a"
+at = "rod.M2"
+components = [0, {1 / (2 * d)}, 0]
+[[forces]]
+name = "b"
+at = "rod.M1"
+components = [0, {-1 / (2 * d)}, 0]
+"""))).model
+        zero = np.zeros(torque.ny)
+        h_t = np.array(model_functions(torque)[1](zero, zero, 0.0, torque.input_start, torque.p_values)).ravel()
+        h_c = np.array(model_functions(couple)[1](zero, zero, 0.0, [], couple.p_values)).ravel()
+        assert abs(h_t[0] - 1.0) < 1e-12 and abs(h_c[0] - 1.0) < 1e-12   # the moment about the pin
+        assert np.min(np.abs(h_t[1:])) > 1.0                            # the modes are loaded
+        diffs.append(np.max(np.abs(h_t - h_c)) / np.max(np.abs(h_t)))
+    assert diffs[1] < 1e-5 and 70 < diffs[0] / diffs[1] < 130
+
+
+def test_exported_right_hand_side_of_a_motion_input_uses_its_speed_and_acceleration():
+    """The exported index-1 right-hand side <name>_ode(x, t, u, p, ab), as a host calls it with u set at t:
+    on a state consistent with the motion (q = u_pos, qd = u_speed) the driven coordinate accelerates by
+    u_acc exactly (g_t = -u_speed, gamma = -u_acc by the input rates); off it, Baumgarte's terms pull back."""
+    from symflex.simulate.explicit import explicit_functions
+    model = build(system(PLANAR_SLIDE + """
+[[inputs]]
+name = "spin"
+kind = "motion"
+joint = "motor"
+""")).model
+    ode = explicit_functions(model, "x_")[0]
+    assert [ode.name_in(i) for i in range(ode.n_in())] == ["x", "t", "u", "p", "ab"]
+    u = np.array([0.4, 1.5, -2.0])
+    x = np.array([0.4, 0.25, 1.5, 0.3])          # (motor.rz, rail.tz, their speeds)
+    xdot, lam = (np.asarray(v, float).ravel() for v in ode(x, 0.7, u, model.p_values, [10.0, 10.0]))
+    assert abs(xdot[2] - u[2]) < 1e-12 and np.array_equal(xdot[:2], x[2:])
+    # the bead on the spinning rail: m (x'' - x w^2) = -k (x - rest)
+    m, k, rest = 0.3, 5.0, 0.2
+    assert abs(xdot[3] - (x[1] * u[1] ** 2 - k / m * (x[1] - rest))) < 1e-12
+    off = np.asarray(ode(x + np.array([0.01, 0, 0, 0]), 0.7, u, model.p_values, [10.0, 10.0])[0], float).ravel()
+    assert abs(off[2] - (u[2] - 10.0**2 * 0.01)) < 1e-12   # gamma + 2 alpha gdot + beta^2 g, gdot = 0 here
+
+
+INCLINE = """
+name = "incline"
+gravity = [0.0, -9.81, 0.0]
+""" + GROUND + f"""
+[[bodies]]
+name = "block"
+mass = 1.5
+inertia = [0.01, 0.01, 0.01]
+points = {{ P = [0.0, 0.0, 0.0] }}
+[[joints]]               # the tree joint: free in the plane
+name = "float"
+kind = "planar"
+parent = "ground.O"
+child = "block.P"
+[[joints]]               # the cut joint: a frictionless slide down the incline, joint x axis its normal
+name = "slide"
+kind = "prismatic"
+parent = "ground.O"
+child = "block.P"
+axis = [{float(np.cos(0.3))!r}, {float(np.sin(0.3))!r}, 0.0]
+axis2 = [{-float(np.sin(0.3))!r}, {float(np.cos(0.3))!r}, 0.0]
+[outputs]
+reactions = ["slide"]
+"""
+
+
+@pytest.mark.parametrize("integrator", ["idas", "dopri5"])
+def test_block_on_an_incline_normal_force(integrator):
+    """A block sliding down a frictionless incline at 0.3 rad: the slide's reaction in its parent joint frame
+    is the normal force m g cos(alpha) along the joint's x axis (the incline's normal) and no moment about
+    the out-of-plane axis; the block slides as s = -g sin(alpha) t^2 / 2. 1e-9 of m g."""
+    run_ = simulate_system(system(INCLINE), t_end=1.0, n_out=11, integrator=integrator)
+    assert run_.model.constraint_names == ("slide.tx", "slide.ry")
+    traj = run_.trajectory
+    m, g, alpha = 1.5, 9.81, 0.3
+    R = traj.outputs["slide.reaction"]
+    assert np.max(np.abs(R[:, 0] - m * g * np.cos(alpha))) < 1e-9 * m * g
+    assert np.max(np.abs(R[:, 1])) < 1e-9 * m * g
+    s = traj.y[:, 0] * np.cos(alpha) + traj.y[:, 1] * np.sin(alpha)
+    assert np.max(np.abs(s + 0.5 * g * np.sin(alpha) * traj.t**2)) < 1e-8
