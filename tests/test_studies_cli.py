@@ -230,6 +230,10 @@ import study_common
 from symflex.studies import runner
 from symflex.cli import main
 
+# Ctrl-C as in a terminal, also when the tests run in the background of a non-interactive shell
+# (which starts them with SIGINT ignored, and Python then keeps it ignored)
+signal.signal(signal.SIGINT, signal.default_int_handler)
+
 def interrupting(spec):
     if spec.variant.bc == "free-free" and spec.variant.n == 1:
         os.kill(os.getppid(), signal.SIGINT)   # Ctrl-C reaches the command while runs are under way
