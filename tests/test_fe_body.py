@@ -6,8 +6,6 @@ from __future__ import annotations
 import dataclasses
 import json
 import shutil
-import tomllib
-
 import numpy as np
 import pytest
 import scipy.io as sio
@@ -20,11 +18,9 @@ from symflex.flex.enums import ReferenceFrame
 from symflex.flex.invariants import invariants_from_fe
 from symflex.flex.modes import modes_for_bc
 from symflex.flex.section import Section
-from symflex.flex.structure import (Interface, invariants_from_structure, load_structure, structure_from_mesh,
+from symflex.flex.structure import (Interface, invariants_from_structure, structure_from_mesh,
                                     structure_modes)
 from symflex.model import FEBody, FEModes, Ground, Joint, JointKind, ModeMethod, RigidBody, System, load_model
-from symflex.model.kinds import DeformationKind
-from symflex.model.modelfile import system_from_dict
 from symflex.pipeline import fe_body_data, fe_modes
 
 from fe_common import LINK1, ROD, beam_structure, with_fe_body

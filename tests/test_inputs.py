@@ -18,7 +18,7 @@ import numpy as np
 import pytest
 
 from symflex.build import build
-from symflex.model import load_model, system_from_dict
+from symflex.model import system_from_dict
 from symflex.numeric.model import model_functions, parameter_index, parameter_vector
 from symflex.simulate import simulate, simulate_system
 from symflex.errors import SimulationError

@@ -21,7 +21,7 @@ import numpy as np
 import pytest
 
 from symflex.cli import main
-from symflex.errors import SimulationError, StudyError
+from symflex.errors import StudyError
 from symflex.simulate import limits
 
 ROOT = Path(__file__).resolve().parents[1]

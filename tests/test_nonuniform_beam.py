@@ -9,14 +9,11 @@ import scipy.integrate as si
 import scipy.optimize as so
 
 from symflex.cli import main
-from symflex.errors import ModelError
 from symflex.flex.modes import modes_for_bc
-from symflex.model import BeamSection, FlexibleBeam, PiecewiseSection, load_model
+from symflex.model import BeamSection, FlexibleBeam, PiecewiseSection
 from symflex.model.modelfile import system_from_dict
 from symflex.pipeline import flexible_invariants, section_of
 from symflex.simulate import simulate_system
-
-from fe_common import ROOT
 
 L = 1.0
 TAPER = dict(rhoA="2.7*(1 - 0.5*x/L)", EIz="50*(1 - 0.5*x/L)**3")     # a truncated wedge: depth halves
