@@ -16,6 +16,10 @@ Writes to ``DIR``, all files or none (atomic):
   model-independent ``sfx_dopri5.c/.h``; the same code
   ``simulate(..., integrator="dopri5")`` runs (see ``examples/c_driver``).
 
+With ``--fmu OUT.fmu`` (instead of or besides ``--out``) it writes an FMI 2.0
+FMU for Model Exchange and Co-Simulation of the model (:mod:`symflex.fmu`;
+docs/fmu.md), built here with gcc; the same model gives the same archive bytes.
+
 The output depends only on the model file (and ``--modes``, ``--bake``), byte
 for byte on one machine; ``--check`` compares with what is in ``DIR`` instead
 of writing (exit 1 when anything differs), by the rule of
@@ -43,6 +47,7 @@ from symflex.commands.derive import add_force_argument
 from symflex.eom import DeriveOptions
 from symflex.model import load_model
 from symflex.errors import SymflexError
+from symflex.fmu import build_fmu, write_fmu
 from symflex.atomic import write_files_atomically
 from symflex.numeric.codegen import differing_files, render_c
 from symflex.numeric.model import model_functions
@@ -54,7 +59,8 @@ def register(subparsers) -> None:
     p = subparsers.add_parser("generate", help="write C code of the equations of motion",
                               description=__doc__.splitlines()[0])
     p.add_argument("model", help="model file (TOML)")
-    p.add_argument("--out", required=True, metavar="DIR", help="output directory (created if missing)")
+    p.add_argument("--out", metavar="DIR", help="output directory (created if missing)")
+    p.add_argument("--fmu", metavar="OUT.fmu", help="write an FMI 2.0 FMU (Model Exchange and Co-Simulation)")
     p.add_argument("--bake", action="store_true", help="numbers instead of the parameter input p")
     p.add_argument("--modes", type=int, default=None, metavar="N",
                    help="modes per requested deformation kind of every beam (overrides the file)")
@@ -96,8 +102,36 @@ def render(prep: Built) -> dict[str, bytes]:
     return files
 
 
+def run_fmu(args: argparse.Namespace, prep: Built) -> dict:
+    """Build the FMU of ``prep`` and write it to ``args.fmu`` (all or nothing)."""
+    start = time.perf_counter()
+    data = build_fmu(prep)
+    path = write_fmu(data, args.fmu)
+    return {"fmu": str(path), "bytes": len(data), "fmu_s": time.perf_counter() - start}
+
+
+def _check_targets(args: argparse.Namespace) -> None:
+    """Refuse bad output paths before the derivation (which takes seconds)."""
+    if args.out is None and args.fmu is None:
+        raise SymflexError("nothing to write", source=args.model, item="--out/--fmu",
+                           fix="give --out DIR (C code) and/or --fmu OUT.fmu")
+    if args.fmu is not None:
+        fmu = Path(args.fmu)
+        if not fmu.parent.is_dir():
+            raise SymflexError("the folder does not exist", source=str(fmu), item="--fmu",
+                               fix=f"create {fmu.parent} first, or write the FMU into an existing folder")
+        if args.check:
+            raise SymflexError("--check compares C code only", source=args.model, item="--fmu",
+                               fix="drop --fmu, or drop --check")
+
+
 def run(args: argparse.Namespace) -> int:
+    _check_targets(args)
     prep = build(load_model(args.model), modes=args.modes, options=DeriveOptions(bake=args.bake), force=args.force)
+    if args.out is None:
+        doc = {"model": prep.system.name, **run_fmu(args, prep)}
+        print(json.dumps(doc, indent=2) if args.json else f"wrote {doc['fmu']}")
+        return 0
     start = time.perf_counter()
     files = render(prep)
     render_s = time.perf_counter() - start
@@ -112,9 +146,10 @@ def run(args: argparse.Namespace) -> int:
                            fix="choose a directory")
     out.mkdir(parents=True, exist_ok=True)
     write_files_atomically({out / f: data for f, data in files.items()})
+    fmu_doc = run_fmu(args, prep) if args.fmu is not None else {}
     doc = {"model": prep.system.name, "out": str(out), "files": sorted(files),
            "functions": [f.name() for f in model_functions(prep.model)],
-           "derive_s": prep.seconds["bodies"] + prep.seconds["derive"], "convert_s": prep.seconds["convert"], "render_s": render_s}
+           "derive_s": prep.seconds["bodies"] + prep.seconds["derive"], "convert_s": prep.seconds["convert"], "render_s": render_s, **fmu_doc}
     print(json.dumps(doc, indent=2) if args.json else
-          "\n".join(f"wrote {out / f}" for f in sorted(files)))
+          "\n".join([f"wrote {out / f}" for f in sorted(files)] + ([f"wrote {fmu_doc['fmu']}"] if fmu_doc else [])))
     return 0
