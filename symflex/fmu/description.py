@@ -74,6 +74,8 @@ def model_description(*, model_name: str, identifier: str, guid: str, descriptio
     t_end, tolerance, step : float
         The DefaultExperiment (the model file's ``[simulation]``).
     """
+    # The one translation unit that includes the others (generated functions, integrator, wrapper).
+    sources = f'    <SourceFiles>\n      <File name="{identifier}_fmu.c"/>\n    </SourceFiles>'
     used = sorted({v.unit for v in variables if v.unit is not None})
     units = []
     for u in used:
@@ -94,9 +96,9 @@ def model_description(*, model_name: str, identifier: str, guid: str, descriptio
         f'  description={quoteattr(description)}',
         f'  generationTool={quoteattr("symflex " + version)} variableNamingConvention="structured"',
         f'  numberOfEventIndicators="0">',
-        f'  <ModelExchange {common} completedIntegratorStepNotNeeded="true"/>',
+        f'  <ModelExchange {common} completedIntegratorStepNotNeeded="true">', sources, '  </ModelExchange>',
         f'  <CoSimulation {common} canHandleVariableCommunicationStepSize="true" canInterpolateInputs="false"'
-        ' maxOutputDerivativeOrder="0" canRunAsynchronuously="false"/>',
+        ' maxOutputDerivativeOrder="0" canRunAsynchronuously="false">', sources, '  </CoSimulation>',
         '  <UnitDefinitions>', *units, '  </UnitDefinitions>',
         f'  <DefaultExperiment startTime="0.0" stopTime="{_number(t_end)}" tolerance="{_number(tolerance)}"'
         f' stepSize="{_number(step)}"/>',

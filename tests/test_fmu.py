@@ -1,0 +1,196 @@
+"""The FMI 2.0 FMU of ``symflex generate --fmu`` in a real host (FMPy).
+
+Each FMU is built once per module (through the command line) from an
+example model with named output points added: the double pendulum (a tree)
+with the tip ``link2.T`` of its rigid link, and the slider crank (a closed
+loop with a driver) with the mid-point ``rod.M`` of its flexible rod. FMPy
+validates the archives and runs them in Co-Simulation (the generated
+Dormand-Prince integrator inside the FMU) and in Model Exchange (FMPy's own
+CVode on the FMU's derivatives); both must reproduce ``symflex simulate``
+(IDAS) of the same model file at the same tolerances.
+"""
+
+from __future__ import annotations
+
+import zipfile
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+fmpy = pytest.importorskip("fmpy")
+from fmpy.validation import validate_fmu  # noqa: E402
+
+from symflex import cli  # noqa: E402
+from symflex.build import build  # noqa: E402
+from symflex.fmu import build_fmu  # noqa: E402
+from symflex.model import load_model  # noqa: E402
+from symflex.simulate import simulate_system  # noqa: E402
+
+ROOT = Path(__file__).resolve().parents[1]
+#: Tolerance of both sides of every comparison (relative and absolute: FMPy's CVode uses rtol * nominal, 1).
+TOL = 1e-10
+
+
+def _double_pendulum(text: str) -> str:
+    text = text.replace("points = { A = [0.0, 0.0, 0.0] }\n\n[[joints]]",
+                        "points = { A = [0.0, 0.0, 0.0], T = [1.0, 0.0, 0.0] }\n\n[[joints]]", 1)
+    return text.replace("[simulation]", '[outputs]\npoints = ["link2.T"]\n\n[simulation]', 1)
+
+
+def _slider_crank(text: str) -> str:
+    text = text.replace("points = { A = 0.0, B = 0.304 }", "points = { A = 0.0, M = 0.152, B = 0.304 }", 1)
+    return text.replace("[simulation]", '[outputs]\npoints = ["rod.M"]\n\n[simulation]', 1)
+
+
+#: name -> (example, edit adding the output point, the point)
+CASES = {"double_pendulum": ("double_pendulum", _double_pendulum, "link2.T"),
+         "slider_crank": ("slider_crank", _slider_crank, "rod.M")}
+
+
+@pytest.fixture(scope="module")
+def fmus(tmp_path_factory):
+    """``{case: (model file, FMU path)}``, each FMU written once by ``symflex generate --fmu``."""
+    folder = tmp_path_factory.mktemp("fmu")
+    out = {}
+    for case, (example, edit, _) in CASES.items():
+        toml = folder / f"{case}.toml"
+        text = edit((ROOT / "examples" / f"{example}.toml").read_text())
+        assert CASES[case][2].split(".")[1] in text  # the edit took
+        toml.write_text(text)
+        fmu = folder / f"{case}.fmu"
+        assert cli.main(["generate", str(toml), "--fmu", str(fmu)]) == 0
+        out[case] = (toml, fmu)
+    return out
+
+
+@pytest.fixture(scope="module")
+def reference(fmus):
+    """``symflex simulate`` (IDAS, the model file's grid) of each case at :data:`TOL`."""
+    return {case: simulate_system(load_model(toml), reltol=TOL, abstol=TOL).trajectory
+            for case, (toml, _) in fmus.items()}
+
+
+def _run(fmu: Path, kind: str, traj, **kw) -> np.ndarray:
+    """FMPy's run of ``fmu`` on the reference's output grid."""
+    t = traj.t
+    result = fmpy.simulate_fmu(str(fmu), fmi_type=kind, relative_tolerance=TOL, stop_time=t[-1],
+                               output_interval=t[1] - t[0], **kw)
+    assert result["time"].size == t.size and np.allclose(result["time"], t, rtol=0, atol=1e-12)
+    return result
+
+
+def _point(result: np.ndarray, point: str) -> np.ndarray:
+    return np.stack([result[f"{point}.position[{k}]"] for k in (1, 2, 3)], axis=1)
+
+
+@pytest.mark.parametrize("case", list(CASES))
+def test_fmpy_validation_passes(fmus, case):
+    assert validate_fmu(str(fmus[case][1])) == []
+
+
+@pytest.mark.parametrize("case", list(CASES))
+@pytest.mark.parametrize("kind", ["CoSimulation", "ModelExchange"])
+def test_fmu_reproduces_symflex_simulate(fmus, reference, case, kind):
+    """Tip / rod mid-point positions of FMPy's run within 1e-6 m of ``symflex simulate``.
+
+    Measured (load ~1): double pendulum 7.9e-10 m (CS), 8.1e-10 m (ME); slider crank 4.2e-10 m (CS),
+    1.3e-9 m (ME).
+    """
+    traj = reference[case]
+    point = CASES[case][2]
+    result = _run(fmus[case][1], kind, traj)
+    ref = traj.outputs[f"{point}.position"].reshape(traj.t.size, 3)
+    # The point really moves (metres, tenths of metres): agreement is not that of two resting bodies.
+    assert np.ptp(ref, axis=0).max() > 0.1
+    assert np.abs(_point(result, point) - ref).max() < 1e-6
+    # The states too: the coordinates of the FMU are symflex's y.
+    y = np.stack([result[n] for n in traj.coordinate_names], axis=1)
+    assert np.abs(y - traj.y).max() < 1e-6
+
+
+def test_slider_crank_cosimulation_stays_on_the_constraints(fmus, reference):
+    """CS projects every step onto g = 0: residuals below 1e-8 m (measured 8.5e-14); the driver holds
+    the crank at Omega t."""
+    traj = reference["slider_crank"]
+    result = _run(fmus["slider_crank"][1], "CoSimulation", traj)
+    residuals = [n for n in result.dtype.names if n.startswith("residual.")]
+    assert sorted(residuals) == ["residual.driver.motor", "residual.piston_pin.tx", "residual.piston_pin.ty"]
+    assert max(np.abs(result[n]).max() for n in residuals) < 1e-8
+    assert np.abs(result["crank_pin.rz"] - 150.0 * result["time"]).max() < 1e-8
+
+
+@pytest.mark.parametrize("kind", ["CoSimulation", "ModelExchange"])
+def test_double_pendulum_fmu_conserves_energy(fmus, reference, kind):
+    """No damping, no applied force: the FMU's energy output stays at its start value (measured drift
+    below 1e-9 of the energy swing), while kinetic energy of several joules is exchanged."""
+    traj = reference["double_pendulum"]
+    result = _run(fmus["double_pendulum"][1], kind, traj)
+    energy = result["energy"]
+    swing = np.ptp(traj.kinetic)
+    assert swing > 1.0
+    assert np.abs(energy - energy[0]).max() < 1e-6 * swing
+
+
+def test_parameters_are_tunable_by_name(fmus, reference):
+    """Without gravity the pendulum released at rest stays at rest (the exact answer); with the default
+    gravity it falls. The parameter is set by its name through the host."""
+    traj = reference["double_pendulum"]
+    fmu = fmus["double_pendulum"][1]
+    still = _run(fmu, "CoSimulation", traj, start_values={"gravity_y": 0.0})
+    assert np.abs(_point(still, "link2.T") - [2.0, 0.0, 0.0]).max() < 1e-12
+    falls = _run(fmu, "CoSimulation", traj, start_values={"gravity_y": -9.81})
+    assert falls["link2.T.position[2]"].min() < -0.5
+
+
+def test_model_description_maps_the_model(fmus):
+    """States, derivatives, outputs and parameters with their causality, variability and units."""
+    md = fmpy.read_model_description(str(fmus["slider_crank"][1]))
+    by_name = {v.name: v for v in md.modelVariables}
+    # x = (y, yd): the derivative of every coordinate is its speed, whose derivative is the acceleration.
+    names = ["crank_pin.rz", "track.tz", "rod_pin.rz", "rod.eta1", "rod.eta2", "rod.eta3"]
+    states = [d.variable.derivative.name for d in md.derivatives]
+    assert states == names + [f"der({n})" for n in names]
+    assert by_name["crank_pin.rz"].unit == "rad" and by_name["track.tz"].unit == "m"
+    assert by_name["der(track.tz)"].unit == "m/s" and by_name["der(crank_pin.rz,2)"].unit == "rad/s2"
+    assert by_name["rod.M.position[1]"].unit == "m" and by_name["energy"].unit == "J"
+    # A closed loop's start values are projected onto g = 0 at initialization.
+    assert {by_name[n].initial for n in names} == {"approx"}
+    # Omega drives the crank (g reads it): fixed; the rod's mass only enters M: tunable.
+    assert (by_name["Omega"].causality, by_name["Omega"].variability) == ("parameter", "fixed")
+    assert (by_name["rod_m"].variability, by_name["rod_m"].unit) == ("tunable", "kg")
+    assert float(by_name["Omega"].start) == 150.0
+    assert md.coSimulation is not None and md.modelExchange is not None
+    tree = fmpy.read_model_description(str(fmus["double_pendulum"][1]))
+    assert {v.initial for v in tree.modelVariables if v.name in ("shoulder.rz", "der(shoulder.rz)")} == {"exact"}
+
+
+def test_archive_holds_sources_and_the_binary(fmus):
+    with zipfile.ZipFile(fmus["double_pendulum"][1]) as zf:
+        names = zf.namelist()
+        assert names == sorted(names)
+        assert "binaries/linux64/double_pendulum.so" in names
+        assert {"sources/sfx_fmi2.h", "sources/sfx_fmu.c", "sources/sfx_dopri5.c",
+                "sources/double_pendulum_fmu.c"} <= set(names)
+        assert {i.date_time for i in zf.infolist()} == {(1980, 1, 1, 0, 0, 0)}
+        binary = zf.read("binaries/linux64/double_pendulum.so")
+    # No path of the build directory in the binary.
+    assert b"sfx-fmu-" not in binary and b"/tmp" not in binary
+
+
+def test_same_model_gives_the_same_archive_bytes(fmus):
+    """A second build (fresh process state, another temporary build directory) is identical byte for byte."""
+    toml, fmu = fmus["double_pendulum"]
+    assert build_fmu(build(load_model(toml))) == fmu.read_bytes()
+
+
+def test_fmu_in_a_missing_folder_is_one_line_and_exit_2(fmus, tmp_path, capsys):
+    toml = fmus["double_pendulum"][0]
+    target = tmp_path / "missing" / "dp.fmu"
+    code = cli.main(["generate", str(toml), "--fmu", str(target)])
+    out, err = capsys.readouterr()
+    assert code == 2
+    lines = err.strip().splitlines()
+    assert len(lines) == 1 and lines[0].startswith(f"symflex: {target}: --fmu: ") and "(fix: " in lines[0]
+    assert "Traceback" not in err and not target.parent.exists()
+    assert list(tmp_path.iterdir()) == []
