@@ -12,6 +12,7 @@ CVode on the FMU's derivatives); both must reproduce ``symflex simulate``
 
 from __future__ import annotations
 
+import subprocess
 import zipfile
 from pathlib import Path
 
@@ -176,6 +177,18 @@ def test_archive_holds_sources_and_the_binary(fmus):
         binary = zf.read("binaries/linux64/double_pendulum.so")
     # No path of the build directory in the binary.
     assert b"sfx-fmu-" not in binary and b"/tmp" not in binary
+
+
+def test_wrapper_compiles_cleanly(fmus, tmp_path):
+    """The FMI wrapper and the integrator build as strict C99 with every warning an error."""
+    with zipfile.ZipFile(fmus["slider_crank"][1]) as zf:
+        for name in zf.namelist():
+            if name.startswith("sources/"):
+                (tmp_path / name[len("sources/"):]).write_bytes(zf.read(name))
+    for source in ("sfx_fmu.c", "sfx_dopri5.c"):
+        proc = subprocess.run(["gcc", "-std=c99", "-pedantic", "-Wall", "-Wextra", "-Werror", "-c", source,
+                               "-o", f"{source}.o"], cwd=tmp_path, capture_output=True, text=True)
+        assert proc.returncode == 0, proc.stderr
 
 
 def test_same_model_gives_the_same_archive_bytes(fmus):

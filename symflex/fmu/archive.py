@@ -52,7 +52,7 @@ from symflex.fmu.description import Structure, model_description
 from symflex.fmu.variables import Variable, fmu_variables, output_expressions
 from symflex.numeric.codegen import render_c
 from symflex.numeric.model import CasadiModel, validate_model
-from symflex.simulate.explicit import _bound, explicit_functions, integrator_source
+from symflex.simulate.explicit import bound_name, explicit_functions, integrator_source
 from symflex.simulate.from_system import initial_conditions
 from symflex.simulate.initial import consistent_initial_values
 
@@ -101,10 +101,10 @@ def _model_header(model: CasadiModel, fns: dict[str, casadi.Function], funcs_hea
     """``sfx_fmu_model.h``: sizes, start values, the functions and their argument lists for ``sfx_fmu.c``."""
     prefix = f"{model.name}_"
     wrappers: list[str] = []
-    ode = _bound(fns["ode"], wrappers)
+    ode = bound_name(fns["ode"], wrappers)
     closed = model.ng > 0
-    proj_pos = _bound(fns["proj_pos"], wrappers) if closed else "NULL"
-    proj_vel = _bound(fns["proj_vel"], wrappers) if closed else "NULL"
+    proj_pos = bound_name(fns["proj_pos"], wrappers) if closed else "NULL"
+    proj_vel = bound_name(fns["proj_vel"], wrappers) if closed else "NULL"
     all_fns = list(fns.values())
     params = [v for v in variables if v.causality == "parameter"]
     n_out = sum(1 for v in variables if v.causality == "output") - 2 * model.ny

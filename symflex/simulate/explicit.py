@@ -61,7 +61,8 @@ from symflex.simulate.constraints import constraint_kinematics, position_velocit
 from symflex.numeric.model import CasadiModel
 from symflex.simulate.sampling import flat_sizes, post_flat_function, split_flat
 
-__all__ = ["Dopri5Result", "ExplicitLibrary", "explicit_functions", "explicit_library", "integrator_source", "ldl",
+__all__ = ["Dopri5Result", "ExplicitLibrary", "bound_name", "explicit_functions", "explicit_library",
+           "integrator_source", "ldl",
            "ldl_solve", "library_functions", "render_export", "render_library"]
 
 #: C symbol prefix of the model functions inside the library.
@@ -281,7 +282,7 @@ static int {fn}_sfx(const double** arg, double** res, sfx_int* iw, double* w, in
 """
 
 
-def _bound(f: casadi.Function, wrappers: list[str]) -> str:
+def bound_name(f: casadi.Function, wrappers: list[str]) -> str:
     """The C name the integrator calls for ``f``: ``f`` itself, or a wrapper with larger argument arrays.
 
     A function without calls of other functions (plain SX) reads ``arg``/``res``
@@ -300,7 +301,7 @@ def _glue_fields(model: CasadiModel, prefix: str, functions: list[casadi.Functio
     closed = model.ng > 0
     by_name = {f.name(): f for f in functions}
     wrappers: list[str] = []
-    bound = {k: _bound(by_name[f"{prefix}{k}"], wrappers) if f"{prefix}{k}" in by_name else "NULL"
+    bound = {k: bound_name(by_name[f"{prefix}{k}"], wrappers) if f"{prefix}{k}" in by_name else "NULL"
              for k in ("ode", "proj_pos", "proj_vel")}
     post = by_name.get(f"{prefix}post")
     return dict(name=model.name, prefix=prefix, ny=model.ny, nx=2 * model.ny, np=model.np, nlam=model.ng,
