@@ -207,3 +207,19 @@ def test_fmu_in_a_missing_folder_is_one_line_and_exit_2(fmus, tmp_path, capsys):
     assert len(lines) == 1 and lines[0].startswith(f"symflex: {target}: --fmu: ") and "(fix: " in lines[0]
     assert "Traceback" not in err and not target.parent.exists()
     assert list(tmp_path.iterdir()) == []
+
+
+def test_failed_build_leaves_an_existing_fmu_as_it_was(fmus, tmp_path, capsys, monkeypatch):
+    """A compilation that fails (here: a flag gcc does not know) is one line, exit 2, and the FMU already
+    at the target keeps its bytes; no temporary file is left beside it."""
+    from symflex.fmu import archive
+
+    toml, fmu = fmus["double_pendulum"]
+    target = tmp_path / "dp.fmu"
+    target.write_bytes(fmu.read_bytes())
+    monkeypatch.setattr(archive, "CFLAGS", (*archive.CFLAGS, "-fno-such-flag"))
+    code = cli.main(["generate", str(toml), "--fmu", str(target)])
+    err = capsys.readouterr().err
+    assert code == 2 and len(err.strip().splitlines()) == 1 and "C compilation of the FMU failed" in err
+    assert target.read_bytes() == fmu.read_bytes()
+    assert [p.name for p in tmp_path.iterdir()] == ["dp.fmu"]

@@ -223,7 +223,7 @@ def fmu_sources(built: Built) -> dict[str, bytes]:
     return files
 
 
-def compile_binary(files: dict[str, bytes], identifier: str, compiler: str = "gcc") -> bytes:
+def compile_binary(files: dict[str, bytes], identifier: str, compiler: str = "gcc", source: str = "api") -> bytes:
     """Build ``<identifier>.so`` from the archive's ``sources/`` in a fresh directory; return its bytes.
 
     gcc compiles the one translation unit ``<identifier>_fmu.c`` (which includes the
@@ -236,7 +236,7 @@ def compile_binary(files: dict[str, bytes], identifier: str, compiler: str = "gc
         No compiler, or the compilation failed (its first error line).
     """
     if shutil.which(compiler) is None:
-        raise SymflexError(f"C compiler '{compiler}' not found", item="--fmu", fix="install gcc")
+        raise SymflexError(f"C compiler '{compiler}' not found", source=source, item="--fmu", fix="install gcc")
     with tempfile.TemporaryDirectory(prefix="sfx-fmu-") as tmp:
         build = Path(tmp)
         for k, v in files.items():
@@ -247,8 +247,8 @@ def compile_binary(files: dict[str, bytes], identifier: str, compiler: str = "gc
         proc = subprocess.run(cmd, cwd=build, capture_output=True, text=True, check=False)
         if proc.returncode != 0:
             first = next((line for line in proc.stderr.splitlines() if "error" in line), proc.stderr.strip()[:200])
-            raise SymflexError(f"C compilation of the FMU failed: {first}", item="--fmu",
-                               fix="report this; the generated sources are in the message's file")
+            raise SymflexError(f"C compilation of the FMU failed: {first}", source=source, item="--fmu",
+                               fix="check the C compiler; report this if it persists")
         return (build / f"{identifier}.so").read_bytes()
 
 
@@ -269,7 +269,7 @@ def build_fmu(built: Built, compiler: str = "gcc") -> bytes:
     """The FMU archive of ``built`` (the model's chain, :func:`symflex.build.build`) as bytes."""
     files = fmu_sources(built)
     name = validate_model(built.model).name
-    files[f"binaries/linux64/{name}.so"] = compile_binary(files, name, compiler)
+    files[f"binaries/linux64/{name}.so"] = compile_binary(files, name, compiler, built.system.source or "api")
     return _zip(files)
 
 
