@@ -140,26 +140,45 @@ def _model_header(model: CasadiModel, fns: dict[str, casadi.Function], funcs_hea
     return "\n".join(lines).encode()
 
 
-def _dependencies(expr: casadi.SX, x: casadi.SX, t: casadi.SX) -> tuple[int, ...] | None:
-    """The state entries ``expr`` structurally depends on; ``None`` when it reads the time."""
+def model_inputs(model: CasadiModel) -> casadi.SX:
+    """The model inputs ``u`` as a column (empty while the model has none)."""
+    u = getattr(model, "u", None)
+    return casadi.SX(0, 1) if u is None else casadi.SX(u)
+
+
+def _call(f: casadi.Function, model: CasadiModel, *args) -> list:
+    """``f`` called on SX, with ``u`` put right after ``t`` when ``f`` takes it (``args`` = the others in order)."""
+    args = list(args)
+    if _takes_inputs(f):
+        args.insert([i for i, n in enumerate(f.name_in()) if n == "u"][0], model_inputs(model))
+    return f(*args)
+
+
+def _dependencies(expr: casadi.SX, knowns: casadi.SX, vrs: list[int], t: casadi.SX) -> tuple[int, ...] | None:
+    """The value references of the knowns ``expr`` structurally depends on; ``None`` when it reads the time."""
     if casadi.depends_on(expr, t):
         return None
-    sp = casadi.jacobian_sparsity(expr, x)
-    return tuple(sorted(set(sp.get_col())))
+    if knowns.numel() == 0:
+        return ()
+    sp = casadi.jacobian_sparsity(expr, knowns)
+    return tuple(sorted({vrs[c] for c in sp.get_col()}))
 
 
-def _structure(model: CasadiModel, system, ode: casadi.Function) -> Structure:
-    """ModelStructure: states, outputs and derivatives against the states ``x = (y, yd)``."""
+def _structure(model: CasadiModel, system, ode: casadi.Function, variables: list[Variable]) -> Structure:
+    """ModelStructure: states, outputs and derivatives against the knowns, the states ``x = (y, yd)``
+    and the inputs ``u``."""
     ny = model.ny
-    x = casadi.vertcat(model.y, model.yd)
+    u = model_inputs(model)
+    knowns = casadi.vertcat(model.y, model.yd, u)
+    vrs = list(range(2 * ny)) + [v.vr for v in variables if v.causality == "input"]
     outputs: dict[int, tuple[int, ...] | None] = {i: (i,) for i in range(2 * ny)}
     for k, (_, _, _, expr) in enumerate(output_expressions(model, system)):
-        outputs[3 * ny + k] = _dependencies(expr, x, model.t)
+        outputs[3 * ny + k] = _dependencies(expr, knowns, vrs, model.t)
     ab = casadi.SX.sym("ab", 2)
-    xdot = ode(x, model.t, model.p, ab)[0]
+    xdot = _call(ode, model, casadi.vertcat(model.y, model.yd), model.t, model.p, ab)[0]
     derivatives: dict[int, tuple[int, ...] | None] = {ny + i: (ny + i,) for i in range(ny)}
     for i in range(ny):
-        derivatives[2 * ny + i] = _dependencies(xdot[ny + i], x, model.t)
+        derivatives[2 * ny + i] = _dependencies(xdot[ny + i], knowns, vrs, model.t)
     return Structure(outputs=outputs, derivatives=derivatives)
 
 
@@ -190,10 +209,12 @@ def fmu_sources(built: Built) -> dict[str, bytes]:
     name = model.name
     prefix = f"{name}_"
     explicit = explicit_functions(model, prefix)
-    y, yd, t, p = model.y, model.yd, model.t, model.p
+    y, yd, t, p, u = model.y, model.yd, model.t, model.p, model_inputs(model)
     outs = [expr for _, _, _, expr in output_expressions(model, system)]
-    fmu_out = casadi.Function(f"{prefix}fmu_out", [y, yd, t, p], [casadi.densify(casadi.vertcat(*outs))],
-                              ["y", "yd", "t", "p"], ["out"])
+    # (y, yd, t, u, p): the inputs right after t, as in every generated function, when there are any.
+    ins, in_names = ([y, yd, t, u, p], ["y", "yd", "t", "u", "p"]) if u.numel() else ([y, yd, t, p],
+                                                                                   ["y", "yd", "t", "p"])
+    fmu_out = casadi.Function(f"{prefix}fmu_out", ins, [casadi.densify(casadi.vertcat(*outs))], in_names, ["out"])
     fns = {f.name()[len(prefix):]: f for f in [*explicit, fmu_out]}
     stem = f"{name}_fmu_funcs"
     generated = {k: v for k, v in render_c(list(fns.values()), name=stem).items() if k.endswith((".c", ".h"))}
@@ -208,7 +229,7 @@ def fmu_sources(built: Built) -> dict[str, bytes]:
     sim = system.simulation
     xml_args = dict(model_name=system.name, identifier=name,
                     description=f"symflex model {system.name}: {model.ny} coordinates, {model.ng} constraints",
-                    version=__version__, variables=variables, structure=_structure(model, system, fns["ode"]),
+                    version=__version__, variables=variables, structure=_structure(model, system, fns["ode"], variables),
                     t_end=sim.t_end, tolerance=sim.reltol, step=sim.t_end / max(sim.n_out - 1, 1))
     sources = {**generated, **integrator_source(), **_c_files()}
     # The GUID is a hash of everything but itself.

@@ -171,4 +171,8 @@ def fmu_variables(model: CasadiModel, system: System, x0: np.ndarray, p_names: l
                                   _parameter_unit(name, system), "parameter of p"
                                   + (" (read by the constraints: fixed)" if in_g[k] else "")))
         vr += 1
+    for k, name in enumerate(getattr(model, "input_names", ()) or ()):
+        # An input is held by the host; it starts at 0 (no force, no motion) until set.
+        variables.append(Variable(str(name), vr, "input", "continuous", None, 0.0, None, f"model input u[{k}]"))
+        vr += 1
     return variables
