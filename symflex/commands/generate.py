@@ -149,7 +149,8 @@ def run(args: argparse.Namespace) -> int:
     fmu_doc = run_fmu(args, prep) if args.fmu is not None else {}
     doc = {"model": prep.system.name, "out": str(out), "files": sorted(files),
            "functions": [f.name() for f in model_functions(prep.model)],
-           "derive_s": prep.seconds["bodies"] + prep.seconds["derive"], "convert_s": prep.seconds["convert"], "render_s": render_s, **fmu_doc}
+           "derive_s": prep.seconds["bodies"] + prep.seconds["derive"], "convert_s": prep.seconds["convert"],
+           "render_s": render_s, **fmu_doc}
     print(json.dumps(doc, indent=2) if args.json else
           "\n".join([f"wrote {out / f}" for f in sorted(files)] + ([f"wrote {fmu_doc['fmu']}"] if fmu_doc else [])))
     return 0

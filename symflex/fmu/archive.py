@@ -229,7 +229,8 @@ def fmu_sources(built: Built) -> dict[str, bytes]:
     sim = system.simulation
     xml_args = dict(model_name=system.name, identifier=name,
                     description=f"symflex model {system.name}: {model.ny} coordinates, {model.ng} constraints",
-                    version=__version__, variables=variables, structure=_structure(model, system, fns["ode"], variables),
+                    version=__version__, variables=variables,
+                    structure=_structure(model, system, fns["ode"], variables),
                     t_end=sim.t_end, tolerance=sim.reltol, step=sim.t_end / max(sim.n_out - 1, 1))
     sources = {**generated, **integrator_source(), **_c_files()}
     # The GUID is a hash of everything but itself.
