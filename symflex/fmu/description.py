@@ -79,6 +79,9 @@ def model_description(*, model_name: str, identifier: str, guid: str, descriptio
     used = sorted({v.unit for v in variables if v.unit is not None})
     units = []
     for u in used:
+        if u not in UNITS:   # a unit text of the model file's own (an input's annotation): named only
+            units.append(f'    <Unit name={quoteattr(u)}/>')
+            continue
         exps = " ".join(f'{b}="{UNITS[u][b]}"' for b in _BASE_UNITS if b in UNITS[u])
         units.append(f'    <Unit name={quoteattr(u)}>\n      <BaseUnit {exps}/>\n    </Unit>')
     common = f'modelIdentifier="{identifier}" canNotUseMemoryManagementFunctions="false" ' \

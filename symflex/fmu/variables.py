@@ -9,7 +9,8 @@ value references       variables                  causality      variability
 ``[0, ny)``            ``y``: coordinate names    output         continuous (states)
 ``[ny, 2 ny)``         ``yd``: ``der(<name>)``    output         continuous (states, der(y))
 ``[2 ny, 3 ny)``       ``ydd``: ``der(<name>,2)`` local          continuous (der(yd))
-``[3 ny, +n_out)``     energy, residuals, points  output         continuous
+``[3 ny, +n_out)``     energy, residuals, points, output         continuous
+                       reactions
 then ``np``            ``p`` by name              parameter      tunable, or fixed when ``g`` reads it
 then ``nu``            ``u`` (model inputs)       input          continuous
 =====================  =========================  =============  ==========================
@@ -37,6 +38,7 @@ UNITS: dict[str, dict[str, int]] = {
     "m": {"m": 1}, "m/s": {"m": 1, "s": -1}, "m/s2": {"m": 1, "s": -2},
     "rad": {"rad": 1}, "rad/s": {"rad": 1, "s": -1}, "rad/s2": {"rad": 1, "s": -2},
     "J": {"kg": 1, "m": 2, "s": -2}, "kg": {"kg": 1},
+    "N": {"kg": 1, "m": 1, "s": -2}, "N.m": {"kg": 1, "m": 2, "s": -2},
 }
 
 #: The unit of a coordinate, its speed and its acceleration, by the joint coordinate's motion.
@@ -130,6 +132,25 @@ def output_expressions(model: CasadiModel, system: System) -> list[tuple[str, st
     return out
 
 
+def reaction_outputs(model: CasadiModel, system: System) -> list[tuple[str, str | None, str, int]]:
+    """The reaction loads of ``[outputs] reactions``: ``(name, unit, description, row of lam)``, in order.
+
+    ``<item>.reaction[k]`` is the multiplier of the item's k-th constraint row
+    (:attr:`~symflex.numeric.model.CasadiModel.reactions`): a force (N) for a
+    translational condition, a torque (N.m) for a rotational one, a driver's
+    or motion input's generalised force in the unit of its coordinate's load.
+    """
+    names = model.constraint_names or tuple(f"g{i + 1}" for i in range(model.ng))
+    load = {"m": "N", "rad": "N.m"}
+    out = []
+    for item, rows in dict(getattr(model, "reactions", {}) or {}).items():
+        for k, r in enumerate(rows):
+            unit = load.get(_residual_unit(names[r], system))
+            out.append((f"{item}.reaction[{k + 1}]", unit, f"reaction load of {item}: multiplier of {names[r]}",
+                        int(r)))
+    return out
+
+
 def fmu_variables(model: CasadiModel, system: System, x0: np.ndarray, p_names: list[str]) -> list[Variable]:
     """All variables, in value-reference order (see the module docstring).
 
@@ -160,7 +181,7 @@ def fmu_variables(model: CasadiModel, system: System, x0: np.ndarray, p_names: l
         variables.append(Variable(f"der({n},2)", 2 * ny + i, "local", "continuous", "calculated", None,
                                   units[i][2], f"acceleration of {n}", derivative=ny + i))
     vr = 3 * ny
-    for name, unit, description, _ in output_expressions(model, system):
+    for name, unit, description, _ in [*output_expressions(model, system), *reaction_outputs(model, system)]:
         variables.append(Variable(name, vr, "output", "continuous", "calculated", None, unit, description))
         vr += 1
     in_g = [bool(model.ng) and casadi.depends_on(model.g, model.p[k]) for k in range(model.np)]
@@ -171,8 +192,10 @@ def fmu_variables(model: CasadiModel, system: System, x0: np.ndarray, p_names: l
                                   _parameter_unit(name, system), "parameter of p"
                                   + (" (read by the constraints: fixed)" if in_g[k] else "")))
         vr += 1
-    for k, name in enumerate(getattr(model, "input_names", ()) or ()):
-        # An input is held by the host; it starts at 0 (no force, no motion) until set.
-        variables.append(Variable(str(name), vr, "input", "continuous", None, 0.0, None, f"model input u[{k}]"))
+    units = tuple(model.input_units) or ("",) * model.nu
+    for k, name in enumerate(model.input_names):
+        # Held by the FMU between the host's settings (docs/fmu.md); starts at the model file's start value.
+        variables.append(Variable(str(name), vr, "input", "continuous", None, float(model.input_start[k]),
+                                  units[k] or None, f"model input u[{k}] ([[inputs]])"))
         vr += 1
     return variables

@@ -18,7 +18,13 @@
  * g = 0 and G yd + g_t = 0.
  *
  * Value references (all Real): y [VR_Y, +NY), yd [VR_YD, +NY), ydd [VR_YDD, +NY),
- * outputs [VR_OUT, +NOUT), parameters p [VR_P, +NP), inputs u [VR_U, +NU). */
+ * outputs [VR_OUT, +NOUT), reactions [VR_REACTION, +NREACTION) (rows of lam),
+ * parameters p [VR_P, +NP), inputs u [VR_U, +NU).
+ *
+ * Inputs are held between the host's settings as symflex.simulate.inputs holds them: the
+ * functions take w = (u_k, t_k), the last setting and its time, and evaluate
+ * u(t) = (I + tau R + tau^2 R^2 / 2) u_k, tau = t - t_k (a load input stays constant, a motion
+ * input follows the parabola of its position, speed and acceleration). */
 #include <math.h>
 #include <stdarg.h>
 #include <stdio.h>
@@ -32,7 +38,8 @@
 #define AT_LEAST_1(n) ((n) > 0 ? (n) : 1)
 
 enum { VR_Y = 0, VR_YD = SFX_FMU_NY, VR_YDD = 2 * SFX_FMU_NY, VR_OUT = 3 * SFX_FMU_NY,
-       VR_P = VR_OUT + SFX_FMU_NOUT, VR_U = VR_P + SFX_FMU_NP, VR_END = VR_U + SFX_FMU_NU };
+       VR_REACTION = VR_OUT + SFX_FMU_NOUT, VR_P = VR_REACTION + SFX_FMU_NREACTION, VR_U = VR_P + SFX_FMU_NP,
+       VR_END = VR_U + SFX_FMU_NU };
 
 /* The life cycle of an instance (FMI 2.0, figures 3.2 and 4.2), coarsely. */
 typedef enum { S_INSTANTIATED, S_INITIALIZATION, S_EVENT, S_CONTINUOUS, S_STEP_COMPLETE, S_TERMINATED,
@@ -50,7 +57,7 @@ typedef struct {
   double lam[AT_LEAST_1(SFX_FMU_NG)];
   double out[AT_LEAST_1(SFX_FMU_NOUT)];
   double p[AT_LEAST_1(SFX_FMU_NP)];
-  double u[AT_LEAST_1(SFX_FMU_NU)];
+  double u[AT_LEAST_1(SFX_FMU_NW)];  /* the held inputs w = (u_k, t_k); empty without inputs */
   double ab[2];                      /* Baumgarte rates (alpha, beta) in 1/s */
   int fresh;                         /* xdot, lam and out belong to (t, x, p, u) */
   double rtol, atol;                 /* Co-Simulation: the integrator's tolerances */
@@ -134,10 +141,42 @@ static int fmu_project(sfx_instance* c, double tol, int maxit) {
 }
 #endif
 
+/* The input k at the current time from the hold: u_k + tau (R u_k)_k + tau^2 / 2 (R R u_k)_k. */
+static double fmu_input(const sfx_instance* c, int k) {
+#if SFX_FMU_NU > 0
+  const double tau = c->t - c->u[SFX_FMU_NU];
+  double ru[SFX_FMU_NU], value = c->u[k], r2u = 0.0;
+  for (int i = 0; i < SFX_FMU_NU; ++i) {
+    ru[i] = 0.0;
+    for (int j = 0; j < SFX_FMU_NU; ++j) ru[i] += sfx_fmu_input_rates[i * SFX_FMU_NU + j] * c->u[j];
+  }
+  for (int j = 0; j < SFX_FMU_NU; ++j) r2u += sfx_fmu_input_rates[k * SFX_FMU_NU + j] * ru[j];
+  return value + tau * ru[k] + 0.5 * tau * tau * r2u;
+#else
+  (void)c;
+  (void)k;
+  return 0.0;
+#endif
+}
+
+/* Restart the hold at the current time (before the host changes one input, so the others go on
+ * from where they are). */
+static void fmu_hold_here(sfx_instance* c) {
+#if SFX_FMU_NU > 0
+  double now[SFX_FMU_NU];
+  for (int k = 0; k < SFX_FMU_NU; ++k) now[k] = fmu_input(c, k);
+  memcpy(c->u, now, sizeof(now));
+  c->u[SFX_FMU_NU] = c->t;
+#else
+  (void)c;
+#endif
+}
+
 static void fmu_set_defaults(sfx_instance* c) {
   memcpy(c->x, sfx_fmu_x_start, sizeof(c->x));
   memcpy(c->p, sfx_fmu_p_start, sizeof(c->p));
   memset(c->u, 0, sizeof(c->u));
+  memcpy(c->u, sfx_fmu_u_start, sizeof(double) * SFX_FMU_NU);   /* and t_k = 0 */
   c->ab[0] = SFX_FMU_ALPHA;
   c->ab[1] = SFX_FMU_BETA;
   c->t = 0.0;
@@ -197,6 +236,7 @@ fmi2Status fmi2SetupExperiment(fmi2Component comp, fmi2Boolean toleranceDefined,
   if (c->phase != S_INSTANTIATED) return fmu_fail(c, "%s: not in the instantiated state", "fmi2SetupExperiment");
   if (toleranceDefined && tolerance > 0.0) c->rtol = c->atol = tolerance;
   c->t = startTime;
+  if (SFX_FMU_NW > SFX_FMU_NU) c->u[SFX_FMU_NW - 1] = startTime;   /* the start values are held from here */
   c->fresh = 0;
   return fmi2OK;
 }
@@ -246,9 +286,10 @@ fmi2Status fmi2GetReal(fmi2Component comp, const fmi2ValueReference vr[], size_t
     const fmi2ValueReference r = vr[k];
     if (r < VR_YDD) value[k] = c->x[r];
     else if (r < VR_OUT) value[k] = c->xdot[SFX_FMU_NY + (r - VR_YDD)];
-    else if (r < VR_P) value[k] = c->out[r - VR_OUT];
+    else if (r < VR_REACTION) value[k] = c->out[r - VR_OUT];
+    else if (r < VR_P) value[k] = c->lam[sfx_fmu_reaction_rows[r - VR_REACTION]];
     else if (r < VR_U) value[k] = c->p[r - VR_P];
-    else if (r < VR_END) value[k] = c->u[r - VR_U];
+    else if (r < VR_END) value[k] = fmu_input(c, (int)(r - VR_U));
     else return fmu_bad_reference(c, "fmi2GetReal", r);
   }
   return fmi2OK;
@@ -265,6 +306,7 @@ fmi2Status fmi2SetReal(fmi2Component comp, const fmi2ValueReference vr[], size_t
     } else if (r >= VR_P && r < VR_U && (before_run || sfx_fmu_p_tunable[r - VR_P])) {
       c->p[r - VR_P] = value[k];
     } else if (r >= VR_U && r < VR_END) {
+      fmu_hold_here(c);
       c->u[r - VR_U] = value[k];
     } else {
       return fmu_bad_reference(c, "fmi2SetReal", r);
@@ -429,7 +471,8 @@ fmi2Status fmi2DoStep(fmi2Component comp, fmi2Real currentCommunicationPoint, fm
   double grid[2];
   sfx_options opt;
   sfx_stats st;
-  sfx_model m = {SFX_FMU_NY, SFX_FMU_NP, SFX_FMU_NG, SFX_FMU_ODE, SFX_FMU_PROJ_POS, SFX_FMU_PROJ_VEL, c->w, c->iw};
+  sfx_model m = {SFX_FMU_NY, SFX_FMU_NP, SFX_FMU_NG, SFX_FMU_ODE, SFX_FMU_PROJ_POS, SFX_FMU_PROJ_VEL,
+                 c->w, c->iw, SFX_FMU_NW, c->u};
   int status;
   (void)noSetFMUStatePriorToCurrentPoint;
   if (c->phase != S_STEP_COMPLETE) return fmu_fail(c, "%s: not in step-complete state", "fmi2DoStep");
@@ -449,7 +492,7 @@ fmi2Status fmi2DoStep(fmi2Component comp, fmi2Real currentCommunicationPoint, fm
   opt.proj_tol = SFX_FMU_PROJ_TOL;
   opt.proj_maxit = 8;
   opt.stop_stiff = 0; /* a host cannot switch integrators: run on, and say so */
-  status = sfx_dopri5(&m, c->x, c->p, c->ab, grid, 2, &opt, c->X, SFX_FMU_NG ? c->LAM : NULL, NULL, c->work, &st);
+  status = sfx_dopri5(&m, c->x, c->u, c->p, c->ab, grid, 2, &opt, c->X, SFX_FMU_NG ? c->LAM : NULL, NULL, c->work, &st);
   if (status != SFX_OK) {
     fmu_say(c, fmi2Error, "logStatusError", "fmi2DoStep: the integrator stopped at t = %.9g with status %d "
         "(1 step limit, 2 step too small, 3 not finite, 4 projection, 5 model function)", st.t_fail, status);
