@@ -41,12 +41,21 @@ def _double_pendulum(text: str) -> str:
 
 def _slider_crank(text: str) -> str:
     text = text.replace("points = { A = 0.0, B = 0.304 }", "points = { A = 0.0, M = 0.152, B = 0.304 }", 1)
-    return text.replace("[simulation]", '[outputs]\npoints = ["rod.M"]\n\n[simulation]', 1)
+    return text.replace("[simulation]", '[outputs]\npoints = ["rod.M"]\nreactions = ["piston_pin", "motor"]\n\n'
+                                        '[simulation]', 1)
+
+
+def _double_pendulum_torque(text: str) -> str:
+    text = text.replace("points = { A = [0.0, 0.0, 0.0] }\n\n[[joints]]",
+                        "points = { A = [0.0, 0.0, 0.0], T = [1.0, 0.0, 0.0] }\n\n[[joints]]", 1)
+    return text.replace("[outputs]\n", '[outputs]\npoints = ["link2.T"]\n', 1)
 
 
 #: name -> (example, edit adding the output point, the point)
 CASES = {"double_pendulum": ("double_pendulum", _double_pendulum, "link2.T"),
          "slider_crank": ("slider_crank", _slider_crank, "rod.M")}
+#: The double pendulum with a torque input on its shoulder (examples/double_pendulum_torque.toml).
+TORQUE = ("double_pendulum_torque", _double_pendulum_torque, "link2.T")
 
 
 @pytest.fixture(scope="module")
@@ -54,10 +63,10 @@ def fmus(tmp_path_factory):
     """``{case: (model file, FMU path)}``, each FMU written once by ``symflex generate --fmu``."""
     folder = tmp_path_factory.mktemp("fmu")
     out = {}
-    for case, (example, edit, _) in CASES.items():
+    for case, (example, edit, _) in {**CASES, "torque": TORQUE}.items():
         toml = folder / f"{case}.toml"
         text = edit((ROOT / "examples" / f"{example}.toml").read_text())
-        assert CASES[case][2].split(".")[1] in text  # the edit took
+        assert 'T = [1.0' in text or "M = 0.152" in text  # the edit took
         toml.write_text(text)
         fmu = folder / f"{case}.fmu"
         assert cli.main(["generate", str(toml), "--fmu", str(fmu)]) == 0
@@ -68,17 +77,18 @@ def fmus(tmp_path_factory):
 @pytest.fixture(scope="module")
 def reference(fmus):
     """``symflex simulate`` (IDAS, the model file's grid) of each case at :data:`TOL`."""
-    return {case: simulate_system(load_model(toml), reltol=TOL, abstol=TOL).trajectory
-            for case, (toml, _) in fmus.items()}
+    return {case: simulate_system(load_model(fmus[case][0]), reltol=TOL, abstol=TOL).trajectory for case in CASES}
 
 
-def _run(fmu: Path, kind: str, traj, **kw) -> np.ndarray:
-    """FMPy's run of ``fmu`` on the reference's output grid."""
+def _run(fmu: Path, kind: str, traj, tol: float = TOL, **kw) -> np.ndarray:
+    """FMPy's run of ``fmu`` on the reference's output grid (at an input's step FMPy records the time twice,
+    before and after the event: the row after it is kept)."""
     t = traj.t
-    result = fmpy.simulate_fmu(str(fmu), fmi_type=kind, relative_tolerance=TOL, stop_time=t[-1],
+    result = fmpy.simulate_fmu(str(fmu), fmi_type=kind, relative_tolerance=tol, stop_time=t[-1],
                                output_interval=t[1] - t[0], **kw)
-    assert result["time"].size == t.size and np.allclose(result["time"], t, rtol=0, atol=1e-12)
-    return result
+    rows = np.searchsorted(result["time"], t + 1e-12, side="right") - 1
+    assert np.allclose(result["time"][rows], t, rtol=0, atol=1e-12)
+    return result[rows]
 
 
 def _point(result: np.ndarray, point: str) -> np.ndarray:
@@ -119,6 +129,51 @@ def test_slider_crank_cosimulation_stays_on_the_constraints(fmus, reference):
     assert sorted(residuals) == ["residual.driver.motor", "residual.piston_pin.tx", "residual.piston_pin.ty"]
     assert max(np.abs(result[n]).max() for n in residuals) < 1e-8
     assert np.abs(result["crank_pin.rz"] - 150.0 * result["time"]).max() < 1e-8
+
+
+@pytest.mark.parametrize("kind", ["CoSimulation", "ModelExchange"])
+def test_slider_crank_reactions_are_symflex_multipliers(fmus, reference, kind):
+    """``[outputs] reactions``: the pin's force and the motor's torque (rows of lam) as outputs, within
+    1e-5 of their peak of ``symflex simulate``'s (measured 8e-7 CS, 2.6e-6 ME: multipliers are accelerations,
+    the modes' high frequencies make them the most sensitive outputs)."""
+    traj = reference["slider_crank"]
+    result = _run(fmus["slider_crank"][1], kind, traj)
+    for item, n in (("piston_pin", 2), ("motor", 1)):
+        ref = traj.outputs[f"{item}.reaction"].reshape(traj.t.size, n)
+        got = np.stack([result[f"{item}.reaction[{k + 1}]"] for k in range(n)], axis=1)
+        assert np.abs(ref).max() > 10.0   # tens of newtons, newton metres
+        assert np.abs(got - ref).max() < 1e-5 * np.abs(ref).max()
+
+
+#: The step of the shoulder torque: at STEP (an output time), from 0 to TAU0 N.m; both sides at STEP_TOL
+#: (at 1e-10 the tip differs by 4.4e-9 m, too close to the required 1e-8 to be a safe test).
+STEP, TAU0, STEP_TOL = 0.3, 2.0, 1e-11
+
+
+@pytest.mark.parametrize("kind", ["CoSimulation", "ModelExchange"])
+def test_step_torque_through_the_fmu_input(fmus, kind):
+    """A step of the shoulder torque applied through FMPy's input signal gives the response of ``symflex
+    simulate`` with the same step as ``u(t)`` (tip within 1e-8 m; measured 6.3e-11 CS, 8.1e-11 ME), and the
+    work balance of the torque holds on the FMU's own outputs: E(t) - E(0) = TAU0 (q(t) - q(STEP)) after the
+    step, E constant before (no damping), to 1e-8 of the energy swing (measured 1.9e-12 CS, 2.5e-10 ME)."""
+    toml, fmu = fmus["torque"]
+    u_of_t = lambda t: [TAU0 if t >= STEP - 1e-12 else 0.0]  # noqa: E731
+    traj = simulate_system(load_model(toml), reltol=STEP_TOL, abstol=STEP_TOL, inputs=u_of_t).trajectory
+    signal = np.array([(0.0, 0.0), (STEP, 0.0), (STEP, TAU0), (traj.t[-1], TAU0)],
+                      dtype=[("time", float), ("shoulder_torque", float)])
+    recorded = ["shoulder_torque", "shoulder.rz", "energy", *(f"link2.T.position[{k}]" for k in (1, 2, 3))]
+    result = _run(fmu, kind, traj, tol=STEP_TOL, input=signal, output=recorded)
+    ref = traj.outputs["link2.T.position"].reshape(traj.t.size, 3)
+    still = simulate_system(load_model(toml), reltol=1e-8, abstol=1e-8).trajectory
+    assert np.abs(ref - still.outputs["link2.T.position"].reshape(ref.shape)).max() > 1e-2   # the step acts
+    assert np.abs(_point(result, "link2.T") - ref).max() < 1e-8
+    # The FMU's input as the host set it (at the step time itself FMPy's CS recorder may read either value).
+    t = result["time"]
+    assert np.all(result["shoulder_torque"][t < STEP - 1e-9] == 0.0)
+    assert np.all(result["shoulder_torque"][t > STEP + 1e-9] == TAU0)
+    q, energy = result["shoulder.rz"], result["energy"]
+    work = np.where(t >= STEP, TAU0 * (q - q[np.argmin(np.abs(t - STEP))]), 0.0)
+    assert np.abs(energy - energy[0] - work).max() < 1e-8 * np.ptp(traj.kinetic)
 
 
 @pytest.mark.parametrize("kind", ["CoSimulation", "ModelExchange"])
