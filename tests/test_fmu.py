@@ -58,26 +58,53 @@ CASES = {"double_pendulum": ("double_pendulum", _double_pendulum, "link2.T"),
 TORQUE = ("double_pendulum_torque", _double_pendulum_torque, "link2.T")
 
 
+def _slider_crank_motion(text: str) -> str:
+    """The slider crank with its motor driver replaced by a motion input of the same crank coordinate."""
+    text = _slider_crank(text).replace('reactions = ["piston_pin", "motor"]', 'reactions = ["piston_pin", "spin"]')
+    start, end = text.index("[[drivers]]"), text.index("[outputs]")
+    motion = ('[[inputs]]\nname = "spin"\nkind = "motion"\njoint = "crank_pin"\ncoordinate = 0\n'
+              'start = [0.0, 150.0, 0.0]\n\n')
+    return text[:start] + motion + text[end:]
+
+
+#: The slider crank driven through a motion input (position, speed, acceleration of the crank).
+MOTION = ("slider_crank", _slider_crank_motion, "rod.M")
+
+
+class _FMUs(dict):
+    """``fmus[case] -> (model file, FMU path)``: each FMU written by ``symflex generate --fmu`` when first
+    asked for, once per module (a build derives, generates and compiles: ~4 s)."""
+
+    def __init__(self, folder: Path):
+        super().__init__()
+        self.folder = folder
+
+    def __missing__(self, case: str) -> tuple[Path, Path]:
+        example, edit, _ = {**CASES, "torque": TORQUE, "motion": MOTION}[case]
+        toml = self.folder / f"{case}.toml"
+        text = edit((ROOT / "examples" / f"{example}.toml").read_text())
+        assert "T = [1.0" in text or "M = 0.152" in text  # the edit took
+        toml.write_text(text)
+        fmu = self.folder / f"{case}.fmu"
+        assert cli.main(["generate", str(toml), "--fmu", str(fmu)]) == 0
+        self[case] = (toml, fmu)
+        return self[case]
+
+
 @pytest.fixture(scope="module")
 def fmus(tmp_path_factory):
-    """``{case: (model file, FMU path)}``, each FMU written once by ``symflex generate --fmu``."""
-    folder = tmp_path_factory.mktemp("fmu")
-    out = {}
-    for case, (example, edit, _) in {**CASES, "torque": TORQUE}.items():
-        toml = folder / f"{case}.toml"
-        text = edit((ROOT / "examples" / f"{example}.toml").read_text())
-        assert 'T = [1.0' in text or "M = 0.152" in text  # the edit took
-        toml.write_text(text)
-        fmu = folder / f"{case}.fmu"
-        assert cli.main(["generate", str(toml), "--fmu", str(fmu)]) == 0
-        out[case] = (toml, fmu)
-    return out
+    return _FMUs(tmp_path_factory.mktemp("fmu"))
 
 
 @pytest.fixture(scope="module")
 def reference(fmus):
     """``symflex simulate`` (IDAS, the model file's grid) of each case at :data:`TOL`."""
-    return {case: simulate_system(load_model(fmus[case][0]), reltol=TOL, abstol=TOL).trajectory for case in CASES}
+    class Runs(dict):
+        def __missing__(self, case):
+            self[case] = simulate_system(load_model(fmus[case][0]), reltol=TOL, abstol=TOL).trajectory
+            return self[case]
+
+    return Runs()
 
 
 def _run(fmu: Path, kind: str, traj, tol: float = TOL, **kw) -> np.ndarray:
@@ -174,6 +201,25 @@ def test_step_torque_through_the_fmu_input(fmus, kind):
     q, energy = result["shoulder.rz"], result["energy"]
     work = np.where(t >= STEP, TAU0 * (q - q[np.argmin(np.abs(t - STEP))]), 0.0)
     assert np.abs(energy - energy[0] - work).max() < 1e-8 * np.ptp(traj.kinetic)
+
+
+@pytest.mark.parametrize("kind", ["CoSimulation", "ModelExchange"])
+def test_motion_input_set_by_the_host_drives_the_slider_crank(fmus, reference, kind):
+    """The crank's motion given by the host (position 150 t, speed 150, acceleration 0 at 9 times) gives the
+    slider crank of the model file's driver ``Omega*t``: rod mid-point within 1e-6 m (measured 4.2e-10 CS,
+    1.1e-9 ME); the motion's reaction is the motor torque (1e-5 of its peak); CS stays on g = 0 (< 1e-8)."""
+    traj = reference["slider_crank"]
+    times = np.linspace(0.0, traj.t[-1], 9)
+    signal = np.array([(t, 150.0 * t, 150.0, 0.0) for t in times],
+                      dtype=[("time", float), ("spin.position", float), ("spin.speed", float),
+                             ("spin.acceleration", float)])
+    result = _run(fmus["motion"][1], kind, traj, input=signal)
+    ref = traj.outputs["rod.M.position"].reshape(traj.t.size, 3)
+    assert np.abs(_point(result, "rod.M") - ref).max() < 1e-6
+    torque = traj.outputs["motor.reaction"].reshape(-1)
+    assert np.abs(result["spin.reaction[1]"] - torque).max() < 1e-5 * np.abs(torque).max()
+    if kind == "CoSimulation":
+        assert max(np.abs(result[n]).max() for n in result.dtype.names if n.startswith("residual.")) < 1e-8
 
 
 @pytest.mark.parametrize("kind", ["CoSimulation", "ModelExchange"])
