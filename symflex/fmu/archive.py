@@ -76,21 +76,13 @@ def _c_files() -> dict[str, bytes]:
     return {name: (folder / name).read_bytes() for name in ("sfx_fmi2.h", "sfx_fmu.c")}
 
 
-def _takes_inputs(f: casadi.Function) -> bool:
-    """Whether a generated function has the model inputs ``u`` among its inputs (``(..., t, u, p)``)."""
-    return "u" in f.name_in()
+def _args_macro(name: str, params: str) -> str:
+    """``#define SFX_FMU_ARGS_<name>(params) {params}``: the argument list of a generated function.
 
-
-def _args_macro(name: str, params: str, f: casadi.Function | None) -> str:
-    """``#define SFX_FMU_ARGS_<name>(params) {...}``: the argument list of ``f``, with ``u`` where ``f`` takes it.
-
-    The wrapper always passes ``u``; this is the one place that decides whether it goes in
-    (right after ``t``, the contract of the generated functions).
+    Every generated function takes the (held) inputs right after ``t``:
+    ``(..., t, u, p)``; this is the one place the wrapper's calls get their order.
     """
-    names = [s.strip() for s in params.split(",")]
-    if f is not None and not _takes_inputs(f):
-        names.remove("u")
-    return f"#define SFX_FMU_ARGS_{name}({params}) {{{', '.join(names)}}}"
+    return f"#define SFX_FMU_ARGS_{name}({params}) {{{params}}}"
 
 
 def _c_double(v: float) -> str:
@@ -135,10 +127,8 @@ def _model_header(model: CasadiModel, held: CasadiModel, system, fns: dict[str, 
              f"#define SFX_FMU_ODE {ode}", f"#define SFX_FMU_PROJ_POS {proj_pos}",
              f"#define SFX_FMU_PROJ_VEL {proj_vel}", f"#define SFX_FMU_OUT {prefix}fmu_out", "",
              "/* Argument lists: the model inputs u go right after t in every function that takes them. */",
-             _args_macro("ODE", "x, t, u, p, ab", fns["ode"]),
-             _args_macro("PROJ_POS", "y, t, u, p", fns.get("proj_pos")),
-             _args_macro("PROJ_VEL", "y, yd, t, u, p", fns.get("proj_vel")),
-             _args_macro("OUT", "y, yd, t, u, p", fns["fmu_out"]), "",
+             _args_macro("ODE", "x, t, u, p, ab"), _args_macro("PROJ_POS", "y, t, u, p"),
+             _args_macro("PROJ_VEL", "y, yd, t, u, p"), _args_macro("OUT", "y, yd, t, u, p"), "",
              "/* Start state x = (y, yd): symflex's consistent initial values at t = 0. */",
              f"static const double sfx_fmu_x_start[{2 * model.ny}] = {{{', '.join(map(_c_double, x0))}}};", "",
              "/* Default parameters p, and which of them a running simulation may change. */",

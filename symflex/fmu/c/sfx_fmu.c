@@ -4,10 +4,12 @@
  * symflex generate --fmu): its sizes, the value-reference layout, the start
  * values and the CasADi-generated functions
  *
- *   ODE      (x, t, [u,] p, ab) -> (xdot, lam)   index-1 form, Baumgarte rates ab
- *   PROJ_POS (y, t, [u,] p)     -> (y_new, max|g|)          one Newton step (closed loops)
- *   PROJ_VEL (y, yd, t, [u,] p) -> (yd_new, max|G yd + g_t|) (closed loops)
- *   OUT      (y, yd, t, [u,] p) -> (outputs)                 energy, residuals, points
+ *   ODE      (x, t, u, p, ab) -> (xdot, lam)   index-1 form, Baumgarte rates ab
+ *   PROJ_POS (y, t, u, p)     -> (y_new, max|g|)          one Newton step (closed loops)
+ *   PROJ_VEL (y, yd, t, u, p) -> (yd_new, max|G yd + g_t|) (closed loops)
+ *   OUT      (y, yd, t, u, p) -> (outputs)                 energy, residuals, points
+ *
+ * (u: the held inputs w = (u_k, t_k), below).
  *
  * The continuous states are x = (y, yd), in that order (the order of
  * ModelStructure/Derivatives). Model Exchange hands the host
