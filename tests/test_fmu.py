@@ -24,7 +24,7 @@ from fmpy.validation import validate_fmu  # noqa: E402
 
 from symflex import cli  # noqa: E402
 from symflex.build import build  # noqa: E402
-from symflex.fmu import build_fmu  # noqa: E402
+from symflex.fmu import archive, build_fmu  # noqa: E402
 from symflex.model import load_model  # noqa: E402
 from symflex.simulate import simulate_system  # noqa: E402
 
@@ -313,8 +313,6 @@ def test_fmu_in_a_missing_folder_is_one_line_and_exit_2(fmus, tmp_path, capsys):
 def test_failed_build_leaves_an_existing_fmu_as_it_was(fmus, tmp_path, capsys, monkeypatch):
     """A compilation that fails (here: a flag gcc does not know) is one line, exit 2, and the FMU already
     at the target keeps its bytes; no temporary file is left beside it."""
-    from symflex.fmu import archive
-
     toml, fmu = fmus["double_pendulum"]
     target = tmp_path / "dp.fmu"
     target.write_bytes(fmu.read_bytes())

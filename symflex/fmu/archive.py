@@ -34,7 +34,9 @@ from __future__ import annotations
 import hashlib
 import io
 import os
+import platform
 import shutil
+import struct
 import subprocess
 import tempfile
 import zipfile
@@ -57,7 +59,7 @@ from symflex.simulate.from_system import initial_conditions
 from symflex.simulate.initial import consistent_initial_values
 from symflex.simulate.inputs import held_model
 
-__all__ = ["BAUMGARTE", "PROJ_TOL", "build_fmu", "fmu_sources", "write_fmu", "compile_binary"]
+__all__ = ["BAUMGARTE", "PROJ_TOL", "binary_path", "build_fmu", "fmu_sources", "write_fmu", "compile_binary"]
 
 #: Baumgarte rates (alpha, beta) in 1/s of the index-1 form: symflex's default.
 BAUMGARTE = (10.0, 10.0)
@@ -286,11 +288,28 @@ def _zip(files: dict[str, bytes]) -> bytes:
     return buf.getvalue()
 
 
+def binary_path(identifier: str, source: str = "api") -> str:
+    """Where FMI 2.0 puts the binary of this platform: ``binaries/linux64/<id>.so``.
+
+    Raises
+    ------
+    SymflexError
+        On any other platform: only the 64-bit Linux build (gcc) is made and tested here.
+    """
+    system = platform.system()
+    if system == "Linux" and struct.calcsize("P") == 8:
+        return f"binaries/linux64/{identifier}.so"
+    raise SymflexError(f"FMU binaries are built on 64-bit Linux only, not on {system} "
+                       f"({struct.calcsize('P') * 8}-bit)", source=source, item="--fmu",
+                       fix="generate the FMU on 64-bit Linux; its sources/ compile elsewhere with any C99 compiler")
+
+
 def build_fmu(built: Built, compiler: str = "gcc") -> bytes:
     """The FMU archive of ``built`` (the model's chain, :func:`symflex.build.build`) as bytes."""
+    source = built.system.source or "api"
     files = fmu_sources(built)
     name = validate_model(built.model).name
-    files[f"binaries/linux64/{name}.so"] = compile_binary(files, name, compiler, built.system.source or "api")
+    files[binary_path(name, source)] = compile_binary(files, name, compiler, source)
     return _zip(files)
 
 
