@@ -20,6 +20,7 @@ import numpy as np
 import pytest
 
 fmpy = pytest.importorskip("fmpy")
+from fmpy.fmi2 import FMU2Slave  # noqa: E402
 from fmpy.validation import validate_fmu  # noqa: E402
 
 from symflex import cli  # noqa: E402
@@ -322,3 +323,34 @@ def test_failed_build_leaves_an_existing_fmu_as_it_was(fmus, tmp_path, capsys, m
     assert code == 2 and len(err.strip().splitlines()) == 1 and "C compilation of the FMU failed" in err
     assert target.read_bytes() == fmu.read_bytes()
     assert [p.name for p in tmp_path.iterdir()] == ["dp.fmu"]
+
+
+def test_fixed_and_tunable_parameters_and_the_guid(fmus, reference, tmp_path):
+    """Omega (read by the driver's constraint) is set before initialization, and the projection at
+    fmi2ExitInitializationMode makes the start consistent with it: the crank turns at 100 rad/s on the
+    constraints. During the run it is refused (fixed); the rod's mass (tunable) is accepted. A binary
+    asked for with another GUID refuses to instantiate."""
+    traj = reference["slider_crank"]
+    fmu = fmus["slider_crank"][1]
+    slow = _run(fmu, "CoSimulation", traj, start_values={"Omega": 100.0})
+    assert np.abs(slow["crank_pin.rz"] - 100.0 * slow["time"]).max() < 1e-8
+    assert max(np.abs(slow[n]).max() for n in slow.dtype.names if n.startswith("residual.")) < 1e-8
+
+    md = fmpy.read_model_description(str(fmu))
+    folder = fmpy.extract(str(fmu), unzipdir=str(tmp_path / "unzipped"))
+    vr = {v.name: v.valueReference for v in md.modelVariables}
+    slave = FMU2Slave(guid=md.guid, unzipDirectory=folder, modelIdentifier=md.coSimulation.modelIdentifier,
+                      instanceName="tunable")
+    slave.instantiate()
+    slave.setupExperiment(tolerance=1e-10, startTime=0.0)
+    slave.enterInitializationMode()
+    slave.exitInitializationMode()
+    slave.doStep(0.0, 0.01)
+    slave.setReal([vr["rod_m"]], [0.3])
+    with pytest.raises(Exception, match="status 3"):
+        slave.setReal([vr["Omega"]], [100.0])
+    slave.freeInstance()
+    other = FMU2Slave(guid="{00000000-0000-0000-0000-000000000000}", unzipDirectory=folder,
+                      modelIdentifier=md.coSimulation.modelIdentifier, instanceName="other")
+    with pytest.raises(Exception, match="instantiate"):
+        other.instantiate()
