@@ -204,6 +204,36 @@ def test_step_torque_through_the_fmu_input(fmus, kind):
     assert np.abs(energy - energy[0] - work).max() < 1e-8 * np.ptp(traj.kinetic)
 
 
+def _torque_as_force(text: str) -> str:
+    """The torque model with its input replaced by the same step written as a ``[[forces]]`` expression
+    on the shoulder coordinate (the step at STEP, as the FMU's host sets it)."""
+    text = _double_pendulum_torque(text)
+    start = text.index("[[inputs]]")
+    end = text.index("\n\n", start) + 2
+    force = ('[[forces]]\nname = "shoulder_step"\njoint = "shoulder"\ncoordinate = 0\n'
+             f'value = "where(t < {STEP}, 0, {TAU0})"\n\n')
+    return text[:start] + force + text[end:]
+
+
+@pytest.mark.parametrize("kind", ["CoSimulation", "ModelExchange"])
+def test_step_torque_input_equals_the_torque_written_in_the_model_file(fmus, kind, tmp_path):
+    """The issue's check: the step torque applied through FMPy's input gives the response of the same
+    torque written as a force expression in the model file (``symflex simulate``, IDAS): tip within 1e-8 m
+    (measured 4.6e-10 CS, 4.3e-10 ME)."""
+    _, fmu = fmus["torque"]
+    toml = tmp_path / "torque_as_force.toml"
+    toml.write_text(_torque_as_force((ROOT / "examples" / "double_pendulum_torque.toml").read_text()))
+    assert "[[inputs]]" not in toml.read_text() and "shoulder_step" in toml.read_text()
+    traj = simulate_system(load_model(toml), reltol=STEP_TOL, abstol=STEP_TOL).trajectory
+    signal = np.array([(0.0, 0.0), (STEP, 0.0), (STEP, TAU0), (traj.t[-1], TAU0)],
+                      dtype=[("time", float), ("shoulder_torque", float)])
+    result = _run(fmu, kind, traj, tol=STEP_TOL, input=signal,
+                  output=[f"link2.T.position[{k}]" for k in (1, 2, 3)])
+    ref = traj.outputs["link2.T.position"].reshape(traj.t.size, 3)
+    assert np.abs(ref[-1] - ref[0]).max() > 1e-2   # the pendulum moves
+    assert np.abs(_point(result, "link2.T") - ref).max() < 1e-8
+
+
 @pytest.mark.parametrize("kind", ["CoSimulation", "ModelExchange"])
 def test_motion_input_set_by_the_host_drives_the_slider_crank(fmus, reference, kind):
     """The crank's motion given by the host (position 150 t, speed 150, acceleration 0 at 9 times) gives the
