@@ -62,9 +62,9 @@ def max_differences(system: System, states: int = 4, seed: int = 3) -> tuple[flo
     dM = dh = dE = 0.0
     for _ in range(states):
         y, yd, t = rng.normal(size=eom_c.ny), rng.normal(size=eom_c.ny), float(rng.uniform())
-        Mc, Mr = np.array(M_c(y, t, p)), np.array(M_r(y, t, p))
-        hc, hr = np.array(h_c(y, yd, t, p)), np.array(h_r(y, yd, t, p))
-        Ec, Er = float(E_c(y, yd, t, p)), float(E_r(y, yd, t, p))
+        Mc, Mr = np.array(M_c(y, t, [], p)), np.array(M_r(y, t, [], p))
+        hc, hr = np.array(h_c(y, yd, t, [], p)), np.array(h_r(y, yd, t, [], p))
+        Ec, Er = float(E_c(y, yd, t, [], p)), float(E_r(y, yd, t, [], p))
         dM = max(dM, np.abs(Mr - Mc).max() / np.abs(Mc).max())
         dh = max(dh, np.abs(hr - hc).max() / np.abs(hc).max())
         dE = max(dE, abs(Er - Ec) / abs(Ec))
@@ -118,8 +118,8 @@ def test_rigid_chain_against_kane():
     for _ in range(3):
         y, yd = rng.normal(size=N), rng.normal(size=N)
         Mk, fk = np.array(M_k(y), float), np.array(f_k(y, yd), float).ravel()
-        assert np.abs(np.array(M_r(y, 0.0, eom.p_values)) - Mk).max() <= 1e-12 * np.abs(Mk).max()
-        assert np.abs(np.array(h_r(y, yd, 0.0, eom.p_values)).ravel() - fk).max() <= 1e-12 * np.abs(fk).max()
+        assert np.abs(np.array(M_r(y, 0.0, [], eom.p_values)) - Mk).max() <= 1e-12 * np.abs(Mk).max()
+        assert np.abs(np.array(h_r(y, yd, 0.0, [], eom.p_values)).ravel() - fk).max() <= 1e-12 * np.abs(fk).max()
 
 
 def test_templates_are_shared_by_equal_links():

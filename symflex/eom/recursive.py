@@ -251,6 +251,8 @@ def unsupported(system: System, topology: Topology) -> list[str]:
         reasons.append("springs and dampers")
     if system.forces:
         reasons.append("applied forces")
+    if system.inputs:
+        reasons.append("inputs")
     if system.output_points:
         reasons.append("named output points")
     for body in system.flexible_bodies:

@@ -8,6 +8,7 @@ happens in its constructor; validation across items in
 
 from __future__ import annotations
 
+import enum
 import functools
 import math
 from dataclasses import dataclass, field
@@ -206,6 +207,28 @@ def _section_function(text: str, item: str):
     return sympy.lambdify((_X, _L), expr, "numpy")
 
 
+@functools.lru_cache(maxsize=256)
+def ritz_function(text: str, item: str) -> sympy.Expr:
+    """A user Ritz function: an expression in ``x`` (the axis position) and ``L`` (the beam length),
+    parsed by the whitelist parser (never evaluated as code).
+
+    Returns the sympy expression in the symbols :data:`RITZ_X` and :data:`RITZ_L`.
+    """
+    try:
+        expr = parse_expression(text, {"x": _X, "L": _L}, item=item)
+    except ModelError as err:  # the parser's fix speaks of t and [parameters]; a Ritz function uses x and L
+        raise ModelError(err.message, item=err.item, fix="write a formula in x (the axis position) and L (the beam "
+                         "length) with + - * / ** and sin, cos, exp, sqrt, ...") from None
+    if expr.free_symbols - {_X, _L}:
+        raise ModelError(f"a Ritz function may use x and L only, got {text!r}", item=item,
+                         fix="write it in x (the axis position) and L (the beam length)")
+    return expr
+
+
+#: The symbols of :func:`ritz_function`'s expressions.
+RITZ_X, RITZ_L = _X, _L
+
+
 @dataclass(frozen=True)
 class PiecewiseSection:
     """A beam's section in pieces: ``pieces = ((x0, BeamSection), (x1, BeamSection), ...)``, each
@@ -286,6 +309,10 @@ class ModeRequest:
         ``eigen+static``: the points of the unit loads (default: every point
         whose joint the conditions leave free, and every point a force or a
         spring acts at).
+    functions : mapping of DeformationKind to tuple of str
+        ``ritz``: the Ritz functions of each kind, expressions in ``x`` (the
+        axis position) and ``L`` (the length), parsed by the whitelist parser
+        (:func:`ritz_function`); the counts are then their numbers.
     """
 
     counts: tuple[tuple[DeformationKind, int], ...] = ((DeformationKind.BENDING_Y, 1),)
@@ -295,12 +322,14 @@ class ModeRequest:
     stiffening: bool = False
     method: ModeMethod = ModeMethod.EIGEN
     static_points: tuple[str, ...] | None = None
+    functions: tuple[tuple[DeformationKind, tuple[str, ...]], ...] = ()
 
     def __post_init__(self):
         if not isinstance(self.method, ModeMethod):
             object.__setattr__(self, "method", ModeMethod.parse(self.method, item="modes.method"))
         if self.static_points is not None:
             object.__setattr__(self, "static_points", tuple(str(p) for p in self.static_points))
+        self._check_functions()
         counts = dict(self.counts)
         for kind, n in counts.items():
             if not isinstance(kind, DeformationKind):
@@ -317,6 +346,36 @@ class ModeRequest:
                              item="modes.fem_elements", fix="write e.g. fem_elements = 20, or leave it out")
         object.__setattr__(self, "damping_ratio", _positive(self.damping_ratio, "modes.damping_ratio",
                                                             allow_zero=True))
+
+    def _check_functions(self) -> None:
+        """``ritz``: every kind's functions parse (whitelist, ``x`` and ``L`` only); the counts become their numbers."""
+        funcs = dict(self.functions)
+        if self.method is not ModeMethod.RITZ:
+            if funcs:
+                raise ModelError(f"Ritz functions are given but the method is {self.method.value!r}",
+                                 item="modes.functions", fix='write method = "ritz", or leave functions out')
+            return
+        if not any(funcs.values()):
+            raise ModelError('method = "ritz" needs Ritz functions', item="modes.functions",
+                             fix='write functions = ["x**2", "x**3"] (bending_y) or functions = { axial = ["x"] }')
+        clean = []
+        for kind, texts in funcs.items():
+            if not isinstance(kind, DeformationKind):
+                raise ModelError(f"not a deformation kind: {kind!r}", item="modes.functions",
+                                 fix="use symflex.DeformationKind")
+            if isinstance(texts, str) or not all(isinstance(t, str) for t in texts):
+                raise ModelError(f"expected a list of expressions in x, got {texts!r}",
+                                 item=f"modes.functions.{kind.value}", fix='write ["x**2", "x**3"]')
+            for i, text in enumerate(texts):
+                ritz_function(text, f"modes.functions.{kind.value}[{i}]")
+            clean.append((kind, tuple(texts)))
+        clean.sort(key=lambda kv: kv[0].value)
+        object.__setattr__(self, "functions", tuple(clean))
+        object.__setattr__(self, "counts", tuple((k, len(t)) for k, t in clean))
+
+    def functions_of(self, kind: DeformationKind) -> tuple[str, ...]:
+        """The ``ritz`` functions of ``kind`` (texts; empty for other methods)."""
+        return dict(self.functions).get(kind, ())
 
     def count(self, kind: DeformationKind) -> int:
         """Number of elastic modes requested for ``kind``."""
@@ -486,6 +545,9 @@ class FEModes:
             object.__setattr__(self, "count", int(self.count))
         if not isinstance(self.method, ModeMethod):
             object.__setattr__(self, "method", ModeMethod.parse(self.method, item="modes.method"))
+        if self.method is ModeMethod.RITZ:
+            raise ModelError("user Ritz functions are for beams: an FE body's modes come from its K and M",
+                             item="modes.method", fix="use eigen, craig-bampton or eigen+static")
         object.__setattr__(self, "damping_ratio", _positive(self.damping_ratio, "modes.damping_ratio",
                                                             allow_zero=True))
         over = dict(self.overrides)
@@ -687,13 +749,124 @@ class SpringDamper:
 
 @dataclass(frozen=True)
 class Force:
-    """An applied force at a body point, components in the world frame.
+    """An applied force at a body point, components in the world frame; or a generalised force on a joint
+    coordinate (``joint`` set, ``body`` and ``point`` None, one component: a force along a slide, a torque
+    about a hinge).
 
     Each component is a sympy-parsable expression in ``t`` and the model's
     parameters (a number is fine).
     """
 
     name: str
-    body: str
-    point: str
-    components: tuple[str, str, str] = ("0", "0", "0")
+    body: str | None
+    point: str | None
+    components: tuple[str, ...] = ("0", "0", "0")
+    joint: str | None = None
+    coordinate: int = 0
+
+    def __post_init__(self):
+        item = f"forces.{self.name}"
+        on_joint = self.joint is not None
+        if on_joint != (self.body is None and self.point is None):
+            raise ModelError("a force acts either at a body point or on a joint coordinate", item=item,
+                             fix="give 'at', or 'joint' (and 'coordinate') with 'value'")
+        if len(self.components) != (1 if on_joint else 3):
+            raise ModelError(f"a force {'on a joint' if on_joint else 'at a point'} needs "
+                             f"{'one value' if on_joint else 'three components'}", item=item,
+                             fix="write value = F" if on_joint else "write components = [Fx, Fy, Fz]")
+
+
+class InputKind(enum.Enum):
+    """What an input of the model acts on (``[[inputs]] kind``).
+
+    ``JOINT``: a generalised force on one joint coordinate (a force along a
+    prismatic axis, a torque about a revolute one), one entry of ``u``.
+    ``FORCE`` / ``TORQUE``: a force or torque vector at a body point, world
+    components, three entries. ``MOTION``: the prescribed motion of one joint
+    coordinate, three entries (position, speed, acceleration) given by the host.
+    """
+
+    JOINT = "joint"
+    FORCE = "force"
+    TORQUE = "torque"
+    MOTION = "motion"
+
+    @classmethod
+    def parse(cls, word, item: str) -> "InputKind":
+        """Map a model-file word to the enum (one line naming the words for an unknown one)."""
+        try:
+            return cls(str(word).strip().lower())
+        except ValueError:
+            raise ModelError(f"unknown input kind {word!r}", item=item,
+                             fix=f"use one of: {', '.join(k.value for k in cls)}") from None
+
+
+#: Entries of ``u`` an input of each kind adds, by their suffix (``"<input>.<suffix>"``; a joint input is ``u`` itself).
+INPUT_COMPONENTS = {InputKind.JOINT: ("",), InputKind.FORCE: ("x", "y", "z"), InputKind.TORQUE: ("x", "y", "z"),
+                    InputKind.MOTION: ("position", "speed", "acceleration")}
+
+
+@dataclass(frozen=True)
+class Input:
+    """An input of the model: a load or a motion whose value the host supplies at run time.
+
+    Parameters
+    ----------
+    name : str
+    kind : InputKind
+    joint, coordinate : str, int
+        The joint coordinate (``JOINT`` and ``MOTION``).
+    body, point : str
+        The body point (``FORCE`` and ``TORQUE``).
+    start : tuple of float
+        The value used when no host sets it (one per entry: 1 for ``JOINT``,
+        3 otherwise); ``symflex simulate`` holds it.
+    unit : str
+        The unit of the entries (annotation only; SI, not converted). Default
+        by kind: ``N`` or ``N m`` (by the coordinate's motion, set when the
+        system is checked), ``N``, ``N m``; a motion input's three entries
+        have the units of the coordinate and its rates.
+    """
+
+    name: str
+    kind: InputKind
+    joint: str | None = None
+    coordinate: int = 0
+    body: str | None = None
+    point: str | None = None
+    start: tuple[float, ...] = ()
+    unit: str = ""
+
+    def __post_init__(self):
+        item = f"inputs.{self.name}"
+        if not isinstance(self.kind, InputKind):
+            object.__setattr__(self, "kind", InputKind.parse(self.kind, f"{item}.kind"))
+        on_joint = self.kind in (InputKind.JOINT, InputKind.MOTION)
+        if on_joint and (self.joint is None or self.body is not None):
+            raise ModelError(f"a {self.kind.value} input acts on a joint coordinate", item=item,
+                             fix="give 'joint' (and 'coordinate'), not 'at'")
+        if not on_joint and (self.body is None or self.point is None or self.joint is not None):
+            raise ModelError(f"a {self.kind.value} input acts at a body point", item=item,
+                             fix='give at = "body.point", not \'joint\'')
+        if isinstance(self.coordinate, bool) or not isinstance(self.coordinate, int):
+            raise ModelError(f"expected a whole number, got {self.coordinate!r}", item=f"{item}.coordinate",
+                             fix="write the index of the joint's coordinate, e.g. 0")
+        n = len(INPUT_COMPONENTS[self.kind])
+        start = (0.0,) * n if self.start in ((), None) else self.start
+        start = (start,) if isinstance(start, (int, float)) else start
+        try:
+            values = tuple(float(v) for v in start)
+        except (TypeError, ValueError):
+            values = ()
+        if len(values) != n or not all(math.isfinite(v) for v in values) or any(isinstance(v, bool) for v in start):
+            raise ModelError(f"expected {n} finite number{'s' if n > 1 else ''}, got {self.start!r}",
+                             item=f"{item}.start", fix="write " + ("start = 0.0" if n == 1 else
+                                                                  f"start = [{', '.join(['0.0'] * n)}]"))
+        object.__setattr__(self, "start", values)
+        if not isinstance(self.unit, str):
+            raise ModelError(f"expected a string, got {self.unit!r}", item=f"{item}.unit", fix='write unit = "N m"')
+
+    @property
+    def entry_names(self) -> tuple[str, ...]:
+        """Names of this input's entries of ``u``: ``"<name>"``, ``"<name>.x"`` ... or ``"<name>.position"`` ..."""
+        return tuple(f"{self.name}.{s}" if s else self.name for s in INPUT_COMPONENTS[self.kind])

@@ -11,13 +11,16 @@ from pathlib import Path
 from typing import Any
 
 from symflex.errors import ModelError
-from symflex.model.elements import (BeamSection, Driver, FEBody, FEModes, FlexibleBeam, Force, Ground, Joint,
-                                    ModeRequest, PiecewiseSection, RigidBody, SpringDamper)
+from symflex.model.elements import (BeamSection, Driver, FEBody, FEModes, FlexibleBeam, Force, Ground, Input,
+                                    InputKind, Joint, ModeRequest, PiecewiseSection, RigidBody, SpringDamper)
 from symflex.model.kinds import DeformationKind, JointKind, ModeMethod
 from symflex.model.system import INTEGRATORS, PublishedTables, SimulationSettings, StudySettings, System, study_value
 
 _TOP_KEYS = {"name", "gravity", "parameters", "bodies", "joints", "drivers", "springs", "forces",
-             "initial", "initial_speeds", "fixed_initial", "planar", "simulation", "study", "description", "outputs"}
+             "initial", "initial_speeds", "fixed_initial", "planar", "simulation", "study", "description", "outputs",
+             "inputs"}
+_INPUT_KEYS = {"name", "kind", "joint", "coordinate", "at", "start", "unit"}
+_OUTPUT_KEYS = {"points", "coordinates", "speeds", "reactions", "modal"}
 _BODY_KEYS = {
     "ground": {"name", "type", "points"},
     "rigid": {"name", "type", "mass", "com", "inertia", "points"},
@@ -26,12 +29,12 @@ _BODY_KEYS = {
     "fe": {"name", "type", "structure", "points", "modes"},
 }
 _FE_MODE_KEYS = {"count", "method", "damping_ratio", "override", "static_points"}
-_MODE_KEYS = ({"fem_elements", "damping_ratio", "stiffening", "override", "method", "static_points"}
-              | {k.value for k in DeformationKind})
+_MODE_OPTIONS = {"fem_elements", "damping_ratio", "stiffening", "override", "method", "static_points", "functions"}
+_MODE_KEYS = _MODE_OPTIONS | {k.value for k in DeformationKind}
 _JOINT_KEYS = {"name", "kind", "parent", "child", "axis", "axis2", "child_axis", "child_axis2"}
 _SIM_KEYS = {"t_end", "n_out", "reltol", "abstol", "integrator", "max_steps"}
-_STUDY_KEYS = {"name", "body", "sets", "other", "modes", "t_end", "n_out", "threshold", "stiffening", "probe",
-               "reference", "frame", "angle_rate", "published"}
+_STUDY_KEYS = {"name", "body", "sets", "other", "modes", "t_end", "n_out", "threshold", "stiffening", "static",
+               "probe", "reference", "frame", "angle_rate", "published"}
 _PUBLISHED_KEYS = {"label", "threshold", "A", "B", "C"}
 
 
@@ -142,11 +145,9 @@ def system_from_dict(data: dict[str, Any], *, source: str = "api", default_name:
     sim = data.get("simulation", {})
     _check_keys(sim, _SIM_KEYS, "simulation")
     outputs = _table(data, "outputs")
-    _check_keys(outputs, {"points"}, "outputs")
-    points = outputs.get("points", [])
-    if not isinstance(points, list) or not all(isinstance(v, str) for v in points):
-        raise ModelError(f"expected a list of 'body.point' names, got {points!r}", item="outputs.points",
-                         fix='write points = ["rod.M", "link2.T"]')
+    _check_keys(outputs, _OUTPUT_KEYS, "outputs")
+    points = _names(outputs.get("points", []), "outputs.points", 'points = ["rod.M", "link2.T"]')
+    inputs = [_input(u, i) for i, u in enumerate(_table_list(data, "inputs"))]
     return System(
         name=str(data.get("name", default_name)),
         bodies=tuple(bodies),
@@ -164,6 +165,14 @@ def system_from_dict(data: dict[str, Any], *, source: str = "api", default_name:
         simulation=SimulationSettings(**{k: _simulation_value(k, v) for k, v in sim.items()}),
         study=_study(data["study"]) if "study" in data else None,
         output_points=tuple(points),
+        inputs=tuple(inputs),
+        output_coordinates=_names(outputs.get("coordinates", []), "outputs.coordinates",
+                                  'coordinates = true, or coordinates = ["shoulder.rz"]', every=True),
+        output_speeds=_names(outputs.get("speeds", []), "outputs.speeds",
+                             'speeds = true, or speeds = ["shoulder.rz"]', every=True),
+        output_reactions=_names(outputs.get("reactions", []), "outputs.reactions", 'reactions = ["pin"]'),
+        output_modal=_names(outputs.get("modal", []), "outputs.modal", 'modal = true, or modal = ["link1"]',
+                            every=True),
         source=source,
     )
 
@@ -267,7 +276,8 @@ def _modes(m: dict, item: str) -> ModeRequest:
         raise ModelError("modes must be a table", item=item, fix="write [bodies.modes] with e.g. bending_y = 3")
     _check_keys(m, _MODE_KEYS, item)
     counts = tuple((DeformationKind.parse(k, item=item), _whole(v, f"{item}.{k}")) for k, v in m.items()
-                   if k not in {"fem_elements", "damping_ratio", "stiffening", "override", "method", "static_points"})
+                   if k not in _MODE_OPTIONS)
+    functions = _ritz_functions(m.get("functions"), dict(counts), f"{item}.functions")
     overrides = []
     for point, per_kind in _table(m, "override", item).items():
         if isinstance(per_kind, str):  # shorthand: point = "free" sets bending in the x-y plane
@@ -285,9 +295,39 @@ def _modes(m: dict, item: str) -> ModeRequest:
                            damping_ratio=m.get("damping_ratio", 0.0), stiffening=bool(m.get("stiffening", False)),
                            method=ModeMethod.parse(m["method"], item=f"{item}.method") if "method" in m
                            else ModeMethod.EIGEN, static_points=_point_list(m.get("static_points"),
-                                                                             f"{item}.static_points"))
+                                                                             f"{item}.static_points"),
+                           functions=functions)
     except ModelError as err:  # ModeRequest names its items relative to "modes"; say which body's
         raise ModelError(err.message, item=err.item.replace("modes", item, 1), fix=err.fix) from None
+
+
+def _ritz_functions(value, counts: dict, item: str) -> tuple:
+    """``functions``: a list of expression texts (the ``bending_y`` functions) or a table kind -> list.
+
+    A count given next to them must be their number (``ritz`` takes its counts from the functions).
+    """
+    if value is None:
+        return ()
+    table = {"bending_y": value} if isinstance(value, list) else value
+    if not isinstance(table, dict):
+        raise ModelError(f"expected a list of expressions in x or a table of them per kind, got {value!r}", item=item,
+                         fix='write functions = ["x**2", "x**3"] or functions = { bending_y = ["x**2"], axial = ["x"] }')
+    out = []
+    for word, texts in table.items():
+        kind = DeformationKind.parse(word, item=item)
+        at = item if isinstance(value, list) else f"{item}.{word}"
+        if not isinstance(texts, list) or not texts or not all(isinstance(t, str) for t in texts):
+            raise ModelError(f"expected a non-empty list of expressions in x, got {texts!r}", item=at,
+                             fix='write e.g. ["x**2", "x**3"] (strings)')
+        if kind in counts and counts[kind] != len(texts):
+            raise ModelError(f"{kind.value} = {counts[kind]} but {len(texts)} Ritz functions are given", item=at,
+                             fix=f"leave {kind.value} out (the functions set the count) or give as many functions")
+        out.append((kind, tuple(texts)))
+    for kind, n in counts.items():
+        if n and kind not in dict(out):
+            raise ModelError(f"{kind.value} = {n} but no {kind.value} Ritz functions are given", item=item,
+                             fix=f"give functions = {{ {kind.value} = [...] }} or leave {kind.value} out")
+    return tuple(out)
 
 
 def _structure_path(value, base: Path, item: str) -> str:
@@ -356,12 +396,55 @@ def _spring(s: dict, index: int) -> SpringDamper:
 def _force(f: dict, index: int) -> Force:
     item = f"forces[{index}]"
     name = _req(f, "name", item)
+    if "joint" in f:   # a generalised force on a joint coordinate: value = expression
+        if "at" in f or "components" in f:
+            raise ModelError("a force on a joint has a value, not a point or components", item=f"forces.{name}",
+                             fix="write joint, coordinate and value = F, or at and components")
+        return Force(name=name, body=None, point=None, components=(str(_req(f, "value", f"forces.{name}")),),
+                     joint=f["joint"], coordinate=_whole(f.get("coordinate", 0), f"forces.{name}.coordinate"))
     body, point = _body_point(_req(f, "at", f"forces.{name}"), f"forces.{name}.at")
     comps = f.get("components", (0, 0, 0))
     if not isinstance(comps, list) or len(comps) != 3:
         raise ModelError("a force needs three components", item=f"forces.{name}.components",
                          fix="write components = [Fx, Fy, Fz]")
     return Force(name=name, body=body, point=point, components=tuple(str(c) for c in comps))
+
+
+def _input(u: dict, index: int) -> Input:
+    """One ``[[inputs]]`` entry; ``kind`` defaults to ``joint`` with a ``joint`` key, ``force`` with ``at``."""
+    name = _req(u, "name", f"inputs[{index}]")
+    item = f"inputs.{name}"
+    _check_keys(u, _INPUT_KEYS, item)
+    kind = InputKind.parse(u["kind"], f"{item}.kind") if "kind" in u else (
+        InputKind.FORCE if "at" in u else InputKind.JOINT)
+    kw: dict[str, Any] = dict(name=name, kind=kind, start=u.get("start", ()), unit=u.get("unit", ""))
+    if kind in (InputKind.FORCE, InputKind.TORQUE):
+        if "joint" in u or "coordinate" in u:
+            raise ModelError(f"a {kind.value} input acts at a body point", item=item,
+                             fix='write at = "body.point" instead of joint and coordinate')
+        kw["body"], kw["point"] = _body_point(_req(u, "at", item), f"{item}.at")
+    else:
+        if "at" in u:
+            raise ModelError(f"a {kind.value} input acts on a joint coordinate", item=item,
+                             fix="write joint = \"...\" and coordinate = 0 instead of at")
+        kw["joint"] = _req(u, "joint", item)
+        kw["coordinate"] = _whole(u.get("coordinate", 0), f"{item}.coordinate")
+    start = kw["start"]
+    if "start" in u and (not isinstance(start, (int, float, list)) or isinstance(start, bool)):
+        raise ModelError(f"expected a number or a list of numbers, got {start!r}", item=f"{item}.start",
+                         fix="write start = 0.0, or start = [0.0, 0.0, 0.0]")
+    kw["start"] = tuple(start) if isinstance(start, list) else start
+    return Input(**kw)
+
+
+def _names(value, item: str, example: str, every: bool = False):
+    """A list of names in ``[outputs]``; ``every``: ``true`` stands for all of them (``false``: none)."""
+    if every and isinstance(value, bool):
+        return True if value else ()
+    if not isinstance(value, list) or not all(isinstance(v, str) for v in value):
+        raise ModelError(f"expected a list of names{' or true' if every else ''}, got {value!r}", item=item,
+                         fix=f"write {example}")
+    return tuple(value)
 
 
 # ---------------------------------------------------------------------------- helpers

@@ -184,17 +184,21 @@ class _Assembly:
 
 
 def recursive_functions(rec: RecursiveEquations, name: str, ny: int, n_p: int) -> dict[str, ca.Function]:
-    r"""The MX functions ``<name>_M(y, t, p)``, ``<name>_h(y, yd, t, p)``, ``<name>_potential(y, t, p)``,
-    ``<name>_energy(y, yd, t, p)`` and ``<name>_kinetic(y, yd, t, p)`` of the module docstring
-    (:math:`T = \tfrac12\dot y^T M\dot y` calling ``<name>_M``, :math:`E = T + V`)."""
+    r"""The MX functions ``<name>_M(y, t, u, p)``, ``<name>_h(y, yd, t, u, p)``, ``<name>_potential(y, t, u, p)``,
+    ``<name>_energy(y, yd, t, u, p)`` and ``<name>_kinetic(y, yd, t, u, p)`` of the module docstring
+    (:math:`T = \tfrac12\dot y^T M\dot y` calling ``<name>_M``, :math:`E = T + V`). ``u`` is empty: the
+    recursive assembly covers no inputs, but every generated function takes them after ``t``."""
     a = _Assembly(rec, name, ny, n_p)
     y, yd, t, p = a.y, a.yd, a.t, a.p
-    M_fn = ca.Function(f"{name}_M", [y, t, p], [a.mass_matrix()], ["y", "t", "p"], ["M"])
-    h_fn = ca.Function(f"{name}_h", [y, yd, t, p], [a.forces()], ["y", "yd", "t", "p"], ["h"])
-    V_fn = ca.Function(f"{name}_potential", [y, t, p], [a.potential()], ["y", "t", "p"], ["V"])
+    u = ca.MX.sym("u", 0, 1)
+    yargs, yn = [y, t, u, p], ["y", "t", "u", "p"]
+    full, fn = [y, yd, t, u, p], ["y", "yd", "t", "u", "p"]
+    M_fn = ca.Function(f"{name}_M", yargs, [a.mass_matrix()], yn, ["M"])
+    h_fn = ca.Function(f"{name}_h", full, [a.forces()], fn, ["h"])
+    V_fn = ca.Function(f"{name}_potential", yargs, [a.potential()], yn, ["V"])
     # never_inline: an MX function called on MX is otherwise expanded in place (a second copy of M in the C)
-    M, V = M_fn.call([y, t, p], False, True)[0], V_fn.call([y, t, p], False, True)[0]
+    M, V = M_fn.call(yargs, False, True)[0], V_fn.call(yargs, False, True)[0]
     T = 0.5 * ca.dot(yd, ca.mtimes(M, yd))
-    E_fn = ca.Function(f"{name}_energy", [y, yd, t, p], [T + V], ["y", "yd", "t", "p"], ["E"])
-    T_fn = ca.Function(f"{name}_kinetic", [y, yd, t, p], [T], ["y", "yd", "t", "p"], ["T"])
+    E_fn = ca.Function(f"{name}_energy", full, [T + V], fn, ["E"])
+    T_fn = ca.Function(f"{name}_kinetic", full, [T], fn, ["T"])
     return {"M": M_fn, "h": h_fn, "potential": V_fn, "energy": E_fn, "kinetic": T_fn}

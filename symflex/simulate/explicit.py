@@ -61,7 +61,8 @@ from symflex.simulate.constraints import constraint_kinematics, position_velocit
 from symflex.numeric.model import CasadiModel
 from symflex.simulate.sampling import flat_sizes, post_flat_function, split_flat
 
-__all__ = ["Dopri5Result", "ExplicitLibrary", "explicit_functions", "explicit_library", "integrator_source", "ldl",
+__all__ = ["Dopri5Result", "ExplicitLibrary", "bound_name", "explicit_functions", "explicit_library",
+           "integrator_source", "ldl",
            "ldl_solve", "library_functions", "render_export", "render_library"]
 
 #: C symbol prefix of the model functions inside the library.
@@ -180,13 +181,13 @@ def explicit_functions(model: CasadiModel, prefix: str = PREFIX) -> list[casadi.
     Returns
     -------
     list of casadi.Function
-        ``<prefix>ode(x, t, p, ab) -> (xdot, lam)`` with ``ab = (alpha, beta)``
+        ``<prefix>ode(x, t, u, p, ab) -> (xdot, lam)`` with ``ab = (alpha, beta)``
         the Baumgarte rates (unused on a tree, ``lam`` then empty), and on a
-        closed loop ``<prefix>proj_pos(y, t, p) -> (y_new, max|g(y)|)`` (one
-        Newton step) and ``<prefix>proj_vel(y, yd, t, p) -> (yd_new, max|gdot|)``; see the
+        closed loop ``<prefix>proj_pos(y, t, u, p) -> (y_new, max|g(y)|)`` (one
+        Newton step) and ``<prefix>proj_vel(y, yd, t, u, p) -> (yd_new, max|gdot|)``; see the
         module docstring for the equations.
     """
-    y, yd, t, p = model.y, model.yd, model.t, model.p
+    y, yd, t, u, p = model.y, model.yd, model.t, model.u, model.p
     ng = model.ng
     dense = casadi.densify   # the C integrator reads every output as a dense vector (C writes only nonzeros)
     if model.functions and ng == 0:
@@ -196,8 +197,8 @@ def explicit_functions(model: CasadiModel, prefix: str = PREFIX) -> list[casadi.
     mass = ldl(model.M)
     a0 = ldl_solve(mass, model.h)
     if ng == 0:
-        ode = casadi.Function(f"{prefix}ode", [x, t, p, ab], [dense(casadi.vertcat(yd, a0)), casadi.SX(0, 1)],
-                              ["x", "t", "p", "ab"], ["xdot", "lam"])
+        ode = casadi.Function(f"{prefix}ode", [x, t, u, p, ab], [dense(casadi.vertcat(yd, a0)), casadi.SX(0, 1)],
+                              ["x", "t", "u", "p", "ab"], ["xdot", "lam"])
         return [ode]
     kin = constraint_kinematics(model)
     X = ldl_solve(mass, kin.G.T)                       # M^{-1} G^T
@@ -205,15 +206,15 @@ def explicit_functions(model: CasadiModel, prefix: str = PREFIX) -> list[casadi.
     stab = kin.gamma + 2.0 * ab[0] * kin.gdot + ab[1] ** 2 * kin.g
     lam = -ldl_solve(schur, stab + casadi.mtimes(kin.G, a0))
     ydd = a0 + casadi.mtimes(X, lam)
-    ode = casadi.Function(f"{prefix}ode", [x, t, p, ab], [dense(casadi.vertcat(yd, ydd)), dense(lam)],
-                          ["x", "t", "p", "ab"], ["xdot", "lam"])
+    ode = casadi.Function(f"{prefix}ode", [x, t, u, p, ab], [dense(casadi.vertcat(yd, ydd)), dense(lam)],
+                          ["x", "t", "u", "p", "ab"], ["xdot", "lam"])
     # X S^{-1} r: the minimum-norm correction in the kinetic-energy metric.
-    pos = casadi.Function(f"{prefix}proj_pos", [y, t, p],
+    pos = casadi.Function(f"{prefix}proj_pos", [y, t, u, p],
                           [dense(y - casadi.mtimes(X, ldl_solve(schur, kin.g))), dense(casadi.norm_inf(kin.g))],
-                          ["y", "t", "p"], ["y_new", "g_max"])
-    vel = casadi.Function(f"{prefix}proj_vel", [y, yd, t, p],
+                          ["y", "t", "u", "p"], ["y_new", "g_max"])
+    vel = casadi.Function(f"{prefix}proj_vel", [y, yd, t, u, p],
                           [dense(yd - casadi.mtimes(X, ldl_solve(schur, kin.gdot))), dense(casadi.norm_inf(kin.gdot))],
-                          ["y", "yd", "t", "p"], ["yd_new", "gdot_max"])
+                          ["y", "yd", "t", "u", "p"], ["yd_new", "gdot_max"])
     return [ode, pos, vel]
 
 
@@ -226,39 +227,42 @@ def _called_ode(model: CasadiModel, prefix: str) -> casadi.Function:
     """
     ny, n_p = model.ny, model.np
     x, t = casadi.MX.sym("x", 2 * ny), casadi.MX.sym("t")
+    u = casadi.MX.sym("u", model.nu)
     p, ab = casadi.MX.sym("p", n_p), casadi.MX.sym("ab", 2)
     y, yd = x[:ny], x[ny:]
-    M = model.functions["M"].call([y, t, p], False, True)[0]
-    h = model.functions["h"].call([y, yd, t, p], False, True)[0]
+    M = model.functions["M"].call([y, t, u, p], False, True)[0]
+    h = model.functions["h"].call([y, yd, t, u, p], False, True)[0]
     ydd = casadi.solve(M, h, "ldl")
-    return casadi.Function(f"{prefix}ode", [x, t, p, ab], [casadi.densify(casadi.vertcat(yd, ydd)), casadi.MX(0, 1)],
-                           ["x", "t", "p", "ab"], ["xdot", "lam"])
+    return casadi.Function(f"{prefix}ode", [x, t, u, p, ab],
+                           [casadi.densify(casadi.vertcat(yd, ydd)), casadi.MX(0, 1)],
+                           ["x", "t", "u", "p", "ab"], ["xdot", "lam"])
 
 
 GLUE_C = """\
 /* symflex: Dormand-Prince 5(4) bound to the model '{name}'; generated by symflex, do not edit.
  *
  * {prefix}simulate integrates x = (y, yd), ny = {ny}, from x0 at grid[0] over
- * grid[0 .. n_grid-1]; X: n_grid x {nx} (row-major), LAM: n_grid x {nlam}, RAW: n_grid x 2 or NULL;
+ * grid[0 .. n_grid-1] with the inputs u ({nu} values) held; X: n_grid x {nx} (row-major),
+ * LAM: n_grid x {nlam}, RAW: n_grid x 2 or NULL;
  * work: {n_work} doubles, w: {sz_w} doubles, iw: {sz_iw} integers (or more).
  * See sfx_dopri5.h for opt and stats. */
 #include "sfx_dopri5.h"
 #include "{header}"
 {wrappers}
-int {prefix}simulate(const double* x0, const double* p, const double* ab, const double* grid, long n_grid,
-                  const sfx_options* opt, double* X, double* LAM, double* RAW, double* work, double* w, sfx_int* iw,
-                  sfx_stats* stats) {{
-  sfx_model m = {{{ny}, {np}, {nlam}, {ode}, {proj_pos}, {proj_vel}, w, iw}};
-  return sfx_dopri5(&m, x0, p, ab, grid, n_grid, opt, X, LAM, RAW, work, stats);
+int {prefix}simulate(const double* x0, const double* u, const double* p, const double* ab, const double* grid,
+                  long n_grid, const sfx_options* opt, double* X, double* LAM, double* RAW, double* work, double* w,
+                  sfx_int* iw, sfx_stats* stats) {{
+  sfx_model m = {{{ny}, {np}, {nlam}, {ode}, {proj_pos}, {proj_vel}, w, iw, {nu}, u}};
+  return sfx_dopri5(&m, x0, u, p, ab, grid, n_grid, opt, X, LAM, RAW, work, stats);
 }}
 """
 
 SAMPLE_C = """
-/* Residuals, energies and outputs at every sample: OUT row j = {prefix}post(X row j). */
-int {prefix}sample(const double* X, const double* grid, long n_grid, const double* p, double* OUT,
+/* Residuals, energies and outputs at every sample: OUT row j = {prefix}post(X row j, U row j). */
+int {prefix}sample(const double* X, const double* grid, long n_grid, const double* U, const double* p, double* OUT,
                    double* w, sfx_int* iw) {{
   for (long j = 0; j < n_grid; ++j) {{
-    const double* arg[{post_arg}] = {{X + j * {nx}, X + j * {nx} + {ny}, grid + j, p}};
+    const double* arg[{post_arg}] = {{X + j * {nx}, X + j * {nx} + {ny}, grid + j, U + j * {nu}, p}};
     double* res[{post_res}] = {{OUT + j * {nout}}};
     if ({prefix}post(arg, res, iw, w, 0)) return 1;
   }}
@@ -275,14 +279,16 @@ HEADER_C = """\
 #define {up}_SIM_NY {ny}
 #define {up}_SIM_NLAM {nlam}
 #define {up}_SIM_NP {np}
+#define {up}_SIM_NU {nu}
 #define {up}_SIM_WORK {n_work}  /* doubles of the integrator's work array */
 #define {up}_SIM_SZ_W {sz_w}    /* doubles of the model functions' work array w */
 #define {up}_SIM_SZ_IW {sz_iw}   /* integers of iw */
 
-/* Integrate x = (y, yd) from x0 at grid[0] over grid[0 .. n_grid-1] (see {name}_simulate.c). */
-int {prefix}simulate(const double* x0, const double* p, const double* ab, const double* grid, long n_grid,
-                  const sfx_options* opt, double* X, double* LAM, double* RAW, double* work, double* w, sfx_int* iw,
-                  sfx_stats* stats);
+/* Integrate x = (y, yd) from x0 at grid[0] over grid[0 .. n_grid-1], the inputs u held
+ * (see {name}_simulate.c). */
+int {prefix}simulate(const double* x0, const double* u, const double* p, const double* ab, const double* grid,
+                  long n_grid, const sfx_options* opt, double* X, double* LAM, double* RAW, double* work, double* w,
+                  sfx_int* iw, sfx_stats* stats);
 
 #endif
 """
@@ -301,7 +307,7 @@ static int {fn}_sfx(const double** arg, double** res, sfx_int* iw, double* w, in
 """
 
 
-def _bound(f: casadi.Function, wrappers: list[str]) -> str:
+def bound_name(f: casadi.Function, wrappers: list[str]) -> str:
     """The C name the integrator calls for ``f``: ``f`` itself, or a wrapper with larger argument arrays.
 
     A function without calls of other functions (plain SX) reads ``arg``/``res``
@@ -320,15 +326,16 @@ def _glue_fields(model: CasadiModel, prefix: str, functions: list[casadi.Functio
     closed = model.ng > 0
     by_name = {f.name(): f for f in functions}
     wrappers: list[str] = []
-    bound = {k: _bound(by_name[f"{prefix}{k}"], wrappers) if f"{prefix}{k}" in by_name else "NULL"
+    bound = {k: bound_name(by_name[f"{prefix}{k}"], wrappers) if f"{prefix}{k}" in by_name else "NULL"
              for k in ("ode", "proj_pos", "proj_vel")}
     post = by_name.get(f"{prefix}post")
-    return dict(name=model.name, prefix=prefix, ny=model.ny, nx=2 * model.ny, np=model.np, nlam=model.ng,
+    return dict(name=model.name, prefix=prefix, ny=model.ny, nx=2 * model.ny, np=model.np, nu=model.nu,
+                nlam=model.ng,
                 n_work=WORK_VECTORS * 2 * model.ny, sz_w=max(f.sz_w() for f in functions),
                 sz_iw=max(f.sz_iw() for f in functions), ode=bound["ode"],
                 proj_pos=bound["proj_pos"] if closed else "NULL",
                 proj_vel=bound["proj_vel"] if closed else "NULL", wrappers="".join(wrappers),
-                post_arg=max(4, post.sz_arg()) if post is not None else 4,
+                post_arg=max(5, post.sz_arg()) if post is not None else 5,
                 post_res=max(1, post.sz_res()) if post is not None else 1)
 
 
@@ -429,10 +436,12 @@ class ExplicitLibrary:
         # ~1 us per argument less than ``data_as`` casts (a tenth of a short run's Python side).
         vp, lg, ref = ctypes.c_void_p, ctypes.c_long, ctypes.POINTER
         self._run.restype = ctypes.c_int
-        self._run.argtypes = [vp, vp, vp, vp, lg, ref(_Options), vp, vp, vp, vp, vp, vp, ref(_Stats)]
+        self._run.argtypes = [vp, vp, vp, vp, vp, lg, ref(_Options), vp, vp, vp, vp, vp, vp, ref(_Stats)]
         self._sample = getattr(self._lib, f"{PREFIX}sample")
         self._sample.restype = ctypes.c_int
-        self._sample.argtypes = [vp, vp, lg, vp, vp, vp, vp]
+        self._sample.argtypes = [vp, vp, lg, vp, vp, vp, vp, vp]
+        self.nu = model.nu
+        self._u_start = np.asarray(model.input_start, dtype=float)
         # Work arrays sized for the largest of the model's functions; reused across calls
         # (this object is not for concurrent use from several threads).
         self._w = np.zeros(max(f.sz_w() for f in functions) + 16)
@@ -440,7 +449,7 @@ class ExplicitLibrary:
         self._work = np.zeros(WORK_VECTORS * 2 * self.ny)
 
     def constraint_evaluators(self):
-        """``(pos, vel)``: the compiled ``(g, G)`` and ``(gdot, G)`` as callables ``(y, yd, t, p) -> [a, b]``.
+        """``(pos, vel)``: the compiled ``(g, G)`` and ``(gdot, G)`` as callables ``(y, yd, t, u, p) -> [a, b]``.
 
         For :meth:`symflex.simulate.initial.ConsistencySolver.with_evaluators`;
         ``None`` for a tree. ``G`` comes back as an ``(ng, ny)`` array, ``g``
@@ -451,23 +460,24 @@ class ExplicitLibrary:
         return tuple(self._caller(f"{PREFIX}{name}", ((self.ng, 1), (self.ng, self.ny))) for name in ("pos", "vel"))
 
     def _caller(self, name: str, shapes: tuple[tuple[int, int], ...]):
-        """A Python callable of the generated function ``name`` with inputs ``(y, yd, t, p)``."""
+        """A Python callable of the generated function ``name`` with inputs ``(y, yd, t, u, p)``."""
         fn = getattr(self._lib, name)
         fn.restype = ctypes.c_int
         fn.argtypes = [ctypes.c_void_p, ctypes.c_void_p, ctypes.c_void_p, ctypes.c_void_p, ctypes.c_int]
         f = self._functions[name]
         # sz_arg / sz_res entries: a function with calls uses the ones past its inputs as scratch
-        arg, res = (ctypes.c_void_p * max(4, f.sz_arg()))(), (ctypes.c_void_p * max(len(shapes), f.sz_res()))()
+        arg, res = (ctypes.c_void_p * max(5, f.sz_arg()))(), (ctypes.c_void_p * max(len(shapes), f.sz_res()))()
         t_buf = np.zeros(1)
         # Column-major buffers: CasADi writes dense outputs column by column.
         outs = [np.zeros(shape, order="F") for shape in shapes]
         for i, o in enumerate(outs):
             res[i] = o.ctypes.data
 
-        def call(y, yd, t, p):
-            y, yd, p = (np.ascontiguousarray(v, dtype=float).reshape(-1) for v in (y, yd, p))
+        def call(y, yd, t, u, p):
+            y, yd, u, p = (np.ascontiguousarray(v, dtype=float).reshape(-1) for v in (y, yd, u, p))
             t_buf[0] = float(t)
-            arg[0], arg[1], arg[2], arg[3] = y.ctypes.data, yd.ctypes.data, t_buf.ctypes.data, p.ctypes.data
+            arg[0], arg[1], arg[2] = y.ctypes.data, yd.ctypes.data, t_buf.ctypes.data
+            arg[3], arg[4] = u.ctypes.data, p.ctypes.data
             if fn(arg, res, self._iw.ctypes.data, self._w.ctypes.data, 0):
                 raise SimulationError(f"the compiled {name} failed", item="integrator",
                                       fix="regenerate the model; report this if it persists")
@@ -475,11 +485,12 @@ class ExplicitLibrary:
 
         return call
 
-    def run(self, x0: np.ndarray, grid: np.ndarray, p: np.ndarray, *, rtol: float, atol: float,
+    def run(self, x0: np.ndarray, grid: np.ndarray, p: np.ndarray, *, u: np.ndarray | None = None, rtol: float,
+            atol: float,
             baumgarte: tuple[float, float] = (10.0, 10.0), max_steps: int = 10**7, h0: float = 0.0,
             hmax: float = 0.0, project: bool = True, proj_tol: float = 1e-12, proj_maxit: int = 8,
             stop_stiff: bool = True) -> Dopri5Result:
-        r"""Integrate from ``x0`` at ``grid[0]`` over ``grid``.
+        r"""Integrate from ``x0`` at ``grid[0]`` over ``grid``, the inputs ``u`` held (default ``input_start``).
 
         ``stop_stiff``: stop as soon as the stiffness test detects stiffness
         (Hairer's DOPRI5 does the same): on a stiff model the step stays at the
@@ -497,6 +508,8 @@ class ExplicitLibrary:
         x0 = c(np.asarray(x0, dtype=float).reshape(-1))
         grid = c(np.asarray(grid, dtype=float).reshape(-1))
         p = c(np.asarray(p, dtype=float).reshape(-1))
+        u = c(np.asarray(self._u_start if u is None else u, dtype=float).reshape(-1))
+        u_buf = u if u.size else np.zeros(1)   # a valid address also for nu = 0
         ab = c(np.asarray(baumgarte, dtype=float).reshape(2))
         X = np.empty((grid.size, 2 * self.ny))
         LAM = np.zeros((grid.size, self.ng))
@@ -504,7 +517,8 @@ class ExplicitLibrary:
         opt = _Options(float(rtol), float(atol), float(h0), float(hmax), int(max_steps), int(project),
                        int(project), float(proj_tol), int(proj_maxit), int(bool(stop_stiff)))
         st = _Stats()
-        status = self._run(x0.ctypes.data, p.ctypes.data, ab.ctypes.data, grid.ctypes.data, grid.size,
+        status = self._run(x0.ctypes.data, u_buf.ctypes.data, p.ctypes.data, ab.ctypes.data, grid.ctypes.data,
+                           grid.size,
                            ctypes.byref(opt), X.ctypes.data, LAM.ctypes.data, RAW.ctypes.data, self._work.ctypes.data,
                            self._w.ctypes.data, self._iw.ctypes.data, ctypes.byref(st))
         stats = {name: getattr(st, name) for name, _ in _Stats._fields_}
@@ -529,13 +543,16 @@ class ExplicitLibrary:
                                   fix=fix)
         return Dopri5Result(X, LAM, stats, RAW if project and self.has_projection else None)
 
-    def sample(self, X: np.ndarray, grid: np.ndarray, p: np.ndarray) -> dict:
-        """Residuals, energies and outputs at the rows of ``X`` (as :func:`symflex.simulate.sampling.sample`)."""
+    def sample(self, X: np.ndarray, grid: np.ndarray, p: np.ndarray, U: np.ndarray | None = None) -> dict:
+        """Residuals, energies and outputs at the rows of ``X`` (as :func:`symflex.simulate.sampling.sample`),
+        ``U`` the inputs of every row (default ``input_start`` at all)."""
         X = np.ascontiguousarray(X, dtype=float)
         grid = np.ascontiguousarray(grid, dtype=float).reshape(-1)
         p = np.ascontiguousarray(p, dtype=float).reshape(-1)
+        U = np.tile(self._u_start, (grid.size, 1)) if U is None else np.asarray(U, dtype=float)
+        U = np.ascontiguousarray(U.reshape(grid.size, self.nu)) if self.nu else np.zeros(1)
         out = np.empty((grid.size, sum(self._sizes)))
-        if self._sample(X.ctypes.data, grid.ctypes.data, grid.size, p.ctypes.data, out.ctypes.data,
+        if self._sample(X.ctypes.data, grid.ctypes.data, grid.size, U.ctypes.data, p.ctypes.data, out.ctypes.data,
                         self._w.ctypes.data, self._iw.ctypes.data):
             raise SimulationError("the compiled output function failed", item="integrator",
                                   fix="regenerate the model; report this if it persists")
