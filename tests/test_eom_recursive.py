@@ -18,8 +18,8 @@ from symflex.build import build
 from symflex.eom import derive
 from symflex.eom.derive import RECURSIVE_FROM_BODIES, Assembly, DeriveOptions
 from symflex.errors import ModelError
-from symflex.model import (BeamSection, DeformationKind, FlexibleBeam, Ground, Joint, JointKind, ModeRequest,
-                           System, load_model)
+from symflex.model import (BeamSection, DeformationKind, FlexibleBeam, Ground, Input, InputKind, Joint,
+                           JointKind, ModeRequest, System, load_model)
 from symflex.numeric.codegen import generate_c
 from symflex.numeric.model import casadi_model, model_functions
 from symflex.simulate import simulate
@@ -166,6 +166,15 @@ def test_auto_picks_by_size_and_coverage():
     assert derive(large).options.assembly is Assembly.RECURSIVE
     looped = load_model(ROOT / "examples" / "two_loop.toml")   # five bodies, but closed loops and drivers
     assert derive(looped).options.assembly is Assembly.COMPOSITE
+    # Inputs enter h as generalised forces the templates do not carry: a large chain with one stays composite,
+    # and its exported functions still take u after t.
+    driven = dataclasses.replace(large, inputs=(Input(name="tau", kind=InputKind.JOINT, joint="j1"),))
+    eom = derive(driven)
+    assert eom.options.assembly is Assembly.COMPOSITE and eom.u.shape == (1, 1)
+    with pytest.raises(ModelError, match="inputs"):
+        derive(driven, options=RECURSIVE)
+    M_fn = model_functions(casadi_model(derive(large)))[0]
+    assert M_fn.name_in() == ["y", "t", "u", "p"] and M_fn.size1_in(2) == 0
 
 
 def test_recursive_on_what_it_does_not_cover_is_refused():
