@@ -48,15 +48,14 @@ from symflex.errors import ModelError
 from symflex.eom.composite import BodyBlock, CompositeUnsupported, assemble, step_columns
 from symflex.eom.bodyterms import BodySymbols, BodyTerms, InertiaOrder, body_terms
 from symflex.eom.latex import document
-from symflex.eom.frames import (ConstantRotation, FrameState, Rotate, Translate, inverse_steps,
-                                rotation_conditions, skew)
+from symflex.eom.frames import FrameState, inverse_steps, rotation_conditions, skew
 from symflex.eom.parameters import ParameterTable
 from symflex.eom.recursive import RecursiveEquations, recursive_equations, unsupported
 from symflex.eom.steps import StepBuilder
 from symflex.eom.stiffening import (ContractionCall, Contractions, StiffeningSymbols, contraction_call,
                                    stiffening_terms)
 from symflex.flex.invariants import BodyData
-from symflex.model import Ground, InputKind, Joint, Motion, System
+from symflex.model import Ground, InputKind, System
 from symflex.model.system import expression
 from symflex.pipeline import body_data
 from symflex.planar import check_declared_planar

@@ -98,7 +98,7 @@ def model_description(*, model_name: str, identifier: str, guid: str, descriptio
         f'<fmiModelDescription fmiVersion="2.0" modelName={quoteattr(model_name)} guid="{guid}"',
         f'  description={quoteattr(description)}',
         f'  generationTool={quoteattr("symflex " + version)} variableNamingConvention="structured"',
-        f'  numberOfEventIndicators="0">',
+        '  numberOfEventIndicators="0">',
         f'  <ModelExchange {common} completedIntegratorStepNotNeeded="true">', sources, '  </ModelExchange>',
         f'  <CoSimulation {common} canHandleVariableCommunicationStepSize="true" canInterpolateInputs="false"'
         ' maxOutputDerivativeOrder="0" canRunAsynchronuously="false">', sources, '  </CoSimulation>',
