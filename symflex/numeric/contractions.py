@@ -34,11 +34,22 @@ generated C evaluates each product as a loop over dense arrays
 (``casadi_mtimes``) and holds the factors once as static data: the code's
 size does not depend on the mode count, and the derivatives (the Jacobians
 IDAS and the index reduction need) are functions of the same kind.
+
+:math:`\beta` is computed once, by the position function, and is an input of
+the others (it is the largest product, :math:`R n^2` multiply-adds):
+``<name>_fs_vel(eta, etad, beta, q)``, ``<name>_fs_F(beta)`` (the dense
+:math:`F = \beta\beta^T`, only where ``M`` itself is formed: energy, initial
+values, dopri5) and ``<name>_fs_Fa(beta, a)`` :math:`= F a = \beta(\beta^T a)`
+(:math:`2nR` instead of the :math:`R n^2` of :math:`F`), the stiffened part
+of the product :math:`M a` of the DAE residual (:func:`define_calls`,
+:func:`low_rank_mass_product`).
 ``inline=True`` expands the calls into the caller's SX graph instead
 (scalar code, for comparison).
 """
 
 from __future__ import annotations
+
+from dataclasses import dataclass
 
 import casadi as ca
 import numpy as np
@@ -47,7 +58,8 @@ import sympy as sp
 from symflex.eom.stiffening import ContractionCall
 from symflex.errors import ModelError
 
-__all__ = ["POSITION_OUTPUTS", "VELOCITY_OUTPUTS", "contraction_functions", "define_calls", "output_names"]
+__all__ = ["POSITION_OUTPUTS", "VELOCITY_OUTPUTS", "LowRankMass", "contraction_functions", "define_calls",
+           "low_rank_mass_product", "output_names"]
 
 #: Largest factor product (R n^2 multiply-adds) whose calls are inlined into the SX graph by default:
 #: there the scalar code is small anyway, and CasADi's virtual machine (IDAS without ``compiled``)
@@ -64,25 +76,26 @@ VELOCITY_OUTPUTS = ("C_de", "C_dd", "D_de", "Eeta", "wdw", "W0d", "W1d", "G1dd")
 def _unpack(entries: list, index: dict, q: ca.MX, shape: tuple[int, int]) -> ca.MX:
     """Dense MX matrix (column-major ``entries``) of the packed parameters ``q`` and numbers.
 
-    A constant sparse selection picks each symbol's entry of ``q`` (a loop over
-    its nonzeros in C); numbers (baked parameters) are added as a constant.
+    A gather of ``q`` (a constant index list, one load per entry in C; a sparse selection
+    matrix times ``q`` cost 8 % of a stiffened 12-mode run) picks each symbol's entry, and
+    numbers (baked parameters) are added as a constant.
     """
-    rows, cols, const = [], [], np.zeros(len(entries))
+    picks, const = [], np.zeros(len(entries))
     for i, e in enumerate(entries):
         if isinstance(e, sp.Symbol):
             if e not in index:
                 raise ModelError(f"entry {e} is not among the packed parameters", item=str(e),
                                  fix="register G1 and G2 consecutively (StiffeningSymbols.build)")
-            rows.append(i)
-            cols.append(index[e])
+            picks.append(index[e])
         elif e.is_Number:
             const[i] = float(e)
+            picks.append(q.numel())             # the appended 0
         else:
             raise ModelError(f"entry {e} is neither a parameter nor a number", item=str(e),
                              fix="G1, G2 entries are parameters, numbers or 0")
     out = ca.MX(ca.DM(const))
-    if rows:
-        out = out + ca.mtimes(ca.DM(ca.Sparsity.triplet(len(entries), q.numel(), rows, cols), 1.0), q)
+    if q.numel():
+        out = out + ca.vertcat(q, ca.MX.zeros(1))[picks]
     return ca.reshape(out, *shape)
 
 
@@ -100,14 +113,30 @@ def _stacked(factors: np.ndarray) -> ca.DM:
 
 
 def output_names(call: ContractionCall) -> tuple[list[str], list[str]]:
-    """Outputs of the position and the speed function: the fixed ones and those of every joint node."""
+    """Outputs of the position and the speed function: the fixed ones and those of every joint node.
+
+    ``F`` is among the position outputs by what it depends on, but ``<name>_fs_F`` computes it
+    (:func:`contraction_functions`).
+    """
     nodes = range(len(call.nodes))
     return ([*POSITION_OUTPUTS, *(f"N{i}_{k}" for i in nodes for k in ("eta", "ee"))],
             [*VELOCITY_OUTPUTS, *(f"N{i}_dd" for i in nodes)])
 
 
-def contraction_functions(call: ContractionCall) -> tuple[ca.Function, ca.Function]:
-    """The MX functions ``<name>_fs_pos(eta, q)`` and ``<name>_fs_vel(eta, etad, q)`` of the module docstring."""
+@dataclass(frozen=True)
+class ContractionFunctions:
+    """The four MX functions of one body (module docstring); ``pos_names`` lacks ``F`` (``fs_F``'s)."""
+
+    pos: ca.Function        # (eta, q) -> (*pos_names, beta)
+    vel: ca.Function        # (eta, etad, beta, q) -> vel_names
+    F: ca.Function          # beta -> upper triangle of beta beta^T
+    Fa: ca.Function         # (beta, a) -> beta (beta^T a)
+    pos_names: tuple
+    vel_names: tuple
+
+
+def contraction_functions(call: ContractionCall) -> ContractionFunctions:
+    """The MX functions ``<name>_fs_pos``, ``_fs_vel``, ``_fs_F`` and ``_fs_Fa`` of the module docstring."""
     num = call.numbers
     n = call.eta.shape[0]
     R, Rc = num.B.shape[0], num.C.shape[0]
@@ -129,8 +158,7 @@ def contraction_functions(call: ContractionCall) -> tuple[ca.Function, ca.Functi
     pos = {"C_ee": by_rows({a: ca.mtimes(Hs[a], s) for a in rows}),
            "D_ee": by_rows({a: ca.mtimes(beta, ca.mtimes(Hs[a].T, eta)) for a in rows}),
            "Px": ca.mtimes(Hs[0], beta.T) if 0 in rows else ca.MX(n, n),
-           # F symmetric: its upper triangle (the placeholders name k <= l) is all the call returns
-           "F": ca.triu(ca.mtimes(beta, beta.T)), "Feta": ca.mtimes(beta, s), "W2": ca.dot(s, s) / 4}
+           "Feta": ca.mtimes(beta, s), "W2": ca.dot(s, s) / 4}
     if Rc:
         gamma = ca.reshape(ca.mtimes(_stacked(num.C), eta), n, Rc)    # column r: C_r eta
         t = ca.mtimes(gamma.T, eta)
@@ -140,31 +168,69 @@ def contraction_functions(call: ContractionCall) -> tuple[ca.Function, ca.Functi
         pos["V4"], pos["dV4"] = ca.MX(1, 1), ca.MX(n, 1)
     G1eta, G2eta = ca.mtimes(G1, eta), ca.mtimes(G2, eta)
     pos.update({"G1eta": G1eta, "G2eta": G2eta, "W0": -ca.dot(eta, G1eta) / 2, "W1": -ca.dot(eta, G2eta) / 2})
+    node_G = [_unpack([G[k, l] for l in range(n) for k in range(n)], index, q, (n, n)) for G in call.node_G]
+    for i, Gp in enumerate(node_G):           # joint nodes: G(x_p) eta, eta^T G eta
+        pos[f"N{i}_eta"] = ca.mtimes(Gp, eta)
+        pos[f"N{i}_ee"] = ca.dot(eta, pos[f"N{i}_eta"])
+    pos_names, vel_names = output_names(call)
+    pos_names = [k for k in pos_names if k != "F"]
+    f_pos = ca.Function(f"{call.name}_fs_pos", [eta, q], [*(pos[k] for k in pos_names), ca.vec(beta)],
+                        ["eta", "q"], [*pos_names, "beta"])
+
+    # the speed function reads beta (the position function's output): B eta is computed once
+    bv = ca.MX.sym("beta", n * R)
+    beta = ca.reshape(bv, n, R)
+    eta_G1, eta_G2 = ca.mtimes(G1, eta), ca.mtimes(G2, eta)
     x = ca.mtimes(beta.T, etad)
     # d_r = etad^T B_r etad = sum_{k<=l} c_kl B_r[k,l] etad_k etad_l (c = 1 on, 2 off the diagonal):
     # R n(n+1)/2 products instead of the R n^2 of B_r etad
-    # (F = beta beta^T stays a dense product: as a gather of the triangle it ran 1.5x slower)
     weight = np.where(np.asarray(K) == np.asarray(L), 1.0, 2.0)
     Bu = ca.DM(num.B[:, K, L] * weight[None, :])         # R x n(n+1)/2
     d = ca.mtimes(Bu, etad[K] * etad[L])
+    s = ca.mtimes(beta.T, eta)
     vel = {"C_de": by_rows({a: ca.mtimes(Hs[a], x) for a in rows}),
            "C_dd": by_rows({a: ca.mtimes(Hs[a], d) for a in rows}),
            "D_de": by_rows({a: ca.mtimes(beta, ca.mtimes(Hs[a].T, etad)) for a in rows}),
-           "Eeta": ca.mtimes(beta, d), "wdw": ca.dot(x, s) / 2, "W0d": -ca.dot(etad, G1eta),
-           "W1d": -ca.dot(etad, G2eta), "G1dd": ca.dot(etad, ca.mtimes(G1, etad))}
-    for i, G in enumerate(call.node_G):           # joint nodes: G(x_p) eta, eta^T G eta, etad^T G etad
-        Gp = _unpack([G[k, l] for l in range(n) for k in range(n)], index, q, (n, n))
-        pos[f"N{i}_eta"] = ca.mtimes(Gp, eta)
-        pos[f"N{i}_ee"] = ca.dot(eta, pos[f"N{i}_eta"])
+           "Eeta": ca.mtimes(beta, d), "wdw": ca.dot(x, s) / 2, "W0d": -ca.dot(etad, eta_G1),
+           "W1d": -ca.dot(etad, eta_G2), "G1dd": ca.dot(etad, ca.mtimes(G1, etad))}
+    for i, Gp in enumerate(node_G):           # joint nodes: etad^T G etad
         vel[f"N{i}_dd"] = ca.dot(etad, ca.mtimes(Gp, etad))
-    pos_names, vel_names = output_names(call)
-    f_pos = ca.Function(f"{call.name}_fs_pos", [eta, q], [pos[k] for k in pos_names], ["eta", "q"], pos_names)
-    f_vel = ca.Function(f"{call.name}_fs_vel", [eta, etad, q], [vel[k] for k in vel_names],
-                        ["eta", "etad", "q"], vel_names)
-    return f_pos, f_vel
+    f_vel = ca.Function(f"{call.name}_fs_vel", [eta, etad, bv, q], [vel[k] for k in vel_names],
+                        ["eta", "etad", "beta", "q"], vel_names)
+    # F symmetric: its upper triangle (the placeholders name k <= l) is all the call returns
+    # (as a gather of the triangle the product ran 1.5x slower than the dense one)
+    f_F = ca.Function(f"{call.name}_fs_F", [bv], [ca.triu(ca.mtimes(beta, beta.T))], ["beta"], ["F"])
+    a = ca.MX.sym("a", n)
+    f_Fa = ca.Function(f"{call.name}_fs_Fa", [bv, a], [ca.mtimes(beta, ca.mtimes(beta.T, a))], ["beta", "a"], ["Fa"])
+    return ContractionFunctions(f_pos, f_vel, f_F, f_Fa, tuple(pos_names), tuple(vel_names))
 
 
-def define_calls(conv, calls, inline: bool = False) -> None:
+@dataclass(frozen=True)
+class LowRankMass:
+    r"""What :func:`low_rank_mass_product` needs of one called body: where its ``F`` sits and how to apply it.
+
+    Attributes
+    ----------
+    F : dict
+        Placeholder symbol of ``F`` -> its entry ``(k, l)``, ``k <= l``.
+    symbols, values : casadi.SX
+        The plain SX symbols the placeholders of ``F`` are converted to (in the order of ``F``)
+        and their values (the call of ``<name>_fs_F``), which :func:`low_rank_mass_product`
+        substitutes.
+    eta : tuple of sympy.Symbol
+        The body's coordinates :math:`\eta`.
+    Fa : callable
+        ``Fa(a_eta)`` :math:`= F a_\eta`, an SX expression (the call of ``<name>_fs_Fa``).
+    """
+
+    F: dict
+    symbols: ca.SX
+    values: ca.SX
+    eta: tuple
+    Fa: object
+
+
+def define_calls(conv, calls, inline: bool = False) -> list[LowRankMass]:
     """Give the placeholders of ``calls`` their values in the converter ``conv``: one call per function.
 
     Parameters
@@ -175,15 +241,74 @@ def define_calls(conv, calls, inline: bool = False) -> None:
     inline : bool
         Expand the functions into the SX graph (scalar code) instead of calling them; small
         products (:data:`INLINE_UP_TO`) are always inlined.
+
+    Returns
+    -------
+    list of LowRankMass
+        One per call. The placeholders of ``F`` are defined as plain SX symbols: the caller
+        substitutes their values (:func:`low_rank_mass_product`).
     """
+    out = []
     for call in calls:
-        f_pos, f_vel = contraction_functions(call)
+        fns = contraction_functions(call)
         n, R, Rc = call.eta.shape[0], call.numbers.B.shape[0], call.numbers.C.shape[0]
         inline_this = inline or max(R, Rc) * n * n <= INLINE_UP_TO
+        opts = (inline_this, not inline_this)
         eta, etad = conv.convert(call.eta), conv.convert(call.etad)
         # a consecutive slice of p: the generated C passes a pointer into p, it copies nothing
         q = conv.convert(sp.Matrix(list(call.packed))) if call.packed else ca.SX(0, 1)
-        pos_names, vel_names = output_names(call)
-        results = dict(zip(pos_names, f_pos.call([eta, q], inline_this, not inline_this)))
-        results.update(zip(vel_names, f_vel.call([eta, etad, q], inline_this, not inline_this)))
-        conv.define({sym: results[key][i, j] for sym, (key, i, j) in call.placeholders.items()})
+        *pos_values, beta = fns.pos.call([eta, q], *opts)
+        results = dict(zip(fns.pos_names, pos_values))
+        results.update(zip(fns.vel_names, fns.vel.call([eta, etad, beta, q], *opts)))
+        placeholders = call.placeholders
+        conv.define({sym: results[key][i, j] for sym, (key, i, j) in placeholders.items() if key != "F"})
+        F = {sym: (i, j) for sym, (key, i, j) in placeholders.items() if key == "F"}
+        symbols = ca.SX.sym(f"{call.name}_F", len(F))
+        conv.define({sym: symbols[m] for m, sym in enumerate(F)})
+        F_call = fns.F.call([beta], *opts)[0]
+        out.append(LowRankMass(F, symbols, ca.vertcat(*[F_call[i, j] for i, j in F.values()]), tuple(call.eta),
+                               lambda a_eta, f=fns.Fa, b=beta, o=opts: f.call([b, a_eta], *o)[0]))
+    return out
+
+
+def low_rank_mass_product(conv, M: sp.Matrix, y, a: ca.SX, masses: list[LowRankMass]) -> ca.SX | None:
+    r""":math:`M a` with the stiffened blocks applied in low-rank form, :math:`F a_\eta = \beta(\beta^T a_\eta)`.
+
+    Each body's :math:`F` adds to the sympy ``M`` in the :math:`(\eta, \eta)` block of the body,
+    :math:`M = M_0 + \sum_b E_b F_b E_b^T` (checked: the entry of :math:`F_{kl}` is
+    :math:`F_{kl}` plus a rest, and no rest depends on any :math:`F`), so
+
+    .. math:: M a = M_0\,a + \sum_b E_b\,\beta_b(\beta_b^T E_b^T a)
+
+    with the :math:`R n^2` of forming :math:`F` replaced by :math:`2 n R`. The SX symbols of
+    ``F`` (:func:`define_calls`) are left in the result: substitute their values.
+
+    Returns
+    -------
+    casadi.SX or None
+        ``None`` (use ``M a``) when ``M`` is not of that form.
+    """
+    where = {s: i for i, s in enumerate(y)}
+    owner = {}                                   # placeholder -> the entries of M it must sit at
+    for m in masses:
+        if any(e not in where for e in m.eta):
+            return None
+        for sym, (k, l) in m.F.items():
+            owner[sym] = {(where[m.eta[k]], where[m.eta[l]]), (where[m.eta[l]], where[m.eta[k]])}
+    rest = sp.Matrix(M)
+    found = {}
+    for sym, entries in owner.items():
+        for i, j in entries:
+            e = M[i, j]
+            if not (e.is_Add and sym in e.args):
+                return None
+            rest[i, j] = sp.Add(*[t for t in e.args if t is not sym and t != sym])
+            found[(i, j)] = sym
+    M0 = conv.convert(rest)
+    if ca.depends_on(M0, ca.vertcat(*[m.symbols for m in masses])):
+        return None
+    Ma = ca.mtimes(M0, a)
+    for m in masses:
+        idx = [where[e] for e in m.eta]
+        Ma[idx] = Ma[idx] + m.Fa(a[idx])
+    return Ma

@@ -32,7 +32,7 @@ import casadi
 
 from symflex.atomic import write_files_atomically, write_text
 from symflex.errors import CacheWarning, SymflexError
-from symflex.numeric.codegen import compile_shared, load_external, optimisation_flags, render_c
+from symflex.numeric.codegen import compile_shared, fast_helpers, load_external, optimisation_flags, render_c
 from symflex.simulate.formulation import Dae
 
 __all__ = ["compiled_dae_function", "cache_directory", "cached_library"]
@@ -149,6 +149,7 @@ def compiled_dae_function(dae: Dae, name: str = "symflex_dae", cache: Path | Non
     source = files[f"{name}.c"]
     if flags is None:
         flags = (*optimisation_flags(source), "-fPIC", "-shared")
+    source = fast_helpers(source)
     digest = hashlib.sha256(source + " ".join(flags).encode()).hexdigest()[:20]
     folder = folder_root / digest
     so_path = folder / f"{name}.so"

@@ -55,7 +55,7 @@ import numpy as np
 
 from symflex.atomic import write_files_atomically
 from symflex.errors import SimulationError
-from symflex.numeric.codegen import compile_shared, optimisation_flags, render_c
+from symflex.numeric.codegen import compile_shared, fast_helpers, optimisation_flags, render_c
 from symflex.simulate.compiled import cache_directory, cached_library
 from symflex.simulate.constraints import constraint_kinematics, position_velocity_functions
 from symflex.numeric.model import CasadiModel
@@ -551,6 +551,7 @@ def explicit_library(model: CasadiModel, cache: Path | None = None,
     files = render_library(model, fns)
     if flags is None:
         flags = (*optimisation_flags(files[f"{PREFIX}funcs.c"]), "-fPIC", "-shared")
+    files[f"{PREFIX}funcs.c"] = fast_helpers(files[f"{PREFIX}funcs.c"])
     digest = hashlib.sha256(b"\0".join(files[k] for k in sorted(files)) + " ".join(flags).encode()).hexdigest()[:20]
     folder = folder_root / f"dopri5-{digest}"
     so_path = folder / f"{PREFIX}simulate.so"

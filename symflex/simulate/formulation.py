@@ -161,9 +161,13 @@ def build_dae(model: CasadiModel, formulation: Formulation = Formulation.GGL,
     formulation = Formulation.from_word(formulation)
     y, v, t, p = model.y, model.yd, model.t, model.p
     ny, ng = model.ny, model.ng
-    a = casadi.SX.sym("ydd", ny)
     x = casadi.vertcat(y, v)
-    dynamics = casadi.mtimes(model.M, a) - model.h
+    if model.Ma is not None:
+        # M a in the model's cheaper form (stiffened beams: low-rank blocks applied to the vector)
+        a, dynamics = model.a, model.Ma - model.h
+    else:
+        a = casadi.SX.sym("ydd", ny)
+        dynamics = casadi.mtimes(model.M, a) - model.h
     if ng == 0:
         return Dae(formulation, x, a, t, p, casadi.vertcat(v, a), dynamics, ny, 0)
 
