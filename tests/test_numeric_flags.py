@@ -130,3 +130,36 @@ def test_compiled_dae_uses_the_picked_flags(tmp_path, monkeypatch):
     assert seen[-1] == (*LARGE_FUNCTION_FLAGS, "-fPIC", "-shared")
     out = fn(0, [0.3, 0.1], [], [2.0], 0)
     assert float(out[0][1]) == pytest.approx(-2.0 * np.sin(0.3), rel=1e-15)
+
+
+def _dense_products(rng) -> tuple[ca.Function, list]:
+    """An MX function of dense products of every kind CasADi writes with casadi_mtimes_dense."""
+    shapes = [(324, 12), (12, 27), (27, 12), (5, 7), (1, 9), (13, 1)]
+    args, outs, values = [], [], []
+    for r, c in shapes:
+        A, x, X = ca.MX.sym(f"A{r}_{c}", r, c), ca.MX.sym(f"x{r}_{c}", c), ca.MX.sym(f"X{r}_{c}", c, 3)
+        w = ca.MX.sym(f"w{r}_{c}", r)
+        args += [A, x, X, w]
+        outs += [ca.mtimes(A, x), ca.mtimes(A, X), ca.mtimes(A.T, w), ca.mtimes(ca.mtimes(A.T, A), x)]
+        values += [rng.normal(size=(r, c)), rng.normal(size=c), rng.normal(size=(c, 3)), rng.normal(size=r)]
+    return ca.Function("prods", args, outs), values
+
+
+@needs_gcc
+def test_fast_helpers_give_the_same_products_bit_for_bit(tmp_path):
+    """The rearranged casadi_mtimes_dense at -O3 against CasADi's own helper at -O1 and the VM: identical bits."""
+    fn, values = _dense_products(np.random.default_rng(7))
+    code = generate_c([fn], tmp_path / "gen", name="prods")
+    source = code.c_path.read_bytes()
+    fast = codegen.fast_helpers(source)
+    assert fast != source and codegen._FAST_MTIMES_DENSE in fast and b'optimize ("O3")' in fast
+    (tmp_path / "fast.c").write_bytes(fast)
+    plain = compile_shared(code.c_path, tmp_path / "plain.so", flags=(*LARGE_FUNCTION_FLAGS, "-fPIC", "-shared"))
+    quick = compile_shared(tmp_path / "fast.c", tmp_path / "fast.so", flags=(*LARGE_FUNCTION_FLAGS, "-fPIC", "-shared"))
+    ref = [np.asarray(v) for v in fn(*values)]
+    for so in (plain.so_path, quick.so_path):
+        got = [np.asarray(v) for v in load_external("prods", so)(*values)]
+        for a, b in zip(got, ref):
+            assert np.array_equal(a, b)
+    # a source without CasADi's helpers is left alone
+    assert codegen.fast_helpers(SOURCE.encode()) == SOURCE.encode()

@@ -500,3 +500,20 @@ def test_exported_frames_of_a_called_model_are_self_contained():
     d[0] += -0.5 * eta @ inv.stiffening.nodes["B"] @ eta
     ref = np.asarray(r1.xreplace(subs), float).ravel() + np.asarray(A1.xreplace(subs), float) @ d
     assert np.allclose(np.asarray(r2.xreplace(subs), float).ravel(), ref, rtol=0, atol=1e-12)
+
+
+@pytest.mark.parametrize("n", [3, 8])
+def test_low_rank_mass_product_equals_the_formed_mass_matrix(n, always_called):
+    """The DAE's M a (F a = beta (beta^T a), F never formed) equals mtimes(M, a) of the formed M (1e-13 relative)."""
+    from symflex.simulate.formulation import build_dae
+    cm = casadi_model(derive(_dp_stiffened(n)))
+    assert cm.Ma is not None and "fs_Fa" in str(cm.Ma) and "fs_F(" not in str(cm.Ma)
+    assert "fs_F(" in str(cm.M)
+    f = casadi.Function("f", [cm.y, cm.a, cm.p], [cm.Ma, casadi.mtimes(cm.M, cm.a)])
+    rng = np.random.default_rng(3)
+    for _ in range(4):
+        y, a = 0.3 * rng.normal(size=cm.ny), rng.normal(size=cm.ny)
+        low, full = (np.asarray(v).ravel() for v in f(y, a, cm.p_values))
+        assert np.abs(low - full).max() <= 1e-13 * np.abs(full).max()
+    dae = build_dae(cm)
+    assert casadi.depends_on(dae.alg, cm.a) and "fs_Fa" in str(dae.alg)

@@ -82,7 +82,7 @@ class CasadiModel:
         One name per entry of ``g`` (e.g. ``"coupler_rocker.tx"``), used in
         error messages; empty when not known.
     a, Ma : casadi.SX, optional
-        A symbol ``(ny, 1)`` of accelerations and the product :math:`M(y)\,a` in a form
+        A symbol ``(ny, 1)`` of accelerations and the product :math:`M(y) a` in a form
         cheaper than ``mtimes(M, a)`` (stiffened beams: the low-rank blocks applied to
         the vector, :func:`symflex.numeric.contractions.low_rank_mass_product`); the DAE
         residual uses it. ``None``: ``mtimes(M, a)``.
