@@ -62,10 +62,11 @@ __all__ = ["POSITION_OUTPUTS", "VELOCITY_OUTPUTS", "LowRankMass", "contraction_f
            "low_rank_mass_product", "output_names"]
 
 #: Largest factor product (R n^2 multiply-adds) whose calls are inlined into the SX graph by default:
-#: there the scalar code is small anyway, and CasADi's virtual machine (IDAS without ``compiled``)
-#: pays a per-call overhead that dominates small products (spin-up beam, 2 modes, 20 s simulated:
-#: 31 s with the calls, 3.0 s inlined). n <= 6 pinned-free modes (R = 2n + 3) are inlined.
-INLINE_UP_TO = 600
+#: CasADi's virtual machine (IDAS without ``compiled``) pays a per-call overhead that dominates tiny
+#: products (spin-up beam, 2 modes, 20 s simulated: 31 s with the calls, 2.9 s inlined), while the
+#: inlined code grows fast (double pendulum, 4 modes: IDAS C 225 -> 574 kB, gcc 1.7 -> 3.7 s; 6 modes:
+#: 1.7 MB, 27 s). Up to 3 modes (R n^2 <= 54) are inlined.
+INLINE_UP_TO = 60
 
 #: Outputs that depend on the coordinates only (the mass matrix and the potential use only these).
 POSITION_OUTPUTS = ("C_ee", "D_ee", "Px", "F", "Feta", "W2", "V4", "dV4", "G1eta", "G2eta", "W0", "W1")
