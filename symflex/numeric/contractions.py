@@ -61,11 +61,14 @@ from symflex.errors import ModelError
 __all__ = ["POSITION_OUTPUTS", "VELOCITY_OUTPUTS", "LowRankMass", "contraction_functions", "define_calls",
            "low_rank_mass_product", "output_names"]
 
-#: Largest factor product (R n^2 multiply-adds) whose calls are inlined into the SX graph by default:
-#: CasADi's virtual machine (IDAS without ``compiled``) pays a per-call overhead that dominates tiny
-#: products (spin-up beam, 2 modes, 20 s simulated: 31 s with the calls, 2.9 s inlined), while the
-#: inlined code grows fast (double pendulum, 4 modes: IDAS C 225 -> 574 kB, gcc 1.7 -> 3.7 s; 6 modes:
-#: 1.7 MB, 27 s). Up to 3 modes (R n^2 <= 54) are inlined.
+#: Largest factor product (R n^2 multiply-adds) whose calls are inlined into the SX graph by default.
+#: Measured on the stiffened double pendulum, 1 s, called / inlined (same run, load 12-15; CPU s):
+#: n = 2 (R n^2 = 12): VM 0.045 / 0.020, compiled 0.018 / 0.014, C 134 / 108 kB;
+#: n = 3 (54): VM 0.086 / 0.050, compiled 0.032 / 0.024, C 180 / 225 kB;
+#: n = 4 (160): VM 0.143 / 0.126, compiled 0.057 / 0.042, C 250 / 526 kB, build + gcc 2.3 / 3.5 s;
+#: n = 6 (324): VM 0.34 / 0.63, compiled 0.14 / 0.15, C 445 kB / 1.5 MB, build + gcc 4.6 / 17.6 s.
+#: CasADi's virtual machine (IDAS without ``compiled``) pays a per-call overhead that dominates
+#: tiny products; from 4 modes on the inlined code costs more than it saves. Up to 3 modes are inlined.
 INLINE_UP_TO = 60
 
 #: Outputs that depend on the coordinates only (the mass matrix and the potential use only these).
