@@ -13,7 +13,11 @@ lambdify + solve_ivp, Exudyn ANCF and Exudyn FFRF), ``overhead`` (wall time
 vs the pure C evaluation cost; runs ``simulation`` first), ``integrators``
 (dopri5 vs IDAS as the mode count grows), ``accuracy`` (converged symflex vs
 Exudyn's nonlinear ANCF beams), ``memory`` (peak resident memory of the
-derivation and simulation cases, each in a fresh process, vs the peers).
+derivation and simulation cases, each in a fresh process, vs the peers),
+``stiffened`` (the geometrically stiffened link against the linear one at
+1..16 modes: build, C size, gcc, the 1 s run on compiled IDAS and the VM),
+``stiffened_ancf`` (the stiffened double pendulum vs Exudyn ANCF at equal
+accuracy against a converged ANCF run: simulation and one-time build times).
 The peers come with the ``bench`` extra (``pip install -e ".[bench]"``); a
 peer that is not installed is recorded as skipped with the reason. A part
 that fails is recorded with its error, the others still run, and the exit
@@ -36,7 +40,8 @@ sys.path.insert(0, os.path.dirname(os.path.abspath(__file__)))
 
 import _env  # noqa: E402  (sets the BLAS thread variables before numpy is imported)
 
-PARTS = ("derivation", "simulation", "overhead", "integrators", "accuracy", "memory")
+PARTS = ("derivation", "simulation", "overhead", "integrators", "accuracy", "memory", "stiffened",
+         "stiffened_ancf")
 DEFAULT_OUT = os.path.join(os.path.dirname(os.path.abspath(__file__)), "last_run.json")
 
 
@@ -92,6 +97,22 @@ def _memory(out, quick, repeat, options):
     out["memory"] = memory.run(options.get("memory_pairs"))
 
 
+def _stiffened(out, quick, repeat, options):
+    import stiffened
+
+    out["stiffened"] = stiffened.run(quick, repeat, options.get("stiffened_plan"))
+
+
+def _stiffened_ancf(out, quick, repeat, options):
+    import stiffened_ancf
+
+    a = stiffened_ancf.run(quick, repeat, options.get("stiffened_ancf_plan"))
+    if "skipped" in a:
+        out["skipped"]["stiffened_ancf"] = a["skipped"]
+        return
+    out["stiffened_ancf"] = a
+
+
 @contextlib.contextmanager
 def _environ(name: str, value: str):
     """``os.environ[name] = value`` for the duration of the block."""
@@ -107,16 +128,18 @@ def _environ(name: str, value: str):
 
 
 RUNNERS = {"derivation": _derivation, "simulation": _simulation, "overhead": _overhead,
-           "integrators": _integrators, "accuracy": _accuracy, "memory": _memory}
+           "integrators": _integrators, "accuracy": _accuracy, "memory": _memory,
+           "stiffened": _stiffened, "stiffened_ancf": _stiffened_ancf}
 
 
 def measure(quick: bool, repeat: int, parts, derivation_sweeps: dict | None = None,
-            memory_pairs: list | None = None) -> dict:
+            memory_pairs: list | None = None, plans: dict | None = None) -> dict:
     """All requested parts, with the environment, the wall time of each part and of the run.
 
     ``derivation_sweeps`` overrides the chain sweeps of the derivation part
     (see :func:`derivation.run`), ``memory_pairs`` the cases of the memory
-    part (see :func:`memory.plan`). A part that raises is recorded in
+    part (see :func:`memory.plan`), ``plans`` those of the stiffened parts
+    (keys ``stiffened_plan``, ``stiffened_ancf_plan``; see their ``run``). A part that raises is recorded in
     ``failed`` (its error and traceback) and the others still run.
     """
     with open("/proc/loadavg") as fh:
@@ -125,7 +148,7 @@ def measure(quick: bool, repeat: int, parts, derivation_sweeps: dict | None = No
            "started": datetime.datetime.now(datetime.timezone.utc).isoformat(timespec="seconds"),
            "load_average_at_start": load_start, "parts": [p for p in PARTS if p in parts],
            "part_s": {}, "skipped": {}, "failed": {}}
-    options = {"derivation_sweeps": derivation_sweeps, "memory_pairs": memory_pairs}
+    options = {"derivation_sweeps": derivation_sweeps, "memory_pairs": memory_pairs, **(plans or {})}
     start = time.perf_counter()
     with tempfile.TemporaryDirectory(prefix="symflex-bench-cache-") as cache, _environ("SYMFLEX_CACHE", cache):
         # An empty library cache: the one-time gcc builds of the compiled integrators are measured, and no
@@ -152,6 +175,8 @@ def markdown(r: dict) -> str:
     import memory
     import overhead
     import simulation
+    import stiffened
+    import stiffened_ancf
 
     env = r["environment"]
     lines = [f"Measured {r.get('started', '')} with python {env['python']}, "
@@ -166,7 +191,11 @@ def markdown(r: dict) -> str:
                 ("integrators", "dopri5 and IDAS against the mode count",
                  lambda: integrators.markdown(r["integrators"])),
                 ("accuracy", "Accuracy against Exudyn ANCF", lambda: accuracy.markdown(r["accuracy"])),
-                ("memory", "Peak memory", lambda: memory.markdown(r["memory"])))
+                ("memory", "Peak memory", lambda: memory.markdown(r["memory"])),
+                ("stiffened", "Stiffened link against the linear one",
+                 lambda: stiffened.markdown(r["stiffened"])),
+                ("stiffened_ancf", "Stiffened double pendulum against Exudyn ANCF at equal accuracy",
+                 lambda: stiffened_ancf.markdown(r["stiffened_ancf"])))
     for key, title, table in sections:
         if key in r:
             lines += [f"### {title}", "", *table(), ""]

@@ -41,7 +41,11 @@ def test_benchmark_modules_import_and_no_research_scripts_are_left():
     import overhead  # noqa: F401
     import simulation  # noqa: F401
 
-    assert bench_run.PARTS == ("derivation", "simulation", "overhead", "integrators", "accuracy", "memory")
+    import stiffened  # noqa: F401
+    import stiffened_ancf  # noqa: F401
+
+    assert bench_run.PARTS == ("derivation", "simulation", "overhead", "integrators", "accuracy", "memory",
+                               "stiffened", "stiffened_ancf")
     assert set(bench_run.RUNNERS) == set(bench_run.PARTS)
     assert not [p.name for p in BENCH.glob("*.py") if p.stem in ("accuracy_study", "compile_levels", "energy_from_m")]
 
@@ -278,3 +282,37 @@ def test_a_missing_peer_is_recorded_as_skipped(monkeypatch):
     monkeypatch.setattr(importlib.util, "find_spec", lambda name, *a: None if name == "pydy" else real(name, *a))
     label, why = derivation.peer_label()
     assert label == "sympy.mechanics Kane" and "pydy not installed" in why
+
+
+def test_stiffened_part_compares_the_stiffened_link_with_its_linear_twin():
+    """One mode, built and simulated both ways: the ratios are stiffened / linear of the same run."""
+    result = bench_run.measure(True, 1, {"stiffened"}, plans={"stiffened_plan": {"modes": (1,), "simulate": (1,)}})
+    result = json.loads(json.dumps(result, default=float))
+    assert result["failed"] == {}
+    (row,) = result["stiffened"]["rows"]
+    lin, st = row["linear"], row["stiffened"]
+    assert (lin["n"], lin["stiffening"], st["stiffening"], lin["ny"], st["ny"]) == (1, False, True, 3, 3)
+    for key in ("c_bytes", "pipeline_cpu_s", "compiled_cpu_s", "vm_cpu_s"):
+        assert row[f"{key}_ratio"] == pytest.approx(st[key] / lin[key], rel=1e-12), key
+    # the stiffened DAE carries the foreshortening terms: more C; both runs conserve energy
+    assert st["c_bytes"] > lin["c_bytes"] and st["compiled_residuals"] > 0
+    assert lin["energy_drift_rel"] < 1e-6 and st["energy_drift_rel"] < 1e-6
+    assert "### Stiffened link against the linear one" in bench_run.markdown(result)
+
+
+def test_stiffened_ancf_part_measures_the_tip_against_one_reference():
+    pytest.importorskip("exudyn")
+    import stiffened_ancf
+
+    plan = {"modes": (2,), "tols": (1e-4,), "meshes": (4,), "steps": (200,), "reference": (8, 400)}
+    result = stiffened_ancf.run(True, 1, plan)
+    (sf,), (ex,) = result["symflex_runs"], result["exudyn_runs"]
+    # a pendulum link of 1 m: the tip of a reduced model and of a coarse ANCF mesh differ from the finer
+    # ANCF run by less than a centimetre and more than round-off
+    for r in (sf, ex):
+        assert 1e-9 < r["err"] < 1e-2
+    for row in result["rows"]:
+        if row.get("ratio_sim") is not None:
+            assert row["ratio_sim"] == pytest.approx(row["exudyn"]["cpu_s"] / row["symflex"]["cpu_s"], rel=1e-12)
+    assert result["symflex_builds"][2]["cpu_s"] > 0
+    assert "Reference: ANCF 8 elements" in "\n".join(stiffened_ancf.markdown(result))
