@@ -42,7 +42,9 @@ the others (it is the largest product, :math:`R n^2` multiply-adds):
 values, dopri5) and ``<name>_fs_Fa(beta, a)`` :math:`= F a = \beta(\beta^T a)`
 (:math:`2nR` instead of the :math:`R n^2` of :math:`F`), the stiffened part
 of the product :math:`M a` of the DAE residual (:func:`define_calls`,
-:func:`low_rank_mass_product`).
+:func:`low_rank_mass_product`). The joint nodes' :math:`G(x_p)\eta` and
+:math:`\eta^TG(x_p)\eta` come from ``<name>_fs_node(eta, q)``: a closed loop's
+constraints read only those (a call computes all its outputs).
 ``inline=True`` expands the calls into the caller's SX graph instead
 (scalar code, for comparison).
 """
@@ -129,14 +131,17 @@ def output_names(call: ContractionCall) -> tuple[list[str], list[str]]:
 
 @dataclass(frozen=True)
 class ContractionFunctions:
-    """The four MX functions of one body (module docstring); ``pos_names`` lacks ``F`` (``fs_F``'s)."""
+    """The MX functions of one body (module docstring); ``pos_names`` lacks ``F`` (``fs_F``'s) and the
+    joint nodes' values (``fs_node``'s, ``node_names``)."""
 
     pos: ca.Function        # (eta, q) -> (*pos_names, beta)
     vel: ca.Function        # (eta, etad, beta, q) -> vel_names
     F: ca.Function          # beta -> upper triangle of beta beta^T
     Fa: ca.Function         # (beta, a) -> beta (beta^T a)
+    node: ca.Function       # (eta, q) -> node_names: G(x_p) eta, eta^T G(x_p) eta
     pos_names: tuple
     vel_names: tuple
+    node_names: tuple
 
 
 def contraction_functions(call: ContractionCall) -> ContractionFunctions:
@@ -173,13 +178,18 @@ def contraction_functions(call: ContractionCall) -> ContractionFunctions:
     G1eta, G2eta = ca.mtimes(G1, eta), ca.mtimes(G2, eta)
     pos.update({"G1eta": G1eta, "G2eta": G2eta, "W0": -ca.dot(eta, G1eta) / 2, "W1": -ca.dot(eta, G2eta) / 2})
     node_G = [_unpack([G[k, l] for l in range(n) for k in range(n)], index, q, (n, n)) for G in call.node_G]
+    node = {}
     for i, Gp in enumerate(node_G):           # joint nodes: G(x_p) eta, eta^T G eta
-        pos[f"N{i}_eta"] = ca.mtimes(Gp, eta)
-        pos[f"N{i}_ee"] = ca.dot(eta, pos[f"N{i}_eta"])
+        node[f"N{i}_eta"] = ca.mtimes(Gp, eta)
+        node[f"N{i}_ee"] = ca.dot(eta, node[f"N{i}_eta"])
     pos_names, vel_names = output_names(call)
-    pos_names = [k for k in pos_names if k != "F"]
+    node_names = [k for k in pos_names if k in node]
+    pos_names = [k for k in pos_names if k != "F" and k not in node]
     f_pos = ca.Function(f"{call.name}_fs_pos", [eta, q], [*(pos[k] for k in pos_names), ca.vec(beta)],
                         ["eta", "q"], [*pos_names, "beta"])
+    # the nodes on their own: constraints of closed loops (g, G, the projections) read only them, and a
+    # call computes all its outputs (with the position function's, every g would cost B eta and C eta)
+    f_node = ca.Function(f"{call.name}_fs_node", [eta, q], [node[k] for k in node_names], ["eta", "q"], node_names)
 
     # the speed function reads beta (the position function's output): B eta is computed once
     bv = ca.MX.sym("beta", n * R)
@@ -206,7 +216,8 @@ def contraction_functions(call: ContractionCall) -> ContractionFunctions:
     f_F = ca.Function(f"{call.name}_fs_F", [bv], [ca.triu(ca.mtimes(beta, beta.T))], ["beta"], ["F"])
     a = ca.MX.sym("a", n)
     f_Fa = ca.Function(f"{call.name}_fs_Fa", [bv, a], [ca.mtimes(beta, ca.mtimes(beta.T, a))], ["beta", "a"], ["Fa"])
-    return ContractionFunctions(f_pos, f_vel, f_F, f_Fa, tuple(pos_names), tuple(vel_names))
+    return ContractionFunctions(f_pos, f_vel, f_F, f_Fa, f_node, tuple(pos_names), tuple(vel_names),
+                                tuple(node_names))
 
 
 @dataclass(frozen=True)
@@ -264,6 +275,8 @@ def define_calls(conv, calls, inline: bool = False) -> list[LowRankMass]:
         *pos_values, beta = fns.pos.call([eta, q], *opts)
         results = dict(zip(fns.pos_names, pos_values))
         results.update(zip(fns.vel_names, fns.vel.call([eta, etad, beta, q], *opts)))
+        if fns.node_names:
+            results.update(zip(fns.node_names, fns.node.call([eta, q], *opts)))
         placeholders = call.placeholders
         conv.define({sym: results[key][i, j] for sym, (key, i, j) in placeholders.items() if key != "F"})
         F = {sym: (i, j) for sym, (key, i, j) in placeholders.items() if key == "F"}
