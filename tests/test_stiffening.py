@@ -503,17 +503,18 @@ def test_exported_frames_of_a_called_model_are_self_contained():
 
 
 @pytest.mark.parametrize("n", [3, 8])
-def test_low_rank_mass_product_equals_the_formed_mass_matrix(n, always_called):
-    """The DAE's M a (F a = beta (beta^T a), F never formed) equals mtimes(M, a) of the formed M (1e-13 relative)."""
+def test_low_rank_residual_equals_the_formed_mass_matrix(n, always_called):
+    """The DAE's M a - h (one call, F a = beta (beta^T a), F never formed) equals mtimes(M, a) - h (1e-13)."""
     from symflex.simulate.formulation import build_dae
     cm = casadi_model(derive(_dp_stiffened(n)))
-    assert cm.Ma is not None and "fs_Fa" in str(cm.Ma) and "fs_F(" not in str(cm.Ma)
+    text = str(cm.res)
+    assert cm.res is not None and "fs_res" in text and "fs_F(" not in text and "fs_pos" not in text
     assert "fs_F(" in str(cm.M)
-    f = casadi.Function("f", [cm.y, cm.a, cm.p], [cm.Ma, casadi.mtimes(cm.M, cm.a)])
+    f = casadi.Function("f", [cm.y, cm.yd, cm.a, cm.p], [cm.res, casadi.mtimes(cm.M, cm.a) - cm.h])
     rng = np.random.default_rng(3)
     for _ in range(4):
-        y, a = 0.3 * rng.normal(size=cm.ny), rng.normal(size=cm.ny)
-        low, full = (np.asarray(v).ravel() for v in f(y, a, cm.p_values))
+        y, yd, a = 0.3 * rng.normal(size=cm.ny), rng.normal(size=cm.ny), rng.normal(size=cm.ny)
+        low, full = (np.asarray(v).ravel() for v in f(y, yd, a, cm.p_values))
         assert np.abs(low - full).max() <= 1e-13 * np.abs(full).max()
     dae = build_dae(cm)
-    assert casadi.depends_on(dae.alg, cm.a) and "fs_Fa" in str(dae.alg)
+    assert casadi.depends_on(dae.alg, cm.a) and "fs_res" in str(dae.alg)

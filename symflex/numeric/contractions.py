@@ -35,16 +35,20 @@ generated C evaluates each product as a loop over dense arrays
 size does not depend on the mode count, and the derivatives (the Jacobians
 IDAS and the index reduction need) are functions of the same kind.
 
-:math:`\beta` is computed once, by the position function, and is an input of
-the others (it is the largest product, :math:`R n^2` multiply-adds):
-``<name>_fs_vel(eta, etad, beta, q)``, ``<name>_fs_F(beta)`` (the dense
-:math:`F = \beta\beta^T`, only where ``M`` itself is formed: energy, initial
-values, dopri5) and ``<name>_fs_Fa(beta, a)`` :math:`= F a = \beta(\beta^T a)`
-(:math:`2nR` instead of the :math:`R n^2` of :math:`F`), the stiffened part
-of the product :math:`M a` of the DAE residual (:func:`define_calls`,
-:func:`low_rank_mass_product`). The joint nodes' :math:`G(x_p)\eta` and
-:math:`\eta^TG(x_p)\eta` come from ``<name>_fs_node(eta, q)``: a closed loop's
-constraints read only those (a call computes all its outputs).
+:math:`\beta` (the largest product, :math:`R n^2` multiply-adds) is computed
+inside each function that needs it: ``<name>_fs_pos(eta, q)``,
+``<name>_fs_vel(eta, etad, q)``, ``<name>_fs_F(eta)`` (the dense :math:`F =
+\beta\beta^T`, only where ``M`` itself is formed: energy, initial values,
+dopri5) and ``<name>_fs_node(eta, q)`` (the joint nodes' :math:`G(x_p)\eta` and
+:math:`\eta^TG(x_p)\eta`: a closed loop's constraints read only those, and a
+call computes all its outputs) give ``M``, ``h``, ``g`` and the energy
+(:func:`define_calls`). The DAE residual :math:`M a - h` makes one call,
+``<name>_fs_res(eta, etad, a, q)``: everything ``h`` needs and :math:`F a =
+\beta(\beta^T a)` (:math:`2nR` instead of the :math:`R n^2` of :math:`F`),
+:math:`\beta` computed once (:func:`define_residual_calls`,
+:func:`low_rank_mass_product`). :math:`\beta` is never passed between calls:
+in the SX graph its :math:`nR` entries and their derivatives would be scalar
+code of the DAE's Jacobian.
 ``inline=True`` expands the calls into the caller's SX graph instead
 (scalar code, for comparison).
 """
@@ -61,7 +65,7 @@ from symflex.eom.stiffening import ContractionCall
 from symflex.errors import ModelError
 
 __all__ = ["POSITION_OUTPUTS", "VELOCITY_OUTPUTS", "LowRankMass", "contraction_functions", "define_calls",
-           "low_rank_mass_product", "output_names"]
+           "define_residual_calls", "low_rank_mass_product", "output_names"]
 
 #: Largest factor product (R n^2 multiply-adds) whose calls are inlined into the SX graph by default.
 #: Measured on the stiffened double pendulum, 1 s, called / inlined (same run, load 12-15; CPU s):
@@ -134,10 +138,10 @@ class ContractionFunctions:
     """The MX functions of one body (module docstring); ``pos_names`` lacks ``F`` (``fs_F``'s) and the
     joint nodes' values (``fs_node``'s, ``node_names``)."""
 
-    pos: ca.Function        # (eta, q) -> (*pos_names, beta)
-    vel: ca.Function        # (eta, etad, beta, q) -> vel_names
-    F: ca.Function          # beta -> upper triangle of beta beta^T
-    Fa: ca.Function         # (beta, a) -> beta (beta^T a)
+    pos: ca.Function        # (eta, q) -> pos_names
+    vel: ca.Function        # (eta, etad, q) -> vel_names
+    F: ca.Function          # eta -> upper triangle of beta beta^T
+    res: ca.Function        # (eta, etad, a, q) -> (*pos_names, *vel_names, *node_names, F a)
     node: ca.Function       # (eta, q) -> node_names: G(x_p) eta, eta^T G(x_p) eta
     pos_names: tuple
     vel_names: tuple
@@ -145,7 +149,7 @@ class ContractionFunctions:
 
 
 def contraction_functions(call: ContractionCall) -> ContractionFunctions:
-    """The MX functions ``<name>_fs_pos``, ``_fs_vel``, ``_fs_F`` and ``_fs_Fa`` of the module docstring."""
+    """The MX functions ``<name>_fs_pos``, ``_fs_vel``, ``_fs_F``, ``_fs_node`` and ``_fs_res`` of the module docstring."""
     num = call.numbers
     n = call.eta.shape[0]
     R, Rc = num.B.shape[0], num.C.shape[0]
@@ -185,38 +189,45 @@ def contraction_functions(call: ContractionCall) -> ContractionFunctions:
     pos_names, vel_names = output_names(call)
     node_names = [k for k in pos_names if k in node]
     pos_names = [k for k in pos_names if k != "F" and k not in node]
-    f_pos = ca.Function(f"{call.name}_fs_pos", [eta, q], [*(pos[k] for k in pos_names), ca.vec(beta)],
-                        ["eta", "q"], [*pos_names, "beta"])
+    pos_beta = beta
+    f_pos = ca.Function(f"{call.name}_fs_pos", [eta, q], [pos[k] for k in pos_names], ["eta", "q"], pos_names)
     # the nodes on their own: constraints of closed loops (g, G, the projections) read only them, and a
     # call computes all its outputs (with the position function's, every g would cost B eta and C eta)
     f_node = ca.Function(f"{call.name}_fs_node", [eta, q], [node[k] for k in node_names], ["eta", "q"], node_names)
 
-    # the speed function reads beta (the position function's output): B eta is computed once
-    bv = ca.MX.sym("beta", n * R)
-    beta = ca.reshape(bv, n, R)
-    eta_G1, eta_G2 = ca.mtimes(G1, eta), ca.mtimes(G2, eta)
-    x = ca.mtimes(beta.T, etad)
-    # d_r = etad^T B_r etad = sum_{k<=l} c_kl B_r[k,l] etad_k etad_l (c = 1 on, 2 off the diagonal):
-    # R n(n+1)/2 products instead of the R n^2 of B_r etad
-    weight = np.where(np.asarray(K) == np.asarray(L), 1.0, 2.0)
-    Bu = ca.DM(num.B[:, K, L] * weight[None, :])         # R x n(n+1)/2
-    d = ca.mtimes(Bu, etad[K] * etad[L])
-    s = ca.mtimes(beta.T, eta)
-    vel = {"C_de": by_rows({a: ca.mtimes(Hs[a], x) for a in rows}),
-           "C_dd": by_rows({a: ca.mtimes(Hs[a], d) for a in rows}),
-           "D_de": by_rows({a: ca.mtimes(beta, ca.mtimes(Hs[a].T, etad)) for a in rows}),
-           "Eeta": ca.mtimes(beta, d), "wdw": ca.dot(x, s) / 2, "W0d": -ca.dot(etad, eta_G1),
-           "W1d": -ca.dot(etad, eta_G2), "G1dd": ca.dot(etad, ca.mtimes(G1, etad))}
-    for i, Gp in enumerate(node_G):           # joint nodes: etad^T G etad
-        vel[f"N{i}_dd"] = ca.dot(etad, ca.mtimes(Gp, etad))
-    f_vel = ca.Function(f"{call.name}_fs_vel", [eta, etad, bv, q], [vel[k] for k in vel_names],
-                        ["eta", "etad", "beta", "q"], vel_names)
+    def velocity_terms(beta):
+        x = ca.mtimes(beta.T, etad)
+        # d_r = etad^T B_r etad = sum_{k<=l} c_kl B_r[k,l] etad_k etad_l (c = 1 on, 2 off the diagonal):
+        # R n(n+1)/2 products instead of the R n^2 of B_r etad
+        weight = np.where(np.asarray(K) == np.asarray(L), 1.0, 2.0)
+        Bu = ca.DM(num.B[:, K, L] * weight[None, :])         # R x n(n+1)/2
+        d = ca.mtimes(Bu, etad[K] * etad[L])
+        s = ca.mtimes(beta.T, eta)
+        vel = {"C_de": by_rows({a: ca.mtimes(Hs[a], x) for a in rows}),
+               "C_dd": by_rows({a: ca.mtimes(Hs[a], d) for a in rows}),
+               "D_de": by_rows({a: ca.mtimes(beta, ca.mtimes(Hs[a].T, etad)) for a in rows}),
+               "Eeta": ca.mtimes(beta, d), "wdw": ca.dot(x, s) / 2, "W0d": -ca.dot(etad, G1eta),
+               "W1d": -ca.dot(etad, G2eta), "G1dd": ca.dot(etad, ca.mtimes(G1, etad))}
+        for i, Gp in enumerate(node_G):           # joint nodes: etad^T G etad
+            vel[f"N{i}_dd"] = ca.dot(etad, ca.mtimes(Gp, etad))
+        return vel
+
+    vel = velocity_terms(pos_beta)
+    f_vel = ca.Function(f"{call.name}_fs_vel", [eta, etad, q], [vel[k] for k in vel_names],
+                        ["eta", "etad", "q"], vel_names)
     # F symmetric: its upper triangle (the placeholders name k <= l) is all the call returns
     # (as a gather of the triangle the product ran 1.5x slower than the dense one)
-    f_F = ca.Function(f"{call.name}_fs_F", [bv], [ca.triu(ca.mtimes(beta, beta.T))], ["beta"], ["F"])
-    a = ca.MX.sym("a", n)
-    f_Fa = ca.Function(f"{call.name}_fs_Fa", [bv, a], [ca.mtimes(beta, ca.mtimes(beta.T, a))], ["beta", "a"], ["Fa"])
-    return ContractionFunctions(f_pos, f_vel, f_F, f_Fa, f_node, tuple(pos_names), tuple(vel_names),
+    f_F = ca.Function(f"{call.name}_fs_F", [eta], [ca.triu(ca.mtimes(pos_beta, pos_beta.T))], ["eta"], ["F"])
+    # the DAE residual's one call: everything h needs and F a = beta (beta^T a), beta computed once.
+    # beta is no input or output of any call: passed between calls in the SX graph, its n R entries
+    # and their derivatives were scalar code in the DAE's Jacobian (12 modes: C 1.05 -> 1.58 MB)
+    acc = ca.MX.sym("a", n)
+    Fa = ca.mtimes(pos_beta, ca.mtimes(pos_beta.T, acc))
+    res_names = [*pos_names, *vel_names, *node_names]
+    f_res = ca.Function(f"{call.name}_fs_res", [eta, etad, acc, q],
+                        [*(pos[k] for k in pos_names), *(vel[k] for k in vel_names), *(node[k] for k in node_names),
+                         Fa], ["eta", "etad", "a", "q"], [*res_names, "Fa"])
+    return ContractionFunctions(f_pos, f_vel, f_F, f_res, f_node, tuple(pos_names), tuple(vel_names),
                                 tuple(node_names))
 
 
@@ -228,24 +239,22 @@ class LowRankMass:
     ----------
     F : dict
         Placeholder symbol of ``F`` -> its entry ``(k, l)``, ``k <= l``.
-    symbols, values : casadi.SX
-        The plain SX symbols the placeholders of ``F`` are converted to (in the order of ``F``)
-        and their values (the call of ``<name>_fs_F``), which :func:`low_rank_mass_product`
-        substitutes.
+    symbols : casadi.SX
+        The plain SX symbols the placeholders of ``F`` are converted to (in the order of ``F``);
+        the residual must not depend on them.
     eta : tuple of sympy.Symbol
         The body's coordinates :math:`\eta`.
-    Fa : callable
-        ``Fa(a_eta)`` :math:`= F a_\eta`, an SX expression (the call of ``<name>_fs_Fa``).
+    Fa : casadi.SX
+        :math:`F a_\eta` (the output of the call of ``<name>_fs_res``).
     """
 
     F: dict
     symbols: ca.SX
-    values: ca.SX
     eta: tuple
-    Fa: object
+    Fa: ca.SX
 
 
-def define_calls(conv, calls, inline: bool = False) -> list[LowRankMass]:
+def define_calls(conv, calls, inline: bool = False) -> None:
     """Give the placeholders of ``calls`` their values in the converter ``conv``: one call per function.
 
     Parameters
@@ -256,36 +265,57 @@ def define_calls(conv, calls, inline: bool = False) -> list[LowRankMass]:
     inline : bool
         Expand the functions into the SX graph (scalar code) instead of calling them; small
         products (:data:`INLINE_UP_TO`) are always inlined.
-
-    Returns
-    -------
-    list of LowRankMass
-        One per call. The placeholders of ``F`` are defined as plain SX symbols: the caller
-        substitutes their values (:func:`low_rank_mass_product`).
     """
+    for call in calls:
+        fns = contraction_functions(call)
+        opts = _options(call, inline)
+        eta, etad, q = _inputs(conv, call)
+        results = dict(zip(fns.pos_names, fns.pos.call([eta, q], *opts)))
+        results.update(zip(fns.vel_names, fns.vel.call([eta, etad, q], *opts)))
+        if fns.node_names:
+            results.update(zip(fns.node_names, fns.node.call([eta, q], *opts)))
+        results["F"] = fns.F.call([eta], *opts)[0]
+        conv.define({sym: results[key][i, j] for sym, (key, i, j) in call.placeholders.items()})
+
+
+def define_residual_calls(conv, calls, a: ca.SX, y, inline: bool = False) -> list[LowRankMass]:
+    """As :func:`define_calls`, for the DAE residual: one call of ``<name>_fs_res`` per body.
+
+    Every placeholder but those of ``F`` gets its value from that call (``beta`` computed once);
+    those of ``F`` become plain SX symbols, and the call's ``F a`` is returned for
+    :func:`low_rank_mass_product`. ``a`` is the accelerations (``ny``), ``y`` the coordinates
+    (sympy symbols, to find each body's :math:`\eta`).
+    """
+    where = {s: i for i, s in enumerate(y)}
     out = []
     for call in calls:
         fns = contraction_functions(call)
-        n, R, Rc = call.eta.shape[0], call.numbers.B.shape[0], call.numbers.C.shape[0]
-        inline_this = inline or max(R, Rc) * n * n <= INLINE_UP_TO
-        opts = (inline_this, not inline_this)
-        eta, etad = conv.convert(call.eta), conv.convert(call.etad)
-        # a consecutive slice of p: the generated C passes a pointer into p, it copies nothing
-        q = conv.convert(sp.Matrix(list(call.packed))) if call.packed else ca.SX(0, 1)
-        *pos_values, beta = fns.pos.call([eta, q], *opts)
-        results = dict(zip(fns.pos_names, pos_values))
-        results.update(zip(fns.vel_names, fns.vel.call([eta, etad, beta, q], *opts)))
-        if fns.node_names:
-            results.update(zip(fns.node_names, fns.node.call([eta, q], *opts)))
+        opts = _options(call, inline)
+        eta, etad, q = _inputs(conv, call)
+        idx = [where[e] for e in call.eta]
+        *values, Fa = fns.res.call([eta, etad, a[idx], q], *opts)
+        results = dict(zip([*fns.pos_names, *fns.vel_names, *fns.node_names], values))
         placeholders = call.placeholders
         conv.define({sym: results[key][i, j] for sym, (key, i, j) in placeholders.items() if key != "F"})
         F = {sym: (i, j) for sym, (key, i, j) in placeholders.items() if key == "F"}
         symbols = ca.SX.sym(f"{call.name}_F", len(F))
         conv.define({sym: symbols[m] for m, sym in enumerate(F)})
-        F_call = fns.F.call([beta], *opts)[0]
-        out.append(LowRankMass(F, symbols, ca.vertcat(*[F_call[i, j] for i, j in F.values()]), tuple(call.eta),
-                               lambda a_eta, f=fns.Fa, b=beta, o=opts: f.call([b, a_eta], *o)[0]))
+        out.append(LowRankMass(F, symbols, tuple(call.eta), Fa))
     return out
+
+
+def _options(call: ContractionCall, inline: bool) -> tuple[bool, bool]:
+    """``(always_inline, never_inline)`` of the calls of ``call``'s functions (:data:`INLINE_UP_TO`)."""
+    n, R, Rc = call.eta.shape[0], call.numbers.B.shape[0], call.numbers.C.shape[0]
+    inline_this = inline or max(R, Rc) * n * n <= INLINE_UP_TO
+    return inline_this, not inline_this
+
+
+def _inputs(conv, call: ContractionCall):
+    """``eta``, ``etad`` and ``q`` of ``call`` in ``conv``'s SX (``q`` a consecutive slice of ``p``: the
+    generated C passes a pointer into ``p``, it copies nothing)."""
+    q = conv.convert(sp.Matrix(list(call.packed))) if call.packed else ca.SX(0, 1)
+    return conv.convert(call.eta), conv.convert(call.etad), q
 
 
 def low_rank_mass_product(conv, M: sp.Matrix, y, a: ca.SX, masses: list[LowRankMass]) -> ca.SX | None:
@@ -297,8 +327,8 @@ def low_rank_mass_product(conv, M: sp.Matrix, y, a: ca.SX, masses: list[LowRankM
 
     .. math:: M a = M_0\,a + \sum_b E_b\,\beta_b(\beta_b^T E_b^T a)
 
-    with the :math:`R n^2` of forming :math:`F` replaced by :math:`2 n R`. The SX symbols of
-    ``F`` (:func:`define_calls`) are left in the result: substitute their values.
+    with the :math:`R n^2` of forming :math:`F` replaced by :math:`2 n R` (``conv`` from
+    :func:`define_residual_calls`).
 
     Returns
     -------
@@ -313,19 +343,17 @@ def low_rank_mass_product(conv, M: sp.Matrix, y, a: ca.SX, masses: list[LowRankM
         for sym, (k, l) in m.F.items():
             owner[sym] = {(where[m.eta[k]], where[m.eta[l]]), (where[m.eta[l]], where[m.eta[k]])}
     rest = sp.Matrix(M)
-    found = {}
     for sym, entries in owner.items():
         for i, j in entries:
             e = M[i, j]
             if not (e.is_Add and sym in e.args):
                 return None
-            rest[i, j] = sp.Add(*[t for t in e.args if t is not sym and t != sym])
-            found[(i, j)] = sym
+            rest[i, j] = sp.Add(*[t for t in e.args if t != sym])
     M0 = conv.convert(rest)
     if ca.depends_on(M0, ca.vertcat(*[m.symbols for m in masses])):
         return None
     Ma = ca.mtimes(M0, a)
     for m in masses:
         idx = [where[e] for e in m.eta]
-        Ma[idx] = Ma[idx] + m.Fa(a[idx])
+        Ma[idx] = Ma[idx] + m.Fa
     return Ma

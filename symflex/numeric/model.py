@@ -28,7 +28,7 @@ import sympy
 
 from symflex.errors import ModelError
 from symflex.eom.derive import EquationsOfMotion
-from symflex.numeric.contractions import define_calls, low_rank_mass_product
+from symflex.numeric.contractions import define_calls, define_residual_calls, low_rank_mass_product
 from symflex.numeric.sympy_to_casadi import SympyToCasadi, make_function
 
 
@@ -81,11 +81,12 @@ class CasadiModel:
     constraint_names : tuple of str, optional
         One name per entry of ``g`` (e.g. ``"coupler_rocker.tx"``), used in
         error messages; empty when not known.
-    a, Ma : casadi.SX, optional
-        A symbol ``(ny, 1)`` of accelerations and the product :math:`M(y) a` in a form
-        cheaper than ``mtimes(M, a)`` (stiffened beams: the low-rank blocks applied to
-        the vector, :func:`symflex.numeric.contractions.low_rank_mass_product`); the DAE
-        residual uses it. ``None``: ``mtimes(M, a)``.
+    a, res : casadi.SX, optional
+        A symbol ``(ny, 1)`` of accelerations and the dynamics residual :math:`M(y) a - h`
+        in a form cheaper than ``mtimes(M, a) - h`` (stiffened beams: one call of the
+        contractions per body, the low-rank block applied to the vector,
+        :func:`symflex.numeric.contractions.low_rank_mass_product`); the DAE uses it.
+        ``None``: ``mtimes(M, a) - h``.
     """
 
     name: str
@@ -103,7 +104,7 @@ class CasadiModel:
     constraint_names: tuple[str, ...] = ()
     nonconservative: tuple[str, ...] = ()
     a: casadi.SX | None = None
-    Ma: casadi.SX | None = None
+    res: casadi.SX | None = None
 
     @property
     def ny(self) -> int:
@@ -200,19 +201,20 @@ def validate_model(model: CasadiModel) -> CasadiModel:
         raise fail("M", "depends on the speeds yd", "the mass matrix may depend on y, t and p only")
     if g.numel() and casadi.depends_on(g, yd):
         raise fail("g", "depends on the speeds yd", "only holonomic constraints g(y, t, p) are supported")
-    a, Ma = model.a, model.Ma
-    if (a is None) != (Ma is None):
-        raise fail("Ma", "a and Ma come together", "give both or neither")
+    a, res = model.a, model.res
+    if (a is None) != (res is None):
+        raise fail("res", "a and res come together", "give both or neither")
     if a is not None:
-        a, Ma = casadi.SX(a), casadi.SX(Ma)
-        if a.shape != (ny, 1) or not a.is_valid_input() or Ma.shape != (ny, 1):
-            raise fail("Ma", f"a must be a symbolic ({ny}, 1) column and Ma of that shape", "build a with casadi.SX.sym")
+        a, res = casadi.SX(a), casadi.SX(res)
+        if a.shape != (ny, 1) or not a.is_valid_input() or res.shape != (ny, 1):
+            raise fail("res", f"a must be a symbolic ({ny}, 1) column and res of that shape",
+                       "build a with casadi.SX.sym")
 
     return CasadiModel(
         name=model.name, y=y, yd=yd, t=t, p=p, p_values=p_values, M=M, h=h, g=g,
         energy=energy, coordinate_names=names, outputs=outputs,
         constraint_names=constraint_names, nonconservative=tuple(str(k) for k in model.nonconservative),
-        a=a, Ma=Ma,
+        a=a, res=res,
     )
 
 
@@ -283,7 +285,7 @@ def casadi_model(eom: EquationsOfMotion, name: str | None = None,
         (:func:`symflex.numeric.contractions.define_calls`; for comparison).
     """
     conv = SympyToCasadi({"y": list(eom.y), "yd": list(eom.yd), "t": [eom.t], "p": list(eom.p)})
-    masses = define_calls(conv, eom.calls, inline=inline_calls)
+    define_calls(conv, eom.calls, inline=inline_calls)
     outputs = {}
     for key in points:
         body, point = eom.system.point_of(key, item="--points")
@@ -305,20 +307,7 @@ def casadi_model(eom: EquationsOfMotion, name: str | None = None,
     energy = 0.5 * casadi.dot(yd, casadi.mtimes(M, yd)) + conv.convert(eom.potential)
     h = conv.convert(eom.h)
     g = conv.convert(eom.g) if eom.g.shape[0] else casadi.SX(0, 1)
-    a = Ma = None
-    if masses:
-        # the DAE's M a with the stiffened F blocks applied to the vector (low rank), not formed;
-        # everything else gets the values of F (the calls of <body>_fs_F)
-        a = casadi.SX.sym("ydd", M.shape[0])
-        Ma = low_rank_mass_product(conv, eom.M, list(eom.y), a, masses)
-        syms = casadi.vertcat(*[m.symbols for m in masses])
-        values = casadi.vertcat(*[m.values for m in masses])
-        keys = list(outputs)
-        exprs = [M, h, g, energy, *(outputs[k] for k in keys)] + ([Ma] if Ma is not None else [])
-        M, h, g, energy, *rest = casadi.substitute(exprs, [syms], [values])
-        outputs = dict(zip(keys, rest[:len(keys)]))
-        Ma = rest[len(keys)] if Ma is not None else None
-        a = a if Ma is not None else None
+    a, res = _residual(eom, conv, inline_calls) if eom.calls else (None, None)
     return CasadiModel(
         name=name or eom.system.name,
         y=conv.sx["y"], yd=yd, t=conv.sx["t"], p=conv.sx["p"],
@@ -329,8 +318,31 @@ def casadi_model(eom: EquationsOfMotion, name: str | None = None,
         outputs=outputs,
         constraint_names=tuple(eom.constraint_names),
         nonconservative=eom.system.nonconservative_items(),
-        a=a, Ma=Ma,
+        a=a, res=res,
     )
+
+
+def _residual(eom: EquationsOfMotion, conv: SympyToCasadi, inline: bool):
+    r"""The DAE's dynamics residual :math:`M a - h` of a model with stiffened beams, in low-rank form.
+
+    A second conversion of ``M`` and ``h`` in which every body's contractions come from one call
+    of ``<body>_fs_res`` (:func:`~symflex.numeric.contractions.define_residual_calls`) and
+    :math:`F a` replaces :math:`F` (:func:`~symflex.numeric.contractions.low_rank_mass_product`);
+    expressed in ``conv``'s symbols. ``(None, None)`` when ``M`` is not of that form.
+    """
+    groups = {"y": list(eom.y), "yd": list(eom.yd), "t": [eom.t], "p": list(eom.p)}
+    second = SympyToCasadi(groups)
+    a = casadi.SX.sym("ydd", len(eom.y))
+    masses = define_residual_calls(second, eom.calls, a, list(eom.y), inline=inline)
+    Ma = low_rank_mass_product(second, eom.M, list(eom.y), a, masses)
+    if Ma is None:
+        return None, None
+    res = Ma - second.convert(eom.h)
+    if casadi.depends_on(res, casadi.vertcat(*[m.symbols for m in masses])):
+        return None, None
+    names = list(groups)
+    return a, casadi.substitute(res, casadi.vertcat(*[second.sx[k] for k in names]),
+                                casadi.vertcat(*[conv.sx[k] for k in names]))
 
 
 def _energy_function(model: CasadiModel, M_fn: casadi.Function) -> casadi.Function:

@@ -162,9 +162,9 @@ def build_dae(model: CasadiModel, formulation: Formulation = Formulation.GGL,
     y, v, t, p = model.y, model.yd, model.t, model.p
     ny, ng = model.ny, model.ng
     x = casadi.vertcat(y, v)
-    if model.Ma is not None:
-        # M a in the model's cheaper form (stiffened beams: low-rank blocks applied to the vector)
-        a, dynamics = model.a, model.Ma - model.h
+    if model.res is not None:
+        # M a - h in the model's cheaper form (stiffened beams: one call, low-rank block applied to a)
+        a, dynamics = model.a, model.res
     else:
         a = casadi.SX.sym("ydd", ny)
         dynamics = casadi.mtimes(model.M, a) - model.h
