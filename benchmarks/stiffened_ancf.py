@@ -32,6 +32,9 @@ floor to its difference from any ANCF reference.
 
 from __future__ import annotations
 
+import contextlib
+import os
+import tempfile
 import time
 from pathlib import Path
 
@@ -59,8 +62,29 @@ def _system():
     return with_stiffening(load_model(EXAMPLES / "double_pendulum.toml"), "link1")
 
 
+@contextlib.contextmanager
+def _fresh_library_cache():
+    """An empty ``SYMFLEX_CACHE`` for the block: the one-time gcc builds are measured, not found
+    (another part of the same run may have compiled the same model)."""
+    old = os.environ.get("SYMFLEX_CACHE")
+    with tempfile.TemporaryDirectory(prefix="symflex-ancf-cache-") as tmp:
+        os.environ["SYMFLEX_CACHE"] = tmp
+        try:
+            yield
+        finally:
+            if old is None:
+                os.environ.pop("SYMFLEX_CACHE", None)
+            else:
+                os.environ["SYMFLEX_CACHE"] = old
+
+
 def symflex_ladder(system, modes, tols, ref, repeat: int) -> tuple[list[dict], dict]:
-    """Per mode count: the one-time build (CPU s) and the runs of the tolerance ladder."""
+    """Per mode count: the one-time build (CPU s, from an empty library cache) and the tolerance ladder."""
+    with _fresh_library_cache():
+        return _symflex_ladder(system, modes, tols, ref, repeat)
+
+
+def _symflex_ladder(system, modes, tols, ref, repeat: int) -> tuple[list[dict], dict]:
     from symflex.build import build
     from symflex.errors import SimulationError
     from symflex.simulate import run_model
