@@ -2,7 +2,7 @@ r"""The foreshortening contractions of a stiffened beam as CasADi functions of d
 
 For ``Contractions.CALLED`` the sympy equations hold placeholders
 (:class:`symflex.eom.stiffening.ContractionCall`); here they get their
-values from calls of two functions per body,
+values from calls of functions of the coordinates and of the speeds per body,
 
 .. math::
 
@@ -12,8 +12,9 @@ values from calls of two functions per body,
     (\eta, \dot\eta) \mapsto (C(\dot\eta,\eta), C(\dot\eta,\dot\eta), D(\dot\eta,\eta), E\eta,
     \dot\eta^TF\eta/2, \dot W_0, \dot W_1, \dot\eta^TG_1\dot\eta)
 
-(the notation of :mod:`symflex.eom.stiffening`; two functions so that
-``M`` and the potential do not depend on the speeds through a call). With
+(the notation of :mod:`symflex.eom.stiffening`; separate functions so that
+``M``, the potential and the constraints do not depend on the speeds through a
+call, which for CasADi depends on all its inputs; the list of functions below). With
 the stacked factors :math:`\mathcal B = [B_1; \dots; B_R]` ((R n) x n),
 :math:`H_\alpha` (n x R, :math:`H_\alpha[k,\rho] = H[\alpha,k,\rho]`) and
 :math:`\beta = [B_1\eta, \dots, B_R\eta]` (n x R):
