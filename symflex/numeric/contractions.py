@@ -2,7 +2,7 @@ r"""The foreshortening contractions of a stiffened beam as CasADi functions of d
 
 For ``Contractions.CALLED`` the sympy equations hold placeholders
 (:class:`symflex.eom.stiffening.ContractionCall`); here they get their
-values from calls of two functions per body,
+values from calls of functions of the coordinates and of the speeds per body,
 
 .. math::
 
@@ -12,8 +12,9 @@ values from calls of two functions per body,
     (\eta, \dot\eta) \mapsto (C(\dot\eta,\eta), C(\dot\eta,\dot\eta), D(\dot\eta,\eta), E\eta,
     \dot\eta^TF\eta/2, \dot W_0, \dot W_1, \dot\eta^TG_1\dot\eta)
 
-(the notation of :mod:`symflex.eom.stiffening`; two functions so that
-``M`` and the potential do not depend on the speeds through a call). With
+(the notation of :mod:`symflex.eom.stiffening`; separate functions so that
+``M``, the potential and the constraints do not depend on the speeds through a
+call, which for CasADi depends on all its inputs; the list of functions below). With
 the stacked factors :math:`\mathcal B = [B_1; \dots; B_R]` ((R n) x n),
 :math:`H_\alpha` (n x R, :math:`H_\alpha[k,\rho] = H[\alpha,k,\rho]`) and
 :math:`\beta = [B_1\eta, \dots, B_R\eta]` (n x R):
@@ -34,11 +35,28 @@ generated C evaluates each product as a loop over dense arrays
 (``casadi_mtimes``) and holds the factors once as static data: the code's
 size does not depend on the mode count, and the derivatives (the Jacobians
 IDAS and the index reduction need) are functions of the same kind.
+
+:math:`\beta` (the largest product, :math:`R n^2` multiply-adds) is computed
+inside each function that needs it: ``<name>_fs_pos(eta, q)``,
+``<name>_fs_vel(eta, etad, q)``, ``<name>_fs_F(eta)`` (the dense :math:`F =
+\beta\beta^T`, only where ``M`` itself is formed: energy, initial values,
+dopri5) and ``<name>_fs_node(eta, q)`` (the joint nodes' :math:`G(x_p)\eta` and
+:math:`\eta^TG(x_p)\eta`: a closed loop's constraints read only those, and a
+call computes all its outputs) give ``M``, ``h``, ``g`` and the energy
+(:func:`define_calls`). The DAE residual :math:`M a - h` makes one call,
+``<name>_fs_res(eta, etad, a, q)``: everything ``h`` needs and :math:`F a =
+\beta(\beta^T a)` (:math:`2nR` instead of the :math:`R n^2` of :math:`F`),
+:math:`\beta` computed once (:func:`define_residual_calls`,
+:func:`low_rank_mass_product`). :math:`\beta` is never passed between calls:
+in the SX graph its :math:`nR` entries and their derivatives would be scalar
+code of the DAE's Jacobian.
 ``inline=True`` expands the calls into the caller's SX graph instead
 (scalar code, for comparison).
 """
 
 from __future__ import annotations
+
+from dataclasses import dataclass
 
 import casadi as ca
 import numpy as np
@@ -47,13 +65,18 @@ import sympy as sp
 from symflex.eom.stiffening import ContractionCall
 from symflex.errors import ModelError
 
-__all__ = ["POSITION_OUTPUTS", "VELOCITY_OUTPUTS", "contraction_functions", "define_calls", "output_names"]
+__all__ = ["POSITION_OUTPUTS", "VELOCITY_OUTPUTS", "LowRankMass", "contraction_functions", "define_calls",
+           "define_residual_calls", "low_rank_mass_product", "output_names"]
 
-#: Largest factor product (R n^2 multiply-adds) whose calls are inlined into the SX graph by default:
-#: there the scalar code is small anyway, and CasADi's virtual machine (IDAS without ``compiled``)
-#: pays a per-call overhead that dominates small products (spin-up beam, 2 modes, 20 s simulated:
-#: 31 s with the calls, 3.0 s inlined). n <= 6 pinned-free modes (R = 2n + 3) are inlined.
-INLINE_UP_TO = 600
+#: Largest factor product (R n^2 multiply-adds) whose calls are inlined into the SX graph by default.
+#: Measured on the stiffened double pendulum, 1 s, called / inlined (same run, load 12-15; CPU s):
+#: n = 2 (R n^2 = 12): VM 0.045 / 0.020, compiled 0.018 / 0.014, C 134 / 108 kB;
+#: n = 3 (54): VM 0.086 / 0.050, compiled 0.032 / 0.024, C 180 / 225 kB;
+#: n = 4 (160): VM 0.143 / 0.126, compiled 0.057 / 0.042, C 250 / 526 kB, build + gcc 2.3 / 3.5 s;
+#: n = 6 (324): VM 0.34 / 0.63, compiled 0.14 / 0.15, C 445 kB / 1.5 MB, build + gcc 4.6 / 17.6 s.
+#: CasADi's virtual machine (IDAS without ``compiled``) pays a per-call overhead that dominates
+#: tiny products; from 4 modes on the inlined code costs more than it saves. Up to 3 modes are inlined.
+INLINE_UP_TO = 60
 
 #: Outputs that depend on the coordinates only (the mass matrix and the potential use only these).
 POSITION_OUTPUTS = ("C_ee", "D_ee", "Px", "F", "Feta", "W2", "V4", "dV4", "G1eta", "G2eta", "W0", "W1")
@@ -64,25 +87,26 @@ VELOCITY_OUTPUTS = ("C_de", "C_dd", "D_de", "Eeta", "wdw", "W0d", "W1d", "G1dd")
 def _unpack(entries: list, index: dict, q: ca.MX, shape: tuple[int, int]) -> ca.MX:
     """Dense MX matrix (column-major ``entries``) of the packed parameters ``q`` and numbers.
 
-    A constant sparse selection picks each symbol's entry of ``q`` (a loop over
-    its nonzeros in C); numbers (baked parameters) are added as a constant.
+    A gather of ``q`` (a constant index list, one load per entry in C; a sparse selection
+    matrix times ``q`` cost 8 % of a stiffened 12-mode run) picks each symbol's entry, and
+    numbers (baked parameters) are added as a constant.
     """
-    rows, cols, const = [], [], np.zeros(len(entries))
+    picks, const = [], np.zeros(len(entries))
     for i, e in enumerate(entries):
         if isinstance(e, sp.Symbol):
             if e not in index:
                 raise ModelError(f"entry {e} is not among the packed parameters", item=str(e),
                                  fix="register G1 and G2 consecutively (StiffeningSymbols.build)")
-            rows.append(i)
-            cols.append(index[e])
+            picks.append(index[e])
         elif e.is_Number:
             const[i] = float(e)
+            picks.append(q.numel())             # the appended 0
         else:
             raise ModelError(f"entry {e} is neither a parameter nor a number", item=str(e),
                              fix="G1, G2 entries are parameters, numbers or 0")
     out = ca.MX(ca.DM(const))
-    if rows:
-        out = out + ca.mtimes(ca.DM(ca.Sparsity.triplet(len(entries), q.numel(), rows, cols), 1.0), q)
+    if q.numel():
+        out = out + ca.vertcat(q, ca.MX.zeros(1))[picks]
     return ca.reshape(out, *shape)
 
 
@@ -100,14 +124,33 @@ def _stacked(factors: np.ndarray) -> ca.DM:
 
 
 def output_names(call: ContractionCall) -> tuple[list[str], list[str]]:
-    """Outputs of the position and the speed function: the fixed ones and those of every joint node."""
+    """Outputs of the position and the speed function: the fixed ones and those of every joint node.
+
+    ``F`` is among the position outputs by what it depends on, but ``<name>_fs_F`` computes it
+    (:func:`contraction_functions`).
+    """
     nodes = range(len(call.nodes))
     return ([*POSITION_OUTPUTS, *(f"N{i}_{k}" for i in nodes for k in ("eta", "ee"))],
             [*VELOCITY_OUTPUTS, *(f"N{i}_dd" for i in nodes)])
 
 
-def contraction_functions(call: ContractionCall) -> tuple[ca.Function, ca.Function]:
-    """The MX functions ``<name>_fs_pos(eta, q)`` and ``<name>_fs_vel(eta, etad, q)`` of the module docstring."""
+@dataclass(frozen=True)
+class ContractionFunctions:
+    """The MX functions of one body (module docstring); ``pos_names`` lacks ``F`` (``fs_F``'s) and the
+    joint nodes' values (``fs_node``'s, ``node_names``)."""
+
+    pos: ca.Function        # (eta, q) -> pos_names
+    vel: ca.Function        # (eta, etad, q) -> vel_names
+    F: ca.Function          # eta -> upper triangle of beta beta^T
+    res: ca.Function        # (eta, etad, a, q) -> (*pos_names, *vel_names, *node_names, F a)
+    node: ca.Function       # (eta, q) -> node_names: G(x_p) eta, eta^T G(x_p) eta
+    pos_names: tuple
+    vel_names: tuple
+    node_names: tuple
+
+
+def contraction_functions(call: ContractionCall) -> ContractionFunctions:
+    """The MX functions ``<name>_fs_pos``, ``_fs_vel``, ``_fs_F``, ``_fs_node`` and ``_fs_res`` of the module docstring."""
     num = call.numbers
     n = call.eta.shape[0]
     R, Rc = num.B.shape[0], num.C.shape[0]
@@ -129,8 +172,7 @@ def contraction_functions(call: ContractionCall) -> tuple[ca.Function, ca.Functi
     pos = {"C_ee": by_rows({a: ca.mtimes(Hs[a], s) for a in rows}),
            "D_ee": by_rows({a: ca.mtimes(beta, ca.mtimes(Hs[a].T, eta)) for a in rows}),
            "Px": ca.mtimes(Hs[0], beta.T) if 0 in rows else ca.MX(n, n),
-           # F symmetric: its upper triangle (the placeholders name k <= l) is all the call returns
-           "F": ca.triu(ca.mtimes(beta, beta.T)), "Feta": ca.mtimes(beta, s), "W2": ca.dot(s, s) / 4}
+           "Feta": ca.mtimes(beta, s), "W2": ca.dot(s, s) / 4}
     if Rc:
         gamma = ca.reshape(ca.mtimes(_stacked(num.C), eta), n, Rc)    # column r: C_r eta
         t = ca.mtimes(gamma.T, eta)
@@ -140,28 +182,77 @@ def contraction_functions(call: ContractionCall) -> tuple[ca.Function, ca.Functi
         pos["V4"], pos["dV4"] = ca.MX(1, 1), ca.MX(n, 1)
     G1eta, G2eta = ca.mtimes(G1, eta), ca.mtimes(G2, eta)
     pos.update({"G1eta": G1eta, "G2eta": G2eta, "W0": -ca.dot(eta, G1eta) / 2, "W1": -ca.dot(eta, G2eta) / 2})
-    x = ca.mtimes(beta.T, etad)
-    # d_r = etad^T B_r etad = sum_{k<=l} c_kl B_r[k,l] etad_k etad_l (c = 1 on, 2 off the diagonal):
-    # R n(n+1)/2 products instead of the R n^2 of B_r etad
-    # (F = beta beta^T stays a dense product: as a gather of the triangle it ran 1.5x slower)
-    weight = np.where(np.asarray(K) == np.asarray(L), 1.0, 2.0)
-    Bu = ca.DM(num.B[:, K, L] * weight[None, :])         # R x n(n+1)/2
-    d = ca.mtimes(Bu, etad[K] * etad[L])
-    vel = {"C_de": by_rows({a: ca.mtimes(Hs[a], x) for a in rows}),
-           "C_dd": by_rows({a: ca.mtimes(Hs[a], d) for a in rows}),
-           "D_de": by_rows({a: ca.mtimes(beta, ca.mtimes(Hs[a].T, etad)) for a in rows}),
-           "Eeta": ca.mtimes(beta, d), "wdw": ca.dot(x, s) / 2, "W0d": -ca.dot(etad, G1eta),
-           "W1d": -ca.dot(etad, G2eta), "G1dd": ca.dot(etad, ca.mtimes(G1, etad))}
-    for i, G in enumerate(call.node_G):           # joint nodes: G(x_p) eta, eta^T G eta, etad^T G etad
-        Gp = _unpack([G[k, l] for l in range(n) for k in range(n)], index, q, (n, n))
-        pos[f"N{i}_eta"] = ca.mtimes(Gp, eta)
-        pos[f"N{i}_ee"] = ca.dot(eta, pos[f"N{i}_eta"])
-        vel[f"N{i}_dd"] = ca.dot(etad, ca.mtimes(Gp, etad))
+    node_G = [_unpack([G[k, l] for l in range(n) for k in range(n)], index, q, (n, n)) for G in call.node_G]
+    node = {}
+    for i, Gp in enumerate(node_G):           # joint nodes: G(x_p) eta, eta^T G eta
+        node[f"N{i}_eta"] = ca.mtimes(Gp, eta)
+        node[f"N{i}_ee"] = ca.dot(eta, node[f"N{i}_eta"])
     pos_names, vel_names = output_names(call)
+    node_names = [k for k in pos_names if k in node]
+    pos_names = [k for k in pos_names if k != "F" and k not in node]
+    pos_beta = beta
     f_pos = ca.Function(f"{call.name}_fs_pos", [eta, q], [pos[k] for k in pos_names], ["eta", "q"], pos_names)
+    # the nodes on their own: constraints of closed loops (g, G, the projections) read only them, and a
+    # call computes all its outputs (with the position function's, every g would cost B eta and C eta)
+    f_node = ca.Function(f"{call.name}_fs_node", [eta, q], [node[k] for k in node_names], ["eta", "q"], node_names)
+
+    def velocity_terms(beta):
+        x = ca.mtimes(beta.T, etad)
+        # d_r = etad^T B_r etad = sum_{k<=l} c_kl B_r[k,l] etad_k etad_l (c = 1 on, 2 off the diagonal):
+        # R n(n+1)/2 products instead of the R n^2 of B_r etad
+        weight = np.where(np.asarray(K) == np.asarray(L), 1.0, 2.0)
+        Bu = ca.DM(num.B[:, K, L] * weight[None, :])         # R x n(n+1)/2
+        d = ca.mtimes(Bu, etad[K] * etad[L])
+        s = ca.mtimes(beta.T, eta)
+        vel = {"C_de": by_rows({a: ca.mtimes(Hs[a], x) for a in rows}),
+               "C_dd": by_rows({a: ca.mtimes(Hs[a], d) for a in rows}),
+               "D_de": by_rows({a: ca.mtimes(beta, ca.mtimes(Hs[a].T, etad)) for a in rows}),
+               "Eeta": ca.mtimes(beta, d), "wdw": ca.dot(x, s) / 2, "W0d": -ca.dot(etad, G1eta),
+               "W1d": -ca.dot(etad, G2eta), "G1dd": ca.dot(etad, ca.mtimes(G1, etad))}
+        for i, Gp in enumerate(node_G):           # joint nodes: etad^T G etad
+            vel[f"N{i}_dd"] = ca.dot(etad, ca.mtimes(Gp, etad))
+        return vel
+
+    vel = velocity_terms(pos_beta)
     f_vel = ca.Function(f"{call.name}_fs_vel", [eta, etad, q], [vel[k] for k in vel_names],
                         ["eta", "etad", "q"], vel_names)
-    return f_pos, f_vel
+    # F symmetric: its upper triangle (the placeholders name k <= l) is all the call returns
+    # (as a gather of the triangle the product ran 1.5x slower than the dense one)
+    f_F = ca.Function(f"{call.name}_fs_F", [eta], [ca.triu(ca.mtimes(pos_beta, pos_beta.T))], ["eta"], ["F"])
+    # the DAE residual's one call: everything h needs and F a = beta (beta^T a), beta computed once.
+    # beta is no input or output of any call: passed between calls in the SX graph, its n R entries
+    # and their derivatives were scalar code in the DAE's Jacobian (12 modes: C 1.05 -> 1.58 MB)
+    acc = ca.MX.sym("a", n)
+    Fa = ca.mtimes(pos_beta, ca.mtimes(pos_beta.T, acc))
+    res_names = [*pos_names, *vel_names, *node_names]
+    f_res = ca.Function(f"{call.name}_fs_res", [eta, etad, acc, q],
+                        [*(pos[k] for k in pos_names), *(vel[k] for k in vel_names), *(node[k] for k in node_names),
+                         Fa], ["eta", "etad", "a", "q"], [*res_names, "Fa"])
+    return ContractionFunctions(f_pos, f_vel, f_F, f_res, f_node, tuple(pos_names), tuple(vel_names),
+                                tuple(node_names))
+
+
+@dataclass(frozen=True)
+class LowRankMass:
+    r"""What :func:`low_rank_mass_product` needs of one called body: where its ``F`` sits and how to apply it.
+
+    Attributes
+    ----------
+    F : dict
+        Placeholder symbol of ``F`` -> its entry ``(k, l)``, ``k <= l``.
+    symbols : casadi.SX
+        The plain SX symbols the placeholders of ``F`` are converted to (in the order of ``F``);
+        the residual must not depend on them.
+    eta : tuple of sympy.Symbol
+        The body's coordinates :math:`\eta`.
+    Fa : casadi.SX
+        :math:`F a_\eta` (the output of the call of ``<name>_fs_res``).
+    """
+
+    F: dict
+    symbols: ca.SX
+    eta: tuple
+    Fa: ca.SX
 
 
 def define_calls(conv, calls, inline: bool = False) -> None:
@@ -177,13 +268,93 @@ def define_calls(conv, calls, inline: bool = False) -> None:
         products (:data:`INLINE_UP_TO`) are always inlined.
     """
     for call in calls:
-        f_pos, f_vel = contraction_functions(call)
-        n, R, Rc = call.eta.shape[0], call.numbers.B.shape[0], call.numbers.C.shape[0]
-        inline_this = inline or max(R, Rc) * n * n <= INLINE_UP_TO
-        eta, etad = conv.convert(call.eta), conv.convert(call.etad)
-        # a consecutive slice of p: the generated C passes a pointer into p, it copies nothing
-        q = conv.convert(sp.Matrix(list(call.packed))) if call.packed else ca.SX(0, 1)
-        pos_names, vel_names = output_names(call)
-        results = dict(zip(pos_names, f_pos.call([eta, q], inline_this, not inline_this)))
-        results.update(zip(vel_names, f_vel.call([eta, etad, q], inline_this, not inline_this)))
+        fns = contraction_functions(call)
+        opts = _options(call, inline)
+        eta, etad, q = _inputs(conv, call)
+        results = dict(zip(fns.pos_names, fns.pos.call([eta, q], *opts)))
+        results.update(zip(fns.vel_names, fns.vel.call([eta, etad, q], *opts)))
+        if fns.node_names:
+            results.update(zip(fns.node_names, fns.node.call([eta, q], *opts)))
+        results["F"] = fns.F.call([eta], *opts)[0]
         conv.define({sym: results[key][i, j] for sym, (key, i, j) in call.placeholders.items()})
+
+
+def define_residual_calls(conv, calls, a: ca.SX, y, inline: bool = False) -> list[LowRankMass]:
+    """As :func:`define_calls`, for the DAE residual: one call of ``<name>_fs_res`` per body.
+
+    Every placeholder but those of ``F`` gets its value from that call (``beta`` computed once);
+    those of ``F`` become plain SX symbols, and the call's ``F a`` is returned for
+    :func:`low_rank_mass_product`. ``a`` is the accelerations (``ny``), ``y`` the coordinates
+    (sympy symbols, to find each body's :math:`\eta`).
+    """
+    where = {s: i for i, s in enumerate(y)}
+    out = []
+    for call in calls:
+        fns = contraction_functions(call)
+        opts = _options(call, inline)
+        eta, etad, q = _inputs(conv, call)
+        idx = [where[e] for e in call.eta]
+        *values, Fa = fns.res.call([eta, etad, a[idx], q], *opts)
+        results = dict(zip([*fns.pos_names, *fns.vel_names, *fns.node_names], values))
+        placeholders = call.placeholders
+        conv.define({sym: results[key][i, j] for sym, (key, i, j) in placeholders.items() if key != "F"})
+        F = {sym: (i, j) for sym, (key, i, j) in placeholders.items() if key == "F"}
+        symbols = ca.SX.sym(f"{call.name}_F", len(F))
+        conv.define({sym: symbols[m] for m, sym in enumerate(F)})
+        out.append(LowRankMass(F, symbols, tuple(call.eta), Fa))
+    return out
+
+
+def _options(call: ContractionCall, inline: bool) -> tuple[bool, bool]:
+    """``(always_inline, never_inline)`` of the calls of ``call``'s functions (:data:`INLINE_UP_TO`)."""
+    n, R, Rc = call.eta.shape[0], call.numbers.B.shape[0], call.numbers.C.shape[0]
+    inline_this = inline or max(R, Rc) * n * n <= INLINE_UP_TO
+    return inline_this, not inline_this
+
+
+def _inputs(conv, call: ContractionCall):
+    """``eta``, ``etad`` and ``q`` of ``call`` in ``conv``'s SX (``q`` a consecutive slice of ``p``: the
+    generated C passes a pointer into ``p``, it copies nothing)."""
+    q = conv.convert(sp.Matrix(list(call.packed))) if call.packed else ca.SX(0, 1)
+    return conv.convert(call.eta), conv.convert(call.etad), q
+
+
+def low_rank_mass_product(conv, M: sp.Matrix, y, a: ca.SX, masses: list[LowRankMass]) -> ca.SX | None:
+    r""":math:`M a` with the stiffened blocks applied in low-rank form, :math:`F a_\eta = \beta(\beta^T a_\eta)`.
+
+    Each body's :math:`F` adds to the sympy ``M`` in the :math:`(\eta, \eta)` block of the body,
+    :math:`M = M_0 + \sum_b E_b F_b E_b^T` (checked: the entry of :math:`F_{kl}` is
+    :math:`F_{kl}` plus a rest, and no rest depends on any :math:`F`), so
+
+    .. math:: M a = M_0\,a + \sum_b E_b\,\beta_b(\beta_b^T E_b^T a)
+
+    with the :math:`R n^2` of forming :math:`F` replaced by :math:`2 n R` (``conv`` from
+    :func:`define_residual_calls`).
+
+    Returns
+    -------
+    casadi.SX or None
+        ``None`` (use ``M a``) when ``M`` is not of that form.
+    """
+    where = {s: i for i, s in enumerate(y)}
+    owner = {}                                   # placeholder -> the entries of M it must sit at
+    for m in masses:
+        if any(e not in where for e in m.eta):
+            return None
+        for sym, (k, l) in m.F.items():
+            owner[sym] = {(where[m.eta[k]], where[m.eta[l]]), (where[m.eta[l]], where[m.eta[k]])}
+    rest = sp.Matrix(M)
+    for sym, entries in owner.items():
+        for i, j in entries:
+            e = M[i, j]
+            if not (e.is_Add and sym in e.args):
+                return None
+            rest[i, j] = sp.Add(*[t for t in e.args if t != sym])
+    M0 = conv.convert(rest)
+    if ca.depends_on(M0, ca.vertcat(*[m.symbols for m in masses])):
+        return None
+    Ma = ca.mtimes(M0, a)
+    for m in masses:
+        idx = [where[e] for e in m.eta]
+        Ma[idx] = Ma[idx] + m.Fa
+    return Ma

@@ -35,7 +35,7 @@ import sympy
 
 from symflex.errors import ModelError
 from symflex.eom.derive import EquationsOfMotion
-from symflex.numeric.contractions import define_calls
+from symflex.numeric.contractions import define_calls, define_residual_calls, low_rank_mass_product
 from symflex.numeric.recursive import recursive_functions
 from symflex.numeric.sympy_to_casadi import SympyToCasadi, make_function
 
@@ -115,6 +115,12 @@ class CasadiModel:
     reactions : mapping of str to tuple of int
         Reaction-load outputs: an item (cut joint, driver, motion input) ->
         its rows of ``g``, whose multipliers ``lam`` are its reaction loads.
+    a, res : casadi.SX, optional
+        A symbol ``(ny, 1)`` of accelerations and the dynamics residual :math:`M(y) a - h`
+        in a form cheaper than ``mtimes(M, a) - h`` (stiffened beams: one call of the
+        contractions per body, the low-rank block applied to the vector,
+        :func:`symflex.numeric.contractions.low_rank_mass_product`); the DAE uses it.
+        ``None``: ``mtimes(M, a) - h``.
     """
 
     name: str
@@ -139,6 +145,9 @@ class CasadiModel:
     input_units: tuple[str, ...] = ()
     parameter_names: tuple[str, ...] = ()
     reactions: Mapping[str, tuple[int, ...]] = field(default_factory=dict)
+
+    a: casadi.SX | None = None
+    res: casadi.SX | None = None
 
     def __post_init__(self):
         # A model built without inputs has the empty input: every function still takes u after t.
@@ -269,6 +278,14 @@ def validate_model(model: CasadiModel) -> CasadiModel:
         raise fail("M", "depends on the speeds yd", "the mass matrix may depend on y, t, u and p only")
     if g.numel() and casadi.depends_on(g, yd):
         raise fail("g", "depends on the speeds yd", "only holonomic constraints g(y, t, p) are supported")
+    a, res = model.a, model.res
+    if (a is None) != (res is None):
+        raise fail("res", "a and res come together", "give both or neither")
+    if a is not None:
+        a, res = casadi.SX(a), casadi.SX(res)
+        if a.shape != (ny, 1) or not a.is_valid_input() or res.shape != (ny, 1):
+            raise fail("res", f"a must be a symbolic ({ny}, 1) column and res of that shape",
+                       "build a with casadi.SX.sym")
 
     return CasadiModel(
         name=model.name, y=y, yd=yd, t=t, p=p, p_values=p_values, M=M, h=h, g=g,
@@ -277,6 +294,7 @@ def validate_model(model: CasadiModel) -> CasadiModel:
         functions=dict(model.functions),
         u=u, input_names=input_names, input_rates=rates, input_start=start,
         input_units=tuple(model.input_units), parameter_names=parameter_names, reactions=reactions,
+        a=a, res=res,
     )
 
 
@@ -401,12 +419,14 @@ def casadi_model(eom: EquationsOfMotion, name: str | None = None,
     # cost gcc more than M itself (10-link chain: 30 s of 41 s).
     energy = 0.5 * casadi.dot(yd, casadi.mtimes(M, yd)) + conv.convert(eom.potential)
     system = eom.system
+    h = conv.convert(eom.h)
+    g = conv.convert(eom.g) if eom.g.shape[0] else casadi.SX(0, 1)
+    a, res = _residual(eom, conv, inline_calls) if eom.calls else (None, None)
     return CasadiModel(
         name=name or system.name,
         y=conv.sx["y"], yd=yd, t=conv.sx["t"], p=conv.sx["p"],
         p_values=np.asarray(eom.p_values, float),
-        M=M, h=conv.convert(eom.h),
-        g=conv.convert(eom.g) if eom.g.shape[0] else casadi.SX(0, 1),
+        M=M, h=h, g=g,
         energy=energy,
         coordinate_names=eom.coordinate_names,
         outputs=outputs,
@@ -416,6 +436,7 @@ def casadi_model(eom: EquationsOfMotion, name: str | None = None,
         input_start=np.array([v for i in system.inputs for v in i.start], dtype=float),
         input_units=system.input_units(), parameter_names=tuple(str(s) for s in eom.p),
         reactions=_reaction_rows(eom),
+        a=a, res=res,
     )
 
 
@@ -494,6 +515,29 @@ def _reaction_rows(eom: EquationsOfMotion) -> dict[str, tuple[int, ...]]:
                                  "motion input")
         out[item] = rows
     return out
+
+
+def _residual(eom: EquationsOfMotion, conv: SympyToCasadi, inline: bool):
+    r"""The DAE's dynamics residual :math:`M a - h` of a model with stiffened beams, in low-rank form.
+
+    A second conversion of ``M`` and ``h`` in which every body's contractions come from one call
+    of ``<body>_fs_res`` (:func:`~symflex.numeric.contractions.define_residual_calls`) and
+    :math:`F a` replaces :math:`F` (:func:`~symflex.numeric.contractions.low_rank_mass_product`);
+    expressed in ``conv``'s symbols. ``(None, None)`` when ``M`` is not of that form.
+    """
+    groups = {"y": list(eom.y), "yd": list(eom.yd), "t": [eom.t], "u": list(eom.u), "p": list(eom.p)}
+    second = SympyToCasadi(groups)
+    a = casadi.SX.sym("ydd", len(eom.y))
+    masses = define_residual_calls(second, eom.calls, a, list(eom.y), inline=inline)
+    Ma = low_rank_mass_product(second, eom.M, list(eom.y), a, masses)
+    if Ma is None:
+        return None, None
+    res = Ma - second.convert(eom.h)
+    if casadi.depends_on(res, casadi.vertcat(*[m.symbols for m in masses])):
+        return None, None
+    names = list(groups)
+    return a, casadi.substitute(res, casadi.vertcat(*[second.sx[k] for k in names]),
+                                casadi.vertcat(*[conv.sx[k] for k in names]))
 
 
 def _energy_function(model: CasadiModel, M_fn: casadi.Function) -> casadi.Function:

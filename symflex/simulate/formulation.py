@@ -170,9 +170,13 @@ def build_dae(model: CasadiModel, formulation: Formulation = Formulation.GGL,
     formulation = Formulation.from_word(formulation)
     y, v, t, u, p = model.y, model.yd, model.t, model.u, model.p
     ny, ng = model.ny, model.ng
-    a = casadi.SX.sym("ydd", ny)
     x = casadi.vertcat(y, v)
-    dynamics = casadi.mtimes(model.M, a) - model.h
+    if model.res is not None:
+        # M a - h in the model's cheaper form (stiffened beams: one call, low-rank block applied to a)
+        a, dynamics = model.a, model.res
+    else:
+        a = casadi.SX.sym("ydd", ny)
+        dynamics = casadi.mtimes(model.M, a) - model.h
     if ng == 0:
         return Dae(formulation, x, a, t, p, casadi.vertcat(v, a), dynamics, ny, 0, u)
 
