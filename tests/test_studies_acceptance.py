@@ -95,18 +95,32 @@ def test_four_bar_with_two_flexible_bodies_by_default(capsys, tmp_path):
         assert rel[-1] < rel[0]
 
 
-def _compare(stored: dict, new: dict) -> float:
+#: The stiffened tables' tolerance, as a fraction of the reference deformation ``norm``: the stiffened DAE
+#: has been rewritten twice since its numbers were stored with the same physics (called contractions, then
+#: the low-rank residual M a - h of issue 14), which moves V by the integrator's error only: measured 2.1e-6
+#: and 5.1e-6 of the norm (1.7e-3 relative where V is below the reference's own check). A wrong stiffened
+#: term moves them by far more: V4 alone moved them by up to 1.5e-2 of the norm (112 % of an entry).
+STIFFENED_ATOL = 1e-5
+
+
+def _compare(stored: dict, new: dict, atol_of_norm: float = 0.0) -> float:
+    """Assert ``new`` has ``stored``'s numbers: each entry to 1e-6 relative, plus ``atol_of_norm`` of the
+    reference deformation for V (0 for the linear tables: those must be the same to the last digits)."""
     worst = 0.0
+    atol = atol_of_norm * stored["reference"]["norm"]
     for tab, d in stored["tables"].items():
         for field in ("V", "V_frame", "rel"):
-            np.testing.assert_allclose(new["tables"][tab][field], d[field], rtol=1e-6, atol=0.0)
+            tol = atol if field != "rel" else atol_of_norm
+            np.testing.assert_allclose(new["tables"][tab][field], d[field], rtol=1e-6, atol=tol)
     for bc, d in stored["errors"].items():
         for field in ("V", "V_frame", "rel", "omega1"):
-            np.testing.assert_allclose(new["errors"][bc][field], d[field], rtol=1e-6, atol=0.0)
+            tol = {"V": atol, "V_frame": atol, "rel": atol_of_norm, "omega1": 0.0}[field]
+            np.testing.assert_allclose(new["errors"][bc][field], d[field], rtol=1e-6, atol=tol)
             worst = max(worst, float(np.max(np.abs(np.subtract(new["errors"][bc][field], d[field])
                                                     / np.abs(d[field])))))
     for field in ("norm", "V_check", "rel_check"):
-        assert new["reference"][field] == pytest.approx(stored["reference"][field], rel=1e-6)
+        assert new["reference"][field] == pytest.approx(stored["reference"][field], rel=1e-6,
+                                                        abs=atol if field != "rel_check" else atol_of_norm)
     assert new["modes_needed"] == stored["modes_for_5pct"]
     return worst
 
@@ -116,13 +130,14 @@ def test_study_all_gives_the_numbers_of_before(capsys, tmp_path):
     """The linear tables are those of the code before the model-file studies (d9a8c6b); the stiffened ones
     those of 569eda3, after the quartic curvature energy V4 changed the stiffened equations (the data file's
     "about" says by how much, and that without V4 569eda3 gives d9a8c6b's numbers to the integrator's
-    tolerance)."""
+    tolerance); the stiffened ones within :data:`STIFFENED_ATOL` of the reference deformation since the
+    low-rank residual of issue 14."""
     stored = json.loads((ROOT / "tests" / "data" / "study_all_before_model_files.json").read_text())["studies"]
     docs = {d["study"]: d for d in study_json(capsys, "all", "--jobs", "2", "--out", tmp_path / "out")}
     assert set(docs) == set(stored) == {"slider-crank", "double-pendulum"}
     for name, d in docs.items():
         _compare(stored[name]["linear"], d)
-        _compare(stored[name]["stiffened"], d["stiffened"])
+        _compare(stored[name]["stiffened"], d["stiffened"], STIFFENED_ATOL)
 
 
 @pytest.mark.slow   # a scheduler, two workers and 12 real runs: about a minute
