@@ -89,16 +89,27 @@ def time_weights(t: np.ndarray, rule: TimeRule = TimeRule.SIMPSON) -> np.ndarray
     return w
 
 
+def body_positions(x: np.ndarray) -> np.ndarray:
+    """Undeformed body-frame positions :math:`c` of samples: ``(N,)`` axis positions of a beam become
+    :math:`c = (x, 0, 0)`; ``(N, 3)`` positions (an FE body's nodes) are returned as they are."""
+    x = np.asarray(x, float)
+    if x.ndim == 2:
+        return x
+    c = np.zeros((np.size(x), 3))
+    c[:, 0] = np.reshape(x, -1)
+    return c
+
+
 def material_points(R: np.ndarray, A: np.ndarray, x: np.ndarray, Phi: np.ndarray, eta: np.ndarray) -> np.ndarray:
     r"""Absolute positions :math:`r = r_R + A\,(c + \Phi\eta)`, array (n_t, N, 3).
 
     Parameters
     ----------
     R : (n_t, 3) frame origins; A : (n_t, 3, 3) frame rotations;
-    x : (N,) axis positions; Phi : (N, 3, n) shapes there; eta : (n_t, n).
+    x : (N,) axis positions, or (N, 3) undeformed positions :math:`c` (:func:`body_positions`);
+    Phi : (N, 3, n) shapes there; eta : (n_t, n).
     """
-    c = np.zeros((np.size(x), 3))
-    c[:, 0] = x
+    c = body_positions(x)
     local = c[None, :, :] + np.einsum("kin,tn->tki", Phi, eta)
     return R[:, None, :] + np.einsum("tij,tkj->tki", A, local)
 
@@ -116,47 +127,56 @@ def _plane_normal(points: np.ndarray) -> np.ndarray:
 
 def common_frame_deformation(points: np.ndarray, x: np.ndarray, first: np.ndarray, last: np.ndarray,
                              frame: CommonFrame, weights: np.ndarray | None = None,
-                             normal: np.ndarray | None = None, origin_x: float = 0.0,
-                             tangent: np.ndarray | None = None) -> np.ndarray:
+                             normal: np.ndarray | None = None, origin_x=0.0,
+                             tangent: np.ndarray | None = None, second_x=None) -> np.ndarray:
     r"""Deformation of sampled points in one frame built from absolute positions.
 
-    .. math:: d(x,t) = E(t)^T\,(r(x,t) - o(t)) - (x - x_o, 0, 0)^T
+    .. math:: d(x,t) = E(t)^T\,(r(x,t) - o(t)) - (c(x) - c_o)
 
-    with :math:`E = [e_1, e_2, e_3]`, :math:`e_3` the plane normal and
+    with :math:`c` the undeformed body-frame positions (a beam: :math:`c = (x, 0, 0)`, an FE body: its
+    nodes), :math:`E = [e_1, e_2, e_3]` the image of the body axes, :math:`e_3` the plane normal and
 
-    * ``CHORD``: :math:`o = r(x_0)`, :math:`e_1` along :math:`r(x_1) - r(x_0)`;
-    * ``PINNED_MEAN``: :math:`o = r(x_0)`, :math:`e_1` along the line through
-      :math:`o` that minimises :math:`\int \rho A\,\lVert d\rVert^2 dx` (the
-      Buckens condition for the rotation about a pin; in the plane
-      :math:`\tan\theta = \sum w\,\xi\,(p\cdot b) / \sum w\,\xi\,(p\cdot a)`,
-      :math:`\xi = x - x_0`, :math:`p = r - o`, :math:`a, b` fixed in-plane axes);
+    * ``CHORD``: :math:`o = r(x_0)`, :math:`e_1` along :math:`r(x_1) - r(x_0)` turned back by the
+      undeformed chord's angle :math:`\beta` to the body's x axis (a beam: :math:`\beta = 0`);
+    * ``PINNED_MEAN``: :math:`o = r(x_0)`, :math:`E` the rotation about :math:`o` that minimises
+      :math:`\int \lVert d\rVert^2 dm` (the Buckens condition for the rotation about a pin; in the plane
+      :math:`\tan\theta = \sum w\,(\xi_x p_b - \xi_y p_a) / \sum w\,(\xi_x p_a + \xi_y p_b)`,
+      :math:`\xi = c - c_o`, :math:`p = r - o`, :math:`a, b` fixed in-plane axes);
     * ``TANGENT``: :math:`o = r(x_0)`, :math:`e_1` along the given tangent of the axis there;
-    * ``MEAN``: :math:`o` the weighted mean of the points, :math:`x_o` that of
-      :math:`x`, :math:`e_1` as for ``PINNED_MEAN`` about :math:`o` (Buckens'
+    * ``MEAN``: :math:`o` the weighted mean of the points, :math:`c_o` that of
+      :math:`c`, :math:`E` as for ``PINNED_MEAN`` about :math:`o` (Buckens'
       mean axis: :math:`\int d\,dm = 0` and no mean rotation).
 
     Parameters
     ----------
     points : (n_t, N, 3) absolute positions at ``x``
+    x : (N,) axis positions, or (N, 3) undeformed body-frame positions
     first, last : (n_t, 3) absolute positions of the points at :math:`x_0` and :math:`x_1`
     weights : (N,) quadrature weights (``PINNED_MEAN``, ``MEAN``)
-    origin_x : float
-        :math:`x_0`, the axis position of ``first``.
+    origin_x : float or (3,)
+        :math:`x_0` (or :math:`c_o`), the undeformed position of ``first``.
     tangent : (n_t, 3), optional
-        Absolute tangent of the axis at :math:`x_0` (``TANGENT``).
+        Absolute image of the body's x axis at :math:`x_0` (``TANGENT``).
+    second_x : float or (3,), optional
+        The undeformed position of ``last`` (``CHORD``; default on the body's x axis).
     """
     normal = _plane_normal(np.concatenate([points, first[:, None], last[:, None]], axis=1)) \
         if normal is None else np.asarray(normal, float)
-    x_o = origin_x
+    c = body_positions(x)
+    c_o = _position(origin_x)
     if frame is CommonFrame.MEAN:
         if weights is None:
             raise StudyError("the mean frame needs quadrature weights", item="weights")
         w = weights / weights.sum()
         first = np.einsum("k,tki->ti", w, points)
-        x_o = float(w @ x)
+        c_o = w @ c
     rel = points - first[:, None, :]
+    xi = c - c_o
     if frame is CommonFrame.CHORD:
-        e1 = last - first
+        chord = last - first
+        d0 = (_position(second_x) - c_o) if second_x is not None else np.array([1.0, 0.0, 0.0])
+        beta = np.arctan2(d0[1], d0[0])     # the undeformed chord's angle to the body's x axis
+        e1 = np.cos(beta) * chord - np.sin(beta) * np.cross(normal[None, :], chord)
     elif frame is CommonFrame.TANGENT:
         if tangent is None:
             raise StudyError("the tangent frame needs the tangent at its origin", item="tangent")
@@ -169,8 +189,8 @@ def common_frame_deformation(points: np.ndarray, x: np.ndarray, first: np.ndarra
         a /= np.linalg.norm(a)
         b = np.cross(normal, a)
         pa, pb = rel @ a, rel @ b                                # (n_t, N)
-        xi = x - x_o
-        theta = np.arctan2((weights * xi * pb).sum(axis=1), (weights * xi * pa).sum(axis=1))
+        theta = np.arctan2((weights * (xi[:, 0] * pb - xi[:, 1] * pa)).sum(axis=1),
+                           (weights * (xi[:, 0] * pa + xi[:, 1] * pb)).sum(axis=1))
         e1 = np.cos(theta)[:, None] * a + np.sin(theta)[:, None] * b
     else:  # pragma: no cover - enum exhausted
         raise StudyError(f"unknown common frame {frame!r}", item="frame")
@@ -178,9 +198,12 @@ def common_frame_deformation(points: np.ndarray, x: np.ndarray, first: np.ndarra
     e1 /= np.linalg.norm(e1, axis=1)[:, None]
     e2 = np.cross(normal[None, :], e1)
     E = np.stack([e1, e2, np.broadcast_to(normal, e1.shape)], axis=2)   # columns e1 e2 e3
-    d = np.einsum("tij,tki->tkj", E, rel)
-    d[:, :, 0] -= x[None, :] - x_o
-    return d
+    return np.einsum("tij,tki->tkj", E, rel) - xi[None, :, :]
+
+
+def _position(x) -> np.ndarray:
+    """An axis position (float) as the body-frame point (x, 0, 0), or a point (3,) as it is."""
+    return np.array([float(x), 0.0, 0.0]) if np.ndim(x) == 0 else np.asarray(x, float).reshape(3)
 
 
 def field_integral(values: np.ndarray, wt: np.ndarray, wx: np.ndarray) -> float:
@@ -206,19 +229,24 @@ class QuadratureCheck:
     rel_change_axis: float     # axis panels doubled
 
 
-def quadrature_check(field_fn, t: np.ndarray, length: float, panels: int = 4, points: int = 8) -> QuadratureCheck:
+def quadrature_check(field_fn, t: np.ndarray, length: float, panels: int = 4, points: int = 8,
+                     samples: tuple[np.ndarray, np.ndarray] | None = None) -> QuadratureCheck:
     """Convergence of V in t and x for one pair.
 
     ``field_fn(x) -> (fa, fb)`` evaluates both solutions at axis points ``x``
-    on the grid ``t``.
+    on the grid ``t``. With ``samples`` (fixed points and weights: an FE body's
+    nodes, which no finer rule refines) ``field_fn`` gets those points and the
+    axis change is NaN.
     """
-    x, wx = axis_rule(length, panels, points)
+    x, wx = axis_rule(length, panels, points) if samples is None else samples
     fa, fb = field_fn(x)
     base = distance_V(fa, fb, time_weights(t, TimeRule.SIMPSON), wx)
     trap = distance_V(fa, fb, time_weights(t, TimeRule.TRAPEZOID), wx)
     half = distance_V(fa[::2], fb[::2], time_weights(t[::2], TimeRule.SIMPSON), wx)
+    scale = max(abs(base), 1e-300)
+    if samples is not None:
+        return QuadratureCheck(base, abs(trap - base) / scale, abs(half - base) / scale, float("nan"))
     x2, wx2 = axis_rule(length, 2 * panels, points)
     ga, gb = field_fn(x2)
     fine = distance_V(ga, gb, time_weights(t, TimeRule.SIMPSON), wx2)
-    scale = max(abs(base), 1e-300)
     return QuadratureCheck(base, abs(trap - base) / scale, abs(half - base) / scale, abs(fine - base) / scale)
