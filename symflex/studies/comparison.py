@@ -31,7 +31,8 @@ from symflex.model.system import MAX_REFERENCE_MODES
 from symflex.simulate.limits import check_memory
 from symflex.studies.metrics import (CommonFrame, axis_rule, common_frame_deformation, distance_V, field_integral,
                                      quadrature_check, time_weights)
-from symflex.studies.runner import (Backend, RunCache, RunResult, RunSpec, Scenario, Variant, run_all)
+from symflex.studies.runner import (Backend, FEShapes, RunCache, RunResult, RunSpec, Scenario, Variant, run_all,
+                                    variant_modeset)
 
 
 @dataclass(frozen=True)
@@ -176,28 +177,64 @@ class ComparisonStudy:
 
 @dataclass
 class _Fields:
-    abs: np.ndarray    # (n_t, N, 3) absolute positions at the axis nodes
+    abs: np.ndarray    # (n_t, N, 3) absolute positions at the samples
     rel: np.ndarray    # (n_t, N, 3) deformation in the common frame
 
 
-def _fields(study: ComparisonStudy, res: RunResult, x: np.ndarray, wx: np.ndarray) -> _Fields:
+@dataclass(frozen=True)
+class _Sampling:
+    """Where a study evaluates a body: the samples and their weights, the common frame's two points and
+    the probe, as beam axis positions (floats) or as an FE body's undeformed positions (3,)."""
+
+    x: np.ndarray
+    w: np.ndarray
+    x0: object
+    x1: object
+    probe: object
+    fixed: bool        # an FE body's nodes: no finer rule in x
+
+
+def _sampling(study: ComparisonStudy, res: RunResult) -> _Sampling:
+    """The beam's Gauss rule on its axis, or the FE body's nodes with their lumped masses
+    (:class:`symflex.studies.runner.FEShapes`); the frame's points and the probe by
+    :attr:`ComparisonStudy.frame_x` and :attr:`ComparisonStudy.probe` (point names for an FE body)."""
+    ms = res.modeset or variant_modeset(study.system, res.variant)
+    if isinstance(ms, FEShapes):
+        x, w = ms.samples
+        p0, p1 = study.frame_x
+        c0 = ms.point(p0)
+        return _Sampling(x, w, c0, ms.point(p1) if p1 is not None else c0, ms.point(study.probe), True)
+    x, w = axis_rule(res.length)
     x0, x1 = study.frame_points(res.length)
-    pts = res.points(study.system, np.concatenate([x, [x0, x1]]))
+    return _Sampling(x, w, x0, x1, study.probe * res.length, False)
+
+
+def _stack(x: np.ndarray, extra) -> np.ndarray:
+    """Samples and further points (axis positions or body-frame positions) as one array."""
+    if x.ndim == 2:
+        return np.vstack([x, np.asarray(extra, float).reshape(-1, 3)])
+    return np.concatenate([x, np.asarray(extra, float).reshape(-1)])
+
+
+def _fields(study: ComparisonStudy, res: RunResult, s: _Sampling, x=None, wx=None) -> _Fields:
+    x = s.x if x is None else x
+    wx = s.w if wx is None else wx
+    pts = res.points(study.system, _stack(x, [s.x0, s.x1]))
     body, first, last = pts[:, :-2], pts[:, -2], pts[:, -1]
-    tangent = res.tangent(study.system, x0) if study.frame is CommonFrame.TANGENT else None
-    d = common_frame_deformation(body, x, first, last, study.frame, weights=wx, origin_x=x0, tangent=tangent)
+    tangent = res.tangent(study.system, s.x0) if study.frame is CommonFrame.TANGENT else None
+    d = common_frame_deformation(body, x, first, last, study.frame, weights=wx, origin_x=s.x0, tangent=tangent,
+                                 second_x=s.x1 if s.fixed else None)
     return _Fields(body, d)
 
 
 def _series(study: ComparisonStudy, res: RunResult) -> np.ndarray:
     """Transverse deflection of the probe point in the common frame over time."""
-    x, wx = axis_rule(res.length)
-    xp = study.probe * res.length
-    x0, x1 = study.frame_points(res.length)
-    pts = res.points(study.system, np.concatenate([x, [xp, x0, x1]]))
-    tangent = res.tangent(study.system, x0) if study.frame is CommonFrame.TANGENT else None
-    d = common_frame_deformation(pts[:, :-2], np.concatenate([x, [xp]]), pts[:, -2], pts[:, -1], study.frame,
-                                 weights=np.concatenate([wx, [0.0]]), origin_x=x0, tangent=tangent)
+    s = _sampling(study, res)
+    pts = res.points(study.system, _stack(s.x, [s.probe, s.x0, s.x1]))
+    tangent = res.tangent(study.system, s.x0) if study.frame is CommonFrame.TANGENT else None
+    d = common_frame_deformation(pts[:, :-2], _stack(s.x, [s.probe]), pts[:, -2], pts[:, -1], study.frame,
+                                 weights=np.concatenate([s.w, [0.0]]), origin_x=s.x0, tangent=tangent,
+                                 second_x=s.x1 if s.fixed else None)
     return d[:, -1, 1]
 
 
@@ -220,13 +257,14 @@ def evaluate(study: ComparisonStudy, results: dict[Variant, RunResult], stiffeni
 
     length = get(study.rule_bc, 1).length
     t = get(study.rule_bc, 1).t
-    x, wx = axis_rule(length)
+    sampling = _sampling(study, get(study.rule_bc, study.reference_n[0]))
+    wx = sampling.w
     wt = time_weights(t)
     cache: dict = {}
 
     def F(bc, n) -> _Fields:
         if (bc, n) not in cache:
-            cache[(bc, n)] = _fields(study, get(bc, n), x, wx)
+            cache[(bc, n)] = _fields(study, get(bc, n), sampling)
         return cache[(bc, n)]
 
     def V(a, b):
@@ -277,9 +315,9 @@ def evaluate(study: ComparisonStudy, results: dict[Variant, RunResult], stiffeni
 
     def pair_fn(a, b, kind):
         def fn(xx):
-            _, wxx = axis_rule(length, int(round(xx.size / 8)), 8)
-            fa = _fields(study, get(*a), xx, wxx)
-            fb = _fields(study, get(*b), xx, wxx)
+            wxx = sampling.w if sampling.fixed else axis_rule(length, int(round(xx.size / 8)), 8)[1]
+            fa = _fields(study, get(*a), sampling, xx, wxx)
+            fb = _fields(study, get(*b), sampling, xx, wxx)
             return (fa.abs, fb.abs) if kind == "abs" else (fa.rel, fb.rel)
         return fn
 
@@ -290,7 +328,8 @@ def evaluate(study: ComparisonStudy, results: dict[Variant, RunResult], stiffeni
     for label, a, b in pairs:
         if get(*a).error or get(*b).error:
             continue
-        q = quadrature_check(pair_fn(a, b, "abs"), t, length)
+        q = quadrature_check(pair_fn(a, b, "abs"), t, length,
+                             samples=(sampling.x, sampling.w) if sampling.fixed else None)
         checks[label] = dataclasses.asdict(q)
     series = {"t": t.tolist(), "reference": _series(study, get(R, n_ref)).tolist()}
     for bc in study.bcs:

@@ -47,9 +47,10 @@ from symflex.flex.enums import parse_bc_pair
 from symflex.flex.invariants import beam_fields
 from symflex.flex.modes import ModeSet, modes_for_bc
 from symflex.flex.stiffening import foreshortening_G
-from symflex.model import DeformationKind, FlexibleBeam, System
+from symflex.model import DeformationKind, FEBody, FlexibleBeam, ModeMethod, System
 from symflex.numeric import SympyToCasadi
-from symflex.pipeline import RITZ_BEAM_ELEMENTS, anchor_of, beam_body_data, flexible_invariants, section_of
+from symflex.pipeline import (RITZ_BEAM_ELEMENTS, anchor_of, beam_body_data, fe_modes, flexible_invariants,
+                              section_of)
 from symflex.simulate import initial_conditions, run_model
 from symflex.studies.metrics import material_points
 from symflex.topology import analyse
@@ -209,18 +210,22 @@ class RunResult:
         return float(self.omega[0]) if self.omega.size else float("nan")
 
     def points(self, system: System, x: np.ndarray) -> np.ndarray:
-        """Absolute positions of the material points at axis positions ``x``: (n_t, N, 3)."""
+        """Absolute positions of the material points at axis positions ``x`` (N,), or of an FE body's
+        nodes and masters at their undeformed positions ``x`` (N, 3): (n_t, N, 3)."""
         ms = self.modeset or variant_modeset(system, self.variant)
         x = np.asarray(x, float)
+        if x.ndim == 2 and not isinstance(ms, FEShapes):
+            x = x[:, 0]        # a beam's samples on its axis
         phi, _ = ms.fields(x)           # (n, 3, N)
         phi = phi.transpose(2, 1, 0)
         pts = material_points(self.R, self.A, x, phi, self.eta)
-        if self.variant.stiffening:
+        if self.variant.stiffening and not isinstance(ms, FEShapes):
             pts += self._foreshortening(ms, x)
         return pts
 
-    def tangent(self, system: System, x0: float) -> np.ndarray:
-        r"""Absolute tangent of the beam axis at ``x0`` (linear field): (n_t, 3).
+    def tangent(self, system: System, x0) -> np.ndarray:
+        r"""Absolute image of the body's x axis at ``x0`` (a beam's axis position, or an FE point's
+        master position (3,)) by the section's linear rotation: (n_t, 3).
 
         .. math:: r'(x_0) = A\,(e_x + (0,\ \Psi_z\eta,\ -\Psi_y\eta)^T)
 
@@ -228,7 +233,9 @@ class RunResult:
         foreshortening changes its length, not its direction, to this order.
         """
         ms = self.modeset or variant_modeset(system, self.variant)
-        _, psi = ms.fields(np.array([float(x0)]))       # (n, 3, 1)
+        at = np.asarray(x0, float).reshape(1, 3) if isinstance(ms, FEShapes) else \
+            np.array([float(np.asarray(x0, float).reshape(-1)[0])])
+        _, psi = ms.fields(at)       # (n, 3, 1)
         rot = self.eta @ psi[:, :, 0]                    # (n_t, 3) section rotation
         local = np.zeros_like(rot)
         local[:, 0] = 1.0
@@ -251,12 +258,12 @@ class RunResult:
         return ux[:, :, None] * self.A[:, None, :, 0]
 
 
-def _beam(system: System, name: str) -> FlexibleBeam:
-    for b in system.flexible_bodies:
+def _beam(system: System, name: str) -> FlexibleBeam | FEBody:
+    for b in system.elastic_bodies:
         if b.name == name:
             return b
     raise StudyError(f"no flexible body {name!r} in model {system.name!r}", item="variant.body",
-                     fix="name one of: " + ", ".join(b.name for b in system.flexible_bodies))
+                     fix="name one of: " + ", ".join(b.name for b in system.elastic_bodies))
 
 
 def variant_system(system: System, variant: Variant) -> System:
@@ -270,8 +277,11 @@ def variant_system(system: System, variant: Variant) -> System:
         known.update(dict(variant.parameters))
         system = dataclasses.replace(system, parameters=tuple(known.items()))
     beam = _beam(system, variant.body)
-    modes = dataclasses.replace(beam.modes, counts=((DeformationKind.BENDING_Y, variant.n),),
-                                stiffening=variant.stiffening)
+    if isinstance(beam, FEBody):
+        modes = fe_variant_modes(system, beam, variant)
+    else:
+        modes = dataclasses.replace(beam.modes, counts=((DeformationKind.BENDING_Y, variant.n),),
+                                    stiffening=variant.stiffening)
     bodies = []
     for b in system.bodies:
         if b.name == beam.name:
@@ -281,6 +291,121 @@ def variant_system(system: System, variant: Variant) -> System:
             b = dataclasses.replace(b, modes=dataclasses.replace(b.modes, stiffening=variant.stiffening))
         bodies.append(b)
     return dataclasses.replace(system, bodies=tuple(bodies))
+
+
+def fe_variant_modes(system: System, body: FEBody, variant: Variant):
+    """The FE body's modes of the variant: ``n`` eigenmodes (``eigen+static`` with static points: ``n`` in
+    all) with the set's condition at every interface point with a joint as an override.
+
+    The set's name (``"A:held,B:free"``) is read against the joints of ``system``
+    (:func:`symflex.studies.sets.parse_fe_set`).
+    """
+    from symflex.studies.sets import fe_points, parse_fe_set
+    points = fe_points(system, body, _quiet_choice(system))
+    fe_set = parse_fe_set(variant.bc, points, source=system.source, item="variant.bc")
+    overrides = dict(body.modes.overrides) | dict(fe_set)
+    if variant.static_points:
+        n_static = len(fe_static_loads(system, body, variant))
+        return dataclasses.replace(body.modes, count=variant.n - n_static, method=ModeMethod.EIGEN_STATIC,
+                                   overrides=tuple(overrides.items()), static_points=variant.static_points)
+    return dataclasses.replace(body.modes, count=variant.n, method=ModeMethod.EIGEN,
+                               overrides=tuple(overrides.items()))
+
+
+def fe_static_loads(system: System, body: FEBody, variant: Variant) -> list:
+    """The unit loads of the variant's static points: the directions the joints there transmit that the
+    set leaves free (a load on a held direction does no work), or the three forces without a joint."""
+    from symflex.studies.sets import fe_points, parse_fe_set
+    points = fe_points(system, body, _quiet_choice(system))
+    held = dict(parse_fe_set(variant.bc, points, source=system.source, item="variant.bc"))
+    bound = _quiet_choice(system).body(body.name)
+    loads = []
+    for p in variant.static_points:
+        cond = bound.at(p)
+        rows = [np.asarray(r, float) for r in cond.transmits] or [np.eye(6)[k] for k in range(3)]
+        from symflex.model.elements import FE_COMPONENTS
+        keep = [FE_COMPONENTS.index(c) for c in held.get(p, ())]
+        loads += [(p, r) for r in rows if not any(abs(r[k]) > 1e-12 for k in keep)]
+    return loads
+
+
+def _quiet_choice(system: System):
+    """The rule's conditions; a study's overrides contradict the rule on purpose (no warning per run)."""
+    from symflex.boundary import BoundaryWarning
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore", BoundaryWarning)
+        return choose(system)
+
+
+@dataclass(frozen=True)
+class FEShapes:
+    r"""The mode shapes of an FE variant at the structure's nodes and the masters of its points.
+
+    The counterpart of a beam's :class:`~symflex.flex.modes.ModeSet` for a study: :meth:`fields` at
+    undeformed body-frame positions :math:`c` (nodes or masters) gives :math:`\Phi, \Psi` there, and
+    ``samples`` are the nodes with their HRZ-lumped masses as weights, scaled to length units,
+    :math:`w_i = m_i\,\ell / m` (:math:`\ell` the structure's largest extent), so that on a beam they are
+    the trapezoid rule of :math:`\int dx` and V keeps the unit of the beam's.
+    """
+
+    positions: np.ndarray      # (N, 3) nodes, then masters
+    phi: np.ndarray            # (N, 3, n)
+    psi: np.ndarray            # (N, 3, n)
+    weights: np.ndarray        # (N,) zero at the masters
+    masters: tuple             # ((point, index), ...)
+    omega: np.ndarray
+    length: float
+
+    @property
+    def n(self) -> int:
+        return self.phi.shape[2]
+
+    def index(self, c: np.ndarray) -> np.ndarray:
+        """Rows of ``positions`` at the points ``c`` (N, 3)."""
+        c = np.asarray(c, float).reshape(-1, 3)
+        d = np.linalg.norm(self.positions[None, :, :] - c[:, None, :], axis=2)
+        k = np.argmin(d, axis=1)
+        if np.any(d[np.arange(len(c)), k] > 1e-9 * self.length):
+            raise StudyError("a sample point of the FE body is no node and no master", item="samples")
+        return k
+
+    def fields(self, c: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """:math:`\Phi, \Psi` at ``c``: two (n, 3, N) arrays (as :meth:`ModeSet.fields`)."""
+        k = self.index(c)
+        return self.phi[k].transpose(2, 1, 0), self.psi[k].transpose(2, 1, 0)
+
+    def point(self, name: str) -> np.ndarray:
+        return self.positions[dict(self.masters)[name]]
+
+    @property
+    def samples(self) -> tuple[np.ndarray, np.ndarray]:
+        """The nodes and their weights (the masters left out)."""
+        nodes = self.weights > 0
+        return self.positions[nodes], self.weights[nodes]
+
+
+def fe_shapes(system: System, body: FEBody) -> FEShapes:
+    """The :class:`FEShapes` of ``body`` with the modes and conditions ``system`` gives it."""
+    from symflex.flex.structure import _hrz_masses
+    sm = fe_modes(system, body, _quiet_choice(system).body(body.name))
+    st = sm.structure
+    n = sm.n
+    rows = st._dof_rows()
+    N = len(st.node_ids)
+    phi = np.zeros((N, 3, n))
+    psi = np.zeros((N, 3, n))
+    for c in range(6):
+        sel = np.nonzero(st.dof_comp == c)[0]
+        (phi if c < 3 else psi)[rows[sel], c % 3] = sm.vectors[sel]
+    mass = float(np.sum(st.M @ st.rigid_fields()[:, 0] * st.rigid_fields()[:, 0]))
+    w = _hrz_masses(st, mass) * st.length_scale() / mass
+    names = list(sm.master_shapes)
+    mphi = np.stack([sm.master_shapes[p][0] for p in names]) if names else np.zeros((0, 3, n))
+    mpsi = np.stack([sm.master_shapes[p][1] for p in names]) if names else np.zeros((0, 3, n))
+    mpos = np.array([sm.masters[p] for p in names]).reshape(-1, 3)
+    return FEShapes(np.vstack([st.coords, mpos]), np.concatenate([phi, mphi]), np.concatenate([psi, mpsi]),
+                    np.concatenate([w, np.zeros(len(names))]), tuple((p, N + i) for i, p in enumerate(names)),
+                    np.asarray(sm.omega, float), st.length_scale())
 
 
 # Mode sets by (length, section, bc, n, fem, loads): the evaluation of a study asks for each one many
@@ -316,6 +441,11 @@ def static_loads(system: System, beam: FlexibleBeam, bc: str, points: Sequence[s
 def variant_modeset(system: System, variant: Variant) -> ModeSet:
     """The bending mode set of the variant's body (with static modes: ``variant.n`` coordinates in all)."""
     beam = _beam(system, variant.body)
+    if isinstance(beam, FEBody):
+        key = repr(("fe", repr(variant_system(system, variant))))
+        if key not in _MODESETS:
+            _MODESETS[key] = fe_shapes(variant_system(system, variant), beam)
+        return _MODESETS[key]
     section = section_of(beam)
     loads = static_loads(system, beam, variant.bc, variant.static_points) if variant.static_points else []
     key = repr((beam.length, section, variant.bc, variant.n, beam.modes.fem_elements, loads))
@@ -359,10 +489,18 @@ def variant_model(system: System, variant: Variant):
     sysv = variant_system(system, variant)
     ms = variant_modeset(sysv, variant)
     beam = _beam(sysv, variant.body)
-    anchor = anchor_of(beam, sysv, analyse(sysv))
+    if isinstance(beam, FEBody):
+        # the rule's data of every body, the variant's overrides included (its frame is that of its set)
+        anchor = 0.0
+        with warnings.catch_warnings():
+            from symflex.boundary import BoundaryWarning
+            warnings.simplefilter("ignore", BoundaryWarning)
+            data = flexible_invariants(sysv)
+    else:
+        anchor = anchor_of(beam, sysv, analyse(sysv))
+        data = _other_bodies(sysv, variant.body) | {variant.body: beam_body_data(beam, (ms,), anchor=anchor)}
     # the composite assembly: the body's frame below is read from the sympy kinematics (eom.frames)
-    built = build(sysv, bodies=_other_bodies(sysv, variant.body) | {
-        variant.body: beam_body_data(beam, (ms,), anchor=anchor)}, options=DeriveOptions(assembly=Assembly.COMPOSITE))
+    built = build(sysv, bodies=data, options=DeriveOptions(assembly=Assembly.COMPOSITE))
     eom = built.eom
     A, r = eom.frames[variant.body]
     conv = SympyToCasadi({"y": list(eom.y), "t": [eom.t], "p": list(eom.p)})
@@ -375,7 +513,7 @@ def variant_model(system: System, variant: Variant):
 
 def _other_bodies(system: System, body: str) -> dict:
     """Data of the flexible bodies other than ``body``, by the rule (none for a one-beam study)."""
-    others = [b for b in system.flexible_bodies if b.name != body]
+    others = [b for b in system.elastic_bodies if b.name != body]
     if not others:
         return {}
     return {k: v for k, v in flexible_invariants(system).items() if k != body}
@@ -400,7 +538,7 @@ def execute(spec: RunSpec) -> RunResult:
         # a failed integration is a result of the variant (kept, reported), not a crash of the study
         empty = np.zeros((0, 3))
         return RunResult(spec.variant, np.zeros(0), empty, np.zeros((0, 3, 3)), np.zeros((0, spec.variant.n)),
-                         np.asarray(ms.omega, float), float(_beam(spec.system, spec.variant.body).length),
+                         np.asarray(ms.omega, float), _length(spec.system, spec.variant, ms),
                          {"derive": t1 - t0}, ms, error=" ".join(str(exc).split()), anchor=anchor)
     t2 = time.perf_counter()
     p = np.asarray(cm.p_values, float)
@@ -411,8 +549,13 @@ def execute(spec: RunSpec) -> RunResult:
     A = np.asarray(A).reshape(3, traj.t.size, 3).transpose(1, 0, 2)
     eta = np.asarray(traj.y)[:, sl]
     return RunResult(spec.variant, np.asarray(traj.t), R, A, eta, np.asarray(ms.omega, float),
-                     float(_beam(spec.system, spec.variant.body).length),
+                     _length(spec.system, spec.variant, ms),
                      {"derive": t1 - t0, "simulate": t2 - t1}, ms, anchor=anchor)
+
+
+def _length(system: System, variant: Variant, ms) -> float:
+    """A beam's length, or an FE structure's largest extent."""
+    return float(ms.length) if isinstance(ms, FEShapes) else float(_beam(system, variant.body).length)
 
 
 class RunCache:

@@ -210,3 +210,193 @@ def loaded_points(system: System, beam: FlexibleBeam, choice: BoundaryChoice) ->
     where = dict(beam.points)
     return tuple(sorted(points, key=lambda p: (where[p], p)))
 
+
+
+# ------------------------------------------------------------------ FE bodies
+r"""FE bodies (``type = "fe"``): a mode set is one condition per interface point with a joint, named
+``"A:held,B:free"``. At such a point:
+
+* ``held``: the master directions its joints constrain (all joints there, counted by the rule or not:
+  :attr:`symflex.boundary.InterfaceCondition.transmits`), what the rule gives a counted joint;
+* ``free``: no condition;
+* ``clamped``: every master direction, where the joints hold the point's displacement (the tangent
+  frame at a joint, as ``clamped`` at a beam's pinned end);
+* components joined by ``+`` (``ux+uy``): some of the held directions.
+
+A point without a joint is free in every set and not named. A point left out of a set takes the rule's
+condition. A set is statically indeterminate when its held rows on the structure's rigid motions
+:math:`u = a + \alpha\times c,\ \theta = \alpha` at the masters are dependent (rank below their
+number), as for beams.
+"""
+
+#: The words of an FE interface point, in the defaults' order after the rule's.
+FE_WORDS = ("held", "free", "clamped")
+
+FESet = tuple[tuple[str, tuple[str, ...]], ...]
+
+
+@dataclass(frozen=True)
+class FEPointWords:
+    """What the joints at one interface point of an FE body admit.
+
+    Parameters
+    ----------
+    point : str
+    joints : tuple of str
+    position : (3,) tuple
+        The master point in the body frame.
+    held : tuple of str
+        The components its joints constrain (body axes; in-plane ones of a planar structure).
+    present : tuple of str
+        The components the structure has there (all six, or ux, uy, rz).
+    rule : tuple of str
+        The components the rule's (or the model's override's) condition holds.
+    """
+
+    point: str
+    joints: tuple[str, ...]
+    position: tuple[float, float, float]
+    held: tuple[str, ...]
+    present: tuple[str, ...]
+    rule: tuple[str, ...]
+
+    @property
+    def words(self) -> tuple[str, ...]:
+        """The admitted words (module section above)."""
+        clamp = set(self.held) >= {c for c in ("ux", "uy", "uz") if c in self.present} and self.held
+        return ("held", "free") + (("clamped",) if clamp and set(self.held) != set(self.present) else ())
+
+    def components(self, word: str, *, source: str = "api", item: str = "sets", text: str = "") -> tuple[str, ...]:
+        """The held components of ``word`` at this point; refuses a word the joints do not admit."""
+        from symflex.model.elements import FE_COMPONENTS
+        w = word.strip().lower()
+        fix = f"use at {self.point} one of: " + ", ".join(self.words) + (
+            " (or some of " + "+".join(self.held) + ")" if self.held else "")
+        if w == "free":
+            return ()
+        if w == "held":
+            return self.held
+        if w == "clamped":
+            if "clamped" not in self.words:
+                raise StudyError(f"{text}: clamped at point {self.point} (joint {', '.join(self.joints)}), whose "
+                                 "joints do not hold its displacement", source=source, item=item, fix=fix)
+            return self.present
+        comps = tuple(c.strip() for c in w.split("+"))
+        if not all(c in FE_COMPONENTS for c in comps):
+            raise StudyError(f"{text}: unknown condition {word!r} at point {self.point}", source=source, item=item,
+                             fix=fix)
+        extra = [c for c in comps if c not in self.held]
+        if extra:
+            raise StudyError(f"{text}: {', '.join(extra)} held at point {self.point}, where joint "
+                             f"{', '.join(self.joints)} frees {'it' if len(extra) == 1 else 'them'}", source=source,
+                             item=item, fix=fix)
+        return tuple(c for c in FE_COMPONENTS if c in comps)
+
+    def word(self, comps: tuple[str, ...]) -> str:
+        """The name of a condition: ``free``, ``held``, ``clamped`` or its components joined by ``+``."""
+        if not comps:
+            return "free"
+        if set(comps) == set(self.held):
+            return "held"
+        if set(comps) == set(self.present):
+            return "clamped"
+        return "+".join(comps)
+
+
+def fe_points(system: System, body, choice: BoundaryChoice) -> tuple[FEPointWords, ...]:
+    """The interface points of an FE body that carry a joint, with what they admit.
+
+    Raises
+    ------
+    StudyError
+        For joint axes oblique to the body axes (no body-axis condition says ``held`` there).
+    """
+    from symflex.boundary import _held_labels
+    from symflex.model.elements import FE_COMPONENTS
+    boundary = choice.body(body.name)
+    present = ("ux", "uy", "rz") if boundary.planar else FE_COMPONENTS
+    out = []
+    for c in boundary.interfaces:
+        if c.joint is None:
+            continue
+        held = _held_labels(np.asarray(c.transmits, float).reshape(-1, 6), boundary.planar)
+        if any("oblique" in h for h in held + c.labels):
+            raise StudyError(f"point {c.point} of {body.name}: joint axes oblique to the body axes", source=system.source,
+                             item=f"bodies.{body.name}.points.{c.point}",
+                             fix="a study names conditions by body-axis components: align the joint with the body axes")
+        out.append(FEPointWords(c.point, tuple(c.joint.split("+")), c.position, held, present, c.labels))
+    return tuple(out)
+
+
+def fe_set_name(points: tuple[FEPointWords, ...], fe_set: FESet) -> str:
+    """``(("A", ("ux", "uy")), ("B", ()))`` -> ``"A:held,B:free"``."""
+    by = dict(fe_set)
+    return ",".join(f"{p.point}:{p.word(by[p.point])}" for p in points)
+
+
+def fe_rule_set(points: tuple[FEPointWords, ...]) -> FESet:
+    """The rule's set (the model's overrides included)."""
+    return tuple((p.point, p.rule) for p in points)
+
+
+def parse_fe_set(text: str, points: tuple[FEPointWords, ...], *, source: str = "api", item: str = "sets") -> FESet:
+    """``"A:held,B:free"`` -> the set; a point left out takes the rule's condition.
+
+    Raises
+    ------
+    StudyError
+        For a part that is not ``POINT:WORD``, a point without a joint or not of the body, a word the
+        point's joints do not admit.
+    """
+    by = {p.point: p for p in points}
+    chosen = {p.point: p.rule for p in points}
+    fix_all = "write e.g. " + ",".join(f"{p.point}:{p.words[0]}" for p in points)
+    for part in [w for w in str(text).split(",") if w.strip()]:
+        if ":" not in part:
+            raise StudyError(f"{text!r} is not an FE mode set 'POINT:CONDITION,...'", source=source, item=item,
+                             fix=fix_all)
+        name, word = (s.strip() for s in part.split(":", 1))
+        if name not in by:
+            raise StudyError(f"{text!r}: {name!r} is not an interface point with a joint", source=source,
+                             item=item, fix="name some of: " + ", ".join(by) if by else "the body has no joint")
+        chosen[name] = by[name].components(word, source=source, item=item, text=repr(text))
+    return tuple((p.point, chosen[p.point]) for p in points)
+
+
+def fe_indeterminate(points: tuple[FEPointWords, ...], fe_set: FESet) -> bool:
+    r"""Whether the set's held rows on the rigid motions are dependent (module section above).
+
+    A held component :math:`k` at the master :math:`c` is the row :math:`e_k^T [I, -\tilde c; 0, I]` on
+    the rigid motion :math:`(a, \alpha)`, restricted to the directions the structure has.
+    """
+    from symflex.model.elements import FE_COMPONENTS
+    rows = []
+    by = dict(fe_set)
+    for p in points:
+        c = np.asarray(p.position, float)
+        T = np.eye(6)
+        T[:3, 3:] = -np.array([[0, -c[2], c[1]], [c[2], 0, -c[0]], [-c[1], c[0], 0]])
+        rows += [T[FE_COMPONENTS.index(k)] for k in by[p.point]]
+    if not rows:
+        return False
+    cols = [FE_COMPONENTS.index(k) for k in points[0].present] if points else list(range(6))
+    A = np.array(rows)[:, cols]
+    return int(np.linalg.matrix_rank(A, tol=1e-9 * max(np.abs(A).max(), 1.0))) < len(rows)
+
+
+def fe_admissible_sets(points: tuple[FEPointWords, ...]) -> tuple[FESet, ...]:
+    """Every statically determinate set of ``held``/``free`` (and ``clamped``) words, the rule's first."""
+    import itertools
+    rule = fe_rule_set(points)
+    combos = itertools.product(*[[(p.point, p.components(w)) for w in p.words] for p in points])
+    rest = [tuple(c) for c in combos if tuple(c) != rule and not fe_indeterminate(points, tuple(c))]
+    return (rule,) + tuple(dict.fromkeys(rest))
+
+
+def check_fe_set(system: System, body, points: tuple[FEPointWords, ...], fe_set: FESet) -> FESet:
+    """Warn for a statically indeterminate FE set (the words are checked by :func:`parse_fe_set`)."""
+    if fe_indeterminate(points, fe_set):
+        warnings.warn(f"{body.name}: mode set {fe_set_name(points, fe_set)} is statically indeterminate with respect "
+                      "to the joints (its held directions are dependent on the rigid motions): its modes cannot "
+                      "show a motion the joints allow", StudyWarning, stacklevel=2)
+    return fe_set
