@@ -31,15 +31,18 @@ from __future__ import annotations
 import dataclasses
 from typing import Mapping
 
-from symflex.boundary import BendingBC, BoundaryChoice, choose
+import numpy as np
+
+from symflex.boundary import BendingBC, BoundaryChoice, choose, is_sid
 from symflex.errors import StudyError
-from symflex.model import DeformationKind, FlexibleBeam, ModeMethod, StudySettings, System
+from symflex.model import DeformationKind, FEBody, FlexibleBeam, ModeMethod, StudySettings, System
 from symflex.model.system import MAX_REFERENCE_MODES
 from symflex.studies.comparison import ComparisonStudy, StaticSet
 from symflex.studies.metrics import CommonFrame
-from symflex.studies.runner import Scenario, Variant, static_loads, variant_modeset
-from symflex.studies.sets import (STATIC_SUFFIX, Pair, admissible_sets, check_set, loaded_points, parse_set,
-                                  rule_pair, set_name)
+from symflex.studies.runner import Scenario, Variant, fe_static_loads, static_loads, variant_modeset
+from symflex.studies.sets import (STATIC_SUFFIX, FEPointWords, FESet, Pair, admissible_sets, check_fe_set, check_set,
+                                  fe_admissible_sets, fe_indeterminate, fe_points, fe_rule_set, fe_set_name,
+                                  loaded_points, parse_fe_set, parse_set, rule_pair, set_name)
 
 __all__ = ["studies_of", "held_system", "default_other", "common_frame", "static_set"]
 
@@ -71,11 +74,14 @@ def studies_of(system: System, settings: StudySettings | None = None, *,
     items = dict(items or {})
     settings = settings or system.study or StudySettings()
     src = system.source
-    flexible = {b.name: b for b in system.flexible_bodies}
+    flexible = {b.name: b for b in system.elastic_bodies}
     if not flexible:
         raise StudyError("the model has no flexible body to study", source=src, item="bodies",
-                         fix='make a body a beam (type = "beam") with [bodies.modes]')
-    names = settings.body or tuple(flexible)
+                         fix='make a body a beam (type = "beam") with [bodies.modes], or an FE body (type = "fe")')
+    # a SID file carries its modes: no set of conditions to compare (named: refused below)
+    names = settings.body or tuple(n for n, b in flexible.items() if not (isinstance(b, FEBody) and is_sid(b)))
+    if not names:
+        names = tuple(flexible)
     for name in names:
         if name not in flexible:
             known = {b.name for b in system.bodies}
@@ -83,6 +89,10 @@ def studies_of(system: System, settings: StudySettings | None = None, *,
             what = f"{name!r} is {kind}: a study compares the mode sets of a flexible body" \
                 if name in known else f"no body {name!r} in the model"
             raise StudyError(what, source=src, item=_item(items, "body"), fix="name one of: " + ", ".join(flexible))
+        if isinstance(flexible[name], FEBody) and is_sid(flexible[name]):
+            raise StudyError(f"{name!r} comes from a SID file, which carries its modes: a study compares the "
+                             "eigenmodes of boundary conditions", source=src, item=_item(items, "body"),
+                             fix=f"give {name} the FE structure (.json, .npz), or study another body")
         if getattr(flexible[name].modes, "method", None) is ModeMethod.RITZ:
             raise StudyError(f"{name!r} has user Ritz functions: a study compares the eigenmode sets of "
                              "boundary conditions", source=src, item=_item(items, "body"),
@@ -97,6 +107,9 @@ def studies_of(system: System, settings: StudySettings | None = None, *,
     studies = []
     for name in names:
         beam = flexible[name]
+        if isinstance(beam, FEBody):
+            studies.append(fe_study(system, beam, choice, settings, items, multiple=len(flexible) > 1))
+            continue
         rule = rule_pair(choice, beam)
         sets = _sets(system, beam, choice, settings, items)
         other = _other(system, beam, choice, settings, items, rule, sets)
@@ -225,13 +238,16 @@ def _other(system: System, beam: FlexibleBeam, choice: BoundaryChoice, settings:
 
 
 def held_system(system: System, body: str, n_ref: int) -> System:
-    """The model for the runs of ``body``'s study: the other flexible bodies with ``n_ref`` bending modes.
+    """The model for the runs of ``body``'s study: the other flexible bodies with ``n_ref`` bending modes
+    (FE bodies: ``n_ref`` modes of their method).
 
     Their mode sets stay the rule's (the runner builds them by the rule); their other deformation
     kinds keep the model's counts. The ``[study]`` table is dropped (it is no part of a run).
     """
     bodies = []
     for b in system.bodies:
+        if isinstance(b, FEBody) and b.name != body and not is_sid(b):
+            b = dataclasses.replace(b, modes=dataclasses.replace(b.modes, count=n_ref))
         if isinstance(b, FlexibleBeam) and b.name != body:
             counts = dict(b.modes.counts)
             counts[DeformationKind.BENDING_Y] = n_ref
@@ -305,3 +321,159 @@ def _angle_rate(system: System, settings: StudySettings, items: Mapping[str, str
                              fix="name one of: " + ", ".join(params) if params else "give a number in rad/s")
         return float(params[rate])
     return rate
+
+
+# ------------------------------------------------------------------ FE bodies
+def _scenario(system: System, settings: StudySettings) -> Scenario:
+    sim = system.simulation
+    return Scenario(t_end=settings.t_end if settings.t_end is not None else sim.t_end,
+                    n_out=settings.n_out if settings.n_out is not None else sim.n_out,
+                    reltol=sim.reltol, abstol=sim.abstol)
+
+
+def fe_study(system: System, body: FEBody, choice: BoundaryChoice, settings: StudySettings,
+             items: Mapping[str, str], *, multiple: bool = False) -> ComparisonStudy:
+    """The comparison study of an FE body: its sets of interface conditions
+    (:func:`symflex.studies.sets.fe_points`), the rule's first, the rule's set with ``eigen+static`` at the
+    loaded points, evaluated at the structure's nodes; no stiffened runs (an FE body has no
+    geometric-stiffening terms).
+
+    Raises
+    ------
+    StudyError
+        For a word a point's joints do not admit, an other set equal to the rule's, a probe or frame
+        point that is not a point of the body.
+    """
+    item = _item(items, "sets")
+    points = fe_points(system, body, choice)
+    rule = fe_rule_set(points)
+    name = lambda fs: fe_set_name(points, fs)  # noqa: E731
+    if settings.sets:
+        given = [check_fe_set(system, body, points, parse_fe_set(t, points, source=system.source,
+                                                                 item=f"{item} ({body.name})"))
+                 for t in settings.sets if not t.lower().endswith(STATIC_SUFFIX)]
+        sets = tuple(dict.fromkeys([rule] + given))
+    else:
+        sets = fe_admissible_sets(points)
+    other = _fe_other(system, body, points, settings, items, rule, sets)
+    if other is not None and other not in sets:
+        sets = sets + (other,)
+    static = _fe_static(system, body, choice, points, settings, items, rule)
+    names = tuple(name(fs) for fs in sets)
+    if static is not None:
+        names = names[:1] + (static.name,) + names[1:]
+    frame, frame_x, probe = fe_common_frame(system, body, choice, points, settings, items)
+    return ComparisonStudy(
+        name=f"{settings.name or system.name}-{body.name}" if multiple else (settings.name or system.name),
+        system=held_system(system, body.name, settings.reference[0]), body=body.name, rule_bc=name(rule),
+        other_bc=None if other is None else name(other), bcs=names,
+        static_sets=() if static is None else (static,), scenario=_scenario(system, settings),
+        modes=tuple(settings.modes), reference_n=tuple(settings.reference), frame=frame, frame_x=frame_x,
+        stiffening=(False,), threshold=settings.threshold, probe=probe,
+        abscissa_speed=_angle_rate(system, settings, items))
+
+
+def _fe_other(system: System, body: FEBody, points: tuple[FEPointWords, ...], settings: StudySettings,
+              items: Mapping[str, str], rule: FESet, sets: tuple[FESet, ...]) -> FESet | None:
+    """The other set of tables A, B, C: the given one, else every point free (the root's point clamped
+    where the rule frees every point), else the first other admissible set."""
+    if settings.other is not None:
+        item = _item(items, "other")
+        other = check_fe_set(system, body, points, parse_fe_set(settings.other, points, source=system.source,
+                                                                item=item))
+        if other == rule:
+            raise StudyError(f"{fe_set_name(points, other)} is the rule's own set for {body.name}: tables A, B, C "
+                             "compare another set with it", source=system.source, item=item,
+                             fix="name another set, e.g. " + ",".join(f"{p.point}:free" for p in points))
+        return other
+    admissible = fe_admissible_sets(points)
+    free = tuple((p.point, ()) for p in points)
+    if free != rule and free in admissible:
+        return free
+    rest = [fs for fs in admissible if fs != rule]
+    return rest[0] if rest else None
+
+
+def _fe_loaded_points(system: System, body: FEBody, choice: BoundaryChoice) -> tuple[str, ...]:
+    """The points that pass a load to the body besides the root-side joint's (as for a beam)."""
+    root = choice.topology.role(body.name).root_joint
+    points = {j.child_point if j.child == body.name else j.parent_point
+              for j in system.joints_of(body.name) if j.name != root}
+    points |= {f.point for f in system.forces if f.body == body.name}
+    points |= {p for s in system.springs for b, p in ((s.body_a, s.point_a), (s.body_b, s.point_b))
+               if b == body.name and p is not None}
+    order = [p for p, _ in body.points]
+    return tuple(sorted(points, key=order.index))
+
+
+def _fe_static(system: System, body: FEBody, choice: BoundaryChoice, points, settings: StudySettings,
+               items: Mapping[str, str], rule: FESet) -> StaticSet | None:
+    """The rule's set with ``eigen+static`` at the loaded points (as :func:`static_set` for a beam)."""
+    item = _item(items, "sets")
+    rule_name = fe_set_name(points, rule)
+    named = [t for t in settings.sets if t.lower().endswith(STATIC_SUFFIX)]
+    for t in named:
+        if parse_fe_set(t[: -len(STATIC_SUFFIX)], points, source=system.source, item=item) != rule:
+            raise StudyError(f"{t}: static modes are added to the rule's set only", source=system.source,
+                             item=f"{item} ({body.name})", fix=f"write {rule_name}{STATIC_SUFFIX}")
+    if named and not settings.static:
+        raise StudyError(f"{named[0]} is asked for but static modes are switched off", source=system.source,
+                         item=_item(items, "static"),
+                         fix=f"drop {named[0]} from the sets, or switch static modes on (no --no-static)")
+    if not named and (settings.sets or not settings.static):
+        return None
+    loaded = _fe_loaded_points(system, body, choice)
+    n_static = len(fe_static_loads(system, body, Variant(body.name, rule_name, 1, static_points=loaded))) \
+        if loaded else 0
+    if n_static == 0 or n_static > max(settings.modes):
+        if not named:
+            return None
+        why = ("the rule's set already holds every loaded direction" if n_static == 0
+               else f"its {n_static} static modes exceed the largest compared count")
+        raise StudyError(f"{rule_name}{STATIC_SUFFIX}: {why}", source=system.source, item=f"{item} ({body.name})",
+                         fix=f"leave {rule_name}{STATIC_SUFFIX} out" if n_static == 0 else "compare more modes")
+    return StaticSet(rule_name + STATIC_SUFFIX, rule_name, loaded, n_static)
+
+
+def fe_common_frame(system: System, body: FEBody, choice: BoundaryChoice, points, settings: StudySettings,
+                    items: Mapping[str, str]) -> tuple[CommonFrame, tuple[str, str | None], str]:
+    """The common frame of an FE body by its role, as for a beam (:func:`common_frame`), with its points
+    named: the chord through its first two loop-joint points; at a tree body's root point the pinned mean
+    axis (the rule holds its translations only), the tangent frame (it holds its rotation too) or the
+    mean axis (free). The probe: the given point, else the point nearest the chord's middle, or the
+    point farthest from the root's."""
+    role = choice.topology.role(body.name)
+    bound = choice.body(body.name)
+    pos = {c.point: np.asarray(c.position, float) for c in bound.interfaces}
+
+    def point_of(joint: str) -> str:
+        j = system.joint(joint)
+        return j.child_point if j.child == body.name else j.parent_point
+
+    loop = list(dict.fromkeys(point_of(j) for j in role.loop_joints)) if role.on_loop else []
+    root = point_of(role.root_joint) if role.root_joint else next(iter(pos))
+    if settings.frame is not None:
+        frame = CommonFrame(settings.frame)
+    elif len(loop) >= 2:
+        frame = CommonFrame.CHORD
+    else:
+        held = set(bound.at(root).labels) if role.root_joint else set()
+        rot = {"rx", "ry", "rz"} & set(next((p.present for p in points), ()))
+        frame = (CommonFrame.MEAN if not held else
+                 CommonFrame.TANGENT if rot and rot <= held else CommonFrame.PINNED_MEAN)
+    if frame is CommonFrame.CHORD:
+        if len(loop) < 2:
+            raise StudyError(f"{body.name} is on no loop: the chord frame needs two loop-joint points",
+                             source=system.source, item=_item(items, "frame"), fix="give another --frame")
+        frame_x, middle = (loop[0], loop[1]), 0.5 * (pos[loop[0]] + pos[loop[1]])
+        default = min(pos, key=lambda p: (np.linalg.norm(pos[p] - middle), p in loop))
+    else:
+        frame_x = (root, None)
+        default = max(pos, key=lambda p: np.linalg.norm(pos[p] - pos[root]))
+    probe = settings.probe
+    if probe is None:
+        probe = default
+    elif not isinstance(probe, str) or probe not in pos:
+        raise StudyError(f"{probe!r} is not a point of the FE body {body.name!r}", source=system.source,
+                         item=_item(items, "probe"), fix="name one of: " + ", ".join(pos))
+    return frame, frame_x, probe

@@ -37,7 +37,8 @@ def write_plots(study, result: dict, out_dir: Path) -> dict[str, str]:
     out_dir.mkdir(parents=True, exist_ok=True)
     files = {}
     keys = [k for k in ("linear", "stiffened") if k in result]
-    where = {0.5: "mid-point", 0.0: "end-point", 1.0: "end-point"}.get(study.probe, f"x = {study.probe:g} L")
+    where = f"point {study.probe}" if isinstance(study.probe, str) else \
+        {0.5: "mid-point", 0.0: "end-point", 1.0: "end-point"}.get(study.probe, f"x = {study.probe:g} L")
     frame = _FRAME_WORDS.get(study.frame.value, study.frame.value + " frame")
     ref = result[keys[0]]["reference"]
     fig, axes = plt.subplots(1, len(keys), figsize=(7 * len(keys), 4), squeeze=False)

@@ -442,9 +442,10 @@ def variant_modeset(system: System, variant: Variant) -> ModeSet:
     """The bending mode set of the variant's body (with static modes: ``variant.n`` coordinates in all)."""
     beam = _beam(system, variant.body)
     if isinstance(beam, FEBody):
-        key = repr(("fe", repr(variant_system(system, variant))))
+        sysv = variant_system(system, variant)
+        key = repr(("fe", repr(sysv)))
         if key not in _MODESETS:
-            _MODESETS[key] = fe_shapes(variant_system(system, variant), beam)
+            _MODESETS[key] = fe_shapes(sysv, _beam(sysv, variant.body))
         return _MODESETS[key]
     section = section_of(beam)
     loads = static_loads(system, beam, variant.bc, variant.static_points) if variant.static_points else []
