@@ -47,7 +47,8 @@ def register(subparsers) -> None:
                                             "conditions, how many modes)", description=__doc__.splitlines()[0])
     p.add_argument("model", metavar="MODEL", help="a model file, or slider-crank, double-pendulum, all")
     p.add_argument("--body", help="flexible bodies to study, NAME[,NAME] (default: every one in turn)")
-    p.add_argument("--bcs", help="mode sets to compare, SET[,SET...] like pinned-free (default: every "
+    p.add_argument("--bcs", help="mode sets to compare, SET[,SET...] like pinned-free, or for an FE body "
+                                 "A:held,B:free (a repeated point starts the next set; default: every "
                                  "admissible set, the rule's first)")
     p.add_argument("--other", help="the set of tables A, B, C (default: free-free, or clamped-free where the "
                                    "rule gives free-free)")
@@ -87,7 +88,9 @@ def _value(key: str, value, flag: str, source: str = "api"):
 
 def _flag_value(key: str, text, flag: str, source: str):
     """Parse one override flag's text into the ``[study]`` key's type."""
-    if key in ("body", "sets"):
+    if key == "sets":
+        return _value(key, split_sets(text) or [text], flag, source)
+    if key == "body":
         return _value(key, [w for w in text.split(",") if w.strip()] or [text], flag, source)
     if key == "reference":
         try:
@@ -101,6 +104,26 @@ def _flag_value(key: str, text, flag: str, source: str):
         except ValueError:
             return _value(key, text, flag, source)
     return _value(key, text, flag, source)
+
+
+def split_sets(text: str) -> list[str]:
+    """``"pinned-free,free-free"`` -> two beam sets; ``"A:held,B:free,A:free,B:free"`` -> two FE sets.
+
+    An FE set's parts ``POINT:CONDITION`` are joined by commas too: a part joins the set before it
+    unless that set names its point already (a point repeated starts the next set) or is a beam set.
+    """
+    groups: list[list[str]] = []
+    for part in (w.strip() for w in text.split(",")):
+        if not part:
+            continue
+        point = part.split(":", 1)[0] if ":" in part else None
+        last = groups[-1] if groups else None
+        if (point is not None and last is not None and all(":" in w for w in last)
+                and point not in {w.split(":", 1)[0] for w in last} and not last[-1].lower().endswith("+static")):
+            last.append(part)
+        else:
+            groups.append([part])
+    return [",".join(g) for g in groups]
 
 
 def overrides(args: argparse.Namespace) -> tuple[dict, dict]:

@@ -432,6 +432,8 @@ def _fe_static(system: System, body: FEBody, choice: BoundaryChoice, points, set
                else f"its {n_static} static modes exceed the largest compared count")
         raise StudyError(f"{rule_name}{STATIC_SUFFIX}: {why}", source=system.source, item=f"{item} ({body.name})",
                          fix=f"leave {rule_name}{STATIC_SUFFIX} out" if n_static == 0 else "compare more modes")
+    # the set must have its count (checked at the largest one): a static mode the eigenmodes hold is dropped
+    variant_modeset(system, Variant(body.name, rule_name, max(settings.modes), static_points=loaded))
     return StaticSet(rule_name + STATIC_SUFFIX, rule_name, loaded, n_static)
 
 

@@ -319,13 +319,15 @@ def fe_static_loads(system: System, body: FEBody, variant: Variant) -> list:
     points = fe_points(system, body, _quiet_choice(system))
     held = dict(parse_fe_set(variant.bc, points, source=system.source, item="variant.bc"))
     bound = _quiet_choice(system).body(body.name)
+    from symflex.model.elements import FE_COMPONENTS
+    present = [0, 1, 5] if bound.planar else list(range(6))   # a planar structure takes in-plane loads only
     loads = []
     for p in variant.static_points:
         cond = bound.at(p)
         rows = [np.asarray(r, float) for r in cond.transmits] or [np.eye(6)[k] for k in range(3)]
-        from symflex.model.elements import FE_COMPONENTS
         keep = [FE_COMPONENTS.index(c) for c in held.get(p, ())]
-        loads += [(p, r) for r in rows if not any(abs(r[k]) > 1e-12 for k in keep)]
+        loads += [(p, r) for r in rows if np.abs(r[present]).max() > 1e-12
+                  and not any(abs(r[k]) > 1e-12 for k in keep)]
     return loads
 
 
@@ -445,7 +447,12 @@ def variant_modeset(system: System, variant: Variant) -> ModeSet:
         sysv = variant_system(system, variant)
         key = repr(("fe", repr(sysv)))
         if key not in _MODESETS:
-            _MODESETS[key] = fe_shapes(sysv, _beam(sysv, variant.body))
+            ms = fe_shapes(sysv, _beam(sysv, variant.body))
+            if ms.n != variant.n:   # a static mode the eigenmodes already hold is dropped: the count would lie
+                raise StudyError(f"{variant.label}: {ms.n} modal coordinates, not {variant.n} (a static mode "
+                                 "depends on the others)", item="variant.static_points",
+                                 fix="leave the static set out (static = false)")
+            _MODESETS[key] = ms
         return _MODESETS[key]
     section = section_of(beam)
     loads = static_loads(system, beam, variant.bc, variant.static_points) if variant.static_points else []

@@ -350,7 +350,8 @@ def parse_fe_set(text: str, points: tuple[FEPointWords, ...], *, source: str = "
     """
     by = {p.point: p for p in points}
     chosen = {p.point: p.rule for p in points}
-    fix_all = "write e.g. " + ",".join(f"{p.point}:{p.words[0]}" for p in points)
+    fix_all = (f"write a condition per interface point, e.g. the rule's {fe_set_name(points, fe_rule_set(points))}"
+               f" (conditions: {', '.join(FE_WORDS)} or held components joined by +)")
     for part in [w for w in str(text).split(",") if w.strip()]:
         if ":" not in part:
             raise StudyError(f"{text!r} is not an FE mode set 'POINT:CONDITION,...'", source=source, item=item,
