@@ -41,7 +41,7 @@ from symflex.studies.comparison import ComparisonStudy, StaticSet
 from symflex.studies.metrics import CommonFrame
 from symflex.studies.runner import Scenario, Variant, fe_static_loads, static_loads, variant_modeset
 from symflex.studies.sets import (STATIC_SUFFIX, FEPointWords, FESet, Pair, admissible_sets, check_fe_set, check_set,
-                                  fe_admissible_sets, fe_indeterminate, fe_points, fe_rule_set, fe_set_name,
+                                  fe_admissible_sets, fe_points, fe_rule_set, fe_set_name,
                                   loaded_points, parse_fe_set, parse_set, rule_pair, set_name)
 
 __all__ = ["studies_of", "held_system", "default_other", "common_frame", "static_set"]

@@ -39,7 +39,7 @@ import numpy as np
 import casadi
 
 from symflex.atomic import atomic_open
-from symflex.boundary import choose
+from symflex.boundary import BoundaryWarning, choose
 from symflex.build import build
 from symflex.eom import Assembly, DeriveOptions
 from symflex.errors import CacheWarning, SimulationError, StudyError
@@ -47,12 +47,15 @@ from symflex.flex.enums import parse_bc_pair
 from symflex.flex.invariants import beam_fields
 from symflex.flex.modes import ModeSet, modes_for_bc
 from symflex.flex.stiffening import foreshortening_G
+from symflex.flex.structure import _hrz_masses
 from symflex.model import DeformationKind, FEBody, FlexibleBeam, ModeMethod, System
+from symflex.model.elements import FE_COMPONENTS
 from symflex.numeric import SympyToCasadi
 from symflex.pipeline import (RITZ_BEAM_ELEMENTS, anchor_of, beam_body_data, fe_modes, flexible_invariants,
                               section_of)
 from symflex.simulate import initial_conditions, run_model
 from symflex.studies.metrics import material_points
+from symflex.studies.sets import fe_points, parse_fe_set
 from symflex.topology import analyse
 
 #: Part of every run's key: bump it whenever what a run computes or stores changes
@@ -300,7 +303,6 @@ def fe_variant_modes(system: System, body: FEBody, variant: Variant):
     The set's name (``"A:held,B:free"``) is read against the joints of ``system``
     (:func:`symflex.studies.sets.parse_fe_set`).
     """
-    from symflex.studies.sets import fe_points, parse_fe_set
     points = fe_points(system, body, _quiet_choice(system))
     fe_set = parse_fe_set(variant.bc, points, source=system.source, item="variant.bc")
     overrides = dict(body.modes.overrides) | dict(fe_set)
@@ -315,11 +317,9 @@ def fe_variant_modes(system: System, body: FEBody, variant: Variant):
 def fe_static_loads(system: System, body: FEBody, variant: Variant) -> list:
     """The unit loads of the variant's static points: the directions the joints there transmit that the
     set leaves free (a load on a held direction does no work), or the three forces without a joint."""
-    from symflex.studies.sets import fe_points, parse_fe_set
     points = fe_points(system, body, _quiet_choice(system))
     held = dict(parse_fe_set(variant.bc, points, source=system.source, item="variant.bc"))
     bound = _quiet_choice(system).body(body.name)
-    from symflex.model.elements import FE_COMPONENTS
     present = [0, 1, 5] if bound.planar else list(range(6))   # a planar structure takes in-plane loads only
     loads = []
     for p in variant.static_points:
@@ -333,7 +333,6 @@ def fe_static_loads(system: System, body: FEBody, variant: Variant) -> list:
 
 def _quiet_choice(system: System):
     """The rule's conditions; a study's overrides contradict the rule on purpose (no warning per run)."""
-    from symflex.boundary import BoundaryWarning
     with warnings.catch_warnings():
         warnings.simplefilter("ignore", BoundaryWarning)
         return choose(system)
@@ -372,7 +371,7 @@ class FEShapes:
         return k
 
     def fields(self, c: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-        """:math:`\Phi, \Psi` at ``c``: two (n, 3, N) arrays (as :meth:`ModeSet.fields`)."""
+        r""":math:`\Phi, \Psi` at ``c``: two (n, 3, N) arrays (as :meth:`ModeSet.fields`)."""
         k = self.index(c)
         return self.phi[k].transpose(2, 1, 0), self.psi[k].transpose(2, 1, 0)
 
@@ -388,7 +387,6 @@ class FEShapes:
 
 def fe_shapes(system: System, body: FEBody) -> FEShapes:
     """The :class:`FEShapes` of ``body`` with the modes and conditions ``system`` gives it."""
-    from symflex.flex.structure import _hrz_masses
     sm = fe_modes(system, body, _quiet_choice(system).body(body.name))
     st = sm.structure
     n = sm.n
@@ -501,7 +499,6 @@ def variant_model(system: System, variant: Variant):
         # the rule's data of every body, the variant's overrides included (its frame is that of its set)
         anchor = 0.0
         with warnings.catch_warnings():
-            from symflex.boundary import BoundaryWarning
             warnings.simplefilter("ignore", BoundaryWarning)
             data = flexible_invariants(sysv)
     else:

@@ -25,18 +25,35 @@ are more than the two rigid modes, or dependent (rank below their number):
 its modes then cannot show a motion the joints allow (e.g. clamped-pinned:
 no end slope at the clamp relative to the chord). Such a set is left out of
 the defaults and accepted, with a warning, only when asked for.
+
+FE bodies (``type = "fe"``): a mode set is one condition per interface point with a joint, named
+``"A:held,B:free"``. At such a point:
+
+* ``held``: the master directions its joints constrain (all joints there, counted by the rule or not:
+  :attr:`symflex.boundary.InterfaceCondition.transmits`), what the rule gives a counted joint;
+* ``free``: no condition;
+* ``clamped``: every master direction, where the joints hold the point's displacement (the tangent
+  frame at a joint, as ``clamped`` at a beam's pinned end);
+* components joined by ``+`` (``ux+uy``): some of the held directions.
+
+A point without a joint is free in every set and not named. A point left out of a set takes the rule's
+condition. A set is statically indeterminate when its held rows on the structure's rigid motions
+:math:`u = a + \alpha\times c,\ \theta = \alpha` at the masters are dependent (rank below their
+number), as for beams.
 """
 
 from __future__ import annotations
 
+import itertools
 import warnings
 from dataclasses import dataclass
 
 import numpy as np
 
-from symflex.boundary import BendingBC, BoundaryChoice, joint_condition
+from symflex.boundary import BendingBC, BoundaryChoice, _held_labels, joint_condition
 from symflex.errors import ModeError, StudyError, SymflexWarning
 from symflex.model import DeformationKind, FlexibleBeam, System
+from symflex.model.elements import FE_COMPONENTS
 
 #: Order in which the defaults list the words at an end.
 _ORDER = (BendingBC.PINNED, BendingBC.FREE, BendingBC.CLAMPED, BendingBC.SLIDING)
@@ -213,21 +230,7 @@ def loaded_points(system: System, beam: FlexibleBeam, choice: BoundaryChoice) ->
 
 
 # ------------------------------------------------------------------ FE bodies
-r"""FE bodies (``type = "fe"``): a mode set is one condition per interface point with a joint, named
-``"A:held,B:free"``. At such a point:
 
-* ``held``: the master directions its joints constrain (all joints there, counted by the rule or not:
-  :attr:`symflex.boundary.InterfaceCondition.transmits`), what the rule gives a counted joint;
-* ``free``: no condition;
-* ``clamped``: every master direction, where the joints hold the point's displacement (the tangent
-  frame at a joint, as ``clamped`` at a beam's pinned end);
-* components joined by ``+`` (``ux+uy``): some of the held directions.
-
-A point without a joint is free in every set and not named. A point left out of a set takes the rule's
-condition. A set is statically indeterminate when its held rows on the structure's rigid motions
-:math:`u = a + \alpha\times c,\ \theta = \alpha` at the masters are dependent (rank below their
-number), as for beams.
-"""
 
 #: The words of an FE interface point, in the defaults' order after the rule's.
 FE_WORDS = ("held", "free", "clamped")
@@ -268,7 +271,6 @@ class FEPointWords:
 
     def components(self, word: str, *, source: str = "api", item: str = "sets", text: str = "") -> tuple[str, ...]:
         """The held components of ``word`` at this point; refuses a word the joints do not admit."""
-        from symflex.model.elements import FE_COMPONENTS
         w = word.strip().lower()
         fix = f"use at {self.point} one of: " + ", ".join(self.words) + (
             " (or some of " + "+".join(self.held) + ")" if self.held else "")
@@ -311,8 +313,6 @@ def fe_points(system: System, body, choice: BoundaryChoice) -> tuple[FEPointWord
     StudyError
         For joint axes oblique to the body axes (no body-axis condition says ``held`` there).
     """
-    from symflex.boundary import _held_labels
-    from symflex.model.elements import FE_COMPONENTS
     boundary = choice.body(body.name)
     present = ("ux", "uy", "rz") if boundary.planar else FE_COMPONENTS
     out = []
@@ -370,7 +370,6 @@ def fe_indeterminate(points: tuple[FEPointWords, ...], fe_set: FESet) -> bool:
     A held component :math:`k` at the master :math:`c` is the row :math:`e_k^T [I, -\tilde c; 0, I]` on
     the rigid motion :math:`(a, \alpha)`, restricted to the directions the structure has.
     """
-    from symflex.model.elements import FE_COMPONENTS
     rows = []
     by = dict(fe_set)
     for p in points:
@@ -387,7 +386,6 @@ def fe_indeterminate(points: tuple[FEPointWords, ...], fe_set: FESet) -> bool:
 
 def fe_admissible_sets(points: tuple[FEPointWords, ...]) -> tuple[FESet, ...]:
     """Every statically determinate set of ``held``/``free`` (and ``clamped``) words, the rule's first."""
-    import itertools
     rule = fe_rule_set(points)
     combos = itertools.product(*[[(p.point, p.components(w)) for w in p.words] for p in points])
     rest = [tuple(c) for c in combos if tuple(c) != rule and not fe_indeterminate(points, tuple(c))]
