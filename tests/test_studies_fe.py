@@ -145,3 +145,29 @@ def test_bad_fe_study_input_is_one_line(link_model, argv, says, capsys, tmp_path
     for text in says:
         assert text in lines[0], lines[0]
     assert not (tmp_path / "out").exists()
+
+
+def test_best_fit_frame_of_a_body_that_does_not_move_in_a_plane():
+    """An FE space frame's points (not in one plane): the pinned mean frame is the best-fit rotation about
+    the origin (Kabsch). A rigid rotation and translation of the cloud gives d = 0; a small deformation u
+    mass-orthogonal to the infinitesimal rotations (sum w xi x u = 0) is recovered to second order in u."""
+    from symflex.studies.metrics import common_frame_deformation
+    rng = np.random.default_rng(3)
+    xi = rng.normal(size=(40, 3))
+    w = rng.uniform(0.5, 1.5, 40)
+    t = np.linspace(0.0, 1.0, 7)
+    # a rotation about a tilted axis, by an angle growing in time, and a translation
+    axis = np.array([1.0, 2.0, 2.0]) / 3.0
+    K = np.array([[0, -axis[2], axis[1]], [axis[2], 0, -axis[0]], [-axis[1], axis[0], 0]])
+    Q = np.stack([np.eye(3) + np.sin(a) * K + (1 - np.cos(a)) * K @ K for a in 1.3 * t])
+    o = np.outer(t, [0.3, -0.2, 0.5])
+    u = 1e-3 * rng.normal(size=(40, 3))
+    # make u mass-orthogonal to the infinitesimal rotations about the origin: remove its part alpha x xi
+    A = sum(wk * (np.dot(x, x) * np.eye(3) - np.outer(x, x)) for wk, x in zip(w, xi))
+    alpha = np.linalg.solve(A, sum(wk * np.cross(x, uk) for wk, x, uk in zip(w, xi, u)))
+    u = u - np.cross(alpha, xi)
+    for field, expect, tol in ((np.zeros_like(u), 0.0, 1e-12), (u, u, 2e-6)):
+        pts = o[:, None, :] + np.einsum("tij,kj->tki", Q, xi + field)
+        d = common_frame_deformation(pts, xi, o, pts[:, 0], CommonFrame.PINNED_MEAN, weights=w,
+                                     origin_x=np.zeros(3))
+        np.testing.assert_allclose(d, np.broadcast_to(expect, d.shape), atol=tol)

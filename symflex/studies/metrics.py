@@ -114,6 +114,31 @@ def material_points(R: np.ndarray, A: np.ndarray, x: np.ndarray, Phi: np.ndarray
     return R[:, None, :] + np.einsum("tij,tkj->tki", A, local)
 
 
+def _is_planar(points: np.ndarray) -> bool:
+    """Whether the points (any shape (..., 3)) lie in one plane."""
+    spread = points.reshape(-1, 3) - points.reshape(-1, 3).mean(axis=0)
+    s = np.linalg.svd(spread, compute_uv=False)
+    return bool(s[-1] <= 1e-9 * max(s[0], 1e-300))
+
+
+def _best_fit_deformation(rel: np.ndarray, xi: np.ndarray, weights: np.ndarray) -> np.ndarray:
+    r"""Deformation in the best-fit frame of a body that does not move in a plane (an FE space frame).
+
+    The rotation :math:`Q(t)` about the origin minimises :math:`\sum_k w_k \lVert p_k - Q\,\xi_k\rVert^2`
+    (the Buckens condition of the rotation, as the planar ``PINNED_MEAN`` and ``MEAN`` frames): with
+    :math:`H = \sum_k w_k\,p_k \xi_k^T = U S V^T`, :math:`Q = U\,\mathrm{diag}(1, 1, \det U V^T)\,V^T`
+    (Kabsch); then :math:`d = Q^T p - \xi`.
+    """
+    if weights is None:
+        raise StudyError("the mean frame needs quadrature weights", item="weights")
+    H = np.einsum("k,tki,kj->tij", weights, rel, xi)
+    U, _, Vt = np.linalg.svd(H)
+    D = np.ones((H.shape[0], 3))
+    D[:, 2] = np.sign(np.linalg.det(U @ Vt))
+    Q = np.einsum("tij,tj,tjk->tik", U, D, Vt)
+    return np.einsum("tji,tkj->tki", Q, rel) - xi[None, :, :]
+
+
 def _plane_normal(points: np.ndarray) -> np.ndarray:
     """Unit normal of the plane the points move in (global z for planar motion in x-y)."""
     spread = points.reshape(-1, 3) - points.reshape(-1, 3).mean(axis=0)
@@ -160,8 +185,6 @@ def common_frame_deformation(points: np.ndarray, x: np.ndarray, first: np.ndarra
     second_x : float or (3,), optional
         The undeformed position of ``last`` (``CHORD``; default on the body's x axis).
     """
-    normal = _plane_normal(np.concatenate([points, first[:, None], last[:, None]], axis=1)) \
-        if normal is None else np.asarray(normal, float)
     c = body_positions(x)
     c_o = _position(origin_x)
     if frame is CommonFrame.MEAN:
@@ -172,6 +195,11 @@ def common_frame_deformation(points: np.ndarray, x: np.ndarray, first: np.ndarra
         c_o = w @ c
     rel = points - first[:, None, :]
     xi = c - c_o
+    if normal is None and frame in (CommonFrame.PINNED_MEAN, CommonFrame.MEAN) and not _is_planar(
+            np.concatenate([points, first[:, None], last[:, None]], axis=1)):
+        return _best_fit_deformation(rel, xi, weights)
+    normal = _plane_normal(np.concatenate([points, first[:, None], last[:, None]], axis=1)) \
+        if normal is None else np.asarray(normal, float)
     if frame is CommonFrame.CHORD:
         chord = last - first
         d0 = (_position(second_x) - c_o) if second_x is not None else np.array([1.0, 0.0, 0.0])
