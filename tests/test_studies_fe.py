@@ -171,3 +171,20 @@ def test_best_fit_frame_of_a_body_that_does_not_move_in_a_plane():
         d = common_frame_deformation(pts, xi, o, pts[:, 0], CommonFrame.PINNED_MEAN, weights=w,
                                      origin_x=np.zeros(3))
         np.testing.assert_allclose(d, np.broadcast_to(expect, d.shape), atol=tol)
+
+
+def test_static_modes_alone_on_a_structure_with_a_rigid_mode_left():
+    """Regression: ``eigen+static`` with no eigenmode on the hinged tower (one rigid mode left) failed in the
+    eigensolver ("stiffness matrix is not positive semi-definite"), so a study of the tower with as many
+    modal coordinates as static modes could not be planned. The three static modes of the ball joint's
+    forces at the top alone are the first three coordinates of the 4-coordinate set's span: their Ritz
+    frequencies lie above that set's (Rayleigh-Ritz: a subspace gives upper bounds)."""
+    import warnings
+    from symflex.studies.runner import Variant, variant_modeset
+    system = load_model(EXAMPLES / "fe_tower.toml")
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore")
+        alone = variant_modeset(system, Variant("tower", "base:held,top:free", 3, static_points=("top",)))
+        more = variant_modeset(system, Variant("tower", "base:held,top:free", 4, static_points=("top",)))
+    assert alone.n == 3 and np.all(np.isfinite(alone.omega))
+    assert np.all(alone.omega >= more.omega[:3] * (1 - 1e-9))

@@ -116,6 +116,10 @@ def ritz_vectors(K, M, rigid: np.ndarray, method: str, count: int, *, boundary=(
         if count + r > n:
             raise ModeError(f"{count} modes requested but the model has only {n - r} elastic DOF", item="count",
                             fix=f"ask for at most {n - r} modes")
+        if count == 0:
+            # no elastic mode asked for (eigen+static with static modes only): the eigensolver would take
+            # the round-off eigenvalues of the rigid modes for elastic ones and shift onto them
+            return np.zeros((n, 0)), np.zeros(0)
         lam, V = fem.generalized_eigen(K, M, count + r)
         V = _without_rigid(V[:, r:], M, rigid)
         return V / np.sqrt(np.einsum("ik,ik->k", V, M @ V)), np.sqrt(np.maximum(lam[r:], 0.0))
