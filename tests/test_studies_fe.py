@@ -116,9 +116,12 @@ def test_default_sets_of_an_fe_body_on_a_tree_and_on_a_loop(link_model, tmp_path
     assert names[0] == "A:held,B:free" and "A:held,B:held" not in names
     assert {"A:free,B:free", "A:free,B:held", "A:clamped,B:free"} <= set(names)
     study = studies_of(system, dataclasses.replace(system.study, modes=(1, 2, 3)))[0]
-    assert study.bcs[:2] == ("A:held,B:free", "A:held,B:free+static")
-    # the elbow passes its two in-plane forces: two static modes at B
-    assert study.static_sets[0].points == ("B",) and study.static_sets[0].n_static == 2
+    assert study.bcs[:3] == ("A:held,B:free", "A:held,B:free+static", "A:held,B:free+craig-bampton")
+    # the elbow passes its two in-plane forces: two static modes at B; Craig-Bampton: the constraint modes
+    # of rz at A and ux, uy, rz at B, less the rotation about A the conditions leave
+    static, cb = study.static_sets
+    assert (static.points, static.n_static) == (("B",), 2)
+    assert (cb.points, cb.n_static, cb.method) == (("A", "B"), 3, "craig-bampton")
     assert (study.frame, study.frame_x, study.probe, study.stiffening) == (CommonFrame.PINNED_MEAN, ("A", None),
                                                                           "B", (False,))
     crank = load_model(_fe_model(tmp_path, "slider_crank.toml", "rod", ROD))
@@ -188,3 +191,19 @@ def test_static_modes_alone_on_a_structure_with_a_rigid_mode_left():
         more = variant_modeset(system, Variant("tower", "base:held,top:free", 4, static_points=("top",)))
     assert alone.n == 3 and np.all(np.isfinite(alone.omega))
     assert np.all(alone.omega >= more.omega[:3] * (1 - 1e-9))
+
+
+def test_craig_bampton_set_of_the_fe_link_bounds_and_approaches_the_first_eigenfrequency(link_model):
+    """Rayleigh-Ritz: the Craig-Bampton set's subspace gives upper bounds of the structure's eigenfrequencies,
+    which fall towards them as fixed-interface modes are added (3 constraint modes + 0, 1, 2, 4)."""
+    import warnings
+    from symflex.studies.runner import CRAIG_BAMPTON, Variant, variant_modeset
+    system = load_model(link_model)
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore")
+        exact = variant_modeset(system, Variant("link1", "A:held,B:free", 3)).omega[0]
+        cb = [variant_modeset(system, Variant("link1", "A:held,B:free", n, method=CRAIG_BAMPTON)) for n in (3, 4, 5, 7)]
+    assert [m.n for m in cb] == [3, 4, 5, 7]
+    first = np.array([m.omega[0] for m in cb])
+    assert np.all(first >= exact * (1 - 1e-10)) and np.all(np.diff(first) <= 1e-9 * exact)
+    assert first[0] / exact - 1 > 0.1 and first[-1] / exact - 1 < 1e-3

@@ -254,6 +254,10 @@ def _print_study(study, result: dict) -> None:
             print(f"  {name:<{width}} {need:>6} " + " ".join(f"{_pct(v):>7}" for v in r["rel"])
                   + f"  {r['omega1']:13.4g}  {r['seconds_per_run']:5.2g}")
         for st in study.static_sets:
+            if st.method == "craig-bampton":
+                print(f"  {st.name}: n - {st.n_static} fixed-interface modes + {st.n_static} constraint modes at "
+                      f"{', '.join(st.points)} (n counts every coordinate)")
+                continue
             print(f"  {st.name}: n - {st.n_static} eigenmodes + {st.n_static} static mode"
                   f"{'' if st.n_static == 1 else 's'} at {', '.join(st.points)} (n counts every coordinate)")
         if any(r.get("above_again") for r in ev["ranking"]):

@@ -31,7 +31,7 @@ from symflex.model.system import MAX_REFERENCE_MODES
 from symflex.simulate.limits import check_memory
 from symflex.studies.metrics import (CommonFrame, axis_rule, common_frame_deformation, distance_V, field_integral,
                                      quadrature_check, time_weights)
-from symflex.studies.runner import (Backend, FEShapes, RunCache, RunResult, RunSpec, Scenario, Variant, run_all,
+from symflex.studies.runner import (CRAIG_BAMPTON, Backend, FEShapes, RunCache, RunResult, RunSpec, Scenario, Variant, run_all,
                                     variant_modeset)
 
 
@@ -51,12 +51,16 @@ class StaticSet:
         The static modes the loads give (:func:`symflex.studies.runner.static_loads`): at ``n`` modal
         coordinates the set has ``n - n_static`` eigenmodes, so it is compared at equal coordinate count;
         counts below ``n_static`` are not run.
+    method : str
+        ``"eigen+static"``, or ``"craig-bampton"`` (an FE body): then ``points`` are the interface points
+        with a joint and ``n_static`` the constraint modes, the rest fixed-interface modes.
     """
 
     name: str
     bc: str
     points: tuple[str, ...]
     n_static: int
+    method: str = "eigen+static"
 
 
 @dataclass(frozen=True)
@@ -157,6 +161,8 @@ class ComparisonStudy:
             return Variant(self.body, name, n, stiffening)
         if n < st.n_static:
             return None
+        if st.method == CRAIG_BAMPTON:
+            return Variant(self.body, st.bc, n, stiffening, method=CRAIG_BAMPTON)
         return Variant(self.body, st.bc, n, stiffening, static_points=st.points)
 
     def variants(self, stiffening: bool) -> list[Variant]:

@@ -39,7 +39,8 @@ from symflex.model import DeformationKind, FEBody, FlexibleBeam, ModeMethod, Stu
 from symflex.model.system import MAX_REFERENCE_MODES
 from symflex.studies.comparison import ComparisonStudy, StaticSet
 from symflex.studies.metrics import CommonFrame
-from symflex.studies.runner import Scenario, Variant, fe_static_loads, static_loads, variant_modeset
+from symflex.studies.runner import (CRAIG_BAMPTON, Scenario, Variant, fe_static_loads, fe_variant_modes,
+                                    static_loads, variant_modeset)
 from symflex.studies.sets import (STATIC_SUFFIX, FEPointWords, FESet, Pair, admissible_sets, check_fe_set, check_set,
                                   fe_admissible_sets, fe_points, fe_rule_set, fe_set_name,
                                   loaded_points, parse_fe_set, parse_set, rule_pair, set_name)
@@ -351,23 +352,23 @@ def fe_study(system: System, body: FEBody, choice: BoundaryChoice, settings: Stu
     if settings.sets:
         given = [check_fe_set(system, body, points, parse_fe_set(t, points, source=system.source,
                                                                  item=f"{item} ({body.name})"))
-                 for t in settings.sets if not t.lower().endswith(STATIC_SUFFIX)]
+                 for t in settings.sets if not t.lower().endswith((STATIC_SUFFIX, CB_SUFFIX))]
         sets = tuple(dict.fromkeys([rule] + given))
     else:
         sets = fe_admissible_sets(points)
     other = _fe_other(system, body, points, settings, items, rule, sets)
     if other is not None and other not in sets:
         sets = sets + (other,)
-    static = _fe_static(system, body, choice, points, settings, items, rule)
+    extra = [x for x in (_fe_static(system, body, choice, points, settings, items, rule),
+                         _fe_craig_bampton(system, body, points, settings, items, rule)) if x is not None]
     names = tuple(name(fs) for fs in sets)
-    if static is not None:
-        names = names[:1] + (static.name,) + names[1:]
+    names = names[:1] + tuple(x.name for x in extra) + names[1:]    # beside the rule's set, which they extend
     frame, frame_x, probe = fe_common_frame(system, body, choice, points, settings, items)
     return ComparisonStudy(
         name=f"{settings.name or system.name}-{body.name}" if multiple else (settings.name or system.name),
         system=held_system(system, body.name, settings.reference[0]), body=body.name, rule_bc=name(rule),
         other_bc=None if other is None else name(other), bcs=names,
-        static_sets=() if static is None else (static,), scenario=_scenario(system, settings),
+        static_sets=tuple(extra), scenario=_scenario(system, settings),
         modes=tuple(settings.modes), reference_n=tuple(settings.reference), frame=frame, frame_x=frame_x,
         stiffening=(False,), threshold=settings.threshold, probe=probe,
         abscissa_speed=_angle_rate(system, settings, items))
@@ -435,6 +436,40 @@ def _fe_static(system: System, body: FEBody, choice: BoundaryChoice, points, set
     # the set must have its count (checked at the largest one): a static mode the eigenmodes hold is dropped
     variant_modeset(system, Variant(body.name, rule_name, max(settings.modes), static_points=loaded))
     return StaticSet(rule_name + STATIC_SUFFIX, rule_name, loaded, n_static)
+
+
+#: The suffix of the rule's set as a Craig-Bampton set (an FE body): ``A:held,B:free+craig-bampton``.
+CB_SUFFIX = "+" + CRAIG_BAMPTON
+
+
+def _fe_craig_bampton(system: System, body: FEBody, points, settings: StudySettings, items: Mapping[str, str],
+                      rule: FESet) -> StaticSet | None:
+    """The rule's set as Craig-Bampton: fixed-interface modes and the constraint modes of the interface
+    points with a joint, compared at equal coordinate count from the number of constraint modes on. By
+    default where that number is within the compared counts (``static`` off: not); named, it must be."""
+    item = _item(items, "sets")
+    rule_name = fe_set_name(points, rule)
+    named = [t for t in settings.sets if t.lower().endswith(CB_SUFFIX)]
+    for t in named:
+        if parse_fe_set(t[: -len(CB_SUFFIX)], points, source=system.source, item=item) != rule:
+            raise StudyError(f"{t}: the Craig-Bampton set is the rule's set only", source=system.source,
+                             item=f"{item} ({body.name})", fix=f"write {rule_name}{CB_SUFFIX}")
+    if named and not settings.static:
+        raise StudyError(f"{named[0]} is asked for but static and constraint modes are switched off",
+                         source=system.source, item=_item(items, "static"),
+                         fix=f"drop {named[0]} from the sets, or switch them on (no --no-static)")
+    if not points or (not named and (settings.sets or not settings.static)):
+        return None
+    variant = Variant(body.name, rule_name, max(settings.modes), method=CRAIG_BAMPTON)
+    modes = fe_variant_modes(system, body, variant)
+    n_c = max(settings.modes) - modes.count
+    if n_c < 1 or n_c > max(settings.modes):
+        if not named:
+            return None
+        raise StudyError(f"{rule_name}{CB_SUFFIX}: its {n_c} constraint modes exceed the largest compared count",
+                         source=system.source, item=f"{item} ({body.name})", fix="compare more modes")
+    variant_modeset(system, variant)      # the count checked at the largest compared one
+    return StaticSet(rule_name + CB_SUFFIX, rule_name, tuple(p.point for p in points), n_c, method=CRAIG_BAMPTON)
 
 
 def fe_common_frame(system: System, body: FEBody, choice: BoundaryChoice, points, settings: StudySettings,

@@ -173,7 +173,12 @@ def markdown(study, result: dict, plots: dict[str, str]) -> str:
 def static_line(st) -> str:
     """What a set with static modes is, and how its coordinates are counted."""
     k = st.n_static
-    return (f"{st.name}: the rule's {st.bc} conditions on FE beam elements, the static (attachment) mode"
+    if getattr(st, "method", "") == "craig-bampton":
+        return (f"{st.name}: Craig-Bampton, the rule's {st.bc} conditions with the {k} constraint modes of the "
+                f"interface points {', '.join(st.points)} and n - {k} fixed-interface modes: n counts every modal "
+                f"coordinate (from n = {k}).")
+    return (f"{st.name}: the rule's {st.bc} conditions on FE beam elements (of a beam; an FE body: its "
+            "structure), the static (attachment) mode"
             f"{'' if k == 1 else 's'} of the unit load{'' if k == 1 else 's'} at {', '.join(st.points)} (with "
             f"inertia relief) and n - {k} eigenmodes: n counts every modal coordinate, so it is compared with the "
             f"other sets at equal coordinate count (from n = {k}).")

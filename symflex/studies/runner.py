@@ -98,6 +98,10 @@ class Backend(enum.Enum):
     DASK = "dask"
 
 
+#: The mode method of a Craig-Bampton variant (and the suffix of its set's name).
+CRAIG_BAMPTON = "craig-bampton"
+
+
 @dataclass(frozen=True)
 class Variant:
     """One model variant.
@@ -119,6 +123,9 @@ class Variant:
         elements: static (attachment) modes of unit loads at these points (:func:`static_loads`)
         and eigenmodes for the rest, so that ``n`` counts every modal coordinate,
         :math:`n = n_{eigen} + n_{static}`.
+    method : str
+        ``""``: as above; ``"craig-bampton"`` (FE bodies): the set's conditions with fixed-interface
+        modes and the constraint modes of the interface points with a joint, ``n`` counting both.
     """
 
     body: str
@@ -127,10 +134,13 @@ class Variant:
     stiffening: bool = False
     parameters: tuple[tuple[str, float], ...] = ()
     static_points: tuple[str, ...] = ()
+    method: str = ""
 
     @property
     def set_name(self) -> str:
-        """The mode set's name in a study: ``bc``, or ``bc+static`` with static modes."""
+        """The mode set's name in a study: ``bc``, ``bc+static`` with static modes, ``bc+craig-bampton``."""
+        if self.method == CRAIG_BAMPTON:
+            return f"{self.bc}+{CRAIG_BAMPTON}"
         return f"{self.bc}+static" if self.static_points else self.bc
 
     @property
@@ -306,12 +316,24 @@ def fe_variant_modes(system: System, body: FEBody, variant: Variant):
     points = fe_points(system, body, _quiet_choice(system))
     fe_set = parse_fe_set(variant.bc, points, source=system.source, item="variant.bc")
     overrides = dict(body.modes.overrides) | dict(fe_set)
+    if variant.method == CRAIG_BAMPTON:
+        base = dataclasses.replace(body.modes, count=0, method=ModeMethod.CRAIG_BAMPTON,
+                                   overrides=tuple(overrides.items()))
+        n_c = fe_constraint_modes(system, body, base)
+        return dataclasses.replace(base, count=variant.n - n_c)
     if variant.static_points:
         n_static = len(fe_static_loads(system, body, variant))
         return dataclasses.replace(body.modes, count=variant.n - n_static, method=ModeMethod.EIGEN_STATIC,
                                    overrides=tuple(overrides.items()), static_points=variant.static_points)
     return dataclasses.replace(body.modes, count=variant.n, method=ModeMethod.EIGEN,
                                overrides=tuple(overrides.items()))
+
+
+def fe_constraint_modes(system: System, body: FEBody, modes) -> int:
+    """The number of constraint modes of a Craig-Bampton set (its coordinates without fixed-interface modes)."""
+    probe = dataclasses.replace(body, modes=dataclasses.replace(modes, count=0))
+    sysp = dataclasses.replace(system, bodies=tuple(probe if b.name == body.name else b for b in system.bodies))
+    return int(fe_modes(sysp, probe, _quiet_choice(sysp).body(body.name)).n)
 
 
 def fe_static_loads(system: System, body: FEBody, variant: Variant) -> list:
@@ -446,7 +468,7 @@ def variant_modeset(system: System, variant: Variant) -> ModeSet:
         key = repr(("fe", repr(sysv)))
         if key not in _MODESETS:
             ms = fe_shapes(sysv, _beam(sysv, variant.body))
-            if ms.n != variant.n:   # a static mode the eigenmodes already hold is dropped: the count would lie
+            if ms.n != variant.n:   # a mode another already holds is dropped: the count would lie
                 raise StudyError(f"{variant.label}: {ms.n} modal coordinates, not {variant.n} (a static mode "
                                  "depends on the others)", item="variant.static_points",
                                  fix="leave the static set out (static = false)")
