@@ -61,7 +61,8 @@ def register(subparsers) -> None:
     p.add_argument("--probe", help="point whose deflection is plotted: a fraction of the length or a point name")
     p.add_argument("--no-stiffening", action="store_true", help="skip the runs with geometric stiffening")
     p.add_argument("--no-static", action="store_true",
-                   help="do not rank the rule's set plus static modes at the loaded points (RULE+static)")
+                   help="do not rank the rule's set plus static modes at the loaded points (RULE+static), "
+                        "nor, for an FE body, the rule's set as Craig-Bampton (RULE+craig-bampton)")
     p.add_argument("--out", default="study_out", help="output folder (default study_out/)")
     p.add_argument("--jobs", type=int, default=None, help="worker processes (default: the number of cores)")
     p.add_argument("--backend", default=None, choices=("processes", "serial", "dask"),
