@@ -6,7 +6,7 @@ from symflex.model import (BeamSection, DeformationKind, FlexibleBeam, Ground, J
                            ModeRequest, System)
 
 
-def flexible_chain(n_bodies: int, n_modes: int, *, length: float = 1.0) -> System:
+def flexible_chain(n_bodies: int, n_modes: int, *, length: float = 1.0, stiffening: bool = False) -> System:
     r"""Ground plus ``n_bodies`` uniform beams, each pinned to the tip of the previous one.
 
     Every link gets ``n_modes`` bending modes in the x-y plane (the BC rule
@@ -19,6 +19,8 @@ def flexible_chain(n_bodies: int, n_modes: int, *, length: float = 1.0) -> Syste
         Number of links, ``N >= 1``.
     n_modes : int
         Elastic modes per link, ``n >= 0``.
+    stiffening : bool
+        Geometric stiffening of every link's modes.
     """
     section = BeamSection(rhoA=2.7, EIz=50.0, EA=7.0e7)
     bodies = [Ground(name="ground", points={"O": (0.0, 0.0, 0.0)})]
@@ -28,7 +30,8 @@ def flexible_chain(n_bodies: int, n_modes: int, *, length: float = 1.0) -> Syste
         name = f"link{i}"
         bodies.append(FlexibleBeam(name=name, length=length, section=section,
                                    points={"A": 0.0, "B": length},
-                                   modes=ModeRequest(counts=((DeformationKind.BENDING_Y, n_modes),))))
+                                   modes=ModeRequest(counts=((DeformationKind.BENDING_Y, n_modes),),
+                                                     stiffening=stiffening)))
         joints.append(Joint(name=f"j{i}", kind=JointKind.REVOLUTE, parent=parent, parent_point=parent_point,
                             child=name, child_point="A"))
         parent, parent_point = name, "B"

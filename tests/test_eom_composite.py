@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import sys
 from pathlib import Path
 
 import numpy as np
@@ -9,29 +10,13 @@ import pytest
 
 from symflex.eom import derive
 from symflex.eom.derive import Assembly, DeriveOptions
-from symflex.model import (BeamSection, DeformationKind, FlexibleBeam, Ground, Joint, JointKind, ModeRequest,
-                           System, load_model)
+from symflex.model import System, load_model
 from symflex.numeric.model import casadi_model, model_functions
 
 ROOT = Path(__file__).resolve().parents[1]
 
-
-def chain(n_bodies: int, n_modes: int, stiffening: bool = False) -> System:
-    """Beams pinned tip to tip under gravity (the derivation-scale model of the benchmarks)."""
-    section = BeamSection(rhoA=2.7, EIz=50.0, EA=7.0e7)
-    bodies = [Ground(name="ground", points={"O": (0.0, 0.0, 0.0)})]
-    joints = []
-    parent, point = "ground", "O"
-    for i in range(1, n_bodies + 1):
-        name = f"link{i}"
-        bodies.append(FlexibleBeam(name=name, length=1.0, section=section, points={"A": 0.0, "B": 1.0},
-                                   modes=ModeRequest(counts=((DeformationKind.BENDING_Y, n_modes),),
-                                                     stiffening=stiffening)))
-        joints.append(Joint(name=f"j{i}", kind=JointKind.REVOLUTE, parent=parent, parent_point=point,
-                            child=name, child_point="A"))
-        parent, point = name, "B"
-    return System(name=f"chain{n_bodies}x{n_modes}", bodies=tuple(bodies), joints=tuple(joints),
-                  gravity=(0.0, -9.81, 0.0))
+sys.path.insert(0, str(ROOT / "benchmarks"))
+from chain import flexible_chain as chain  # noqa: E402  (the benchmarks' chain: one model for both)
 
 
 def functions(system: System, assembly: Assembly):

@@ -8,6 +8,8 @@ a simulated flexible chain must conserve its energy.
 
 from __future__ import annotations
 
+import sys
+
 import dataclasses
 from pathlib import Path
 
@@ -18,8 +20,7 @@ from symflex.build import build
 from symflex.eom import derive
 from symflex.eom.derive import RECURSIVE_FROM_BODIES, Assembly, DeriveOptions
 from symflex.errors import ModelError
-from symflex.model import (BeamSection, DeformationKind, FlexibleBeam, Ground, Input, InputKind, Joint,
-                           JointKind, ModeRequest, System, load_model)
+from symflex.model import Input, InputKind, System, load_model
 from symflex.numeric.codegen import generate_c
 from symflex.numeric.model import casadi_model, model_functions
 from symflex.simulate import simulate
@@ -28,22 +29,8 @@ ROOT = Path(__file__).resolve().parents[1]
 RECURSIVE = DeriveOptions(assembly=Assembly.RECURSIVE)
 COMPOSITE = DeriveOptions(assembly=Assembly.COMPOSITE)
 
-
-def chain(n_bodies: int, n_modes: int) -> System:
-    """Beams (or, without modes, rigid bars) pinned tip to tip under gravity."""
-    section = BeamSection(rhoA=2.7, EIz=50.0, EA=7.0e7)
-    bodies = [Ground(name="ground", points={"O": (0.0, 0.0, 0.0)})]
-    joints = []
-    parent, point = "ground", "O"
-    for i in range(1, n_bodies + 1):
-        name = f"link{i}"
-        bodies.append(FlexibleBeam(name=name, length=1.0, section=section, points={"A": 0.0, "B": 1.0},
-                                   modes=ModeRequest(counts=((DeformationKind.BENDING_Y, n_modes),))))
-        joints.append(Joint(name=f"j{i}", kind=JointKind.REVOLUTE, parent=parent, parent_point=point,
-                            child=name, child_point="A"))
-        parent, point = name, "B"
-    return System(name=f"chain{n_bodies}x{n_modes}", bodies=tuple(bodies), joints=tuple(joints),
-                  gravity=(0.0, -9.81, 0.0))
+sys.path.insert(0, str(ROOT / "benchmarks"))
+from chain import flexible_chain as chain  # noqa: E402  (the benchmarks' chain: one model for both)
 
 
 def functions(system: System, options: DeriveOptions):
