@@ -29,7 +29,7 @@ flexible body:
 from __future__ import annotations
 
 import dataclasses
-from typing import Mapping
+from typing import Mapping, Sequence
 
 import numpy as np
 
@@ -154,6 +154,17 @@ def _sets(system: System, beam: FlexibleBeam, choice: BoundaryChoice, settings: 
     return tuple(dict.fromkeys([rule] + given))
 
 
+def _static_wanted(named: Sequence[str], system: System, settings: StudySettings,
+                   items: Mapping[str, str]) -> bool:
+    """Whether the rule's set with static modes is studied: when named in the sets, or by default (no sets
+    given) with static modes on. Naming it with static modes switched off is refused in one line."""
+    if named and not settings.static:
+        raise StudyError(f"{named[0]} is asked for but static modes are switched off", source=system.source,
+                         item=_item(items, "static"),
+                         fix=f"drop {named[0]} from the sets, or switch static modes on (no --no-static)")
+    return bool(named) or (not settings.sets and settings.static)
+
+
 def static_set(system: System, beam: FlexibleBeam, choice: BoundaryChoice, settings: StudySettings,
                items: Mapping[str, str]) -> StaticSet | None:
     """The rule's set plus static modes at the loaded points (:func:`symflex.studies.sets.loaded_points`).
@@ -176,11 +187,7 @@ def static_set(system: System, beam: FlexibleBeam, choice: BoundaryChoice, setti
         if set_name(parse_set(base, source=system.source, item=item)) != rule:
             raise StudyError(f"{s}: static modes are added to the rule's set only", source=system.source,
                              item=f"{item} ({beam.name})", fix=f"write {rule}{STATIC_SUFFIX}")
-    if named and not settings.static:
-        raise StudyError(f"{named[0]} is asked for but static modes are switched off", source=system.source,
-                         item=_item(items, "static"),
-                         fix=f"drop {named[0]} from the sets, or switch static modes on (no --no-static)")
-    if not named and (settings.sets or not settings.static):
+    if not _static_wanted(named, system, settings, items):
         return None
     points = loaded_points(system, beam, choice)
     n_static = len(static_loads(system, beam, rule, points)) if points else 0
@@ -417,11 +424,7 @@ def _fe_static(system: System, body: FEBody, choice: BoundaryChoice, points, set
         if parse_fe_set(t[: -len(STATIC_SUFFIX)], points, source=system.source, item=item) != rule:
             raise StudyError(f"{t}: static modes are added to the rule's set only", source=system.source,
                              item=f"{item} ({body.name})", fix=f"write {rule_name}{STATIC_SUFFIX}")
-    if named and not settings.static:
-        raise StudyError(f"{named[0]} is asked for but static modes are switched off", source=system.source,
-                         item=_item(items, "static"),
-                         fix=f"drop {named[0]} from the sets, or switch static modes on (no --no-static)")
-    if not named and (settings.sets or not settings.static):
+    if not _static_wanted(named, system, settings, items):
         return None
     loaded = _fe_loaded_points(system, body, choice)
     n_static = len(fe_static_loads(system, body, Variant(body.name, rule_name, 1, static_points=loaded))) \
