@@ -69,3 +69,8 @@ def cpu_seconds() -> float:
     """
     me, kids = resource.getrusage(resource.RUSAGE_SELF), resource.getrusage(resource.RUSAGE_CHILDREN)
     return me.ru_utime + me.ru_stime + kids.ru_utime + kids.ru_stime
+
+
+def cell(value, fmt: str = "{:.3g}") -> str:
+    """A table cell of the benchmark reports: ``value`` in ``fmt``, ``-`` where there is none."""
+    return "-" if value is None else fmt.format(value)

@@ -46,6 +46,7 @@ from pathlib import Path
 import numpy as np
 
 import exudyn_models
+from _env import cell as _g  # the reports' table cells
 
 EXAMPLES = Path(__file__).resolve().parents[1] / "examples"
 REF_TOL = 1e-10
@@ -274,9 +275,6 @@ def run(quick: bool, modes: int | None = None) -> dict:
     return {"rows": sc_rows + dp_rows, "exudyn": {"slider_crank": sc_runs, "double_pendulum": dp_runs},
             "symflex_reltol": REF_TOL}
 
-
-def _g(v, fmt="{:.3g}") -> str:
-    return "-" if v is None else fmt.format(v)
 
 
 def markdown(rows: list[dict]) -> list[str]:

@@ -46,6 +46,7 @@ from pathlib import Path
 import numpy as np
 
 from _env import cpu_seconds
+from _env import cell as _g  # the reports' table cells
 from chain import flexible_chain
 from ctiming import time_call
 
@@ -338,7 +339,6 @@ def run(quick: bool, repeat: int, sweeps: dict | None = None) -> dict:
             pr = peers.get(N_fixed) or peer_limited(N_fixed, work, plan.get("peer_limit_s"))
             n_rows.append({**sf, **_against(sf, pr)})
     n_line = sorted([r for r in rows + n_rows if r["N"] == N_fixed], key=lambda r: r["n"])
-    Ns = [r["N"] for r in rows]
     growth = {"n_fixed": n_fixed, "N_fixed": N_fixed}
     for key in ("symflex_s", "symflex_cpu_s", "derive_s", "casadi_s", "generate_s", "compile_s", "M_call_s",
                 "M_nodes", "symflex_rigid_cpu_s", "peer_cpu_s", "composite_cpu_s", "recursive_cpu_s"):
@@ -361,9 +361,6 @@ def _ratio_text(r: dict) -> str:
         return f"> {_g(r['ratio_wall_at_least'])} (wall; peer stopped at {r['peer_timeout_s']:.0f} s)"
     return "-"
 
-
-def _g(v, fmt="{:.3g}") -> str:
-    return "-" if v is None else fmt.format(v)
 
 
 def markdown(rows: list[dict], growth: dict, simulated: dict | None = None) -> list[str]:

@@ -25,6 +25,7 @@ import time
 import numpy as np
 
 from _env import median_times
+from _env import cell as _g  # the reports' table cells
 from simulation import build_case, error, fastest_at, symflex_run, tracked
 
 TARGET = 1e-6
@@ -95,9 +96,6 @@ def summary_rows(rows: list[dict]) -> list[dict]:
         e["ratio"] = a / b if a and b else None
     return list(out.values())
 
-
-def _g(v, fmt="{:.3g}") -> str:
-    return "-" if v is None else fmt.format(v)
 
 
 def markdown(summary: list[dict]) -> list[str]:

@@ -221,7 +221,8 @@ def run(pairs: list[dict] | None = None) -> list[dict]:
 
 
 def _g(v, fmt="{:.0f}") -> str:
-    return "-" if v is None else fmt.format(v)
+    from _env import cell
+    return cell(v, fmt)
 
 
 def markdown(rows: list[dict]) -> list[str]:

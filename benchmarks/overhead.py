@@ -44,6 +44,7 @@ from __future__ import annotations
 import numpy as np
 
 from _env import median_times
+from _env import cell as _g  # the reports' table cells
 from ctiming import time_functions
 
 CJ = 1e3   # IDAS's c_j in the timed iteration matrix: its value does not change the work
@@ -152,9 +153,6 @@ def run(simulation: dict) -> list[dict]:
                          "eval_limit_s": limit, "ratio": cpu_s / limit})
     return rows + dopri5_rows(simulation)
 
-
-def _g(v, fmt="{:.3g}") -> str:
-    return "-" if v is None else fmt.format(v)
 
 
 def markdown(rows: list[dict]) -> list[str]:

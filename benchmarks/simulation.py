@@ -46,6 +46,7 @@ from pathlib import Path
 import numpy as np
 
 from _env import median_times
+from _env import cell as _g  # the reports' table cells
 
 EXAMPLES = Path(__file__).resolve().parents[1] / "examples"
 TOLERANCES = (1e-4, 1e-5, 1e-6, 1e-7, 1e-8, 1e-9, 1e-10)
@@ -370,9 +371,6 @@ def exudyn_ffrf_ladder(case: Case, ref, quick: bool, repeat: int) -> list[dict]:
                     "err": error(res.points[key], ref[:, :2])})
     return out
 
-
-def _g(v, fmt="{:.3g}") -> str:
-    return "-" if v is None else fmt.format(v)
 
 
 def markdown(rows: list[dict]) -> list[str]:

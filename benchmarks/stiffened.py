@@ -38,6 +38,7 @@ import time
 from pathlib import Path
 
 from _env import cpu_seconds, median_times
+from _env import cell as _g  # the reports' table cells
 
 EXAMPLES = Path(__file__).resolve().parents[1] / "examples"
 RELTOL, ABSTOL = 1e-8, 1e-10
@@ -122,9 +123,6 @@ def run(quick: bool, repeat: int, plan: dict | None = None) -> dict:
         load_end = float(fh.read().split()[0])
     return {"rows": rows, "load": [load_start, load_end], "reltol": RELTOL, "abstol": ABSTOL}
 
-
-def _g(v, fmt="{:.3g}") -> str:
-    return "-" if v is None else fmt.format(v)
 
 
 def markdown(result: dict) -> list[str]:

@@ -41,6 +41,7 @@ from pathlib import Path
 import numpy as np
 
 from _env import cpu_seconds, median_times
+from _env import cell as _g  # the reports' table cells
 
 EXAMPLES = Path(__file__).resolve().parents[1] / "examples"
 TARGETS = (1e-4, 1e-6)
@@ -170,9 +171,6 @@ def run(quick: bool, repeat: int, plan: dict | None = None) -> dict:
             "symflex_best_err_by_modes": best, "reference": {"n_el": plan["reference"][0],
                                                              "n_steps": plan["reference"][1], "cpu_s": ref_cpu}}
 
-
-def _g(v, fmt="{:.3g}") -> str:
-    return "-" if v is None else fmt.format(v)
 
 
 def markdown(result: dict) -> list[str]:
