@@ -20,7 +20,7 @@ import sympy
 
 from symflex.errors import ModelError
 from symflex.model.expressions import parse_expression
-from symflex.model.kinds import DeformationKind, JointKind, ModeMethod
+from symflex.model.kinds import DeformationKind, JointKind, ModeMethod, parse_word
 
 Vec3 = tuple[float, float, float]
 
@@ -794,11 +794,7 @@ class InputKind(enum.Enum):
     @classmethod
     def parse(cls, word, item: str) -> "InputKind":
         """Map a model-file word to the enum (one line naming the words for an unknown one)."""
-        try:
-            return cls(str(word).strip().lower())
-        except ValueError:
-            raise ModelError(f"unknown input kind {word!r}", item=item,
-                             fix=f"use one of: {', '.join(k.value for k in cls)}") from None
+        return parse_word(cls, word, "input kind", item=item)
 
 
 #: Entries of ``u`` an input of each kind adds, by their suffix (``"<input>.<suffix>"``; a joint input is ``u`` itself).

@@ -14,6 +14,21 @@ from dataclasses import dataclass
 from symflex.errors import ModelError
 
 
+def parse_word(cls: type[enum.Enum], word, what: str, *, aliases: dict | None = None, dash: tuple = ("", ""),
+               source: str = "api", item: str = ""):
+    """The member of the enum ``cls`` a model-file word names: lower-cased, ``dash[0]`` written
+    ``dash[1]``, aliases mapped; an unknown word is one :class:`ModelError` listing the words."""
+    key = str(word).strip().lower()
+    if dash[0]:
+        key = key.replace(*dash)
+    key = (aliases or {}).get(key, key)
+    for member in cls:
+        if member.value == key:
+            return member
+    raise ModelError(f"unknown {what} {word!r}", source=source, item=item,
+                     fix="use one of: " + ", ".join(m.value for m in cls))
+
+
 class Motion(enum.Enum):
     """Elementary motion of a joint coordinate: a translation or a rotation."""
 
@@ -79,18 +94,7 @@ class JointKind(enum.Enum):
     @classmethod
     def parse(cls, word: str, *, source: str = "api", item: str = "") -> "JointKind":
         """Map a model-file word to a joint kind, with a clear error for an unknown one."""
-        key = str(word).strip().lower()
-        key = _JOINT_ALIASES.get(key, key)
-        for kind in cls:
-            if kind.value == key:
-                return kind
-        accepted = ", ".join(k.value for k in cls)
-        raise ModelError(
-            f"unknown joint kind {word!r}",
-            source=source,
-            item=item,
-            fix=f"use one of: {accepted}",
-        )
+        return parse_word(cls, word, "joint kind", aliases=_JOINT_ALIASES, source=source, item=item)
 
 
 _JOINT_TABLE: dict[JointKind, tuple[JointCoordinate, ...]] = {
@@ -124,14 +128,8 @@ class DeformationKind(enum.Enum):
     @classmethod
     def parse(cls, word: str, *, source: str = "api", item: str = "") -> "DeformationKind":
         """Map a model-file word to a deformation kind."""
-        key = str(word).strip().lower().replace("-", "_")
-        key = {"bending": "bending_y", "bending_xy": "bending_y", "bending_xz": "bending_z"}.get(key, key)
-        for kind in cls:
-            if kind.value == key:
-                return kind
-        accepted = ", ".join(k.value for k in cls)
-        raise ModelError(f"unknown deformation kind {word!r}", source=source, item=item,
-                         fix=f"use one of: {accepted}")
+        return parse_word(cls, word, "deformation kind", dash=("-", "_"), source=source, item=item,
+                          aliases={"bending": "bending_y", "bending_xy": "bending_y", "bending_xz": "bending_z"})
 
     @property
     def is_bending(self) -> bool:
@@ -173,10 +171,6 @@ class ModeMethod(enum.Enum):
     @classmethod
     def parse(cls, word: str, *, source: str = "api", item: str = "") -> "ModeMethod":
         """Map a model-file word to a method (``craig_bampton``, ``cb`` and ``eigen_static`` accepted too)."""
-        key = str(word).strip().lower().replace("_", "-")
-        key = {"cb": "craig-bampton", "eigen-static": "eigen+static", "eigen+attachment": "eigen+static"}.get(key, key)
-        for m in cls:
-            if m.value == key:
-                return m
-        raise ModelError(f"unknown mode method {word!r}", source=source, item=item,
-                         fix="use one of: " + ", ".join(m.value for m in cls))
+        return parse_word(cls, word, "mode method", dash=("_", "-"), source=source, item=item,
+                          aliases={"cb": "craig-bampton", "eigen-static": "eigen+static",
+                                   "eigen+attachment": "eigen+static"})
