@@ -101,9 +101,7 @@ class BodySymbols:
                         if a == b and j < i:
                             block[i, j] = None
                             continue
-                        v = P_num[i, j, a, b]
-                        block[i, j] = (sympy.Integer(0) if abs(v) <= table.zero_tol * pscale
-                                       else table.scalar(f"{name}_P_{i}{j}_{a}_{b}", v))
+                        block[i, j] = table.entry(f"{name}_P_{i}{j}_{a}_{b}", P_num[i, j, a, b], pscale)
                 if a == b:
                     for i in range(3):
                         for j in range(i):

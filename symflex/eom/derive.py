@@ -132,12 +132,18 @@ class DeriveOptions:
         How the exact stiffening form's contractions enter: placeholders of a
         numeric function call (``CALLED``, default; needs the Gram factors) or
         expanded sympy expressions (``EXPANDED``, the reference).
+    keep : frozenset of str
+        Parameter names that stay parameters where their entry is a structural
+        zero (:class:`~symflex.eom.parameters.ParameterTable`): one derivation
+        then serves several bodies' data whose nonzero entries are among them
+        (a study's mode sets of one count, :mod:`symflex.studies.runner`).
     """
 
     inertia: InertiaOrder = InertiaOrder.EXACT
     bake: bool = False
     assembly: Assembly = Assembly.AUTO
     contractions: Contractions = Contractions.CALLED
+    keep: frozenset = frozenset()
 
 
 @dataclass(frozen=True)
@@ -291,12 +297,49 @@ def derive(system: System, invariants: Mapping[str, BodyData] | None = None,
     return _Deriver(system, topology, bodies, options).run()
 
 
+@dataclass(frozen=True)
+class Registration:
+    r"""The parameters a derivation registers before it builds an expression.
+
+    Attributes
+    ----------
+    names : tuple of str
+        The user parameters, gravity, every body's invariants and the
+        stiffening invariants, in the order of ``p`` (the springs', which
+        :func:`derive` registers with their terms, follow them in ``p``).
+    values : numpy.ndarray
+        Their values.
+    calls : dict
+        Per stiffened beam with called contractions: its
+        :class:`~symflex.eom.stiffening.ContractionCall` (the factors as numbers).
+    """
+
+    names: tuple
+    values: np.ndarray
+    calls: dict
+
+
+def registration(system: System, invariants: Mapping[str, BodyData] | None = None,
+                 options: DeriveOptions = DeriveOptions(), topology: Topology | None = None) -> Registration:
+    """The parameters :func:`derive` registers for ``system`` and ``invariants``, without deriving.
+
+    Two body data sets with equal :attr:`Registration.names` (and placeholders of equal structure)
+    give the same sympy expressions in the same symbols: one derivation serves both, with
+    ``p`` of each set's :attr:`Registration.values`.
+    """
+    topology = topology or analyse(system)
+    bodies = body_data(system, None if invariants is None else dict(invariants), topology)
+    options = resolve_assembly(system, topology, options)
+    d = _Deriver(system, topology, bodies, options)
+    return Registration(tuple(str(s) for s in d.table.symbols), d.table.vector, dict(d.calls))
+
+
 class _Deriver(StepBuilder):
     """One derivation: holds the symbols while the equations are built."""
 
     def __init__(self, system: System, topology: Topology, bodies: dict[str, BodyData], options: DeriveOptions):
         self.system, self.topology, self.options = system, topology, options
-        self.table = ParameterTable(bake=options.bake)
+        self.table = ParameterTable(bake=options.bake, keep=options.keep)
         self.t = sympy.Symbol("t", real=True)
         # coordinates: tree joint coordinates, then modal coordinates in tree order
         names: list[str] = []

@@ -4,7 +4,11 @@ Every number that enters the equations is either a symbol of ``p`` (so one
 generated model serves many values) or, with ``bake=True``, the number itself
 (smaller code). Exact zeros are always kept as zeros: they are structure (a
 planar mode has no out-of-plane component), not data, and keeping them lets
-sympy drop whole terms.
+sympy drop whole terms. A study that shares one derivation among several
+mode sets (:mod:`symflex.studies.runner`) names the entries to ``keep`` as
+parameters where they are zero for one set but not for another, so that every
+set of the group registers the same parameters (a kept zero is a parameter of
+value 0).
 """
 
 from __future__ import annotations
@@ -25,23 +29,28 @@ class ParameterTable:
     zero_tol : float
         Relative size below which an invariant entry counts as a structural
         zero (quadrature noise of a mode that has no such component).
+    keep : frozenset of str
+        Names of entries that stay parameters even where they are structural
+        zeros (their value is then exactly 0): the union of the nonzero
+        entries of the data that share one derivation.
     """
 
-    def __init__(self, bake: bool = False, zero_tol: float = 1e-14):
+    def __init__(self, bake: bool = False, zero_tol: float = 1e-14, keep: frozenset = frozenset()):
         self.bake = bake
         self.zero_tol = zero_tol
+        self.keep = frozenset(keep)
         self.symbols: list[sympy.Symbol] = []
         self.values: list[float] = []
         self._by_name: dict[str, sympy.Symbol] = {}
 
     def scalar(self, name: str, value: float) -> sympy.Expr:
-        """A parameter with a value; 0 stays 0."""
+        """A parameter with a value; 0 stays 0 (unless ``name`` is kept)."""
         value = float(value)
-        if value == 0.0:
+        name = _clean(name)
+        if value == 0.0 and name not in self.keep:
             return sympy.Integer(0)
         if self.bake:
             return sympy.Float(value, 17)
-        name = _clean(name)
         if name in self._by_name:
             raise ValueError(f"parameter {name} registered twice")
         sym = sympy.Symbol(name, real=True)
@@ -49,6 +58,15 @@ class ParameterTable:
         self.symbols.append(sym)
         self.values.append(value)
         return sym
+
+    def entry(self, name: str, value: float, scale: float) -> sympy.Expr:
+        """One invariant entry: a structural zero (0) when :math:`|v| \\le` ``zero_tol * scale``, else a parameter.
+
+        A kept name stays a parameter, of value exactly 0 where this entry is a structural zero.
+        """
+        if abs(value) <= self.zero_tol * scale:
+            return self.scalar(name, 0.0) if _clean(name) in self.keep else sympy.Integer(0)
+        return self.scalar(name, value)
 
     def array(self, name: str, values: np.ndarray, scale: float | None = None) -> np.ndarray:
         """An array of parameters (object array of sympy expressions).
@@ -60,11 +78,7 @@ class ParameterTable:
         scale = float(np.abs(values).max()) if scale is None and values.size else (scale or 0.0)
         out = np.empty(values.shape, dtype=object)
         for index in np.ndindex(values.shape):
-            v = values[index]
-            if abs(v) <= self.zero_tol * scale:
-                out[index] = sympy.Integer(0)
-            else:
-                out[index] = self.scalar(name + "_" + "_".join(map(str, index)), v)
+            out[index] = self.entry(name + "_" + "_".join(map(str, index)), values[index], scale)
         return out
 
     def symmetric(self, name: str, values, n: int) -> sympy.Matrix:
@@ -79,9 +93,7 @@ class ParameterTable:
         scale = max(abs(values).max(initial=0.0), 1e-300)
         for i in range(n):
             for j in range(i, n):
-                v = 0.5 * (values[i, j] + values[j, i])
-                out[i, j] = (sympy.Integer(0) if abs(v) <= self.zero_tol * scale
-                             else self.scalar(f"{name}_{i}_{j}", v))
+                out[i, j] = self.entry(f"{name}_{i}_{j}", 0.5 * (values[i, j] + values[j, i]), scale)
                 out[j, i] = out[i, j]
         return out
 

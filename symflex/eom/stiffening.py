@@ -271,10 +271,9 @@ def _g3_symbols(table: ParameterTable, name: str, values: np.ndarray, n: int) ->
         for k in range(n):
             for l in range(n):
                 for m in range(l, n):
-                    v = 0.5 * (values[a, k, l, m] + values[a, k, m, l])
-                    if abs(v) <= table.zero_tol * scale:
-                        continue
-                    out[(a, k, l, m)] = out[(a, k, m, l)] = table.scalar(f"{name}_G3_{a}_{k}_{l}_{m}", v)
+                    e = table.entry(f"{name}_G3_{a}_{k}_{l}_{m}", 0.5 * (values[a, k, l, m] + values[a, k, m, l]), scale)
+                    if e != 0:
+                        out[(a, k, l, m)] = out[(a, k, m, l)] = e
     return out
 
 
@@ -292,8 +291,7 @@ def _g4_symbols(table: ParameterTable, name: str, values: np.ndarray, n: int) ->
             orbit = {(k0, l0, m0, r0), (l0, k0, m0, r0), (k0, l0, r0, m0), (l0, k0, r0, m0),
                      (m0, r0, k0, l0), (r0, m0, k0, l0), (m0, r0, l0, k0), (r0, m0, l0, k0)}
             v = float(np.mean([values[o] for o in orbit]))
-            out[key] = sympy.Integer(0) if abs(v) <= table.zero_tol * scale else \
-                table.scalar(f"{name}_G4_{k0}_{l0}_{m0}_{r0}", v)
+            out[key] = table.entry(f"{name}_G4_{k0}_{l0}_{m0}_{r0}", v, scale)
         out[idx] = out[key]
     return {k: v for k, v in out.items() if len(k) == 4 and v != 0}
 

@@ -32,7 +32,7 @@ from symflex.simulate.limits import check_memory
 from symflex.studies.metrics import (CommonFrame, axis_rule, common_frame_deformation, distance_V, field_integral,
                                      quadrature_check, time_weights)
 from symflex.studies.runner import (CRAIG_BAMPTON, Backend, FEShapes, RunCache, RunResult, RunSpec, Scenario, Variant, run_all,
-                                    variant_modeset)
+                                    variant_modeset, with_shares)
 
 
 @dataclass(frozen=True)
@@ -523,8 +523,9 @@ def _common_last(a: dict, b: dict) -> int | None:
 
 
 def study_specs(study: ComparisonStudy) -> list[RunSpec]:
-    """The runs of ``study``: every variant, for every stiffening setting."""
-    return [RunSpec(study.system, v, study.scenario) for s in study.stiffening for v in study.variants(s)]
+    """The runs of ``study``: every variant, for every stiffening setting; those of one structure (mode count
+    and stiffening) share one derivation (:func:`symflex.studies.runner.with_shares`)."""
+    return with_shares([RunSpec(study.system, v, study.scenario) for s in study.stiffening for v in study.variants(s)])
 
 
 def run_studies(studies, cache_dir: str | Path, *, jobs: int = 1, backend: Backend | str = Backend.PROCESSES,

@@ -17,19 +17,21 @@ without a new derivation (:meth:`RunResult.points`).
 
 from __future__ import annotations
 
+import collections
 import dataclasses
 import enum
 import functools
 import hashlib
 import json
 import os
+import queue
 import signal
 import sys
 import time
 import warnings
 import zipfile
 import zlib
-from concurrent.futures import ProcessPoolExecutor, as_completed
+from concurrent.futures import ProcessPoolExecutor
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Callable, Iterable, Sequence
@@ -42,6 +44,7 @@ from symflex.atomic import atomic_open
 from symflex.boundary import BoundaryWarning, choose
 from symflex.build import build
 from symflex.eom import Assembly, DeriveOptions
+from symflex.eom.derive import Registration, registration
 from symflex.errors import CacheWarning, SimulationError, StudyError
 from symflex.flex.enums import parse_bc_pair
 from symflex.flex.invariants import beam_fields
@@ -51,6 +54,7 @@ from symflex.flex.structure import _hrz_masses
 from symflex.model import DeformationKind, FEBody, FlexibleBeam, ModeMethod, System
 from symflex.model.elements import FE_COMPONENTS
 from symflex.numeric import SympyToCasadi
+from symflex.numeric.model import casadi_model
 from symflex.pipeline import (RITZ_BEAM_ELEMENTS, anchor_of, beam_body_data, fe_modes, flexible_invariants,
                               section_of)
 from symflex.simulate import initial_conditions, run_model
@@ -175,11 +179,22 @@ class Scenario:
 
 @dataclass(frozen=True)
 class RunSpec:
-    """One run: a model, a variant, a scenario."""
+    """One run: a model, a variant, a scenario.
+
+    ``shares`` are the variants (this one among them) whose runs may take one
+    sympy derivation (:func:`structure_key`, :func:`with_shares`); they change
+    how the run's model is derived, not what it computes, and are no part of
+    :meth:`key`.
+    """
 
     system: System
     variant: Variant
     scenario: Scenario
+    shares: tuple = field(default=(), compare=False, repr=False)
+
+    def share_key(self) -> str:
+        """The :func:`structure_key` of a run that shares its derivation, else its own :meth:`key`."""
+        return structure_key(self.system, self.variant) if self.shares else self.key()
 
     def key(self) -> str:
         """SHA-256 of what determines the result (model, variant, scenario, cache version, code).
@@ -499,21 +514,53 @@ def variant_modeset(system: System, variant: Variant) -> ModeSet:
     return ms
 
 
-# Derived numeric models within one process, per (model, variant): a study asks for
-# the same derivation again when only the scenario differs.
+#: Derivation options of every study run: the composite assembly, whose sympy kinematics give the
+#: body's frame (``eom.frames``).
+STUDY_OPTIONS = DeriveOptions(assembly=Assembly.COMPOSITE)
+
+#: Sympy derivations made in this process, by structure key (read by the tests).
+DERIVATIONS: collections.Counter = collections.Counter()
+
+# Per process: each variant's body data (_DATA), each structure's derivation (_SHARED, by structure key
+# and the parameters kept) and each variant's numeric model (_MODELS). A study asks for a variant's model
+# again when only the scenario differs, and for a structure's derivation once per variant of it.
+_DATA: dict[str, tuple] = {}
+_SHARED: dict[tuple, tuple] = {}
 _MODELS: dict[str, tuple] = {}
 
 
-def variant_model(system: System, variant: Variant):
-    """The variant's numeric model, its body-frame function, the body's eta slice, mode set and anchor.
+def structure_key(system: System, variant: Variant) -> str:
+    """What fixes the sympy equations of a variant but its numbers: the model, the body, ``n``, stiffening.
 
-    Built by :func:`symflex.build.build` with the variant's mode set for its
-    body (the others as the rule chooses); the foreshortening is measured from
-    the body's root-side joint (:func:`symflex.pipeline.anchor_of`).
+    The variants of one key differ in their mode sets (boundary conditions,
+    static or Craig-Bampton modes) and model-parameter values only, which
+    enter the equations as parameters ``p`` (the body invariants are not
+    baked); where their structural zeros differ, a shared derivation keeps
+    the union of their nonzero entries as parameters (:func:`variant_model`).
     """
-    key = hashlib.sha256(repr((repr(system), variant)).encode()).hexdigest()
-    if key in _MODELS:
-        return _MODELS[key]
+    text = repr((model_repr(system), variant.body, variant.n, variant.stiffening, repr(STUDY_OPTIONS)))
+    return hashlib.sha256(text.encode()).hexdigest()[:32]
+
+
+def with_shares(specs: Sequence[RunSpec]) -> list[RunSpec]:
+    """``specs``, each with the variants of its :func:`structure_key` among them as ``shares``."""
+    groups: dict[str, list[Variant]] = {}
+    for s in specs:
+        groups.setdefault(structure_key(s.system, s.variant), []).append(s.variant)
+    return [dataclasses.replace(s, shares=tuple(dict.fromkeys(groups[structure_key(s.system, s.variant)])))
+            for s in specs]
+
+
+def variant_data(system: System, variant: Variant) -> tuple:
+    """The variant's system, mode set, anchor and the data of every flexible body (cached per process).
+
+    The body's mode set is the variant's, the others' as the rule chooses; the
+    foreshortening is measured from the body's root-side joint
+    (:func:`symflex.pipeline.anchor_of`).
+    """
+    key = hashlib.sha256(repr((model_repr(system), variant)).encode()).hexdigest()
+    if key in _DATA:
+        return _DATA[key]
     sysv = variant_system(system, variant)
     ms = variant_modeset(sysv, variant)
     beam = _beam(sysv, variant.body)
@@ -526,15 +573,100 @@ def variant_model(system: System, variant: Variant):
     else:
         anchor = anchor_of(beam, sysv, analyse(sysv))
         data = _other_bodies(sysv, variant.body) | {variant.body: beam_body_data(beam, (ms,), anchor=anchor)}
-    # the composite assembly: the body's frame below is read from the sympy kinematics (eom.frames)
-    built = build(sysv, bodies=data, options=DeriveOptions(assembly=Assembly.COMPOSITE))
+    _DATA[key] = (sysv, ms, anchor, data)
+    return _DATA[key]
+
+
+def _kept(system: System, variants: Sequence[Variant]) -> frozenset:
+    """The parameters of a shared derivation: every parameter some of ``variants`` registers.
+
+    An entry that is a structural zero of one mode set but not of another (a
+    mode shape's value at a pinned joint, a first moment that vanishes for free-free modes)
+    stays a parameter, of value 0 where it is zero.
+    """
+    names: set[str] = set()
+    for v in variants:
+        sysv, _, _, data = variant_data(system, v)
+        names.update(registration(sysv, data, STUDY_OPTIONS).names)
+    return frozenset(names)
+
+
+def _same_structure(reg: Registration, shared: Registration) -> bool:
+    """Whether ``reg``'s data fit the derivation of ``shared``: the same parameters and contraction calls."""
+    if reg.names != shared.names or reg.calls.keys() != shared.calls.keys():
+        return False
+    for name, call in reg.calls.items():
+        other = shared.calls[name]
+        if call.nodes != other.nodes or {k: str(v) for k, v in call.values.items()} != \
+                {k: str(v) for k, v in other.values.items()}:
+            return False
+    return True
+
+
+def _same_numbers(a, b) -> bool:
+    """Whether two :class:`~symflex.eom.stiffening.FactorNumbers` hold the same factors."""
+    return all(np.array_equal(getattr(a, f.name), getattr(b, f.name)) for f in dataclasses.fields(a))
+
+
+def _derivation(system: System, variant: Variant, keep: frozenset) -> tuple:
+    """The sympy derivation of ``variant``'s structure keeping ``keep`` (cached per process):
+    ``(built, frame, registration)``, with the body's frame ``(r, A)`` as a function of ``(y, t, p)``."""
+    key = (structure_key(system, variant), keep)
+    if key in _SHARED:
+        return _SHARED[key]
+    sysv, _, _, data = variant_data(system, variant)
+    options = dataclasses.replace(STUDY_OPTIONS, keep=keep)
+    built = build(sysv, bodies=data, options=options)
+    DERIVATIONS[key[0]] += 1
     eom = built.eom
     A, r = eom.frames[variant.body]
     conv = SympyToCasadi({"y": list(eom.y), "t": [eom.t], "p": list(eom.p)})
     frame = casadi.Function("frame", [conv.sx["y"], conv.sx["t"], conv.sx["p"]],
                             [conv.convert(r), conv.convert(A)])
+    reg = registration(sysv, data, options)
+    if tuple(map(str, eom.p[:len(reg.names)])) != reg.names:   # the order variant_model's p relies on
+        raise RuntimeError(f"{variant.label}: the registered parameters are not the first of p")
+    _SHARED[key] = (built, frame, reg)
+    return _SHARED[key]
+
+
+def variant_model(system: System, variant: Variant, shares: Sequence[Variant] = ()):
+    """The variant's numeric model, its body-frame function, the body's eta slice, mode set, anchor and ``p``.
+
+    One sympy derivation (:func:`symflex.build.build`, composite assembly)
+    serves every variant of ``shares`` (those of one :func:`structure_key`):
+    it keeps as parameters every invariant entry that is nonzero for one of
+    them (:func:`_kept`), and each variant's ``p`` is its own values of those
+    parameters (:func:`symflex.eom.derive.registration`), the springs' (the
+    same model's) from the shared derivation. Without stiffening the variants
+    share the numeric model itself, so the simulation's setup (its functions,
+    maps and DAE) is built once; a stiffened variant's called contractions
+    hold its factors as constants, so it gets its own conversion of the shared
+    equations. Data that do not fit the shared structure (other parameters or
+    contraction outputs) get a derivation of their own.
+    """
+    key = hashlib.sha256(repr((model_repr(system), variant, tuple(shares))).encode()).hexdigest()
+    if key in _MODELS:
+        return _MODELS[key]
+    sysv, ms, anchor, data = variant_data(system, variant)
+    group = tuple(dict.fromkeys([*shares, variant])) if shares else (variant,)
+    keep = _kept(system, group) if len(group) > 1 else frozenset()
+    built, frame, shared = _derivation(system, variant, keep)
+    reg = registration(sysv, data, dataclasses.replace(STUDY_OPTIONS, keep=keep))
+    if not _same_structure(reg, shared):
+        built, frame, shared = _derivation(system, variant, frozenset())
+        reg = registration(sysv, data, STUDY_OPTIONS)
+    eom = built.eom
+    p = np.array(eom.p_values, float)
+    p[:len(reg.values)] = reg.values       # the registered parameters come first in p, the springs' after them
+    cm = built.model
+    if any(not _same_numbers(reg.calls[c].numbers, shared.calls[c].numbers) for c in reg.calls):
+        calls = {c.name: c for c in reg.calls.values()}
+        own = dataclasses.replace(eom, p_values=p, calls=tuple(
+            dataclasses.replace(call, numbers=calls[call.name].numbers) for call in eom.calls))
+        cm = casadi_model(own, points=sysv.output_points)
     sl = eom.eta_slices[variant.body]
-    _MODELS[key] = (built.model, frame, sl, ms, anchor)
+    _MODELS[key] = (cm, frame, sl, ms, anchor, p)
     return _MODELS[key]
 
 
@@ -549,10 +681,10 @@ def _other_bodies(system: System, body: str) -> dict:
 def execute(spec: RunSpec) -> RunResult:
     """Derive (or reuse) the variant's model, simulate it, keep the body's frame and eta."""
     t0 = time.perf_counter()
-    cm, frame, sl, ms, anchor = variant_model(spec.system, spec.variant)
+    cm, frame, sl, ms, anchor, p = variant_model(spec.system, spec.variant, spec.shares)
     t1 = time.perf_counter()
     sc = spec.scenario
-    sysv = variant_system(spec.system, spec.variant)
+    sysv = variant_data(spec.system, spec.variant)[0]
     try:
         kw = initial_conditions(sysv, cm)
         kw["y0"] = {**kw["y0"], **dict(sc.y0)}
@@ -560,7 +692,7 @@ def execute(spec: RunSpec) -> RunResult:
         # the model's [simulation] integrator decides; the formulation is IDAS's only
         formulation = sc.formulation if sysv.simulation.integrator == "idas" else "auto"
         traj, _ = run_model(cm, sysv, t_end=sc.t_end, n_out=sc.n_out, reltol=sc.reltol, abstol=sc.abstol,
-                            formulation=formulation, **kw)
+                            formulation=formulation, p_values=p, **kw)
     except SimulationError as exc:
         # a failed integration is a result of the variant (kept, reported), not a crash of the study
         empty = np.zeros((0, 3))
@@ -568,7 +700,6 @@ def execute(spec: RunSpec) -> RunResult:
                          np.asarray(ms.omega, float), _length(spec.system, spec.variant, ms),
                          {"derive": t1 - t0}, ms, error=" ".join(str(exc).split()), anchor=anchor)
     t2 = time.perf_counter()
-    p = np.asarray(cm.p_values, float)
     fmap = frame.map(traj.t.size)
     R, A = fmap(traj.y.T, traj.t.reshape(1, -1), np.tile(p.reshape(-1, 1), (1, traj.t.size)))
     R = np.asarray(R).T
@@ -723,8 +854,9 @@ def run_all(specs: Sequence[RunSpec], cache: RunCache | None = None, *, jobs: in
         bar.step(res.variant.label)
 
     if backend is Backend.SERIAL or (backend is Backend.PROCESSES and jobs == 1) or not todo:
-        for key, s in todo:
-            finish(key, execute_fn(s))
+        for group in _groups(todo):
+            for key, s in group:
+                finish(key, execute_fn(s))
     elif backend is Backend.PROCESSES:
         _run_processes(todo, execute_fn, finish, jobs)
     else:
@@ -733,14 +865,46 @@ def run_all(specs: Sequence[RunSpec], cache: RunCache | None = None, *, jobs: in
                      frozenset(k for k, _ in todo))
 
 
-def _heavy_first(todo):
-    # the largest mode counts take longest: start them first so the pool ends together
-    return sorted(todo, key=lambda kv: -kv[1].variant.n)
+def _groups(todo) -> list[list]:
+    """The ``(key, spec)`` pairs by :meth:`RunSpec.share_key`, the groups of the largest mode counts first.
+
+    A group's runs share one derivation (:func:`variant_model`) when they run
+    one after another in one process: each group is one task of a worker. The
+    largest mode counts take longest: started first, the pool ends together.
+    """
+    groups: dict[str, list] = {}
+    for key, s in todo:
+        groups.setdefault(s.share_key(), []).append((key, s))
+    return sorted(groups.values(), key=lambda g: (-max(s.variant.n for _, s in g), -len(g)))
 
 
 def _portable(execute_fn, spec: RunSpec) -> RunResult:
     """Run in a worker; the mode set (re-made from the variant on demand) stays behind."""
     return dataclasses.replace(execute_fn(spec), modeset=None)
+
+
+# The queue a pool worker hands each finished run to (set by _worker_start), so that the main process
+# caches and counts every run as soon as it is done, not when its whole group is.
+_FINISHED = None
+
+
+def _worker_start(finished) -> None:
+    """A pool worker's start: the queue of its finished runs; Ctrl-C left to the main process."""
+    global _FINISHED
+    _FINISHED = finished
+    _ignore_interrupts()
+
+
+def _run_group(execute_fn, group) -> int:
+    """Run a group's ``(key, spec)`` pairs in this worker, each result put on the queue when it is done."""
+    for key, spec in group:
+        _FINISHED.put((key, _portable(execute_fn, spec)))
+    return len(group)
+
+
+def _portable_group(execute_fn, group) -> list:
+    """Run a group's ``(key, spec)`` pairs in this worker: ``[(key, result), ...]`` (the Dask backend's task)."""
+    return [(key, _portable(execute_fn, spec)) for key, spec in group]
 
 
 def _ignore_interrupts() -> None:
@@ -752,13 +916,17 @@ def _run_processes(todo, execute_fn, finish, jobs: int) -> None:
     import multiprocessing
     # fork: workers start at once and need no importable __main__ (scripts without a main guard)
     method = "fork" if "fork" in multiprocessing.get_all_start_methods() else "spawn"
-    pool = ProcessPoolExecutor(max_workers=jobs, mp_context=multiprocessing.get_context(method),
-                               initializer=_ignore_interrupts)
-    futures = {}
+    context = multiprocessing.get_context(method)
+    finished = context.Queue()
+    pool = ProcessPoolExecutor(max_workers=jobs, mp_context=context, initializer=_worker_start,
+                               initargs=(finished,))
+    futures = []
     try:
-        futures = {pool.submit(_portable, execute_fn, s): key for key, s in _heavy_first(todo)}
-        for fut in as_completed(futures):
-            finish(futures[fut], fut.result())
+        futures = [pool.submit(_run_group, execute_fn, group) for group in _groups(todo)]
+        for _ in range(len(todo)):
+            finish(*_next_finished(finished, futures))
+        for fut in futures:
+            fut.result()
     except BaseException:
         # Ctrl-C or a failed run: drop what has not started and end the running workers now,
         # rather than letting shutdown wait for every queued run
@@ -769,6 +937,18 @@ def _run_processes(todo, execute_fn, finish, jobs: int) -> None:
         raise
     finally:
         pool.shutdown(wait=True, cancel_futures=True)
+        finished.close()
+
+
+def _next_finished(finished, futures) -> tuple:
+    """The next ``(key, result)`` of the workers; a failed task (a run's exception, a dead worker) raises."""
+    while True:
+        try:
+            return finished.get(timeout=0.2)
+        except queue.Empty:
+            for fut in futures:
+                if fut.done() and fut.exception() is not None:
+                    raise fut.exception()
 
 
 def dask_address(scheduler: str | None = None) -> str | None:
@@ -799,10 +979,11 @@ def _run_dask(todo, execute_fn, finish, jobs: int, client, scheduler: str | None
             client = Client(cluster)
     futures = {}
     try:
-        futures = {client.submit(_portable, execute_fn, s, pure=False): key for key, s in _heavy_first(todo)}
-        index = {f.key: k for f, k in futures.items()}
-        for fut in dask_completed(list(futures)):
-            finish(index[fut.key], fut.result())
+        # one task per group (its runs share a derivation), its results handed back together
+        futures = [client.submit(_portable_group, execute_fn, group, pure=False) for group in _groups(todo)]
+        for fut in dask_completed(futures):
+            for key, res in fut.result():
+                finish(key, res)
     except BaseException:
         if futures:
             client.cancel(list(futures))
@@ -815,5 +996,5 @@ def _run_dask(todo, execute_fn, finish, jobs: int, client, scheduler: str | None
 
 
 def specs_for(system: System, variants: Iterable[Variant], scenario: Scenario) -> list[RunSpec]:
-    """One spec per variant."""
-    return [RunSpec(system, v, scenario) for v in variants]
+    """One spec per variant, those of one :func:`structure_key` sharing their derivation (:func:`with_shares`)."""
+    return with_shares([RunSpec(system, v, scenario) for v in variants])
