@@ -554,7 +554,8 @@ def run_studies(studies, cache_dir: str | Path, *, jobs: int = 1, backend: Backe
                "runs": {"total": len(keys), "computed": computed, "cached": len(keys) - computed,
                         "seconds": rep.seconds,
                         "derive_s": sum(r.seconds.get("derive", 0) for r in by_variant.values()),
-                        "simulate_s": sum(r.seconds.get("simulate", 0) for r in by_variant.values())}}
+                        "simulate_s": sum(r.seconds.get("simulate", 0) for r in by_variant.values()),
+                        "derivations": sum(r.derivations for r in by_variant.values())}}
         for s in study.stiffening:
             res["stiffened" if s else "linear"] = evaluate(study, by_variant, s)
         out.append(res)

@@ -164,7 +164,8 @@ def markdown(study, result: dict, plots: dict[str, str]) -> str:
     runs = result["runs"]
     lines += [f"Runs: {runs['total']} ({runs['computed']} computed now, {runs['cached']} from the cache), "
               f"{runs['seconds']:.1f} s wall for all studies of the command; derivation {runs['derive_s']:.1f} s, "
-              f"simulation {runs['simulate_s']:.1f} s summed over this study's runs.", ""]
+              f"simulation {runs['simulate_s']:.1f} s summed over this study's runs; "
+              f"{runs.get('derivations', 0)} sympy derivations (the stiffened runs of one mode count share one).", ""]
     for title, path in plots.items():
         lines += [f"![{title}]({path})", ""]
     return "\n".join(x for x in lines if x is not None)

@@ -232,6 +232,7 @@ class RunResult:
     modeset: ModeSet | None = field(default=None, repr=False, compare=False)
     error: str = ""        # why the simulation failed ("" for a finished run)
     anchor: float = 0.0    # axis point the foreshortening is measured from (the root-side joint's)
+    derivations: int = 0   # sympy derivations the run made (0: its model's derivation was shared or cached)
 
     @property
     def omega1(self) -> float:
@@ -543,12 +544,24 @@ def structure_key(system: System, variant: Variant) -> str:
 
 
 def with_shares(specs: Sequence[RunSpec]) -> list[RunSpec]:
-    """``specs``, each with the variants of its :func:`structure_key` among them as ``shares``."""
+    """``specs``, each stiffened one with the stiffened variants of its :func:`structure_key` as ``shares``.
+
+    Only stiffened runs share a derivation across mode sets. A shared
+    derivation keeps the union of the sets' nonzero invariants as parameters,
+    and its terms of value 0 change the order in which ``M`` and ``h`` are
+    summed: the same equations, but round-off that moves the integrator's steps.
+    The linear tables are those of the separate derivations to the last
+    digits (the study's acceptance test compares them to 1e-6 relative; the
+    union moved V by up to 2.3e-6), so a linear run keeps its own zero
+    pattern and shares only a derivation of equal parameters (the same
+    expressions: a parameter sweep of one set, cached per process).
+    """
     groups: dict[str, list[Variant]] = {}
     for s in specs:
-        groups.setdefault(structure_key(s.system, s.variant), []).append(s.variant)
+        if s.variant.stiffening:
+            groups.setdefault(structure_key(s.system, s.variant), []).append(s.variant)
     return [dataclasses.replace(s, shares=tuple(dict.fromkeys(groups[structure_key(s.system, s.variant)])))
-            for s in specs]
+            if s.variant.stiffening else s for s in specs]
 
 
 def variant_data(system: System, variant: Variant) -> tuple:
@@ -591,16 +604,11 @@ def _kept(system: System, variants: Sequence[Variant]) -> frozenset:
     return frozenset(names)
 
 
-def _same_structure(reg: Registration, shared: Registration) -> bool:
-    """Whether ``reg``'s data fit the derivation of ``shared``: the same parameters and contraction calls."""
-    if reg.names != shared.names or reg.calls.keys() != shared.calls.keys():
-        return False
-    for name, call in reg.calls.items():
-        other = shared.calls[name]
-        if call.nodes != other.nodes or {k: str(v) for k, v in call.values.items()} != \
-                {k: str(v) for k, v in other.values.items()}:
-            return False
-    return True
+def _signature(reg: Registration) -> tuple:
+    """What of a registration fixes the sympy expressions: the parameters and the contraction calls'
+    placeholders (their outputs that are structurally zero, the joint nodes)."""
+    return (reg.names, tuple((name, call.nodes, tuple((k, str(v)) for k, v in sorted(call.values.items())))
+                             for name, call in sorted(reg.calls.items())))
 
 
 def _same_numbers(a, b) -> bool:
@@ -609,41 +617,48 @@ def _same_numbers(a, b) -> bool:
 
 
 def _derivation(system: System, variant: Variant, keep: frozenset) -> tuple:
-    """The sympy derivation of ``variant``'s structure keeping ``keep`` (cached per process):
-    ``(built, frame, registration)``, with the body's frame ``(r, A)`` as a function of ``(y, t, p)``."""
-    key = (structure_key(system, variant), keep)
-    if key in _SHARED:
-        return _SHARED[key]
+    """The sympy derivation of ``variant``'s structure keeping ``keep``, and ``variant``'s registration.
+
+    Cached per process by the structure, ``keep`` and the registration's
+    :func:`_signature`: every variant of equal signature takes the same
+    expressions. Returns ``(built, frame, shared, own)``: the build, the body's
+    frame ``(r, A)`` as a function of ``(y, t, p)``, the registration of the
+    data it was derived from and ``variant``'s.
+    """
     sysv, _, _, data = variant_data(system, variant)
     options = dataclasses.replace(STUDY_OPTIONS, keep=keep)
-    built = build(sysv, bodies=data, options=options)
-    DERIVATIONS[key[0]] += 1
-    eom = built.eom
-    A, r = eom.frames[variant.body]
-    conv = SympyToCasadi({"y": list(eom.y), "t": [eom.t], "p": list(eom.p)})
-    frame = casadi.Function("frame", [conv.sx["y"], conv.sx["t"], conv.sx["p"]],
-                            [conv.convert(r), conv.convert(A)])
-    reg = registration(sysv, data, options)
-    if tuple(map(str, eom.p[:len(reg.names)])) != reg.names:   # the order variant_model's p relies on
-        raise RuntimeError(f"{variant.label}: the registered parameters are not the first of p")
-    _SHARED[key] = (built, frame, reg)
-    return _SHARED[key]
+    own = registration(sysv, data, options)
+    key = (structure_key(system, variant), keep, _signature(own))
+    if key not in _SHARED:
+        built = build(sysv, bodies=data, options=options)
+        DERIVATIONS[key[0]] += 1
+        eom = built.eom
+        if tuple(map(str, eom.p[:len(own.names)])) != own.names:   # the order variant_model's p relies on
+            raise RuntimeError(f"{variant.label}: the registered parameters are not the first of p")
+        A, r = eom.frames[variant.body]
+        conv = SympyToCasadi({"y": list(eom.y), "t": [eom.t], "p": list(eom.p)})
+        frame = casadi.Function("frame", [conv.sx["y"], conv.sx["t"], conv.sx["p"]],
+                                [conv.convert(r), conv.convert(A)])
+        _SHARED[key] = (built, frame, own)
+    return (*_SHARED[key], own)
 
 
 def variant_model(system: System, variant: Variant, shares: Sequence[Variant] = ()):
     """The variant's numeric model, its body-frame function, the body's eta slice, mode set, anchor and ``p``.
 
     One sympy derivation (:func:`symflex.build.build`, composite assembly)
-    serves every variant of ``shares`` (those of one :func:`structure_key`):
-    it keeps as parameters every invariant entry that is nonzero for one of
-    them (:func:`_kept`), and each variant's ``p`` is its own values of those
-    parameters (:func:`symflex.eom.derive.registration`), the springs' (the
-    same model's) from the shared derivation. Without stiffening the variants
-    share the numeric model itself, so the simulation's setup (its functions,
-    maps and DAE) is built once; a stiffened variant's called contractions
-    hold its factors as constants, so it gets its own conversion of the shared
-    equations. Data that do not fit the shared structure (other parameters or
-    contraction outputs) get a derivation of their own.
+    serves every variant of ``shares`` (the stiffened variants of one
+    :func:`structure_key`, :func:`with_shares`): it keeps as parameters every
+    invariant entry that is nonzero for one of them (:func:`_kept`), and each
+    variant's ``p`` is its own values of those parameters
+    (:func:`symflex.eom.derive.registration`), the springs' (the same model's)
+    from the shared derivation. Without ``shares`` a variant's derivation is
+    shared only with variants of the same parameters (its expressions exactly).
+    A variant whose called contractions hold other factors (constants of the
+    generated functions) gets its own conversion of the shared equations;
+    variants of equal factors share the numeric model itself, and with it the
+    simulation's setup. Data whose contraction outputs differ in their
+    structural zeros get a derivation of their own (:func:`_signature`).
     """
     key = hashlib.sha256(repr((model_repr(system), variant, tuple(shares))).encode()).hexdigest()
     if key in _MODELS:
@@ -651,11 +666,7 @@ def variant_model(system: System, variant: Variant, shares: Sequence[Variant] = 
     sysv, ms, anchor, data = variant_data(system, variant)
     group = tuple(dict.fromkeys([*shares, variant])) if shares else (variant,)
     keep = _kept(system, group) if len(group) > 1 else frozenset()
-    built, frame, shared = _derivation(system, variant, keep)
-    reg = registration(sysv, data, dataclasses.replace(STUDY_OPTIONS, keep=keep))
-    if not _same_structure(reg, shared):
-        built, frame, shared = _derivation(system, variant, frozenset())
-        reg = registration(sysv, data, STUDY_OPTIONS)
+    built, frame, shared, reg = _derivation(system, variant, keep)
     eom = built.eom
     p = np.array(eom.p_values, float)
     p[:len(reg.values)] = reg.values       # the registered parameters come first in p, the springs' after them
@@ -681,8 +692,10 @@ def _other_bodies(system: System, body: str) -> dict:
 def execute(spec: RunSpec) -> RunResult:
     """Derive (or reuse) the variant's model, simulate it, keep the body's frame and eta."""
     t0 = time.perf_counter()
+    before = sum(DERIVATIONS.values())
     cm, frame, sl, ms, anchor, p = variant_model(spec.system, spec.variant, spec.shares)
     t1 = time.perf_counter()
+    derived = sum(DERIVATIONS.values()) - before
     sc = spec.scenario
     sysv = variant_data(spec.system, spec.variant)[0]
     try:
@@ -698,7 +711,8 @@ def execute(spec: RunSpec) -> RunResult:
         empty = np.zeros((0, 3))
         return RunResult(spec.variant, np.zeros(0), empty, np.zeros((0, 3, 3)), np.zeros((0, spec.variant.n)),
                          np.asarray(ms.omega, float), _length(spec.system, spec.variant, ms),
-                         {"derive": t1 - t0}, ms, error=" ".join(str(exc).split()), anchor=anchor)
+                         {"derive": t1 - t0}, ms, error=" ".join(str(exc).split()), anchor=anchor,
+                         derivations=derived)
     t2 = time.perf_counter()
     fmap = frame.map(traj.t.size)
     R, A = fmap(traj.y.T, traj.t.reshape(1, -1), np.tile(p.reshape(-1, 1), (1, traj.t.size)))
@@ -708,7 +722,7 @@ def execute(spec: RunSpec) -> RunResult:
     eta = np.asarray(traj.y)[:, sl]
     return RunResult(spec.variant, np.asarray(traj.t), R, A, eta, np.asarray(ms.omega, float),
                      _length(spec.system, spec.variant, ms),
-                     {"derive": t1 - t0, "simulate": t2 - t1}, ms, anchor=anchor)
+                     {"derive": t1 - t0, "simulate": t2 - t1}, ms, anchor=anchor, derivations=derived)
 
 
 def _length(system: System, variant: Variant, ms) -> float:
@@ -742,7 +756,7 @@ class RunCache:
                 meta = json.loads(str(z["meta"]))
                 res = RunResult(spec.variant, z["t"], z["R"], z["A"], z["eta"], z["omega"], float(meta["length"]),
                                 dict(meta["seconds"]), error=str(meta.get("error", "")),
-                                anchor=float(meta.get("anchor", 0.0)))
+                                anchor=float(meta.get("anchor", 0.0)), derivations=int(meta.get("derivations", 0)))
             _check_shapes(res)
         except (OSError, ValueError, KeyError, TypeError, EOFError, zipfile.BadZipFile, zlib.error) as exc:
             reason = " ".join(str(exc).split()) or type(exc).__name__
@@ -753,7 +767,8 @@ class RunCache:
 
     def put(self, spec: RunSpec, res: RunResult) -> None:
         meta = json.dumps({"variant": dataclasses.asdict(res.variant), "length": res.length,
-                           "seconds": res.seconds, "error": res.error, "anchor": res.anchor})
+                           "seconds": res.seconds, "error": res.error, "anchor": res.anchor,
+                           "derivations": res.derivations})
         with atomic_open(self.path(spec.key()), "wb") as fh:
             np.savez(fh, t=res.t, R=res.R, A=res.A, eta=res.eta, omega=res.omega, meta=np.array(meta))
 

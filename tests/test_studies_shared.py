@@ -1,0 +1,77 @@
+"""Shared derivations of a study: one sympy derivation for the mode sets of one count, each with its own p."""
+
+import casadi
+import numpy as np
+import pytest
+
+from symflex.studies import runner
+from symflex.studies.heckmann2010 import MODELS
+from symflex.model import load_model
+from symflex.studies.runner import RunSpec, Scenario, Variant, execute, run_all, specs_for, structure_key
+
+SYSTEM = load_model(MODELS / "double_pendulum.toml")
+SETS = ("pinned-free", "clamped-free", "free-free")
+
+
+@pytest.fixture
+def fresh(monkeypatch):
+    """Empty per-process caches of the runner, so that derivations are counted from zero."""
+    for name in ("_DATA", "_SHARED", "_MODELS"):
+        monkeypatch.setattr(runner, name, {})
+    monkeypatch.setattr(runner, "DERIVATIONS", runner.collections.Counter())
+
+
+def _equations(model, p):
+    """M, h and the energy as one function of (y, yd) at the parameters p."""
+    f = casadi.Function("f", [model.y, model.yd, model.t, model.u, model.p], [model.M, model.h, model.energy])
+    return lambda y, yd: [np.asarray(v, float) for v in f(y, yd, 0.3, np.zeros(model.nu), p)]
+
+
+@pytest.mark.parametrize("n, stiffening", [(3, False), (4, True)])
+def test_shared_derivation_gives_the_equations_of_separate_ones(fresh, n, stiffening):
+    """M, h and E of each set from the shared derivation equal those of its own derivation (1e-12 relative)
+    at random states, though the shared one carries the other sets' nonzero entries as parameters of value 0."""
+    variants = [Variant("link1", bc, n, stiffening) for bc in SETS]
+    rng = np.random.default_rng(14)
+    for v in variants:
+        shared, _, _, _, _, p_shared = runner.variant_model(SYSTEM, v, variants)
+        own, _, _, _, _, p_own = runner.variant_model(SYSTEM, v)
+        # the union has more parameters than this set's own derivation; its extra ones are 0 for this set
+        assert shared.p.numel() > own.p.numel()
+        extra = [i for i, name in enumerate(shared.parameter_names) if name not in own.parameter_names]
+        assert extra and np.all(p_shared[extra] == 0.0)
+        common = {name: k for k, name in enumerate(own.parameter_names)}
+        assert all(p_shared[i] == p_own[common[name]] for i, name in enumerate(shared.parameter_names)
+                   if name in common)
+        a, b = _equations(shared, p_shared), _equations(own, p_own)
+        for _ in range(4):
+            y = rng.uniform(-1.0, 1.0, shared.ny) * np.r_[1.0, 1.0, 1e-2 * np.ones(n)]
+            yd = rng.uniform(-3.0, 3.0, shared.ny)
+            for x, ref in zip(a(y, yd), b(y, yd)):
+                assert np.max(np.abs(x - ref)) <= 1e-12 * np.max(np.abs(ref))
+    assert runner.DERIVATIONS[structure_key(SYSTEM, variants[0])] == 1 + len(SETS)   # one shared, one per set
+
+
+def test_stiffened_sets_of_one_count_run_on_one_derivation(fresh):
+    """Three stiffened sets of n = 2 and one of n = 3 through run_all: two derivations, each run counting
+    its own; the shared runs follow the separately derived ones (a wrong p would move them entirely)."""
+    scenario = Scenario(t_end=0.2, n_out=21)
+    variants = [Variant("link1", bc, 2, True) for bc in SETS] + [Variant("link1", "pinned-free", 3, True)]
+    specs = specs_for(SYSTEM, variants, scenario)
+    assert [len(s.shares) for s in specs] == [3, 3, 3, 1]
+    rep = run_all(specs, None, jobs=1, progress=False)
+    assert sum(runner.DERIVATIONS.values()) == 2
+    assert sorted(rep.results[s.key()].derivations for s in specs) == [0, 0, 1, 1]
+    for s in specs[:3]:
+        alone = execute(RunSpec(SYSTEM, s.variant, scenario))
+        got = rep.results[s.key()]
+        assert not got.error and np.max(np.abs(got.eta)) > 1e-6
+        assert np.max(np.abs(got.eta - alone.eta)) <= 1e-6 * np.max(np.abs(alone.eta))
+        assert np.max(np.abs(got.R - alone.R)) <= 1e-8
+
+
+def test_linear_runs_keep_their_own_derivation():
+    """Linear runs share no derivation across sets: their tables stay those of separate derivations."""
+    specs = specs_for(SYSTEM, [Variant("link1", bc, 2) for bc in SETS], Scenario(t_end=0.1))
+    assert all(s.shares == () for s in specs)
+    assert len({s.share_key() for s in specs}) == len(SETS)
