@@ -75,3 +75,20 @@ def test_linear_runs_keep_their_own_derivation():
     specs = specs_for(SYSTEM, [Variant("link1", bc, 2) for bc in SETS], Scenario(t_end=0.1))
     assert all(s.shares == () for s in specs)
     assert len({s.share_key() for s in specs}) == len(SETS)
+
+
+def test_foreshortening_at_many_points_is_that_of_each_point():
+    """The study's foreshortening field in one evaluation equals the equations' G(x) point by point, on both
+    sides of an anchor inside the beam, and G(x) = int phi' phi'^T from the anchor (signed) is symmetric."""
+    from symflex.flex.invariants import beam_fields
+    from symflex.flex.stiffening import foreshortening_G, foreshortening_G_many
+    ms = runner.variant_modeset(SYSTEM, Variant("link1", "pinned-free", 5))
+    fields = lambda xs: beam_fields((ms,), xs)  # noqa: E731
+    xs = np.linspace(0.0, 1.0, 21)
+    for anchor in (0.0, 0.35):
+        many = foreshortening_G_many(fields, anchor, xs)
+        each = np.stack([foreshortening_G(fields, anchor, float(x)) for x in xs])
+        assert np.max(np.abs(many - each)) <= 1e-14 * np.max(np.abs(each))
+        assert np.allclose(many, many.transpose(0, 2, 1), rtol=0, atol=1e-15 * np.max(np.abs(each)))
+        below = xs < anchor
+        assert np.all(np.linalg.eigvalsh(many[~below]) >= -1e-12) and np.all(np.linalg.eigvalsh(many[below]) <= 1e-12)

@@ -268,6 +268,25 @@ def foreshortening_G(fields, x0: float, x: float, panels: int = 16) -> np.ndarra
     return G if x >= x0 else -G
 
 
+def foreshortening_G_many(fields, x0: float, xs, panels: int = 16) -> np.ndarray:
+    r""":func:`foreshortening_G` at every point of ``xs`` (N,) in one evaluation of the fields: (N, n, n).
+
+    The same rule per point (``panels`` Gauss panels of 16 points on the
+    interval between :math:`x_0` and :math:`x`), so the same :math:`G(x)`
+    to round-off; one call of ``fields`` at all the points instead of one per point.
+    """
+    xs = np.asarray(xs, dtype=float).reshape(-1)
+    t, wt = np.polynomial.legendre.leggauss(16)
+    lo, hi = np.minimum(x0, xs), np.maximum(x0, xs)
+    h = (hi - lo) / panels                                               # (N,)
+    starts = lo[:, None] + np.arange(panels)[None, :] * h[:, None]       # (N, P)
+    xi = (starts[:, :, None] + 0.5 * h[:, None, None] * (1.0 + t[None, None, :])).reshape(xs.size, -1)
+    w = np.tile(0.5 * wt, panels)[None, :] * h[:, None]                  # (N, 16 P)
+    s = _slopes(fields, xi.ravel()).reshape(2, -1, *xi.shape)            # (2, n, N, 16 P)
+    G = np.einsum("anxm,alxm,xm->xnl", s, s, w)
+    return np.where((xs >= x0)[:, None, None], G, -G)
+
+
 def _G_on_panels(fields, length: float, anchor: float, panels: int):
     r"""Outer Gauss points ``x``, weights ``w`` on [0, L] and :math:`G(x)` there (m, n, n).
 

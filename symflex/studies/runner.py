@@ -49,7 +49,7 @@ from symflex.errors import CacheWarning, SimulationError, StudyError
 from symflex.flex.enums import parse_bc_pair
 from symflex.flex.invariants import beam_fields
 from symflex.flex.modes import ModeSet, modes_for_bc
-from symflex.flex.stiffening import foreshortening_G
+from symflex.flex.stiffening import foreshortening_G_many
 from symflex.flex.structure import _hrz_masses
 from symflex.model import DeformationKind, FEBody, FlexibleBeam, ModeMethod, System
 from symflex.model.elements import FE_COMPONENTS
@@ -281,9 +281,8 @@ class RunResult:
         with the anchor :math:`x_0` of the model (:func:`symflex.flex.stiffening.foreshortening_G`,
         the same field the equations use).
         """
-        fields = lambda xs: beam_fields((ms,), xs)  # noqa: E731
-        ux = np.stack([-0.5 * np.einsum("tk,kl,tl->t", self.eta, foreshortening_G(fields, self.anchor, float(xi)),
-                                        self.eta) for xi in x], axis=1)
+        G = foreshortening_G_many(lambda xs: beam_fields((ms,), xs), self.anchor, x)    # (N, n, n)
+        ux = -0.5 * np.einsum("xtl,tl->tx", self.eta @ G, self.eta)
         return ux[:, :, None] * self.A[:, None, :, 0]
 
 
