@@ -545,9 +545,11 @@ def run_studies(studies, cache_dir: str | Path, *, jobs: int = 1, backend: Backe
     everything = [s for specs in specs_by_study for s in specs]
     rep = run_all(everything, RunCache(cache_dir), jobs=jobs, backend=backend, progress=progress,
                   dask_client=dask_client, scheduler=scheduler)
+    by_variants = [{spec.variant: rep.results[spec.key()] for spec in specs} for specs in specs_by_study]
+    parallel = Backend(backend) is Backend.PROCESSES and jobs > 1
+    evaluations = _evaluate_studies(list(zip(studies, by_variants)), jobs if parallel else 1)
     out = []
-    for study, specs in zip(studies, specs_by_study):
-        by_variant = {spec.variant: rep.results[spec.key()] for spec in specs}
+    for study, specs, by_variant, evaluation in zip(studies, specs_by_study, by_variants, evaluations):
         keys = {spec.key() for spec in specs}
         computed = len(keys & rep.computed_keys)
         res = {"study": study.name, "body": study.body,
@@ -556,10 +558,53 @@ def run_studies(studies, cache_dir: str | Path, *, jobs: int = 1, backend: Backe
                         "derive_s": sum(r.seconds.get("derive", 0) for r in by_variant.values()),
                         "simulate_s": sum(r.seconds.get("simulate", 0) for r in by_variant.values()),
                         "derivations": sum(r.derivations for r in by_variant.values())}}
-        for s in study.stiffening:
-            res["stiffened" if s else "linear"] = evaluate(study, by_variant, s)
+        res.update(evaluation)
         out.append(res)
     return out
+
+
+# The studies and their results that forked evaluation workers read (set before the pool forks them).
+_TO_EVALUATE: list = []
+
+
+def _evaluate_one(i: int) -> dict:
+    """The evaluations of study ``i`` of :data:`_TO_EVALUATE`, with and without stiffening."""
+    study, by_variant = _TO_EVALUATE[i]
+    return {"stiffened" if s else "linear": evaluate(study, by_variant, s) for s in study.stiffening}
+
+
+def _evaluate_studies(items: list, jobs: int) -> list[dict]:
+    """:func:`evaluate` of every ``(study, results)`` of ``items``, the studies in up to ``jobs`` processes.
+
+    The evaluation (material points at the quadrature nodes of every run, the
+    common frames, V, the quadrature checks) is numpy work in one process
+    per study: after the runs, ``study all``'s two studies are evaluated side
+    by side. Forked workers read the results from memory (:data:`_TO_EVALUATE`),
+    nothing is pickled but the tables; without ``fork``, or one study or job, here.
+    """
+    import multiprocessing
+    from concurrent.futures import ProcessPoolExecutor
+
+    from symflex.studies.runner import _ignore_interrupts
+    if jobs < 2 or len(items) < 2 or "fork" not in multiprocessing.get_all_start_methods():
+        _TO_EVALUATE[:] = items
+        try:
+            return [_evaluate_one(i) for i in range(len(items))]
+        finally:
+            _TO_EVALUATE.clear()
+    _TO_EVALUATE[:] = items
+    pool = ProcessPoolExecutor(max_workers=min(jobs, len(items)), mp_context=multiprocessing.get_context("fork"),
+                               initializer=_ignore_interrupts)
+    try:
+        return list(pool.map(_evaluate_one, range(len(items))))
+    except BaseException:
+        # Ctrl-C or a failed evaluation: end the workers now
+        for proc in list(getattr(pool, "_processes", {}).values()):
+            proc.terminate()
+        raise
+    finally:
+        pool.shutdown(wait=True, cancel_futures=True)
+        _TO_EVALUATE.clear()
 
 
 def run_study(study: ComparisonStudy, cache_dir: str | Path, *, jobs: int = 1,
