@@ -16,7 +16,7 @@ SETS = ("pinned-free", "clamped-free", "free-free")
 @pytest.fixture
 def fresh(monkeypatch):
     """Empty per-process caches of the runner, so that derivations are counted from zero."""
-    for name in ("_DATA", "_SHARED", "_MODELS"):
+    for name in ("_DATA", "_REGISTRATIONS", "_SHARED", "_MODELS"):
         monkeypatch.setattr(runner, name, {})
     monkeypatch.setattr(runner, "DERIVATIONS", runner.collections.Counter())
 

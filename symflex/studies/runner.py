@@ -521,10 +521,11 @@ STUDY_OPTIONS = DeriveOptions(assembly=Assembly.COMPOSITE)
 #: Sympy derivations made in this process, by structure key (read by the tests).
 DERIVATIONS: collections.Counter = collections.Counter()
 
-# Per process: each variant's body data (_DATA), each structure's derivation (_SHARED, by structure key
-# and the parameters kept) and each variant's numeric model (_MODELS). A study asks for a variant's model
+# Per process: each variant's body data (_DATA) and registrations (_REGISTRATIONS), each structure's
+# derivation (_SHARED, by structure key and the parameters kept) and each variant's numeric model (_MODELS). A study asks for a variant's model
 # again when only the scenario differs, and for a structure's derivation once per variant of it.
 _DATA: dict[str, tuple] = {}
+_REGISTRATIONS: dict[tuple, Registration] = {}
 _SHARED: dict[tuple, tuple] = {}
 _MODELS: dict[str, tuple] = {}
 
@@ -598,9 +599,18 @@ def _kept(system: System, variants: Sequence[Variant]) -> frozenset:
     """
     names: set[str] = set()
     for v in variants:
-        sysv, _, _, data = variant_data(system, v)
-        names.update(registration(sysv, data, STUDY_OPTIONS).names)
+        names.update(_registration(system, v, frozenset()).names)
     return frozenset(names)
+
+
+def _registration(system: System, variant: Variant, keep: frozenset) -> Registration:
+    """The variant's :func:`~symflex.eom.derive.registration` with ``keep`` (cached per process: every
+    variant of a group asks for those of all)."""
+    key = (hashlib.sha256(repr((model_repr(system), variant)).encode()).hexdigest(), keep)
+    if key not in _REGISTRATIONS:
+        sysv, _, _, data = variant_data(system, variant)
+        _REGISTRATIONS[key] = registration(sysv, data, dataclasses.replace(STUDY_OPTIONS, keep=keep))
+    return _REGISTRATIONS[key]
 
 
 def _signature(reg: Registration) -> tuple:
@@ -626,7 +636,7 @@ def _derivation(system: System, variant: Variant, keep: frozenset) -> tuple:
     """
     sysv, _, _, data = variant_data(system, variant)
     options = dataclasses.replace(STUDY_OPTIONS, keep=keep)
-    own = registration(sysv, data, options)
+    own = _registration(system, variant, keep)
     key = (structure_key(system, variant), keep, _signature(own))
     if key not in _SHARED:
         built = build(sysv, bodies=data, options=options)
