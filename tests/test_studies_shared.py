@@ -92,3 +92,33 @@ def test_foreshortening_at_many_points_is_that_of_each_point():
         assert np.allclose(many, many.transpose(0, 2, 1), rtol=0, atol=1e-15 * np.max(np.abs(each)))
         below = xs < anchor
         assert np.all(np.linalg.eigvalsh(many[~below]) >= -1e-12) and np.all(np.linalg.eigvalsh(many[below]) <= 1e-12)
+
+
+def _fake(spec):
+    """A cheap stand-in for a run (its eta depends on the set and the count)."""
+    t = np.linspace(0.0, spec.scenario.t_end, 5)
+    eta = np.outer(t, np.arange(1, spec.variant.n + 1)) * (1.0 + SETS.index(spec.variant.bc))
+    return runner.RunResult(spec.variant, t, np.zeros((t.size, 3)), np.tile(np.eye(3), (t.size, 1, 1)), eta,
+                            np.arange(1.0, spec.variant.n + 1), 1.0, {"derive": 0.0, "simulate": 0.0})
+
+
+def _failing(spec):
+    if spec.variant.bc == "free-free":
+        raise RuntimeError("run failed: " + spec.variant.label)
+    return _fake(spec)
+
+
+def test_groups_in_two_workers_give_the_serial_results_run_by_run(tmp_path):
+    """Stiffened groups as worker tasks: every run cached and counted once, the numbers of the serial
+    backend; a run that fails in a worker's group stops the study with its error."""
+    import io
+    from symflex.studies.runner import Backend, RunCache
+    specs = specs_for(SYSTEM, [Variant("link1", bc, n, True) for bc in SETS for n in (1, 2)], Scenario(t_end=0.1))
+    assert len({s.share_key() for s in specs}) == 2 and all(len(s.shares) == 3 for s in specs)
+    err = io.StringIO()
+    par = run_all(specs, RunCache(tmp_path / "p"), jobs=2, backend=Backend.PROCESSES, execute_fn=_fake, progress=err)
+    ser = run_all(specs, None, backend=Backend.SERIAL, execute_fn=_fake, progress=False)
+    assert par.computed == 6 and len(list((tmp_path / "p").glob("*.npz"))) == 6 and "6/6" in err.getvalue()
+    assert all(np.array_equal(par.results[k].eta, ser.results[k].eta) for k in ser.results)
+    with pytest.raises(RuntimeError, match="run failed: free-free"):
+        run_all(specs, RunCache(tmp_path / "f"), jobs=2, backend=Backend.PROCESSES, execute_fn=_failing, progress=False)
