@@ -122,3 +122,19 @@ def test_groups_in_two_workers_give_the_serial_results_run_by_run(tmp_path):
     assert all(np.array_equal(par.results[k].eta, ser.results[k].eta) for k in ser.results)
     with pytest.raises(RuntimeError, match="run failed: free-free"):
         run_all(specs, RunCache(tmp_path / "f"), jobs=2, backend=Backend.PROCESSES, execute_fn=_failing, progress=False)
+
+
+@pytest.mark.parametrize("model", ["slider_crank", "double_pendulum"])
+def test_simulation_without_diagnostics_gives_the_same_coordinates(model):
+    """diagnostics=False (the study runner's) skips only evaluations at the samples: y and yd bit for bit
+    those of the full simulation (projected onto the slider crank's loop), the skipped ones NaN."""
+    from symflex.build import build
+    from symflex.simulate import initial_conditions, run_model
+    system = load_model(MODELS / f"{model}.toml")
+    cm = build(system, modes=2).model
+    kw = dict(t_end=0.02, n_out=41, **initial_conditions(system, cm))
+    full, _ = run_model(cm, system, **kw)
+    lean, _ = run_model(cm, system, diagnostics=False, **kw)
+    assert np.array_equal(full.y, lean.y) and np.array_equal(full.yd, lean.yd) and np.array_equal(full.t, lean.t)
+    assert lean.projected == full.projected == (model == "slider_crank")
+    assert np.all(np.isnan(lean.energy)) and np.all(np.isfinite(full.energy))

@@ -109,6 +109,7 @@ def simulate(
     angles: Selection = None,
     integrator: str = "idas",
     inputs: InputsArg = None,
+    diagnostics: bool = True,
 ) -> Trajectory:
     """Simulate ``model`` from consistent initial values with IDAS or compiled Dormand-Prince.
 
@@ -217,6 +218,13 @@ def simulate(
         changes the hold, the integration restarts from the state reached
         (made consistent with the new inputs). The applied inputs are
         outputs ``"u.<name>"`` of the trajectory.
+    diagnostics : bool
+        IDAS only. ``False``: the trajectory's coordinates and speeds (projected
+        as with ``True``, the same numbers) and IDAS's multipliers, without the
+        evaluations at the samples that nothing of the integration reads (the
+        residuals before and after the projection, the multipliers from the
+        samples, energy, outputs, constraint power: NaN or empty). For callers
+        that keep ``y`` only (the study runner: 2001 samples per run).
 
     Returns
     -------
@@ -308,13 +316,21 @@ def simulate(
     n = grid.size
     U = schedule.rows(n)
     if project:
-        raw = residuals(setup.mapped("residuals", n, lambda: residual_function(model)), Y, YD, grid, p, U)
+        if diagnostics:
+            raw = residuals(setup.mapped("residuals", n, lambda: residual_function(model)), Y, YD, grid, p, U)
         pos, vel = (setup.mapped(what, n, lambda i=i: projection_functions(model)[i])
                     for i, what in enumerate(("proj_pos", "proj_vel")))
         proj = project_samples(model, Y, YD, grid, p, U=U, functions=(pos, vel))
         Y, YD = proj.y, proj.yd
         extra = {"projection_iterations": proj.iterations, "projection_max_dy": proj.max_dy,
                  "projection_max_dyd": proj.max_dyd, "projection_converged": proj.converged}
+    if not diagnostics:
+        nan = np.full(n, np.nan)
+        return Trajectory(name=model.name, coordinate_names=model.coordinate_names, t=grid, y=Y, yd=YD, lam=lam,
+                          position_residual=nan, velocity_residual=nan, energy=nan, kinetic=nan.copy(),
+                          stats={**stats, "newton_init": iv.newton_iterations, **extra},
+                          wall_s=time.perf_counter() - start, formulation=formulation.value, projected=project,
+                          nonconservative=_nonconservative(setup, schedule))
     if model.ng:
         # From the (projected) samples themselves: IDAS's interpolated multipliers can be far off.
         lam = multipliers(setup.mapped("kkt", n, lambda: multiplier_function(model)), Y, YD, grid, p, U)

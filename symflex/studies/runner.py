@@ -714,7 +714,7 @@ def execute(spec: RunSpec) -> RunResult:
         # the model's [simulation] integrator decides; the formulation is IDAS's only
         formulation = sc.formulation if sysv.simulation.integrator == "idas" else "auto"
         traj, _ = run_model(cm, sysv, t_end=sc.t_end, n_out=sc.n_out, reltol=sc.reltol, abstol=sc.abstol,
-                            formulation=formulation, p_values=p, **kw)
+                            formulation=formulation, p_values=p, **kw, **_diagnostics_off(sysv))
     except SimulationError as exc:
         # a failed integration is a result of the variant (kept, reported), not a crash of the study
         empty = np.zeros((0, 3))
@@ -732,6 +732,12 @@ def execute(spec: RunSpec) -> RunResult:
     return RunResult(spec.variant, np.asarray(traj.t), R, A, eta, np.asarray(ms.omega, float),
                      _length(spec.system, spec.variant, ms),
                      {"derive": t1 - t0, "simulate": t2 - t1}, ms, anchor=anchor, derivations=derived)
+
+
+def _diagnostics_off(system: System) -> dict:
+    """IDAS without the evaluations at the samples a run does not keep (it keeps ``t`` and ``y``):
+    ``simulate(..., diagnostics=False)``, the same coordinates."""
+    return {"diagnostics": False} if system.simulation.integrator == "idas" else {}
 
 
 def _length(system: System, variant: Variant, ms) -> float:
