@@ -25,7 +25,7 @@ from pathlib import Path
 from symflex.errors import ModelError, StudyError
 from symflex.model import StudySettings, System, load_model
 from symflex.model.system import study_value
-from symflex.studies.comparison import run_studies, study_specs
+from symflex.studies.comparison import forked_map, run_studies, study_specs
 from symflex.studies.heckmann2010 import STUDIES, model_path
 from symflex.studies.plan import studies_of
 from symflex.studies.plots import write_plots
@@ -218,7 +218,10 @@ def _run_and_report(args, studies, out: Path, jobs: int, backend: Backend, sched
     """Run (or resume) the studies' runs in one pool, then write the plots, JSON, CSV and report."""
     t0 = time.perf_counter()
     results = run_studies(studies, out / "cache", jobs=jobs, backend=backend, scheduler=scheduler)
-    plots = {st.name: write_plots(st, res, out) for st, res in zip(studies, results)}
+    # the studies' plots side by side, as their evaluations (matplotlib's import and drawing: seconds each)
+    parallel = jobs if backend is Backend.PROCESSES else 1
+    plots = dict(zip((st.name for st in studies),
+                     forked_map(write_plots, [(st, res, out) for st, res in zip(studies, results)], parallel)))
     elapsed = time.perf_counter() - t0
     where = backend.value + (f" at {dask_address(scheduler)}" if backend is Backend.DASK and dask_address(scheduler)
                              else "")

@@ -580,18 +580,34 @@ def _evaluate_studies(items: list, jobs: int) -> list[dict]:
     common frames, V, the quadrature checks) is numpy work in one process
     per study: after the runs, ``study all``'s two studies are evaluated side
     by side. Forked workers read the results from memory (:data:`_TO_EVALUATE`),
-    nothing is pickled but the tables; without ``fork``, or one study or job, here.
+    nothing is pickled but the tables.
     """
+    _TO_EVALUATE[:] = items
+    try:
+        return forked_map(_evaluate_one, [(i,) for i in range(len(items))], jobs)
+    finally:
+        _TO_EVALUATE.clear()
+
+
+def forked_map(fn, args: list, jobs: int) -> list:
+    """``[fn(*a) for a in args]``, in up to ``jobs`` forked processes (here without ``fork``, or for one
+    item or job). Ctrl-C or an error ends the workers at once."""
     import multiprocessing
     from concurrent.futures import ProcessPoolExecutor
 
     from symflex.studies.runner import _ignore_interrupts
-    if jobs < 2 or len(items) < 2 or "fork" not in multiprocessing.get_all_start_methods():
-        _TO_EVALUATE[:] = items
-        try:
-            return [_evaluate_one(i) for i in range(len(items))]
-        finally:
-            _TO_EVALUATE.clear()
+    if jobs < 2 or len(args) < 2 or "fork" not in multiprocessing.get_all_start_methods():
+        return [fn(*a) for a in args]
+    pool = ProcessPoolExecutor(max_workers=min(jobs, len(args)), mp_context=multiprocessing.get_context("fork"),
+                               initializer=_ignore_interrupts)
+    try:
+        return list(pool.map(fn, *zip(*args)))
+    except BaseException:
+        for proc in list(getattr(pool, "_processes", {}).values()):
+            proc.terminate()
+        raise
+    finally:
+        pool.shutdown(wait=True, cancel_futures=True)
     _TO_EVALUATE[:] = items
     pool = ProcessPoolExecutor(max_workers=min(jobs, len(items)), mp_context=multiprocessing.get_context("fork"),
                                initializer=_ignore_interrupts)
