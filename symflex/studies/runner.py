@@ -24,6 +24,7 @@ import functools
 import hashlib
 import json
 import os
+import pickle
 import queue
 import signal
 import sys
@@ -928,7 +929,9 @@ def _worker_start(finished) -> None:
 def _run_group(execute_fn, group) -> int:
     """Run a group's ``(key, spec)`` pairs in this worker, each result put on the queue when it is done."""
     for key, spec in group:
-        _FINISHED.put((key, _portable(execute_fn, spec)))
+        # pickled here, not by the queue's feeder thread: a result that cannot be pickled fails this task
+        # (the main process sees the exception) instead of being lost while the main process waits for it
+        _FINISHED.put(pickle.dumps((key, _portable(execute_fn, spec))))
     return len(group)
 
 
@@ -974,7 +977,7 @@ def _next_finished(finished, futures) -> tuple:
     """The next ``(key, result)`` of the workers; a failed task (a run's exception, a dead worker) raises."""
     while True:
         try:
-            return finished.get(timeout=0.2)
+            return pickle.loads(finished.get(timeout=0.2))
         except queue.Empty:
             for fut in futures:
                 if fut.done() and fut.exception() is not None:
