@@ -523,8 +523,9 @@ STUDY_OPTIONS = DeriveOptions(assembly=Assembly.COMPOSITE)
 DERIVATIONS: collections.Counter = collections.Counter()
 
 # Per process: each variant's body data (_DATA) and registrations (_REGISTRATIONS), each structure's
-# derivation (_SHARED, by structure key and the parameters kept) and each variant's numeric model (_MODELS). A study asks for a variant's model
-# again when only the scenario differs, and for a structure's derivation once per variant of it.
+# derivation (_SHARED, by structure key, the parameters kept and their signature) and each variant's
+# numeric model (_MODELS). A study asks for a variant's model again when only the scenario differs,
+# and for a structure's derivation once per variant of it.
 _DATA: dict[str, tuple] = {}
 _REGISTRATIONS: dict[tuple, Registration] = {}
 _SHARED: dict[tuple, tuple] = {}
