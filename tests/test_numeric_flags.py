@@ -134,14 +134,18 @@ def test_compiled_dae_uses_the_picked_flags(tmp_path, monkeypatch):
 
 def _dense_products(rng) -> tuple[ca.Function, list]:
     """An MX function of dense products of every kind CasADi writes with casadi_mtimes_dense."""
-    shapes = [(324, 12), (12, 27), (27, 12), (5, 7), (1, 9), (13, 1)]
+    # (3, 12) and (1, 9) times 6 columns: the few-rows branch (four columns side by side and the rest);
+    # 3 and 6 columns: the two-column passes and an odd one
+    shapes = [(324, 12), (12, 27), (27, 12), (5, 7), (3, 12), (1, 9), (13, 1)]
     args, outs, values = [], [], []
     for r, c in shapes:
         A, x, X = ca.MX.sym(f"A{r}_{c}", r, c), ca.MX.sym(f"x{r}_{c}", c), ca.MX.sym(f"X{r}_{c}", c, 3)
-        w = ca.MX.sym(f"w{r}_{c}", r)
-        args += [A, x, X, w]
-        outs += [ca.mtimes(A, x), ca.mtimes(A, X), ca.mtimes(A.T, w), ca.mtimes(ca.mtimes(A.T, A), x)]
-        values += [rng.normal(size=(r, c)), rng.normal(size=c), rng.normal(size=(c, 3)), rng.normal(size=r)]
+        w, Y = ca.MX.sym(f"w{r}_{c}", r), ca.MX.sym(f"Y{r}_{c}", c, 6)
+        args += [A, x, X, w, Y]
+        outs += [ca.mtimes(A, x), ca.mtimes(A, X), ca.mtimes(A.T, w), ca.mtimes(ca.mtimes(A.T, A), x),
+                 ca.mtimes(A, Y)]
+        values += [rng.normal(size=(r, c)), rng.normal(size=c), rng.normal(size=(c, 3)), rng.normal(size=r),
+                   rng.normal(size=(c, 6))]
     return ca.Function("prods", args, outs), values
 
 

@@ -526,17 +526,23 @@ def optimisation_flags(source: str | bytes) -> tuple[str, ...]:
     return ("-O2",)
 
 
-_HELPER_START = re.compile(rb"^(?:void|casadi_real|casadi_int|int) casadi_\w+\(", re.M)
+# (the replaced product helper starts with its SIMD_CLONES block)
+_HELPER_START = re.compile(rb"^(?:#ifndef SYMFLEX_SIMD_CLONES$|(?:void|casadi_real|casadi_int|int) casadi_\w+\()", re.M)
 _HELPERS_END = re.compile(rb"^(?:CASADI_SYMBOL_EXPORT|static const casadi_(?:int|real) casadi_)", re.M)
-_O3_PUSH = b'#pragma GCC push_options\n#pragma GCC optimize ("O3")\n'
+#: Before the helpers: -O3, and no fused multiply-adds (so the bits stay the same whatever -march
+#: the file is compiled with).
+_O3_PUSH = b'#pragma GCC push_options\n#pragma GCC optimize ("O3")\n#pragma GCC optimize ("fp-contract=off")\n'
 _O3_POP = b"#pragma GCC pop_options\n"
 
 
 #: CasADi's dense product helper as it writes it (3.8), and its replacement: the same sums in the same
 #: order for every output entry (bit for bit), with the loops arranged so that gcc keeps four
 #: products in flight: for z += x y the inner loop runs along a column of x (contiguous, vectorised
-#: over the rows), for z += x^T y four dot products run side by side. Each output entry still
-#: adds its terms one by one in the order k = 0, 1, ...
+#: over the rows; two columns of y per pass, so x is read once for both), for x of fewer than four
+#: rows (row vectors times a matrix, the beta^T v of the stiffening contractions) four columns of y
+#: side by side, for z += x^T y four dot products side by side. Each output entry still adds its
+#: terms one by one in the order k = 0, 1, ... On x86-64 Linux gcc compiles it twice, for AVX2
+#: and for the baseline, and the loader picks the one the CPU runs (``target_clones``).
 _CASADI_MTIMES_DENSE = b'''void casadi_mtimes_dense(const casadi_real* x, casadi_int nrow_x, casadi_int ncol_x,
     const casadi_real* y, casadi_int ncol_y, casadi_real* z, casadi_int tr) {
   casadi_int i, j, k;
@@ -559,7 +565,16 @@ _CASADI_MTIMES_DENSE = b'''void casadi_mtimes_dense(const casadi_real* x, casadi
   }
 }
 '''
-_FAST_MTIMES_DENSE = b'''void casadi_mtimes_dense(const casadi_real* x, casadi_int nrow_x, casadi_int ncol_x,
+_FAST_MTIMES_DENSE = b'''#ifndef SYMFLEX_SIMD_CLONES
+/* gcc's AVX2 and baseline copies, one chosen when the library is loaded (glibc's ifunc); elsewhere
+   one copy at the file's target. AVX2 without FMA: four doubles per instruction, the same sums. */
+#if defined(__GNUC__) && !defined(__clang__) && defined(__x86_64__) && defined(__GLIBC__)
+#define SYMFLEX_SIMD_CLONES __attribute__((target_clones("avx2", "default")))
+#else
+#define SYMFLEX_SIMD_CLONES
+#endif
+#endif
+SYMFLEX_SIMD_CLONES void casadi_mtimes_dense(const casadi_real* x, casadi_int nrow_x, casadi_int ncol_x,
     const casadi_real* y, casadi_int ncol_y, casadi_real* z, casadi_int tr) {
   casadi_int i, j, k;
   if (tr) {
@@ -581,8 +596,55 @@ _FAST_MTIMES_DENSE = b'''void casadi_mtimes_dense(const casadi_real* x, casadi_i
         zi[j] = s0;
       }
     }
+  } else if (nrow_x < 4) {
+    /* a few rows (row vectors times a matrix): four columns of y side by side, four independent sums */
+    for (i=0; i+4<=ncol_y; i+=4) {
+      const casadi_real *y0 = y + i*ncol_x, *y1 = y0 + ncol_x, *y2 = y1 + ncol_x, *y3 = y2 + ncol_x;
+      casadi_real *z0 = z + i*nrow_x, *z1 = z0 + nrow_x, *z2 = z1 + nrow_x, *z3 = z2 + nrow_x;
+      for (j=0; j<nrow_x; ++j) {
+        casadi_real s0 = z0[j], s1 = z1[j], s2 = z2[j], s3 = z3[j];
+        for (k=0; k<ncol_x; ++k) {
+          casadi_real xk = x[j + k*nrow_x];
+          s0 += xk*y0[k]; s1 += xk*y1[k]; s2 += xk*y2[k]; s3 += xk*y3[k];
+        }
+        z0[j] = s0; z1[j] = s1; z2[j] = s2; z3[j] = s3;
+      }
+    }
+    for (; i<ncol_y; ++i) {
+      const casadi_real* yi = y + i*ncol_x;
+      casadi_real* zi = z + i*nrow_x;
+      for (j=0; j<nrow_x; ++j) {
+        casadi_real s0 = zi[j];
+        for (k=0; k<ncol_x; ++k) s0 += x[j + k*nrow_x]*yi[k];
+        zi[j] = s0;
+      }
+    }
   } else {
-    for (i=0; i<ncol_y; ++i) {
+    /* two columns of y per pass: each column of x is read once for both */
+    for (i=0; i+2<=ncol_y; i+=2) {
+      casadi_real *zi = z + i*nrow_x, *zh = zi + nrow_x;
+      const casadi_real *yi = y + i*ncol_x, *yh = yi + ncol_x;
+      for (k=0; k+4<=ncol_x; k+=4) {
+        const casadi_real *x0 = x + k*nrow_x, *x1 = x0 + nrow_x, *x2 = x1 + nrow_x, *x3 = x2 + nrow_x;
+        casadi_real y0 = yi[k], y1 = yi[k+1], y2 = yi[k+2], y3 = yi[k+3];
+        casadi_real h0 = yh[k], h1 = yh[k+1], h2 = yh[k+2], h3 = yh[k+3];
+        for (j=0; j<nrow_x; ++j) {
+          casadi_real s = zi[j], t = zh[j];
+          s += x0[j]*y0; s += x1[j]*y1; s += x2[j]*y2; s += x3[j]*y3;
+          t += x0[j]*h0; t += x1[j]*h1; t += x2[j]*h2; t += x3[j]*h3;
+          zi[j] = s; zh[j] = t;
+        }
+      }
+      for (; k<ncol_x; ++k) {
+        const casadi_real *x0 = x + k*nrow_x;
+        casadi_real y0 = yi[k], h0 = yh[k];
+        for (j=0; j<nrow_x; ++j) {
+          zi[j] += x0[j]*y0;
+          zh[j] += x0[j]*h0;
+        }
+      }
+    }
+    for (; i<ncol_y; ++i) {
       casadi_real* zi = z + i*nrow_x;
       const casadi_real* yi = y + i*ncol_x;
       for (k=0; k+4<=ncol_x; k+=4) {
@@ -613,12 +675,15 @@ def fast_helpers(source: bytes) -> bytes:
     contractions (:mod:`symflex.numeric.contractions`). CasADi's ``casadi_mtimes_dense`` runs
     each output's sum as one dependent chain along a strided row; it is replaced by
     :data:`_FAST_MTIMES_DENSE` (the same sums in the same order, bit for bit) and the helpers
-    are wrapped in ``#pragma GCC optimize("O3")``, whatever the file's level. A 324 x 12
-    matrix times a vector (gcc 12, sizes known at run time only): 7.3 us at -O1
-    -ftree-vectorize, 4.4 us at -O2, 1.3 us replaced. gcc's time on the helpers is negligible;
+    are wrapped in ``#pragma GCC optimize("O3")`` and ``("fp-contract=off")``, whatever the
+    file's level. A 324 x 12 matrix times a vector (gcc 12, sizes known at run time only): 7.3 us
+    at -O1 -ftree-vectorize, 4.4 us at -O2, 1.3 us replaced (load ~10); 0.51 us replaced, 0.29 us
+    in its AVX2 copy (load ~2, Xeon 2.6 GHz). A 3 x 12 times 12 x 27 product: 0.52 us in
+    CasADi's arrangement, 0.32 us in the few-rows one. gcc's time on the helpers is negligible;
     the long functions keep their flags. A source without the helpers is returned unchanged.
-    The numbers do not change: without ``-ffast-math`` and ``-march`` gcc neither reassociates
-    floating-point sums nor fuses multiply-adds.
+    The numbers do not change: without ``-ffast-math`` gcc does not reassociate floating-point
+    sums, and with contraction off it fuses no multiply-adds whatever the target (the AVX2 copy
+    has no FMA anyway).
     """
     source = source.replace(_CASADI_MTIMES_DENSE, _FAST_MTIMES_DENSE)
     start = _HELPER_START.search(source)

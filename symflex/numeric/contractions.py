@@ -50,6 +50,12 @@ call computes all its outputs) give ``M``, ``h``, ``g`` and the energy
 :func:`low_rank_mass_product`). :math:`\beta` is never passed between calls:
 in the SX graph its :math:`nR` entries and their derivatives would be scalar
 code of the DAE's Jacobian.
+Within a function, the products with one matrix are one product with the
+vectors side by side (:math:`\beta\,[H^T\eta, s, H^T\dot\eta, d, c]`,
+:math:`[\eta, \dot\eta, a]^T\beta`): each matrix is read once per call and
+:math:`\beta^T` is never copied out; every entry is summed in the order of its
+own matrix-vector product, so the values are those of separate products bit for
+bit (the 12-mode ``fs_res``: 3.6 -> 3.2 us compiled, load ~2).
 ``inline=True`` expands the calls into the caller's SX graph instead
 (scalar code, for comparison).
 """
@@ -149,85 +155,168 @@ class ContractionFunctions:
     node_names: tuple
 
 
-def contraction_functions(call: ContractionCall) -> ContractionFunctions:
-    """The MX functions ``<name>_fs_pos``, ``_fs_vel``, ``_fs_F``, ``_fs_node`` and ``_fs_res`` of the module docstring."""
-    num = call.numbers
+def _columns(matrix: ca.MX, count: int) -> list[ca.MX]:
+    """The ``count`` columns of ``matrix`` (n x count) as vectors."""
+    return [matrix[:, j] for j in range(count)]
+
+
+def _times_vectors(matrix, vectors: list) -> list[ca.MX]:
+    r""":math:`A v_1, \dots, A v_k` as the columns of one product :math:`A [v_1, \dots, v_k]`.
+
+    One pass over :math:`A` (a factor or :math:`\beta`) instead of one per vector; each column of
+    the product is summed in the order of its own matrix-vector product, so the values are the
+    same bit for bit.
+    """
+    return _columns(ca.mtimes(matrix, ca.horzcat(*vectors)), len(vectors))
+
+
+def _transposed_times_vectors(matrix: ca.MX, vectors: list) -> list[ca.MX]:
+    r""":math:`A^T v_1, \dots, A^T v_k` as the rows of :math:`[v_1, \dots, v_k]^T A`.
+
+    :math:`A^T` itself would be a transposed copy of all of :math:`A` (n R entries of
+    :math:`\beta`) at every use, CasADi's MX sharing no equal transposes; the product with
+    :math:`A` as stored sums each entry in the same order as :math:`A^T v` would.
+    """
+    rows = ca.mtimes(ca.horzcat(*vectors).T, matrix)
+    return [rows[i, :].T for i in range(len(vectors))]
+
+
+def _contraction_values(call: ContractionCall, eta: ca.MX, q: ca.MX, etad: ca.MX | None = None,
+                        acc: ca.MX | None = None) -> dict:
+    """Every contraction value of the module docstring that ``eta`` (and ``etad``, ``acc``) give.
+
+    Keys: the names of :func:`output_names` (``F`` excepted) and ``Fa`` with ``acc``; the speed
+    terms only with ``etad`` (:func:`_factor_terms`, :func:`_curvature_terms`,
+    :func:`_parameter_terms`).
+    """
     n = call.eta.shape[0]
-    R, Rc = num.B.shape[0], num.C.shape[0]
-    eta, etad = ca.MX.sym("eta", n), ca.MX.sym("etad", n)
-    q = ca.MX.sym("q", len(call.packed))
-    index = {s: i for i, s in enumerate(call.packed)}
-    G1, G2 = (_unpack([G[k, l] for l in range(n) for k in range(n)], index, q, (n, n)) for G in (call.G1, call.G2))
-    Bs = _stacked(num.B)
-    Hs = [ca.DM(num.H[a]) for a in range(3)]                # n x R
-    rows = call.rows
-    beta = ca.reshape(ca.mtimes(Bs, eta), n, R)          # column r: B_r eta
-    s = ca.mtimes(beta.T, eta)
-    K, L = upper_triangle(n)
+    return {**_factor_terms(call.numbers, call.rows, n, eta, etad, acc), **_curvature_terms(call.numbers, n, eta),
+            **_parameter_terms(call, q, eta, etad)}
+
+
+def _factor_terms(num, rows, n: int, eta: ca.MX, etad: ca.MX | None, acc: ca.MX | None) -> dict:
+    r"""The terms of the factors :math:`B_\rho`, :math:`H_\alpha`:
+
+    .. math::
+
+        \beta = [B_1\eta, \dots, B_R\eta],\quad (s, x, c) = \beta^T(\eta, \dot\eta, a),\quad
+        d_\rho = \dot\eta^T B_\rho\dot\eta,\\
+        C(\cdot)_{\alpha\cdot} = H_\alpha(s, x, d),\quad
+        (D(\eta,\eta)_\alpha, F\eta, D(\dot\eta,\eta)_\alpha, E\eta, F a)
+        = \beta\,(H_\alpha^T\eta, s, H_\alpha^T\dot\eta, d, c),\quad P_x = H_x\beta^T.
+
+    Products with the same matrix are one product with the vectors side by side
+    (:func:`_times_vectors`, :func:`_transposed_times_vectors`): :math:`\beta` and
+    :math:`H_\alpha` are read once per call, and :math:`\beta^T` is never formed.
+    """
+    R = num.B.shape[0]
+    speeds, accel = etad is not None, acc is not None
+    Hs = {a: ca.DM(num.H[a]) for a in rows}              # n x R
+    beta = ca.reshape(ca.mtimes(_stacked(num.B), eta), n, R)          # column r: B_r eta
+    s, *xc = _transposed_times_vectors(beta, [eta, *([etad] if speeds else []), *([acc] if accel else [])])
+    vectors = [s]
+    if speeds:
+        K, L = upper_triangle(n)
+        # d_r = etad^T B_r etad = sum_{k<=l} c_kl B_r[k,l] etad_k etad_l (c = 1 on, 2 off the diagonal):
+        # R n(n+1)/2 products instead of the R n^2 of B_r etad
+        weight = np.where(np.asarray(K) == np.asarray(L), 1.0, 2.0)
+        d = ca.mtimes(ca.DM(num.B[:, K, L] * weight[None, :]), etad[K] * etad[L])
+        vectors += [xc[0], d]
+    C = {a: _times_vectors(Hs[a], vectors) for a in rows}                 # H_a s[, H_a x, H_a d]
+    Ht = {a: _times_vectors(Hs[a].T, [eta, etad] if speeds else [eta]) for a in rows}
+    # beta times (H_a^T eta for every a, s[, H_a^T etad for every a, d][, c]): one pass over beta
+    right = [*(Ht[a][0] for a in rows), s]
+    if speeds:
+        right += [*(Ht[a][1] for a in rows), d]
+    if accel:
+        right.append(xc[-1])
+    bv = _times_vectors(beta, right)
+    m = len(rows)
 
     def by_rows(vectors):
         """3 x n matrix of rows a (``vectors[a]``: n-vectors), structural zeros elsewhere."""
         return ca.vertcat(*[vectors[a].T if a in rows else ca.MX(1, n) for a in range(3)])
 
-    pos = {"C_ee": by_rows({a: ca.mtimes(Hs[a], s) for a in rows}),
-           "D_ee": by_rows({a: ca.mtimes(beta, ca.mtimes(Hs[a].T, eta)) for a in rows}),
-           "Px": ca.mtimes(Hs[0], beta.T) if 0 in rows else ca.MX(n, n),
-           "Feta": ca.mtimes(beta, s), "W2": ca.dot(s, s) / 4}
-    if Rc:
-        gamma = ca.reshape(ca.mtimes(_stacked(num.C), eta), n, Rc)    # column r: C_r eta
-        t = ca.mtimes(gamma.T, eta)
-        st = ca.DM(num.sign) * t
-        pos["V4"], pos["dV4"] = ca.dot(st, t) / 2, 2 * ca.mtimes(gamma, st)
-    else:
-        pos["V4"], pos["dV4"] = ca.MX(1, 1), ca.MX(n, 1)
-    G1eta, G2eta = ca.mtimes(G1, eta), ca.mtimes(G2, eta)
-    pos.update({"G1eta": G1eta, "G2eta": G2eta, "W0": -ca.dot(eta, G1eta) / 2, "W1": -ca.dot(eta, G2eta) / 2})
-    node_G = [_unpack([G[k, l] for l in range(n) for k in range(n)], index, q, (n, n)) for G in call.node_G]
-    node = {}
-    for i, Gp in enumerate(node_G):           # joint nodes: G(x_p) eta, eta^T G eta
-        node[f"N{i}_eta"] = ca.mtimes(Gp, eta)
-        node[f"N{i}_ee"] = ca.dot(eta, node[f"N{i}_eta"])
+    out = {"C_ee": by_rows({a: C[a][0] for a in rows}), "D_ee": by_rows(dict(zip(rows, bv[:m]))),
+           # P_x = H_x beta^T as the transpose of the n x n beta H_x^T (not of beta's n R entries)
+           "Px": ca.mtimes(beta, Hs[0].T).T if 0 in rows else ca.MX(n, n),
+           "Feta": bv[m], "W2": ca.dot(s, s) / 4}
+    if speeds:
+        out.update({"C_de": by_rows({a: C[a][1] for a in rows}), "C_dd": by_rows({a: C[a][2] for a in rows}),
+                    "D_de": by_rows(dict(zip(rows, bv[m + 1:2 * m + 1]))), "Eeta": bv[2 * m + 1],
+                    "wdw": ca.dot(xc[0], s) / 2})
+    if accel:
+        out["Fa"] = bv[-1]
+    return out
+
+
+def _curvature_terms(num, n: int, eta: ca.MX) -> dict:
+    r""":math:`V_4 = \tfrac12\sum_\rho\sigma_\rho t_\rho^2` and :math:`\partial V_4/\partial\eta = 2\gamma(\sigma\circ t)`,
+    :math:`\gamma = [C_1\eta, \dots]`, :math:`t = \gamma^T\eta` (zero without curvature factors)."""
+    Rc = num.C.shape[0]
+    if not Rc:
+        return {"V4": ca.MX(1, 1), "dV4": ca.MX(n, 1)}
+    gamma = ca.reshape(ca.mtimes(_stacked(num.C), eta), n, Rc)    # column r: C_r eta
+    t = _transposed_times_vectors(gamma, [eta])[0]
+    st = ca.DM(num.sign) * t
+    return {"V4": ca.dot(st, t) / 2, "dV4": 2 * ca.mtimes(gamma, st)}
+
+
+def _parameter_terms(call: ContractionCall, q: ca.MX, eta: ca.MX, etad: ca.MX | None) -> dict:
+    r"""The terms of the parameters :math:`G_1, G_2` and of the joint nodes' :math:`G(x_p)`:
+    :math:`G_1\eta, G_2\eta, W_0 = -\eta^TG_1\eta/2, W_1 = -\eta^TG_2\eta/2`, :math:`G(x_p)\eta,
+    \eta^TG(x_p)\eta`, and with ``etad`` :math:`\dot W_0, \dot W_1, \dot\eta^TG_1\dot\eta,
+    \dot\eta^TG(x_p)\dot\eta`."""
+    n = call.eta.shape[0]
+    speeds = etad is not None
+    both = [eta, etad] if speeds else [eta]
+    index = {s: i for i, s in enumerate(call.packed)}
+    G1, G2, *node_G = (_unpack([G[k, l] for l in range(n) for k in range(n)], index, q, (n, n))
+                       for G in (call.G1, call.G2, *call.node_G))
+    G1eta, *G1etad = _times_vectors(G1, both)
+    G2eta = ca.mtimes(G2, eta)
+    out = {"G1eta": G1eta, "G2eta": G2eta, "W0": -ca.dot(eta, G1eta) / 2, "W1": -ca.dot(eta, G2eta) / 2}
+    for i, Gp in enumerate(node_G):           # joint nodes: G(x_p) eta, eta^T G eta[, etad^T G etad]
+        Gpv = _times_vectors(Gp, both)
+        out[f"N{i}_eta"], out[f"N{i}_ee"] = Gpv[0], ca.dot(eta, Gpv[0])
+        if speeds:
+            out[f"N{i}_dd"] = ca.dot(etad, Gpv[1])
+    if speeds:
+        out.update({"W0d": -ca.dot(etad, G1eta), "W1d": -ca.dot(etad, G2eta), "G1dd": ca.dot(etad, G1etad[0])})
+    return out
+
+
+def contraction_functions(call: ContractionCall) -> ContractionFunctions:
+    """The MX functions ``<name>_fs_pos``, ``_fs_vel``, ``_fs_F``, ``_fs_node`` and ``_fs_res`` of the module docstring.
+
+    Each is built from its own inputs by :func:`_contraction_values` (a function computes only what
+    its outputs need; CasADi drops the rest).
+    """
+    n = call.eta.shape[0]
+    eta, etad, acc = ca.MX.sym("eta", n), ca.MX.sym("etad", n), ca.MX.sym("a", n)
+    q = ca.MX.sym("q", len(call.packed))
     pos_names, vel_names = output_names(call)
-    node_names = [k for k in pos_names if k in node]
-    pos_names = [k for k in pos_names if k != "F" and k not in node]
-    pos_beta = beta
+    node_names = [k for k in pos_names if k.startswith("N")]
+    pos_names = [k for k in pos_names if k != "F" and k not in node_names]
+    pos = _contraction_values(call, eta, q)
     f_pos = ca.Function(f"{call.name}_fs_pos", [eta, q], [pos[k] for k in pos_names], ["eta", "q"], pos_names)
     # the nodes on their own: constraints of closed loops (g, G, the projections) read only them, and a
     # call computes all its outputs (with the position function's, every g would cost B eta and C eta)
-    f_node = ca.Function(f"{call.name}_fs_node", [eta, q], [node[k] for k in node_names], ["eta", "q"], node_names)
-
-    def velocity_terms(beta):
-        x = ca.mtimes(beta.T, etad)
-        # d_r = etad^T B_r etad = sum_{k<=l} c_kl B_r[k,l] etad_k etad_l (c = 1 on, 2 off the diagonal):
-        # R n(n+1)/2 products instead of the R n^2 of B_r etad
-        weight = np.where(np.asarray(K) == np.asarray(L), 1.0, 2.0)
-        Bu = ca.DM(num.B[:, K, L] * weight[None, :])         # R x n(n+1)/2
-        d = ca.mtimes(Bu, etad[K] * etad[L])
-        s = ca.mtimes(beta.T, eta)
-        vel = {"C_de": by_rows({a: ca.mtimes(Hs[a], x) for a in rows}),
-               "C_dd": by_rows({a: ca.mtimes(Hs[a], d) for a in rows}),
-               "D_de": by_rows({a: ca.mtimes(beta, ca.mtimes(Hs[a].T, etad)) for a in rows}),
-               "Eeta": ca.mtimes(beta, d), "wdw": ca.dot(x, s) / 2, "W0d": -ca.dot(etad, G1eta),
-               "W1d": -ca.dot(etad, G2eta), "G1dd": ca.dot(etad, ca.mtimes(G1, etad))}
-        for i, Gp in enumerate(node_G):           # joint nodes: etad^T G etad
-            vel[f"N{i}_dd"] = ca.dot(etad, ca.mtimes(Gp, etad))
-        return vel
-
-    vel = velocity_terms(pos_beta)
+    f_node = ca.Function(f"{call.name}_fs_node", [eta, q], [pos[k] for k in node_names], ["eta", "q"], node_names)
+    vel = _contraction_values(call, eta, q, etad)
     f_vel = ca.Function(f"{call.name}_fs_vel", [eta, etad, q], [vel[k] for k in vel_names],
                         ["eta", "etad", "q"], vel_names)
     # F symmetric: its upper triangle (the placeholders name k <= l) is all the call returns
     # (as a gather of the triangle the product ran 1.5x slower than the dense one)
-    f_F = ca.Function(f"{call.name}_fs_F", [eta], [ca.triu(ca.mtimes(pos_beta, pos_beta.T))], ["eta"], ["F"])
+    beta = ca.reshape(ca.mtimes(_stacked(call.numbers.B), eta), n, call.numbers.B.shape[0])
+    f_F = ca.Function(f"{call.name}_fs_F", [eta], [ca.triu(ca.mtimes(beta, beta.T))], ["eta"], ["F"])
     # the DAE residual's one call: everything h needs and F a = beta (beta^T a), beta computed once.
     # beta is no input or output of any call: passed between calls in the SX graph, its n R entries
     # and their derivatives were scalar code in the DAE's Jacobian (12 modes: C 1.05 -> 1.58 MB)
-    acc = ca.MX.sym("a", n)
-    Fa = ca.mtimes(pos_beta, ca.mtimes(pos_beta.T, acc))
+    res = _contraction_values(call, eta, q, etad, acc)
     res_names = [*pos_names, *vel_names, *node_names]
-    f_res = ca.Function(f"{call.name}_fs_res", [eta, etad, acc, q],
-                        [*(pos[k] for k in pos_names), *(vel[k] for k in vel_names), *(node[k] for k in node_names),
-                         Fa], ["eta", "etad", "a", "q"], [*res_names, "Fa"])
+    f_res = ca.Function(f"{call.name}_fs_res", [eta, etad, acc, q], [res[k] for k in (*res_names, "Fa")],
+                        ["eta", "etad", "a", "q"], [*res_names, "Fa"])
     return ContractionFunctions(f_pos, f_vel, f_F, f_res, f_node, tuple(pos_names), tuple(vel_names),
                                 tuple(node_names))
 
