@@ -22,7 +22,13 @@ one process, one after the other:
   on the compiled library and on CasADi's virtual machine
   (``simulate(model, 1.0, compiled=..., reltol=1e-8, abstol=1e-10)``, the
   model file's tolerances; the median of ``repeat`` runs after one warm-up
-  run that builds the integrator), with the run's step and residual counts.
+  run that builds the integrator), with IDAS's counters of the run (steps,
+  residual evaluations, Jacobian evaluations = linear-solver setups, Newton
+  iterations and convergence failures, error-test failures),
+* ``residual_call_s`` / ``jacobian_call_s``: CPU seconds of one call of the
+  compiled library's DAE function and of its Jacobian (:mod:`ctiming`), at
+  the state of the compiled run at ``t = 0.5 s`` (accelerations from
+  ``M a = h`` there).
 
 The ratios ``stiffened / linear`` of the same ``n`` (source size,
 pipeline CPU, both simulations) are what the issue's targets are on: at
@@ -39,6 +45,7 @@ from pathlib import Path
 
 from _env import cpu_seconds, median_times
 from _env import cell as _g  # the reports' table cells
+from ctiming import time_call
 
 EXAMPLES = Path(__file__).resolve().parents[1] / "examples"
 RELTOL, ABSTOL = 1e-8, 1e-10
@@ -72,7 +79,8 @@ def pipeline(n: int, stiffening: bool, workdir: Path, *, simulate: bool = True, 
     built = build(pendulum(n, stiffening))
     w1 = time.perf_counter()
     name = f"dp{n}{'s' if stiffening else 'l'}_dae"
-    oracle = _oracle(build_dae(built.model), name)
+    dae = build_dae(built.model)
+    oracle = _oracle(dae, name)
     source = render_c([oracle, oracle.jacobian()], name=name)[f"{name}.c"]
     flags = (*optimisation_flags(source), "-fPIC", "-shared")
     source = fast_helpers(source)
@@ -91,14 +99,41 @@ def pipeline(n: int, stiffening: bool, workdir: Path, *, simulate: bool = True, 
             kw = {"compiled": compiled, "reltol": RELTOL, "abstol": ABSTOL}
             run(built.model, 1.0, **kw)              # warm-up: the integrator (and the compiled library) built
             wall, cpu, traj = median_times(lambda: run(built.model, 1.0, **kw), repeat)
-            row.update({f"{key}_s": wall, f"{key}_cpu_s": cpu, f"{key}_steps": int(traj.stats["nsteps"]),
-                        f"{key}_residuals": int(traj.stats["nfevals"])})
+            row.update({f"{key}_s": wall, f"{key}_cpu_s": cpu,
+                        **{f"{key}_{c}": int(traj.stats[stat]) for c, stat in COUNTERS.items()}})
             if compiled:
                 row["energy_drift_rel"] = traj.energy_drift_rel
+                row.update(call_times(so_path, name, oracle, dae, traj, built.model.p_values))
     return row
 
 
-RATIOS = ("c_bytes", "pipeline_cpu_s", "compiled_cpu_s", "vm_cpu_s")
+#: IDAS's counters kept per run: steps, residuals, Jacobians (linear-solver setups), Newton
+#: iterations, Newton convergence failures, error-test failures.
+COUNTERS = {"steps": "nsteps", "residuals": "nfevals", "jacobians": "nlinsetups", "newton_iterations": "nniters",
+            "newton_failures": "nncfails", "error_test_failures": "netfails"}
+RATIOS = ("c_bytes", "pipeline_cpu_s", "compiled_cpu_s", "vm_cpu_s", "residual_call_s", "jacobian_call_s")
+
+
+def call_times(so_path: Path, name: str, oracle, dae, traj, p) -> dict:
+    """CPU seconds of one call of the compiled DAE function ``name`` and of ``jac_<name>``.
+
+    At the trajectory's state nearest ``t = 0.5`` s, with the accelerations ``z`` that solve the
+    dynamics there (one Newton step of the linear ``alg(z) = M z - h``, exact).
+    """
+    import casadi
+    import numpy as np
+
+    p = np.asarray(p, float)
+    k = int(np.argmin(np.abs(traj.t - 0.5)))
+    x = np.concatenate([traj.y[k], traj.yd[k]])
+    alg = casadi.Function("alg", [dae.x, dae.z, dae.up], [dae.alg, casadi.jacobian(dae.alg, dae.z)])
+    r0, J = (np.asarray(v) for v in alg(x, np.zeros(dae.z.numel()), p))
+    z = -np.linalg.solve(J, r0.ravel())
+    inputs = [0.0, x, z, p, np.zeros(0)]
+    jac = oracle.jacobian()
+    jac_inputs = [*inputs, *(np.zeros(jac.nnz_in(i)) for i in range(len(inputs), jac.n_in()))]
+    return {"residual_call_s": time_call(so_path, name, inputs).median_s,
+            "jacobian_call_s": time_call(so_path, f"jac_{name}", jac_inputs).median_s}
 
 
 def run(quick: bool, repeat: int, plan: dict | None = None) -> dict:
@@ -128,15 +163,19 @@ def run(quick: bool, repeat: int, plan: dict | None = None) -> dict:
 def markdown(result: dict) -> list[str]:
     """One row per mode count: the stiffened case, its linear twin, the ratios."""
     out = ["| n | build s (lin / stiff) | gcc s | pipeline CPU s | C kB | C ratio | compiled 1 s CPU s "
-           "| ratio | VM 1 s CPU s | ratio | residuals |", "|" + "---|" * 11]
+           "| ratio | VM 1 s CPU s | ratio | residuals | Jacobians | residual call us | ratio | Jacobian call us |",
+           "|" + "---|" * 15]
     for r in result["rows"]:
         lin, st = r["linear"], r["stiffened"]
-        pair = lambda k, f="{:.3g}": f"{_g(lin.get(k), f)} / {_g(st.get(k), f)}"  # noqa: E731
+        scaled = lambda row, k, scale: row.get(k) if row.get(k) is None or scale == 1 else row[k] * scale  # noqa: E731
+        pair = lambda k, f="{:.3g}", scale=1: f"{_g(scaled(lin, k, scale), f)} / {_g(scaled(st, k, scale), f)}"  # noqa: E731
         out.append(f"| {r['n']} | {pair('build_s')} | {pair('compile_s')} | {pair('pipeline_cpu_s')} | "
                    f"{_g(lin['c_bytes'] / 1e3, '{:.0f}')} / {_g(st['c_bytes'] / 1e3, '{:.0f}')} | "
                    f"{_g(r.get('c_bytes_ratio'), '{:.2f}')} | {pair('compiled_cpu_s')} | "
                    f"{_g(r.get('compiled_cpu_s_ratio'), '{:.2f}')} | {pair('vm_cpu_s')} | "
-                   f"{_g(r.get('vm_cpu_s_ratio'), '{:.2f}')} | {pair('compiled_residuals', '{}')} |")
+                   f"{_g(r.get('vm_cpu_s_ratio'), '{:.2f}')} | {pair('compiled_residuals', '{}')} | "
+                   f"{pair('compiled_jacobians', '{}')} | {pair('residual_call_s', '{:.3g}', 1e6)} | "
+                   f"{_g(r.get('residual_call_s_ratio'), '{:.1f}')} | {pair('jacobian_call_s', '{:.3g}', 1e6)} |")
     load = result.get("load")
     if load:
         out += ["", f"Load average {load[0]:.1f} at the start, {load[1]:.1f} at the end."]

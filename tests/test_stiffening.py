@@ -518,3 +518,24 @@ def test_low_rank_residual_equals_the_formed_mass_matrix(n, always_called):
         assert np.abs(low - full).max() <= 1e-13 * np.abs(full).max()
     dae = build_dae(cm)
     assert casadi.depends_on(dae.alg, cm.a) and "fs_res" in str(dae.alg)
+
+
+def test_compiled_low_rank_run_follows_the_formed_mass_matrix_run():
+    """Stiffened double pendulum, 4 modes, 0.3 s at reltol 1e-11: IDAS on the compiled library (the DAE's
+    one ``fs_res`` call per step, ``F a = beta (beta^T a)``, its products batched in the rearranged
+    AVX2/baseline helper) against IDAS on CasADi's virtual machine with ``M`` formed (``fs_F``) and
+    ``mtimes(M, a) - h``: the same trajectory to 1e-8 of each group's range (rigid angles and link1's
+    modal coordinates, coordinates and speeds; measured 1.6e-11 .. 5.3e-10: the two runs' own error
+    control), both conserving energy (measured 5.7e-12; a term of the residual off would drift by its
+    size)."""
+    cm = casadi_model(derive(_dp_stiffened(4)))
+    assert cm.res is not None
+    formed = dataclasses.replace(cm, a=None, res=None)
+    kw = {"n_out": 61, "reltol": 1e-11, "abstol": 1e-13}
+    new, ref = simulate(cm, 0.3, compiled=True, **kw), simulate(formed, 0.3, **kw)
+    eta = [i for i, name in enumerate(cm.coordinate_names) if name.startswith("link1.eta")]
+    rigid = [i for i in range(cm.ny) if i not in eta]
+    for got, want in ((new.y, ref.y), (new.yd, ref.yd)):
+        for group in (rigid, eta):
+            assert np.abs(got[:, group] - want[:, group]).max() <= 1e-8 * np.abs(want[:, group]).max()
+    assert new.energy_drift_rel < 1e-9 and ref.energy_drift_rel < 1e-9
