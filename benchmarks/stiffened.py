@@ -49,8 +49,8 @@ from ctiming import time_call
 
 EXAMPLES = Path(__file__).resolve().parents[1] / "examples"
 RELTOL, ABSTOL = 1e-8, 1e-10
-PLANS = {"full": {"modes": tuple(range(1, 17)), "simulate": (4, 8, 12, 16)},
-         "quick": {"modes": (2, 4), "simulate": (4,)}}
+PLANS = {"full": {"modes": tuple(range(1, 17)), "simulate": (4, 8, 12, 16), "vm": True},
+         "quick": {"modes": (2, 4), "simulate": (4,), "vm": True}}
 
 
 def pendulum(n: int, stiffening: bool):
@@ -66,8 +66,10 @@ def pendulum(n: int, stiffening: bool):
     return dataclasses.replace(system, bodies=bodies)
 
 
-def pipeline(n: int, stiffening: bool, workdir: Path, *, simulate: bool = True, repeat: int = 1) -> dict:
-    """Build, generate and compile one case; then, with ``simulate``, the 1 s runs on both IDAS paths."""
+def pipeline(n: int, stiffening: bool, workdir: Path, *, simulate: bool = True, repeat: int = 1,
+             vm: bool = True) -> dict:
+    """Build, generate and compile one case; then, with ``simulate``, the 1 s runs on compiled IDAS and
+    (with ``vm``) on IDAS over the VM."""
     from symflex.build import build
     from symflex.numeric.codegen import (compile_shared, fast_helpers, largest_function_statements,
                                          load_external, optimisation_flags, render_c)
@@ -95,7 +97,7 @@ def pipeline(n: int, stiffening: bool, workdir: Path, *, simulate: bool = True, 
            "pipeline_cpu_s": cpu_seconds() - c0, "c_bytes": len(source), "flags": " ".join(flags[:-2]),
            "longest_function_statements": largest_function_statements(source)}
     if simulate:
-        for key, compiled in (("compiled", True), ("vm", False)):
+        for key, compiled in (("compiled", True), ("vm", False))[:2 if vm else 1]:
             kw = {"compiled": compiled, "reltol": RELTOL, "abstol": ABSTOL}
             run(built.model, 1.0, **kw)              # warm-up: the integrator (and the compiled library) built
             wall, cpu, traj = median_times(lambda: run(built.model, 1.0, **kw), repeat)
@@ -140,7 +142,8 @@ def run(quick: bool, repeat: int, plan: dict | None = None) -> dict:
     """Every mode count of the plan, linear and stiffened; the stiffened / linear ratios.
 
     Plan (``plan`` overrides): ``modes`` 1..16 built, generated and compiled; ``simulate`` the mode
-    counts also simulated (4, 8, 12, 16; quick: 2 and 4 built, 4 simulated).
+    counts also simulated (4, 8, 12, 16; quick: 2 and 4 built, 4 simulated); ``vm`` whether they are
+    also run on IDAS over CasADi's virtual machine (default yes).
     """
     plan = {**PLANS["quick" if quick else "full"], **(plan or {})}
     rows = []
@@ -148,7 +151,8 @@ def run(quick: bool, repeat: int, plan: dict | None = None) -> dict:
         load_start = float(fh.read().split()[0])
     with tempfile.TemporaryDirectory(prefix="symflex-stiffened-") as tmp:
         for n in plan["modes"]:
-            pair = {s: pipeline(n, s, Path(tmp), simulate=n in plan["simulate"], repeat=repeat) for s in (False, True)}
+            pair = {s: pipeline(n, s, Path(tmp), simulate=n in plan["simulate"], repeat=repeat, vm=plan["vm"])
+                    for s in (False, True)}
             row = {"n": n, "linear": pair[False], "stiffened": pair[True]}
             for key in RATIOS:
                 if key in pair[True] and pair[False].get(key):

@@ -181,6 +181,19 @@ def _transposed_times_vectors(matrix: ca.MX, vectors: list) -> list[ca.MX]:
     return [rows[i, :].T for i in range(len(vectors))]
 
 
+def _rows_matrix(vectors: dict, rows, n: int) -> ca.MX:
+    """3 x n matrix with the n-vectors ``vectors[a]`` as its rows ``a`` (``rows`` ascending), structural
+    zeros elsewhere.
+
+    Built on its sparsity pattern from the nonzeros in column-major order, so one row is the vector
+    itself (no copy); a ``vertcat`` of row vectors was a copy and a sparse transpose per matrix.
+    """
+    if not rows:
+        return ca.MX(3, n)
+    pattern = ca.Sparsity.triplet(3, n, [a for _ in range(n) for a in rows], [k for k in range(n) for _ in rows])
+    return ca.MX(pattern, ca.vec(ca.horzcat(*[vectors[a] for a in rows]).T))
+
+
 def _contraction_values(call: ContractionCall, eta: ca.MX, q: ca.MX, etad: ca.MX | None = None,
                         acc: ca.MX | None = None) -> dict:
     """Every contraction value of the module docstring that ``eta`` (and ``etad``, ``acc``) give.
@@ -234,8 +247,7 @@ def _factor_terms(num, rows, n: int, eta: ca.MX, etad: ca.MX | None, acc: ca.MX 
     m = len(rows)
 
     def by_rows(vectors):
-        """3 x n matrix of rows a (``vectors[a]``: n-vectors), structural zeros elsewhere."""
-        return ca.vertcat(*[vectors[a].T if a in rows else ca.MX(1, n) for a in range(3)])
+        return _rows_matrix(vectors, rows, n)
 
     out = {"C_ee": by_rows({a: C[a][0] for a in rows}), "D_ee": by_rows(dict(zip(rows, bv[:m]))),
            # P_x = H_x beta^T as the transpose of the n x n beta H_x^T (not of beta's n R entries)
