@@ -55,7 +55,7 @@ vectors side by side (:math:`\beta\,[H^T\eta, s, H^T\dot\eta, d, c]`,
 :math:`[\eta, \dot\eta, a]^T\beta`): each matrix is read once per call and
 :math:`\beta^T` is never copied out; every entry is summed in the order of its
 own matrix-vector product, so the values are those of separate products bit for
-bit (the 12-mode ``fs_res``: 3.6 -> 3.2 us compiled, load ~2).
+bit (the 12-mode ``fs_res`` alone: 3.6 -> 3.0 us compiled with the AVX2 helper, load ~2).
 ``inline=True`` expands the calls into the caller's SX graph instead
 (scalar code, for comparison).
 """
