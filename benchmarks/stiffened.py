@@ -22,7 +22,13 @@ one process, one after the other:
   on the compiled library and on CasADi's virtual machine
   (``simulate(model, 1.0, compiled=..., reltol=1e-8, abstol=1e-10)``, the
   model file's tolerances; the median of ``repeat`` runs after one warm-up
-  run that builds the integrator), with the run's step and residual counts.
+  run that builds the integrator), with IDAS's counters of the run (steps,
+  residual evaluations, Jacobian evaluations = linear-solver setups, Newton
+  iterations and convergence failures, error-test failures),
+* ``residual_call_s`` / ``jacobian_call_s``: CPU seconds of one call of the
+  compiled library's DAE function and of its Jacobian (:mod:`ctiming`), at
+  the state of the compiled run at ``t = 0.5 s`` (accelerations from
+  ``M a = h`` there).
 
 The ratios ``stiffened / linear`` of the same ``n`` (source size,
 pipeline CPU, both simulations) are what the issue's targets are on: at
@@ -39,11 +45,12 @@ from pathlib import Path
 
 from _env import cpu_seconds, median_times
 from _env import cell as _g  # the reports' table cells
+from ctiming import time_call
 
 EXAMPLES = Path(__file__).resolve().parents[1] / "examples"
 RELTOL, ABSTOL = 1e-8, 1e-10
-PLANS = {"full": {"modes": tuple(range(1, 17)), "simulate": (4, 8, 12, 16)},
-         "quick": {"modes": (2, 4), "simulate": (4,)}}
+PLANS = {"full": {"modes": tuple(range(1, 17)), "simulate": (4, 8, 12, 16), "vm": True},
+         "quick": {"modes": (2, 4), "simulate": (4,), "vm": True}}
 
 
 def pendulum(n: int, stiffening: bool):
@@ -59,8 +66,10 @@ def pendulum(n: int, stiffening: bool):
     return dataclasses.replace(system, bodies=bodies)
 
 
-def pipeline(n: int, stiffening: bool, workdir: Path, *, simulate: bool = True, repeat: int = 1) -> dict:
-    """Build, generate and compile one case; then, with ``simulate``, the 1 s runs on both IDAS paths."""
+def pipeline(n: int, stiffening: bool, workdir: Path, *, simulate: bool = True, repeat: int = 1,
+             vm: bool = True) -> dict:
+    """Build, generate and compile one case; then, with ``simulate``, the 1 s runs on compiled IDAS and
+    (with ``vm``) on IDAS over the VM."""
     from symflex.build import build
     from symflex.numeric.codegen import (compile_shared, fast_helpers, largest_function_statements,
                                          load_external, optimisation_flags, render_c)
@@ -72,7 +81,8 @@ def pipeline(n: int, stiffening: bool, workdir: Path, *, simulate: bool = True, 
     built = build(pendulum(n, stiffening))
     w1 = time.perf_counter()
     name = f"dp{n}{'s' if stiffening else 'l'}_dae"
-    oracle = _oracle(build_dae(built.model), name)
+    dae = build_dae(built.model)
+    oracle = _oracle(dae, name)
     source = render_c([oracle, oracle.jacobian()], name=name)[f"{name}.c"]
     flags = (*optimisation_flags(source), "-fPIC", "-shared")
     source = fast_helpers(source)
@@ -87,25 +97,53 @@ def pipeline(n: int, stiffening: bool, workdir: Path, *, simulate: bool = True, 
            "pipeline_cpu_s": cpu_seconds() - c0, "c_bytes": len(source), "flags": " ".join(flags[:-2]),
            "longest_function_statements": largest_function_statements(source)}
     if simulate:
-        for key, compiled in (("compiled", True), ("vm", False)):
+        for key, compiled in (("compiled", True), ("vm", False))[:2 if vm else 1]:
             kw = {"compiled": compiled, "reltol": RELTOL, "abstol": ABSTOL}
             run(built.model, 1.0, **kw)              # warm-up: the integrator (and the compiled library) built
             wall, cpu, traj = median_times(lambda: run(built.model, 1.0, **kw), repeat)
-            row.update({f"{key}_s": wall, f"{key}_cpu_s": cpu, f"{key}_steps": int(traj.stats["nsteps"]),
-                        f"{key}_residuals": int(traj.stats["nfevals"])})
+            row.update({f"{key}_s": wall, f"{key}_cpu_s": cpu,
+                        **{f"{key}_{c}": int(traj.stats[stat]) for c, stat in COUNTERS.items()}})
             if compiled:
                 row["energy_drift_rel"] = traj.energy_drift_rel
+                row.update(call_times(so_path, name, oracle, dae, traj, built.model.p_values))
     return row
 
 
-RATIOS = ("c_bytes", "pipeline_cpu_s", "compiled_cpu_s", "vm_cpu_s")
+#: IDAS's counters kept per run: steps, residuals, Jacobians (linear-solver setups), Newton
+#: iterations, Newton convergence failures, error-test failures.
+COUNTERS = {"steps": "nsteps", "residuals": "nfevals", "jacobians": "nlinsetups", "newton_iterations": "nniters",
+            "newton_failures": "nncfails", "error_test_failures": "netfails"}
+RATIOS = ("c_bytes", "pipeline_cpu_s", "compiled_cpu_s", "vm_cpu_s", "residual_call_s", "jacobian_call_s")
+
+
+def call_times(so_path: Path, name: str, oracle, dae, traj, p) -> dict:
+    """CPU seconds of one call of the compiled DAE function ``name`` and of ``jac_<name>``.
+
+    At the trajectory's state nearest ``t = 0.5`` s, with the accelerations ``z`` that solve the
+    dynamics there (one Newton step of the linear ``alg(z) = M z - h``, exact).
+    """
+    import casadi
+    import numpy as np
+
+    p = np.asarray(p, float)
+    k = int(np.argmin(np.abs(traj.t - 0.5)))
+    x = np.concatenate([traj.y[k], traj.yd[k]])
+    alg = casadi.Function("alg", [dae.x, dae.z, dae.up], [dae.alg, casadi.jacobian(dae.alg, dae.z)])
+    r0, J = (np.asarray(v) for v in alg(x, np.zeros(dae.z.numel()), p))
+    z = -np.linalg.solve(J, r0.ravel())
+    inputs = [0.0, x, z, p, np.zeros(0)]
+    jac = oracle.jacobian()
+    jac_inputs = [*inputs, *(np.zeros(jac.nnz_in(i)) for i in range(len(inputs), jac.n_in()))]
+    return {"residual_call_s": time_call(so_path, name, inputs).median_s,
+            "jacobian_call_s": time_call(so_path, f"jac_{name}", jac_inputs).median_s}
 
 
 def run(quick: bool, repeat: int, plan: dict | None = None) -> dict:
     """Every mode count of the plan, linear and stiffened; the stiffened / linear ratios.
 
     Plan (``plan`` overrides): ``modes`` 1..16 built, generated and compiled; ``simulate`` the mode
-    counts also simulated (4, 8, 12, 16; quick: 2 and 4 built, 4 simulated).
+    counts also simulated (4, 8, 12, 16; quick: 2 and 4 built, 4 simulated); ``vm`` whether they are
+    also run on IDAS over CasADi's virtual machine (default yes).
     """
     plan = {**PLANS["quick" if quick else "full"], **(plan or {})}
     rows = []
@@ -113,7 +151,8 @@ def run(quick: bool, repeat: int, plan: dict | None = None) -> dict:
         load_start = float(fh.read().split()[0])
     with tempfile.TemporaryDirectory(prefix="symflex-stiffened-") as tmp:
         for n in plan["modes"]:
-            pair = {s: pipeline(n, s, Path(tmp), simulate=n in plan["simulate"], repeat=repeat) for s in (False, True)}
+            pair = {s: pipeline(n, s, Path(tmp), simulate=n in plan["simulate"], repeat=repeat, vm=plan["vm"])
+                    for s in (False, True)}
             row = {"n": n, "linear": pair[False], "stiffened": pair[True]}
             for key in RATIOS:
                 if key in pair[True] and pair[False].get(key):
@@ -128,15 +167,19 @@ def run(quick: bool, repeat: int, plan: dict | None = None) -> dict:
 def markdown(result: dict) -> list[str]:
     """One row per mode count: the stiffened case, its linear twin, the ratios."""
     out = ["| n | build s (lin / stiff) | gcc s | pipeline CPU s | C kB | C ratio | compiled 1 s CPU s "
-           "| ratio | VM 1 s CPU s | ratio | residuals |", "|" + "---|" * 11]
+           "| ratio | VM 1 s CPU s | ratio | residuals | Jacobians | residual call us | ratio | Jacobian call us |",
+           "|" + "---|" * 15]
     for r in result["rows"]:
         lin, st = r["linear"], r["stiffened"]
-        pair = lambda k, f="{:.3g}": f"{_g(lin.get(k), f)} / {_g(st.get(k), f)}"  # noqa: E731
+        scaled = lambda row, k, scale: row.get(k) if row.get(k) is None or scale == 1 else row[k] * scale  # noqa: E731
+        pair = lambda k, f="{:.3g}", scale=1: f"{_g(scaled(lin, k, scale), f)} / {_g(scaled(st, k, scale), f)}"  # noqa: E731
         out.append(f"| {r['n']} | {pair('build_s')} | {pair('compile_s')} | {pair('pipeline_cpu_s')} | "
                    f"{_g(lin['c_bytes'] / 1e3, '{:.0f}')} / {_g(st['c_bytes'] / 1e3, '{:.0f}')} | "
                    f"{_g(r.get('c_bytes_ratio'), '{:.2f}')} | {pair('compiled_cpu_s')} | "
                    f"{_g(r.get('compiled_cpu_s_ratio'), '{:.2f}')} | {pair('vm_cpu_s')} | "
-                   f"{_g(r.get('vm_cpu_s_ratio'), '{:.2f}')} | {pair('compiled_residuals', '{}')} |")
+                   f"{_g(r.get('vm_cpu_s_ratio'), '{:.2f}')} | {pair('compiled_residuals', '{}')} | "
+                   f"{pair('compiled_jacobians', '{}')} | {pair('residual_call_s', '{:.3g}', 1e6)} | "
+                   f"{_g(r.get('residual_call_s_ratio'), '{:.1f}')} | {pair('jacobian_call_s', '{:.3g}', 1e6)} |")
     load = result.get("load")
     if load:
         out += ["", f"Load average {load[0]:.1f} at the start, {load[1]:.1f} at the end."]
