@@ -208,10 +208,10 @@ def double_pendulum(system, inertia, n_steps: int, n_out: int = 201, t_end: floa
     sensors = {k: mbs.AddSensor(ii.SensorMarker(markerNumber=mk, storeInternal=True,
                                                 outputVariableType=exu.OutputVariableType.Position))
                for k, mk in (("A", m_pin), ("B", m_tip))}
-    wall = _solve(mbs, exu, _settings(exu, t_end, n_steps, n_out, sparse=False))
+    wall, cpu = _solve(mbs, exu, _settings(exu, t_end, n_steps, n_out, sparse=False))
     data = {k: mbs.GetSensorStoredData(s) for k, s in sensors.items()}
     t = data["A"][:, 0]
-    return ExudynRun(t, {k: d[:, 1:3] for k, d in data.items()}, None, wall, x.size, n_steps)
+    return ExudynRun(t, {k: d[:, 1:3] for k, d in data.items()}, None, wall, x.size, n_steps, cpu)
 
 
 def slider_crank(system, inertia, n_steps: int, n_out: int = 201, t_end: float | None = None,
@@ -288,7 +288,7 @@ def slider_crank(system, inertia, n_steps: int, n_out: int = 201, t_end: float |
     sensors = {k: mbs.AddSensor(ii.SensorMarker(markerNumber=mk, storeInternal=True,
                                                 outputVariableType=exu.OutputVariableType.Position))
                for k, mk in (("A", m_A), ("mid", m_mid), ("B", m_B))}
-    wall = _solve(mbs, exu, _settings(exu, t_end, n_steps, n_out, sparse=False))
+    wall, cpu = _solve(mbs, exu, _settings(exu, t_end, n_steps, n_out, sparse=False))
     data = {k: mbs.GetSensorStoredData(s) for k, s in sensors.items()}
     t = data["A"][:, 0]
-    return ExudynRun(t, {k: d[:, 1:3] for k, d in data.items()}, None, wall, x.size, n_steps)
+    return ExudynRun(t, {k: d[:, 1:3] for k, d in data.items()}, None, wall, x.size, n_steps, cpu)

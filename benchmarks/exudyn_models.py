@@ -53,6 +53,8 @@ class ExudynRun:
     slope0 : (n_out, 2) or None, the cable's slope vector at its first node
     wall_s : solve time (assembly excluded)
     n_el, n_steps : mesh and step count
+    solve_cpu_s : CPU time of this process in the solve (assembly excluded; the whole call
+        also builds the model in Python)
     """
 
     t: np.ndarray
@@ -61,6 +63,7 @@ class ExudynRun:
     wall_s: float
     n_el: int
     n_steps: int
+    solve_cpu_s: float | None = None
 
 
 def _bodies(system):
@@ -122,10 +125,11 @@ def _sensor_positions(mbs, exu, ii, nodes):
 
 
 def _solve(mbs, exu, settings):
+    """Assemble, then solve: the solve's (wall, CPU) seconds."""
     mbs.Assemble()
-    t0 = time.perf_counter()
+    t0, c0 = time.perf_counter(), time.process_time()
     mbs.SolveDynamic(settings)
-    return time.perf_counter() - t0
+    return time.perf_counter() - t0, time.process_time() - c0
 
 
 def slider_crank(system, n_el: int, n_steps: int, n_out: int = 201, t_end: float | None = None) -> ExudynRun:
@@ -182,10 +186,10 @@ def slider_crank(system, n_el: int, n_steps: int, n_out: int = 201, t_end: float
     mbs.AddObject(ii.CoordinateConstraint(markerNumbers=[m_gc, m_sy]))
 
     sensors = _sensor_positions(mbs, exu, ii, {"A": nodes[0], "mid": nodes[n_el // 2], "B": nodes[-1]})
-    wall = _solve(mbs, exu, _settings(exu, t_end, n_steps, n_out, sparse=n_el > 16))
+    wall, cpu = _solve(mbs, exu, _settings(exu, t_end, n_steps, n_out, sparse=n_el > 16))
     data = {k: mbs.GetSensorStoredData(s) for k, s in sensors.items()}
     t = data["A"][:, 0]
-    return ExudynRun(t, {k: d[:, 1:3] for k, d in data.items()}, None, wall, n_el, n_steps)
+    return ExudynRun(t, {k: d[:, 1:3] for k, d in data.items()}, None, wall, n_el, n_steps, cpu)
 
 
 def double_pendulum(system, n_el: int, n_steps: int, n_out: int = 201, t_end: float | None = None) -> ExudynRun:
@@ -228,9 +232,9 @@ def double_pendulum(system, n_el: int, n_steps: int, n_out: int = 201, t_end: fl
     sensors = _sensor_positions(mbs, exu, ii, {"A": nodes[0], "mid": nodes[n_el // 2], "B": nodes[-1]})
     s_slope = mbs.AddSensor(ii.SensorNode(nodeNumber=nodes[0], storeInternal=True,
                                           outputVariableType=exu.OutputVariableType.Coordinates))
-    wall = _solve(mbs, exu, _settings(exu, t_end, n_steps, n_out, sparse=n_el > 16))
+    wall, cpu = _solve(mbs, exu, _settings(exu, t_end, n_steps, n_out, sparse=n_el > 16))
     data = {k: mbs.GetSensorStoredData(s) for k, s in sensors.items()}
     coords = mbs.GetSensorStoredData(s_slope)
     slope0 = coords[:, 3:5] + np.array([1.0, 0.0])  # Coordinates are displacements from the reference (1, 0)
     t = data["A"][:, 0]
-    return ExudynRun(t, {k: d[:, 1:3] for k, d in data.items()}, slope0, wall, n_el, n_steps)
+    return ExudynRun(t, {k: d[:, 1:3] for k, d in data.items()}, slope0, wall, n_el, n_steps, cpu)

@@ -203,7 +203,7 @@ def exudyn_truss(system, n_steps: int, n_out: int | None = None, t_end: float | 
     # 12800 / 25600 / 51200 steps; at 1e-10 it falls at second order, 4.6e-4 / 1.2e-4 / 2.9e-5).
     settings.timeIntegration.newton.relativeTolerance = NEWTON_RTOL
     settings.timeIntegration.newton.absoluteTolerance = NEWTON_ATOL
-    wall = _solve(mbs, exu, settings)
+    wall, _ = _solve(mbs, exu, settings)
     tip, bobp = mbs.GetSensorStoredData(s_tip), mbs.GetSensorStoredData(s_bob)
     return {"t": tip[:, 0], "tip": tip[:, 1:4], "bob": bobp[:, 1:4], "omega": omega, "omega_rigid": omega_rigid,
             "wall_s": wall, "n_steps": int(n_steps)}

@@ -45,15 +45,44 @@ from _env import cell as _g  # the reports' table cells
 
 EXAMPLES = Path(__file__).resolve().parents[1] / "examples"
 TARGETS = (1e-4, 1e-6)
-MODES = (2, 4, 6, 8, 12)
-TOLERANCES = (1e-4, 1e-5, 1e-6, 1e-7, 1e-8, 1e-9)
-MESHES = (4, 8, 16, 32)
-STEPS = (200, 400, 1000, 2000, 4000, 8000, 16000)
+#: link 1's mode sets: (method, bending modes, axial modes); ``eigen+static`` adds to the
+#: eigenmodes the static (attachment) modes of unit loads at the tip B, one per requested kind
+MODE_SETS = (("eigen", 2, 0), ("eigen", 4, 0), ("eigen", 8, 0), ("eigen", 12, 0), ("eigen", 12, 1),
+             ("eigen+static", 1, 0), ("eigen+static", 2, 0), ("eigen+static", 4, 0),
+             ("eigen+static", 4, 1), ("eigen+static", 5, 1), ("eigen+static", 6, 1), ("eigen+static", 8, 1))
+#: integrator ladders: name -> (library, run_model keywords, reltol ladder; abstol = reltol/100).
+#: dopri5 runs on where its stiffness test fires (at the step its stability bounds; the error
+#: against the reference decides whether the run counts); "idas-bdf2" is IDAS at orders 1..2,
+#: A-stable on the undamped axial vibration the release excites
+INTEGRATORS = {
+    "dopri5": ("dopri5", {"integrator": "dopri5", "integrator_options": {"stop_stiff": False}},
+               (1e-2, 1e-3, 1e-4, 1e-5, 1e-6, 1e-7, 1e-8)),
+    "idas": ("idas", {"integrator": "idas", "compiled": True}, (1e-4, 1e-5, 1e-6, 1e-7, 1e-8, 1e-9)),
+    "idas-bdf2": ("idas", {"integrator": "idas", "compiled": True, "integrator_options": {"max_order": 2}},
+                  (1e-5, 1e-6, 1e-7, 1e-8)),
+}
+MESHES = (4, 6, 8, 12, 16, 32)
+STEPS = (200, 400, 600, 800, 1000, 2000, 4000, 6000, 8000, 16000)
 REFERENCE = (64, 32000)
 N_OUT = 201
-PLANS = {"full": {"modes": MODES, "tols": TOLERANCES, "meshes": MESHES, "steps": STEPS, "reference": REFERENCE},
-         "quick": {"modes": (2, 4), "tols": (1e-4, 1e-6), "meshes": (4, 8), "steps": (400, 2000),
-                   "reference": (16, 4000)}}
+PLANS = {"full": {"sets": MODE_SETS, "integrators": tuple(INTEGRATORS), "meshes": MESHES, "steps": STEPS,
+                  "reference": REFERENCE},
+         "quick": {"sets": (("eigen", 2, 0), ("eigen+static", 2, 0), ("eigen+static", 2, 1)),
+                   "integrators": ("dopri5", "idas"), "tols": (1e-4, 1e-6), "meshes": (4, 8),
+                   "steps": (400, 2000), "reference": (16, 4000)}}
+
+
+def mode_set_system(system, method: str, bending: int, axial: int):
+    """``system`` with link 1's modes set to ``bending`` bending_y and ``axial`` axial modes by ``method``."""
+    import dataclasses
+
+    from symflex.model.kinds import DeformationKind, ModeMethod
+
+    counts = ((DeformationKind.BENDING_Y, int(bending)),) + (((DeformationKind.AXIAL, int(axial)),) if axial else ())
+    mode = ModeMethod.parse(method, item="method")
+    bodies = tuple(dataclasses.replace(b, modes=dataclasses.replace(b.modes, counts=counts, method=mode))
+                   if b.name == "link1" else b for b in system.bodies)
+    return dataclasses.replace(system, bodies=bodies)
 
 
 def _system():
@@ -79,51 +108,88 @@ def _fresh_library_cache():
                 os.environ["SYMFLEX_CACHE"] = old
 
 
-def symflex_ladder(system, modes, tols, ref, repeat: int) -> tuple[list[dict], dict]:
-    """Per mode count: the one-time build (CPU s, from an empty library cache) and the tolerance ladder."""
+def symflex_ladder(system, plan: dict, ref, repeat: int) -> tuple[list[dict], dict]:
+    """Per mode set: the one-time builds (CPU s, from an empty library cache) and the integrator ladders."""
     with _fresh_library_cache():
-        return _symflex_ladder(system, modes, tols, ref, repeat)
+        return _symflex_ladder(system, plan, ref, repeat)
 
 
-def _symflex_ladder(system, modes, tols, ref, repeat: int) -> tuple[list[dict], dict]:
+def _label(mode_set) -> str:
+    method, nb, na = mode_set
+    return f"{method} {nb}" + (f"+{na} axial" if na else "")
+
+
+def _symflex_ladder(system, plan, ref, repeat: int) -> tuple[list[dict], dict]:
     from symflex.build import build
-    from symflex.errors import SimulationError
-    from symflex.simulate import run_model
 
     runs, builds = [], {}
-    for n in modes:
+    for mode_set in plan["sets"]:
+        label = _label(mode_set)
         c0, w0 = cpu_seconds(), time.perf_counter()
-        built = build(system, modes=n, samples=3)
-        # the compiled library (C of the DAE and its Jacobian, gcc), in the empty cache of the run
-        run_model(built.model, built.system, t_end=1.0, n_out=N_OUT, reltol=tols[0], abstol=tols[0] * 1e-2,
-                  integrator="idas", compiled=True)
-        builds[n] = {"cpu_s": cpu_seconds() - c0, "wall_s": time.perf_counter() - w0, "ny": built.model.ny}
-        for tol in tols:
-            def once():
-                traj, _ = run_model(built.model, built.system, t_end=1.0, n_out=N_OUT, reltol=tol,
-                                    abstol=tol * 1e-2, integrator="idas", compiled=True)
-                return traj
-            try:
-                wall, cpu, traj = median_times(once, repeat)
-            except SimulationError as exc:
-                runs.append({"n": n, "tol": tol, "err": None, "failed": " ".join(str(exc).split())})
-                continue
-            tip = np.asarray(traj.outputs["link1.r"])[:, 6:8]
-            runs.append({"n": n, "tol": tol, "wall_s": wall, "cpu_s": cpu, "err": _error(tip, ref),
-                         "steps": int(traj.stats["nsteps"])})
+        built = build(mode_set_system(system, *mode_set), samples=3)
+        derive = cpu_seconds() - c0
+        builds[label] = {"derive_cpu_s": derive, "wall_s": time.perf_counter() - w0, "ny": built.model.ny}
+        for name in plan["integrators"]:
+            library, kw, tols = INTEGRATORS[name]
+            tols = plan.get("tols", tols)
+            if f"{library}_cpu_s" not in builds[label]:
+                # the library of this integrator (generated C, gcc) with its first run, in the empty cache
+                c0 = cpu_seconds()
+                _run(built, tols[0], kw)
+                builds[label][f"{library}_cpu_s"] = derive + cpu_seconds() - c0
+            for tol in tols:
+                runs.append({"set": label, "method": mode_set[0], "bending": mode_set[1], "axial": mode_set[2],
+                             "integrator": name, "tol": tol, "library": library,
+                             **_measured(built, tol, kw, ref, repeat)})
     return runs, builds
 
 
+def _run(built, tol, kw):
+    """One run of 1 s through ``run_model`` (a failed run returns its SimulationError)."""
+    from symflex.errors import SimulationError
+    from symflex.simulate import run_model
+
+    try:
+        return run_model(built.model, built.system, t_end=1.0, n_out=N_OUT, reltol=tol, abstol=tol * 1e-2, **kw)[0]
+    except SimulationError as exc:
+        return exc
+
+
+def _measured(built, tol, kw, ref, repeat) -> dict:
+    r"""CPU per call (median), the tip's error against ``ref`` and the energy drift of one ladder run.
+
+    The drift is :math:`\max_t |E(t) - E(0)| / \max_t T(t)` (no damping, no input: the exact
+    equations conserve :math:`E = T + V`).
+    """
+    wall, cpu, traj = median_times(lambda: _run(built, tol, kw), repeat)
+    if isinstance(traj, Exception):
+        return {"err": None, "failed": " ".join(str(traj).split())}
+    tip = np.asarray(traj.outputs["link1.r"])[:, 6:8]
+    energy = np.asarray(traj.energy)
+    drift = float(np.max(np.abs(energy - energy[0])) / np.max(np.asarray(traj.kinetic)))
+    return {"wall_s": wall, "cpu_s": cpu, "err": _error(tip, ref), "steps": int(traj.stats["nsteps"]),
+            "energy_drift_rel": drift, "stiff": bool(traj.stats.get("stiff", False))}
+
+
 def exudyn_ladder(system, meshes, steps, ref, repeat: int) -> list[dict]:
-    """The ANCF runs of the mesh x step ladder (whole call timed: set-up and solve)."""
+    """The ANCF runs of the mesh x step ladder: CPU of the whole call (model set-up in Python,
+    assembly, solve; ``cpu_s``) and of the solve alone (``solve_cpu_s``), medians."""
+    import statistics
+
     import exudyn_models
 
     out = []
     for n_el in meshes:
         for n in steps:
-            wall, cpu, res = median_times(lambda: exudyn_models.double_pendulum(system, n_el, n, N_OUT), repeat)
+            solves = []
+
+            def once():
+                res = exudyn_models.double_pendulum(system, n_el, n, N_OUT)
+                solves.append(res.solve_cpu_s)
+                return res
+            wall, cpu, res = median_times(once, repeat)
             out.append({"n_el": n_el, "n_steps": n, "wall_s": wall, "cpu_s": cpu,
-                        "err": _error(res.points["B"], ref)})
+                        "solve_cpu_s": statistics.median(solves), "err": _error(res.points["B"], ref)})
     return out
 
 
@@ -153,40 +219,43 @@ def run(quick: bool, repeat: int, plan: dict | None = None) -> dict:
     ref_cpu = time.process_time() - c0
     ref = reference.points["B"]
     ex = exudyn_ladder(system, plan["meshes"], plan["steps"], ref, repeat)
-    sf, builds = symflex_ladder(system, plan["modes"], plan["tols"], ref, repeat)
+    sf, builds = symflex_ladder(system, plan, ref, repeat)
     rows = []
     for target in TARGETS:
         s, e = _fastest(sf, target * L), _fastest(ex, target * L)
         row = {"target_rel": target, "target_m": target * L, "symflex": s, "exudyn": e}
         if s is not None:
-            row["symflex_build_s"] = builds[s["n"]]["cpu_s"]
+            row["symflex_build_s"] = builds[s["set"]][f"{s['library']}_cpu_s"]
         if s is not None and e is not None:
             row["ratio_sim"] = e["cpu_s"] / s["cpu_s"]
+            row["ratio_sim_solve_only"] = e["solve_cpu_s"] / s["cpu_s"]
             row["ratio_build"] = e["cpu_s"] / row["symflex_build_s"]
             row["ratio_total"] = e["cpu_s"] / (row["symflex_build_s"] + s["cpu_s"])
         rows.append(row)
-    best = {n: min((r["err"] for r in sf if r["n"] == n and r.get("err") is not None), default=None)
-            for n in plan["modes"]}
+    best = {_label(m): min((r["err"] for r in sf if r["set"] == _label(m) and r.get("err") is not None), default=None)
+            for m in plan["sets"]}
     return {"rows": rows, "symflex_runs": sf, "symflex_builds": builds, "exudyn_runs": ex,
-            "symflex_best_err_by_modes": best, "reference": {"n_el": plan["reference"][0],
-                                                             "n_steps": plan["reference"][1], "cpu_s": ref_cpu}}
-
+            "symflex_best_err_by_set": best, "reference": {"n_el": plan["reference"][0],
+                                                           "n_steps": plan["reference"][1], "cpu_s": ref_cpu}}
 
 
 def markdown(result: dict) -> list[str]:
     """One row per target: the fastest run of each code, the ratios."""
-    out = ["| target (of L) | symflex run (n, reltol) | error [m] | sim CPU s | build CPU s | Exudyn run (el., steps) "
-           "| error [m] | CPU s | Exudyn / symflex sim | Exudyn / symflex build | Exudyn / (build + sim) |",
+    out = ["| target (of L) | symflex run (link 1 modes, integrator, reltol) | error [m] | sim CPU s | build CPU s "
+           "| Exudyn run (el., steps) | error [m] | CPU s (solve only) | Exudyn / symflex sim (solve only) "
+           "| Exudyn / symflex build | Exudyn / (build + sim) |",
            "|" + "---|" * 11]
     for r in result["rows"]:
         s, e = r["symflex"], r["exudyn"]
-        srun = f"{s['n']}, {s['tol']:.0e}" if s else "not reached"
+        srun = f"{s['set']}, {s['integrator']}, {s['tol']:.0e}" if s else "not reached"
         erun = f"{e['n_el']}, {e['n_steps']}" if e else "not reached"
+        ecpu = f"{_g(e['cpu_s'])} ({_g(e['solve_cpu_s'])})" if e else "-"
+        ratio = f"{_g(r['ratio_sim'])} ({_g(r['ratio_sim_solve_only'])})" if r.get("ratio_sim") else "-"
         out.append(f"| {r['target_rel']:.0e} | {srun} | {_g(s and s['err'])} | {_g(s and s['cpu_s'])} | "
-                   f"{_g(r.get('symflex_build_s'))} | {erun} | {_g(e and e['err'])} | {_g(e and e['cpu_s'])} | "
-                   f"{_g(r.get('ratio_sim'))} | {_g(r.get('ratio_build'))} | {_g(r.get('ratio_total'))} |")
+                   f"{_g(r.get('symflex_build_s'))} | {erun} | {_g(e and e['err'])} | {ecpu} | "
+                   f"{ratio} | {_g(r.get('ratio_build'))} | {_g(r.get('ratio_total'))} |")
     ref = result["reference"]
-    best = ", ".join(f"n = {n}: {_g(v)}" for n, v in result["symflex_best_err_by_modes"].items())
+    best = ", ".join(f"{k}: {_g(v)}" for k, v in result["symflex_best_err_by_set"].items())
     out += ["", f"Reference: ANCF {ref['n_el']} elements, {ref['n_steps']} steps ({_g(ref['cpu_s'])} CPU s). "
-            f"symflex's smallest error by mode count [m]: {best}."]
+            f"symflex's smallest error by link-1 mode set [m]: {best}."]
     return out
