@@ -518,3 +518,51 @@ def test_low_rank_residual_equals_the_formed_mass_matrix(n, always_called):
         assert np.abs(low - full).max() <= 1e-13 * np.abs(full).max()
     dae = build_dae(cm)
     assert casadi.depends_on(dae.alg, cm.a) and "fs_res" in str(dae.alg)
+
+
+# ----------------------------------------------------------------- axial modes with stiffening
+def _dp_axial(method, bending, axial, **system):
+    """The stiffened double pendulum with link 1's modes: ``bending`` bending_y and ``axial`` axial ones."""
+    s = set_beam(load_model(EXAMPLES / "double_pendulum.toml"), "link1", stiffening=True, method=method,
+                 counts=((DeformationKind.BENDING_Y, bending), (DeformationKind.AXIAL, axial)))
+    return dataclasses.replace(s, **system)
+
+
+def test_axial_stretch_of_the_stiffened_hanging_pendulum_matches_bar_theory():
+    r"""Both links hanging along the gravity g e_x: link 1's tip settles at the static stretch of a bar
+
+    .. math:: u(L) = (\rho A g L^2 / 2 + m_2 g L) / EA = 3.2934\cdot10^{-7}\ \mathrm{m}
+
+    (own weight and the second link's). The static (attachment) mode of a unit axial load at the
+    tip makes the tip value of the Ritz solution exact (Maxwell-Betti: u_R(L) = a(psi_B, u_R) =
+    f(psi_B) = u(L)); the pinned-free eigenmodes alone (u' = 0 at the free end) miss it by 6 %
+    (one mode) and 4.6 % (two). Modal damping only lets the axial vibration the release excites die out.
+    """
+    s = _dp_axial("eigen+static", 1, 1, gravity=(9.81, 0.0, 0.0))
+    s = set_beam(s, "link1", damping_ratio=0.3)
+    link1, m2 = s.body("link1"), s.body("link2").mass
+    sec = link1.section
+    exact = (sec.rhoA * 9.81 * link1.length ** 2 / 2 + m2 * 9.81 * link1.length) / sec.EA
+    from symflex.build import build
+    from symflex.simulate import run_model
+    built = build(s, samples=2)
+    tr, _ = run_model(built.model, built.system, t_end=0.012, n_out=4, reltol=1e-9, abstol=1e-14, integrator="idas")
+    tip = np.asarray(tr.outputs["link1.r"])[-1, 3:5]
+    assert tip[0] - link1.length == pytest.approx(exact, rel=1e-6)
+    assert abs(tip[1]) < 1e-15                       # nothing bends: the load is along the axis
+    eigen_only = build(set_beam(s, "link1", method="eigen"), samples=2)
+    tr, _ = run_model(eigen_only.model, eigen_only.system, t_end=0.012, n_out=4, reltol=1e-9, abstol=1e-14,
+                      integrator="idas")
+    assert np.asarray(tr.outputs["link1.r"])[-1, 3] - link1.length < 0.97 * exact
+
+
+def test_stiffened_swing_with_axial_and_static_modes_conserves_energy():
+    """The released double pendulum, link 1 stiffened with eigen, static and axial modes (axial stretch
+    coupled to bending through the exact form's field): T + V conserved along 0.3 s of the swing."""
+    from symflex.build import build
+    from symflex.simulate import run_model
+    built = build(_dp_axial("eigen+static", 2, 1), samples=2)
+    tr, _ = run_model(built.model, built.system, t_end=0.3, n_out=31, reltol=1e-10, abstol=1e-13,
+                      integrator="idas")
+    assert np.max(np.asarray(tr.kinetic)) > 1.0             # a swing of joules, the drift is measured on it
+    assert tr.energy_drift_rel < 1e-7
