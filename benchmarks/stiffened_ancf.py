@@ -1,33 +1,48 @@
 r"""Part 8: the stiffened double pendulum against Exudyn ANCF at equal accuracy (issue 14, item 4).
 
 Both codes are geometrically consistent: symflex's link 1 with geometric
-stiffening (the exact form with the quartic curvature energy, ``n``
-pinned-free modes) and Exudyn's ``ObjectANCFCable2D`` mesh
-(:func:`exudyn_models.double_pendulum`, geometrically exact). The answer both
-are measured against is one converged ANCF run (:data:`REFERENCE`: a fine
-mesh and small constant steps). The error of a run is the largest distance
-of link 1's tip from the reference's over the 201 output times of 1 s; the
-targets are :data:`TARGETS` times the link length.
+stiffening (the exact form with the quartic curvature energy) and Exudyn's
+``ObjectANCFCable2D`` mesh (:func:`exudyn_models.double_pendulum`,
+geometrically exact, with the axial stretch ``EA``). The answer both are
+measured against is one converged ANCF run (:data:`REFERENCE`: a fine mesh and
+small constant steps). The error of a run is the largest distance of link 1's
+tip from the reference's over the 201 output times of 1 s; the targets are
+:data:`TARGETS` times the link length.
 
 Ladders:
 
-* symflex: mode counts :data:`MODES` x IDAS tolerances :data:`TOLERANCES`
-  (``reltol``, ``abstol = reltol/100``) on the compiled library
-  (``simulate(compiled=True)`` through ``run_model``); per mode count the
-  one-time build (body data, derivation, conversion, the C of the DAE and gcc,
-  CPU seconds with gcc's, :func:`_env.cpu_seconds`) is measured once, from an
-  empty library cache;
+* symflex: link 1's mode sets :data:`MODE_SETS` (pinned-free ``eigen`` modes,
+  or ``eigen+static``: the eigenmodes and the static modes of unit loads at
+  the tip, which carry the joint force of the second link; with or without
+  ``axial`` modes, the stretch) x the integrators :data:`INTEGRATORS`, each with
+  its ``reltol`` ladder (``abstol = reltol/100``): symflex's generated,
+  compiled Dormand-Prince (``dopri5``), compiled IDAS, and compiled IDAS at
+  orders <= 2. Each run is the call a user makes, :func:`symflex.simulate.run_model`
+  (initial values, the compiled run, the sampled outputs and energies). Per mode
+  set the one-time build (body data, derivation, conversion) is measured once and,
+  per library (IDAS's DAE and Jacobian, or dopri5's loop), the generated C and
+  gcc with the first run, from an empty library cache (CPU seconds with gcc's,
+  :func:`_env.cpu_seconds`);
 * Exudyn: meshes :data:`MESHES` x constant step counts :data:`STEPS`
-  (generalised-alpha without numerical damping).
+  (generalised-alpha without numerical damping). Each run is the whole call
+  (the model built in Python, assembled, solved, the sensors read: ``cpu_s``),
+  and the solve alone is recorded too (``solve_cpu_s``).
 
 At each target the fastest run of each code with an error at or below it is
 compared by CPU time (:func:`_env.median_times`): ``ratio_sim = exudyn_s /
-symflex_sim_s`` (> 1: symflex faster), ``ratio_build = exudyn_s /
-symflex_build_s`` (the one-time build against one Exudyn run) and
-``ratio_total`` against build plus simulation. A target that a code does not
-reach within its ladder has no row entry for it (``None``): symflex's reduced
-model has no axial stretch, which ANCF has (:mod:`accuracy`), and that sets a
-floor to its difference from any ANCF reference.
+symflex_sim_s`` (> 1: symflex faster; ``ratio_sim_solve_only`` with Exudyn's
+solve alone, i.e. its model set-up not charged), ``ratio_build = exudyn_s /
+symflex_build_s`` (the one-time build of the chosen run's library against one
+Exudyn run) and ``ratio_total`` against build plus simulation. A target that
+a code does not reach within its ladder has no row entry for it (``None``).
+
+Why the 1e-6 target is dear for symflex: a tip accurate to 1e-6 m needs the
+stretch (~7.6e-7 m at the bottom of the swing), i.e. axial modes, and the
+release excites their undamped vibration (the tip's static axial mode in the
+span puts the highest frequency near 7e4 rad/s). dopri5 is then held to its
+stability step (~21000 steps) and IDAS resolves the vibration too (~40000
+steps at orders 3..5, which are not A-stable there; order 2 is, but then needs
+as many steps for the accuracy of the swing).
 """
 
 from __future__ import annotations
@@ -46,10 +61,12 @@ from _env import cell as _g  # the reports' table cells
 EXAMPLES = Path(__file__).resolve().parents[1] / "examples"
 TARGETS = (1e-4, 1e-6)
 #: link 1's mode sets: (method, bending modes, axial modes); ``eigen+static`` adds to the
-#: eigenmodes the static (attachment) modes of unit loads at the tip B, one per requested kind
-MODE_SETS = (("eigen", 2, 0), ("eigen", 4, 0), ("eigen", 8, 0), ("eigen", 12, 0), ("eigen", 12, 1),
-             ("eigen+static", 1, 0), ("eigen+static", 2, 0), ("eigen+static", 4, 0),
-             ("eigen+static", 4, 1), ("eigen+static", 5, 1), ("eigen+static", 6, 1), ("eigen+static", 8, 1))
+#: eigenmodes the static (attachment) modes of unit loads at the tip B, one per requested kind;
+#: axial ``None``: no axial kind, ``0`` (``eigen+static``): the tip's static axial mode only
+MODE_SETS = (("eigen", 2, None), ("eigen", 4, None), ("eigen", 8, None), ("eigen", 12, None), ("eigen", 12, 1),
+             ("eigen+static", 1, None), ("eigen+static", 2, None), ("eigen+static", 4, None),
+             ("eigen+static", 4, 0), ("eigen+static", 5, 0), ("eigen+static", 6, 0), ("eigen+static", 8, 0),
+             ("eigen+static", 5, 1), ("eigen+static", 6, 1))
 #: integrator ladders: name -> (library, run_model keywords, reltol ladder; abstol = reltol/100).
 #: dopri5 runs on where its stiffness test fires (at the step its stability bounds; the error
 #: against the reference decides whether the run counts); "idas-bdf2" is IDAS at orders 1..2,
@@ -67,18 +84,21 @@ REFERENCE = (64, 32000)
 N_OUT = 201
 PLANS = {"full": {"sets": MODE_SETS, "integrators": tuple(INTEGRATORS), "meshes": MESHES, "steps": STEPS,
                   "reference": REFERENCE},
-         "quick": {"sets": (("eigen", 2, 0), ("eigen+static", 2, 0), ("eigen+static", 2, 1)),
+         "quick": {"sets": (("eigen", 2, None), ("eigen+static", 2, None), ("eigen+static", 2, 0)),
                    "integrators": ("dopri5", "idas"), "tols": (1e-4, 1e-6), "meshes": (4, 8),
                    "steps": (400, 2000), "reference": (16, 4000)}}
 
 
-def mode_set_system(system, method: str, bending: int, axial: int):
-    """``system`` with link 1's modes set to ``bending`` bending_y and ``axial`` axial modes by ``method``."""
+def mode_set_system(system, method: str, bending: int, axial: int | None):
+    """``system`` with link 1's modes: ``bending`` bending_y modes by ``method`` and ``axial`` axial
+    ones (``None``: no axial kind; ``0`` with ``eigen+static``: its static modes only)."""
     import dataclasses
 
     from symflex.model.kinds import DeformationKind, ModeMethod
 
-    counts = ((DeformationKind.BENDING_Y, int(bending)),) + (((DeformationKind.AXIAL, int(axial)),) if axial else ())
+    counts = ((DeformationKind.BENDING_Y, int(bending)),)
+    if axial is not None:
+        counts += ((DeformationKind.AXIAL, int(axial)),)
     mode = ModeMethod.parse(method, item="method")
     bodies = tuple(dataclasses.replace(b, modes=dataclasses.replace(b.modes, counts=counts, method=mode))
                    if b.name == "link1" else b for b in system.bodies)
@@ -116,7 +136,7 @@ def symflex_ladder(system, plan: dict, ref, repeat: int) -> tuple[list[dict], di
 
 def _label(mode_set) -> str:
     method, nb, na = mode_set
-    return f"{method} {nb}" + (f"+{na} axial" if na else "")
+    return f"{method} {nb}" + ("" if na is None else f", axial {na}")
 
 
 def _symflex_ladder(system, plan, ref, repeat: int) -> tuple[list[dict], dict]:

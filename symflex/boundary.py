@@ -424,7 +424,7 @@ def _body_boundary(system: System, topology: Topology, body: FlexibleBeam,
                              fix=f"use one of: {', '.join(points) or '(none: add points to the body)'}")
         overrides[(point, kind)] = parse_bc(word, kind, source=system.source, item=f"{item}.{point}.{kind.value}")
     if kinds is None:
-        wanted = {k for k, n in body.modes.counts if n > 0} | {k for _, k in overrides}
+        wanted = {k for k in DeformationKind if body.modes.requests(k)} | {k for _, k in overrides}
         kinds = tuple(k for k in DeformationKind if k in wanted)
     role = topology.role(body.name)
     attached = {p: [j for j in system.joints_of(body.name) if _point_on(j, body.name) == p] for p in points}

@@ -93,7 +93,7 @@ def beam_mode_sets(beam: FlexibleBeam, choice: BoundaryChoice, system: System | 
     sets = []
     for kind in DeformationKind:
         n = beam.modes.count(kind)
-        if n == 0:
+        if not beam.modes.requests(kind):
             continue
         pair = boundary.end_pair(kind)
         if method is ModeMethod.RITZ:

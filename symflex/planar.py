@@ -84,7 +84,7 @@ def planar_conflicts(system: System, topology: Topology) -> list[tuple[str, str]
             out.append((item, "the beam's x-y plane is not the world x-y plane"))
         if isinstance(body, FlexibleBeam):
             for kind in (DeformationKind.BENDING_Z, DeformationKind.TORSION):
-                if body.modes.count(kind):
+                if body.modes.requests(kind):
                     out.append((f"{item}.modes.{kind.value}", f"{kind.value} modes deform the beam out of its plane"))
         if isinstance(body, FEBody):
             if body.name in R and not _parallel(R[body.name] @ _Z, _Z):

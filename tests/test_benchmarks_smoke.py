@@ -324,19 +324,19 @@ def test_stiffened_ancf_part_measures_the_tip_against_one_reference():
     pytest.importorskip("exudyn")
     import stiffened_ancf
 
-    plan = {"sets": (("eigen", 2, 0), ("eigen+static", 1, 1)), "integrators": ("idas", "dopri5"),
+    plan = {"sets": (("eigen", 2, None), ("eigen+static", 1, 0)), "integrators": ("idas", "dopri5"),
             "tols": (1e-4,), "meshes": (4,), "steps": (200,), "reference": (8, 400)}
     result = stiffened_ancf.run(True, 1, plan)
     sf, (ex,) = result["symflex_runs"], result["exudyn_runs"]
     assert [(r["set"], r["integrator"]) for r in sf] == [("eigen 2", "idas"), ("eigen 2", "dopri5"),
-                                                         ("eigen+static 1+1 axial", "idas"),
-                                                         ("eigen+static 1+1 axial", "dopri5")]
+                                                         ("eigen+static 1, axial 0", "idas"),
+                                                         ("eigen+static 1, axial 0", "dopri5")]
     # a pendulum link of 1 m: the tip of a reduced model and of a coarse ANCF mesh differ from the finer
     # ANCF run by less than a centimetre and more than round-off
     for r in sf + [ex]:
         assert 1e-9 < r["err"] < 1e-2
-    # no damping, no input: both integrators keep T + V of the stiffened model (with the axial and the
-    # static modes too) to well within the tolerance's order of the kinetic energy
+    # no damping, no input: both integrators keep T + V of the stiffened model (with the static bending
+    # and axial modes too) to well within the tolerance's order of the kinetic energy
     for r in sf:
         assert r["energy_drift_rel"] < 1e-3, r
     assert 0 < ex["solve_cpu_s"] <= ex["cpu_s"] * 1.5
@@ -347,5 +347,6 @@ def test_stiffened_ancf_part_measures_the_tip_against_one_reference():
             assert row["symflex_build_s"] == result["symflex_builds"][row["symflex"]["set"]][f"{lib}_cpu_s"]
     for b in result["symflex_builds"].values():
         assert b["idas_cpu_s"] > b["derive_cpu_s"] > 0 and b["dopri5_cpu_s"] > b["derive_cpu_s"]
-    assert result["symflex_builds"]["eigen+static 1+1 axial"]["ny"] == 2 + 1 + 1 + 2  # angles, eigen, static
+    # the joint angles, the bending eigenmode, the tip's static bending and static axial modes
+    assert result["symflex_builds"]["eigen+static 1, axial 0"]["ny"] == 2 + 1 + 1 + 1
     assert "Reference: ANCF 8 elements" in "\n".join(stiffened_ancf.markdown(result))

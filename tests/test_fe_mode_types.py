@@ -192,3 +192,30 @@ def test_static_modes_only_pinned_free_tip_load_against_the_analytic_deflection(
     phi *= np.sign(phi[-1] * exact[-1])
     np.testing.assert_allclose(phi, exact, atol=1e-6 * np.abs(exact).max())
     assert ms.omega[0] == pytest.approx(omega, rel=1e-6)
+
+
+def test_a_beam_kind_at_count_zero_gets_its_static_modes_only_with_eigen_static():
+    """``axial = 0`` with ``eigen+static``: the kind's static mode (the elbow's axial load), no eigenmode; with
+    ``eigen`` the kind gets nothing, and ``--modes 0`` is the rigid beam with either method."""
+    from symflex.model import DeformationKind
+    from symflex.model.system import with_modes
+
+    def link1(method, counts):
+        s = load_model(ROOT / "examples" / "double_pendulum.toml")
+        return dataclasses.replace(s, bodies=tuple(
+            dataclasses.replace(b, modes=dataclasses.replace(b.modes, counts=counts, method=method))
+            if b.name == "link1" else b for b in s.bodies))
+
+    def sets(system):
+        return {m.kind: m for m in beam_mode_sets(system.body("link1"), choose(system), system)}
+
+    counts = ((DeformationKind.BENDING_Y, 2), (DeformationKind.AXIAL, 0))
+    static = sets(link1(ModeMethod.EIGEN_STATIC, counts))
+    # one axial vector: the bar held at A under a unit axial load at B, u = x / EA (linear), at the
+    # frequency of that single Ritz function, sqrt((EA / L) / (rhoA L / 3)); bending: 2 eigen + 1 static
+    axial = static[DeformationKind.AXIAL]
+    assert axial.n == 1 and axial.omega[0] == pytest.approx(np.sqrt(7.0e7 / (2.7 / 3)), rel=1e-6)
+    assert static[DeformationKind.BENDING_Y].n == 3
+    assert set(sets(link1(ModeMethod.EIGEN, counts))) == {DeformationKind.BENDING_Y}
+    for method in (ModeMethod.EIGEN_STATIC, ModeMethod.EIGEN):
+        assert sets(with_modes(link1(method, counts), 0)) == {}

@@ -528,6 +528,16 @@ def _dp_axial(method, bending, axial, **system):
     return dataclasses.replace(s, **system)
 
 
+def _hanging_tip(method, bending, axial):
+    """Link 1's tip after the axial vibration of the release has died out (both links along g e_x)."""
+    from symflex.build import build
+    from symflex.simulate import run_model
+    s = set_beam(_dp_axial(method, bending, axial, gravity=(9.81, 0.0, 0.0)), "link1", damping_ratio=0.3)
+    built = build(s, samples=2)
+    tr, _ = run_model(built.model, built.system, t_end=0.012, n_out=4, reltol=1e-9, abstol=1e-14, integrator="idas")
+    return s, built, np.asarray(tr.outputs["link1.r"])[-1, 3:5]
+
+
 def test_axial_stretch_of_the_stiffened_hanging_pendulum_matches_bar_theory():
     r"""Both links hanging along the gravity g e_x: link 1's tip settles at the static stretch of a bar
 
@@ -535,25 +545,20 @@ def test_axial_stretch_of_the_stiffened_hanging_pendulum_matches_bar_theory():
 
     (own weight and the second link's). The static (attachment) mode of a unit axial load at the
     tip makes the tip value of the Ritz solution exact (Maxwell-Betti: u_R(L) = a(psi_B, u_R) =
-    f(psi_B) = u(L)); the pinned-free eigenmodes alone (u' = 0 at the free end) miss it by 6 %
-    (one mode) and 4.6 % (two). Modal damping only lets the axial vibration the release excites die out.
+    f(psi_B) = u(L)), with the axial eigenmode (``axial = 1``) or without (``axial = 0``: the static
+    mode only); the pinned-free eigenmodes alone (u' = 0 at the free end) miss it by 6 % (one mode).
+    Modal damping only lets the axial vibration the release excites die out.
     """
-    s = _dp_axial("eigen+static", 1, 1, gravity=(9.81, 0.0, 0.0))
-    s = set_beam(s, "link1", damping_ratio=0.3)
-    link1, m2 = s.body("link1"), s.body("link2").mass
-    sec = link1.section
-    exact = (sec.rhoA * 9.81 * link1.length ** 2 / 2 + m2 * 9.81 * link1.length) / sec.EA
-    from symflex.build import build
-    from symflex.simulate import run_model
-    built = build(s, samples=2)
-    tr, _ = run_model(built.model, built.system, t_end=0.012, n_out=4, reltol=1e-9, abstol=1e-14, integrator="idas")
-    tip = np.asarray(tr.outputs["link1.r"])[-1, 3:5]
-    assert tip[0] - link1.length == pytest.approx(exact, rel=1e-6)
-    assert abs(tip[1]) < 1e-15                       # nothing bends: the load is along the axis
-    eigen_only = build(set_beam(s, "link1", method="eigen"), samples=2)
-    tr, _ = run_model(eigen_only.model, eigen_only.system, t_end=0.012, n_out=4, reltol=1e-9, abstol=1e-14,
-                      integrator="idas")
-    assert np.asarray(tr.outputs["link1.r"])[-1, 3] - link1.length < 0.97 * exact
+    for axial, n_axial in ((1, 2), (0, 1)):
+        s, built, tip = _hanging_tip("eigen+static", 1, axial)
+        link1, m2 = s.body("link1"), s.body("link2").mass
+        exact = (link1.section.rhoA * 9.81 * link1.length ** 2 / 2 + m2 * 9.81 * link1.length) / link1.section.EA
+        # the coordinates: two joint angles, the bending eigenmode and static mode, the axial ones
+        assert built.model.ny == 2 + 2 + n_axial
+        assert tip[0] - link1.length == pytest.approx(exact, rel=1e-6)
+        assert abs(tip[1]) < 1e-15                       # nothing bends: the load is along the axis
+    _, _, tip = _hanging_tip("eigen", 1, 1)
+    assert tip[0] - link1.length < 0.97 * exact
 
 
 def test_stiffened_swing_with_axial_and_static_modes_conserves_energy():

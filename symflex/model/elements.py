@@ -381,6 +381,12 @@ class ModeRequest:
         """Number of elastic modes requested for ``kind``."""
         return dict(self.counts).get(kind, 0)
 
+    def requests(self, kind: DeformationKind) -> bool:
+        """Whether ``kind`` gets a mode set: a count above zero, or with ``eigen+static`` a count
+        of zero given for it (its static modes only, no eigenmodes)."""
+        n = dict(self.counts).get(kind)
+        return bool(n) or (n == 0 and self.method is ModeMethod.EIGEN_STATIC)
+
     @property
     def total(self) -> int:
         """Total number of elastic modes."""

@@ -366,7 +366,7 @@ class System:
         """
         items = [f"springs.{s.name}.damping" for s in self.springs if s.damping != 0]
         items += [f"bodies.{b.name}.modes.damping_ratio" for b in self.flexible_bodies
-                  if b.modes.damping_ratio > 0 and any(n for _, n in b.modes.counts)]
+                  if b.modes.damping_ratio > 0 and any(b.modes.requests(k) for k, _ in b.modes.counts)]
         items += [f"forces.{f.name}" for f in self.forces]
         return tuple(items)
 
@@ -639,7 +639,9 @@ def with_modes(system: System, n: int | None) -> System:
             b = dataclasses.replace(b, modes=_first_ritz_functions(b, int(n), system.source))
         elif isinstance(b, FlexibleBeam):
             counts = tuple((kind, int(n)) for kind, _ in b.modes.counts)
-            b = dataclasses.replace(b, modes=dataclasses.replace(b.modes, counts=counts))
+            # n = 0 is the rigid beam: with eigen+static a kind at count 0 would keep its static modes
+            method = ModeMethod.EIGEN if n == 0 and b.modes.method is ModeMethod.EIGEN_STATIC else b.modes.method
+            b = dataclasses.replace(b, modes=dataclasses.replace(b.modes, counts=counts, method=method))
         elif isinstance(b, FEBody):
             b = dataclasses.replace(b, modes=dataclasses.replace(b.modes, count=int(n)))
         bodies.append(b)
