@@ -36,13 +36,13 @@ symflex_build_s`` (the one-time build of the chosen run's library against one
 Exudyn run) and ``ratio_total`` against build plus simulation. A target that
 a code does not reach within its ladder has no row entry for it (``None``).
 
-Why the 1e-6 target is dear for symflex: a tip accurate to 1e-6 m needs the
-stretch (~7.6e-7 m at the bottom of the swing), i.e. axial modes, and the
-release excites their undamped vibration (the tip's static axial mode in the
-span puts the highest frequency near 7e4 rad/s). dopri5 is then held to its
-stability step (~21000 steps) and IDAS resolves the vibration too (~40000
-steps at orders 3..5, which are not A-stable there; order 2 is, but then needs
-as many steps for the accuracy of the swing).
+Why the 1e-6 target is dear for symflex (docs/stiffening.md has the numbers):
+a tip accurate to 1e-6 m needs the stretch (~7.6e-7 m at the bottom of the
+swing), i.e. the tip's static axial mode, and the release excites the
+undamped axial vibration. With that mode alone (``axial = 0``) dopri5 runs at
+its stability step (~6000 steps for 1 s) and IDAS at ~11000; with the axial
+eigenmode too (``axial = 1``, the span's second axial frequency near 7e4
+rad/s) ~21000 and ~40000 steps at any tolerance, for the same error.
 """
 
 from __future__ import annotations
