@@ -39,10 +39,10 @@ a code does not reach within its ladder has no row entry for it (``None``).
 Why the 1e-6 target is dear for symflex (docs/stiffening.md has the numbers):
 a tip accurate to 1e-6 m needs the stretch (~7.6e-7 m at the bottom of the
 swing), i.e. the tip's static axial mode, and the release excites the
-undamped axial vibration. With that mode alone (``axial = 0``) dopri5 runs at
-its stability step (~6000 steps for 1 s) and IDAS at ~11000; with the axial
-eigenmode too (``axial = 1``, the span's second axial frequency near 7e4
-rad/s) ~21000 and ~40000 steps at any tolerance, for the same error.
+undamped axial vibration. With that mode alone (``axial = 0``; the
+linearised model's largest eigenvalue 6.1e3 rad/s) dopri5 takes ~6000 steps
+for 1 s at any tolerance and IDAS ~11000; with the axial eigenmode too
+(``axial = 1``, 2.0e4 rad/s) ~21000 and ~40000, for the same error.
 """
 
 from __future__ import annotations
