@@ -16,8 +16,9 @@ Ladders:
   the tip, which carry the joint force of the second link; with or without
   ``axial`` modes, the stretch) x the integrators :data:`INTEGRATORS`, each with
   its ``reltol`` ladder (``abstol = reltol/100``): symflex's generated,
-  compiled Dormand-Prince (``dopri5``), compiled IDAS, and compiled IDAS at
-  orders <= 2. Each run is the call a user makes, :func:`symflex.simulate.run_model`
+  compiled Dormand-Prince (``dopri5``), compiled IDAS, compiled IDAS at
+  orders <= 2, and dopri5 with its largest step bounded (``hmax = 1 s / n``,
+  n in :data:`DOPRI5_HMAX_STEPS`, a constant-step ladder like Exudyn's). Each run is the call a user makes, :func:`symflex.simulate.run_model`
   (initial values, the compiled run, the sampled outputs and energies). Per mode
   set the one-time build (body data, derivation, conversion) is measured once and,
   per library (IDAS's DAE and Jacobian, or dopri5's loop), the generated C and
@@ -42,7 +43,9 @@ swing), i.e. the tip's static axial mode, and the release excites the
 undamped axial vibration. With that mode alone (``axial = 0``; the
 linearised model's largest eigenvalue 6.1e3 rad/s) dopri5 takes ~6000 steps
 for 1 s at any tolerance and IDAS ~11000; with the axial eigenmode too
-(``axial = 1``, 2.0e4 rad/s) ~21000 and ~40000, for the same error.
+(``axial = 1``, 2.0e4 rad/s) ~21000 and ~40000, for the same error. dopri5's
+~6000 steps are ~7800 tried (a quarter rejected at its stability bound); with
+``hmax`` given it takes exactly 1 s / hmax steps and rejects none.
 """
 
 from __future__ import annotations
@@ -67,6 +70,13 @@ MODE_SETS = (("eigen", 2, None), ("eigen", 4, None), ("eigen", 8, None), ("eigen
              ("eigen+static", 1, None), ("eigen+static", 2, None), ("eigen+static", 4, None),
              ("eigen+static", 4, 0), ("eigen+static", 5, 0), ("eigen+static", 6, 0), ("eigen+static", 8, 0),
              ("eigen+static", 5, 1), ("eigen+static", 6, 1))
+#: dopri5 with its step bounded, hmax = 1 s / n: a ladder of constant step counts like Exudyn's
+#: :data:`STEPS`. Dormand-Prince's stability function keeps |R(i y)| <= 1 + 1.4e-6 up to
+#: y = h omega = 1 and grows beyond (1.003 at 1.5, 1.03 at 2), so an undamped vibration of
+#: omega (the static axial mode's 6.1e3 .. 7.5e3 rad/s) bounds the step near 1/omega. Left to its
+#: controller, dopri5 hunts along that bound (~25 % of its steps rejected); with the bound given
+#: it rejects none
+DOPRI5_HMAX_STEPS = (8000, 6000, 5000, 4000)
 #: integrator ladders: name -> (library, run_model keywords, reltol ladder; abstol = reltol/100).
 #: dopri5 runs on where its stiffness test fires (at the step its stability bounds; the error
 #: against the reference decides whether the run counts); "idas-bdf2" is IDAS at orders 1..2,
@@ -77,6 +87,9 @@ INTEGRATORS = {
     "idas": ("idas", {"integrator": "idas", "compiled": True}, (1e-4, 1e-5, 1e-6, 1e-7, 1e-8, 1e-9)),
     "idas-bdf2": ("idas", {"integrator": "idas", "compiled": True, "integrator_options": {"max_order": 2}},
                   (1e-5, 1e-6, 1e-7, 1e-8)),
+    **{f"dopri5 hmax 1/{n}": ("dopri5", {"integrator": "dopri5",
+                                         "integrator_options": {"stop_stiff": False, "hmax": 1.0 / n}},
+                              (1e-3, 1e-5)) for n in DOPRI5_HMAX_STEPS},
 }
 MESHES = (4, 6, 8, 12, 16, 32)
 STEPS = (200, 400, 600, 800, 1000, 2000, 4000, 6000, 8000, 16000)
