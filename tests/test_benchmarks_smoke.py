@@ -324,13 +324,17 @@ def test_stiffened_ancf_part_measures_the_tip_against_one_reference():
     pytest.importorskip("exudyn")
     import stiffened_ancf
 
-    plan = {"sets": (("eigen", 2, None), ("eigen+static", 1, 0)), "integrators": ("idas", "dopri5"),
+    bounded = "dopri5 hmax 1/4000"
+    plan = {"sets": (("eigen", 2, None), ("eigen+static", 1, 0)), "integrators": ("idas", "dopri5", bounded),
             "tols": (1e-4,), "meshes": (4,), "steps": (200,), "reference": (8, 400)}
     result = stiffened_ancf.run(True, 1, plan)
     sf, (ex,) = result["symflex_runs"], result["exudyn_runs"]
-    assert [(r["set"], r["integrator"]) for r in sf] == [("eigen 2", "idas"), ("eigen 2", "dopri5"),
-                                                         ("eigen+static 1, axial 0", "idas"),
-                                                         ("eigen+static 1, axial 0", "dopri5")]
+    assert [(r["set"], r["integrator"]) for r in sf] == [(s, i) for s in ("eigen 2", "eigen+static 1, axial 0")
+                                                         for i in ("idas", "dopri5", bounded)]
+    # the step bound reaches dopri5: 1 s in 4000 steps of 1/4000 s (+1 for the last, shortened step),
+    # where the eigen-2 model left to its controller takes far fewer
+    by = {(r["set"], r["integrator"]): r for r in sf}
+    assert 4000 <= by["eigen 2", bounded]["steps"] <= 4001 and by["eigen 2", "dopri5"]["steps"] < 2000
     # a pendulum link of 1 m: the tip of a reduced model and of a coarse ANCF mesh differ from the finer
     # ANCF run by less than a centimetre and more than round-off
     for r in sf + [ex]:
