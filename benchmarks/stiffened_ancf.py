@@ -39,8 +39,10 @@ a code does not reach within its ladder has no row entry for it (``None``).
 
 Why the 1e-6 target is dear for symflex (docs/stiffening.md has the numbers):
 a tip accurate to 1e-6 m needs the stretch (~7.6e-7 m at the bottom of the
-swing), i.e. the tip's static axial mode, and the release excites the
-undamped axial vibration. With that mode alone (``axial = 0``; the
+swing), i.e. the tip's static axial mode, and with it the model has an
+undamped axial vibration (hardly excited by the release, <= 4.6e-10 m, but
+its presence bounds both integrators' steps by their stability on the
+imaginary axis: dopri5 to h omega ~ 1, IDAS's BDF5 to 0.71). With that mode alone (``axial = 0``; the
 linearised model's largest eigenvalue 6.1e3 rad/s) dopri5 takes ~6000 steps
 for 1 s at any tolerance and IDAS ~11000; with the axial eigenmode too
 (``axial = 1``, 2.0e4 rad/s) ~21000 and ~40000, for the same error. dopri5's
@@ -80,7 +82,7 @@ DOPRI5_HMAX_STEPS = (8000, 6000, 5000, 4000)
 #: integrator ladders: name -> (library, run_model keywords, reltol ladder; abstol = reltol/100).
 #: dopri5 runs on where its stiffness test fires (at the step its stability bounds; the error
 #: against the reference decides whether the run counts); "idas-bdf2" is IDAS at orders 1..2,
-#: A-stable on the undamped axial vibration the release excites
+#: A-stable on the undamped axial vibration of the static axial mode
 INTEGRATORS = {
     "dopri5": ("dopri5", {"integrator": "dopri5", "integrator_options": {"stop_stiff": False}},
                (1e-2, 1e-3, 1e-4, 1e-5, 1e-6, 1e-7, 1e-8)),
