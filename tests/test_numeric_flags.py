@@ -2,14 +2,11 @@
 
 Behaviour only, no timing: the statement count of the longest function,
 the flags chosen either side of the threshold, what ``compile_shared`` and
-the compiled DAE run by default, that both levels agree with the VM to
-rounding, and that the rearranged product helper stays within the rounding
-error bound of an exact product.
+the compiled DAE run by default, and that both levels give the same numbers.
 """
 
 from __future__ import annotations
 
-import math
 import shutil
 
 import casadi as ca
@@ -107,9 +104,8 @@ def test_compile_shared_picks_the_level_and_both_levels_agree(tmp_path, monkeypa
     ref = np.asarray(fn(x))
     for so in (small.so_path, large.so_path, explicit.so_path):
         val = np.asarray(load_external("big", so)(x))
-        # No level reassociates sums; a target with FMA may fuse a multiply-add (one rounding less).
-        # acc -> sin(acc) x + c contracts errors (|cos(acc) x| < 0.7): a few ulp of the result.
-        np.testing.assert_allclose(val, ref, rtol=1e-13, atol=0)
+        # No level reassociates floating-point operations: the same numbers bit for bit.
+        assert np.array_equal(val, ref)
 
 
 @needs_gcc
@@ -136,64 +132,27 @@ def test_compiled_dae_uses_the_picked_flags(tmp_path, monkeypatch):
     assert float(out[0][1]) == pytest.approx(-2.0 * np.sin(0.3), rel=1e-15)
 
 
-def _dense_products(rng) -> tuple[ca.Function, list, list]:
-    """An MX function of dense products of every kind CasADi writes with casadi_mtimes_dense.
-
-    Returns the function, its input values and, per output, the pair ``(x, y)`` of its product
-    ``x y`` (``x`` already transposed for the ``A^T w`` products).
-    """
+def _dense_products(rng) -> tuple[ca.Function, list]:
+    """An MX function of dense products of every kind CasADi writes with casadi_mtimes_dense."""
     # (3, 12) and (1, 9) times 6 columns: the few-rows branch (four columns side by side and the rest);
-    # 3 and 6 columns: the two-column passes and an odd one; A^T w, A^T W: sums of r terms (CasADi
-    # transposes A and multiplies, tr = 0; no product here reaches the tr branch)
+    # 3 and 6 columns: the two-column passes and an odd one
     shapes = [(324, 12), (12, 27), (27, 12), (5, 7), (3, 12), (1, 9), (13, 1)]
-    args, outs, values, factors = [], [], [], []
+    args, outs, values = [], [], []
     for r, c in shapes:
         A, x, X = ca.MX.sym(f"A{r}_{c}", r, c), ca.MX.sym(f"x{r}_{c}", c), ca.MX.sym(f"X{r}_{c}", c, 3)
-        w, W, Y = ca.MX.sym(f"w{r}_{c}", r), ca.MX.sym(f"W{r}_{c}", r, 3), ca.MX.sym(f"Y{r}_{c}", c, 6)
-        args += [A, x, X, w, W, Y]
-        outs += [ca.mtimes(A, x), ca.mtimes(A, X), ca.mtimes(A.T, w), ca.mtimes(A.T, W), ca.mtimes(A, Y)]
-        a, xv, Xv, wv, Wv, Yv = (rng.normal(size=(r, c)), rng.normal(size=(c, 1)), rng.normal(size=(c, 3)),
-                                 rng.normal(size=(r, 1)), rng.normal(size=(r, 3)), rng.normal(size=(c, 6)))
-        values += [a, xv, Xv, wv, Wv, Yv]
-        factors += [(a, xv), (a, Xv), (a.T, wv), (a.T, Wv), (a, Yv)]
-    return ca.Function("prods", args, outs), values, factors
-
-
-def _two_product(a: np.ndarray, b: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-    """``a b = p + e`` exactly in doubles (Dekker's product with Veltkamp's split, no FMA needed)."""
-    def halves(v):
-        c = 134217729.0 * v                        # 2^27 + 1: 26-bit halves whose products are exact
-        hi = c - (c - v)
-        return hi, v - hi
-    p = a * b
-    (ah, al), (bh, bl) = halves(a), halves(b)
-    return p, ((ah * bh - p) + ah * bl + al * bh) + al * bl
-
-
-def _product_error_ratio(z: np.ndarray, x: np.ndarray, y: np.ndarray) -> float:
-    r"""Largest ``|z_ij - (x y)_ij| / (n eps \sum_k |x_ik y_kj|)`` over the entries of ``z`` (``n`` terms).
-
-    The exact ``(x y)_ij`` is the correctly rounded sum (``math.fsum``) of the exact products
-    (:func:`_two_product`), so the reference's own error is half an ulp of the entry. Any order of
-    summation, with or without fused multiply-adds, satisfies
-    :math:`|\hat z - z| \le \gamma_n \sum_k |x_{ik} y_{kj}|`, :math:`\gamma_n = n u / (1 - n u)`,
-    :math:`u = \epsilon / 2`; the bound used, :math:`n \epsilon \sum_k |x_{ik} y_{kj}|`, is twice that.
-    A ratio above 1 is a wrong product.
-    """
-    n = x.shape[1]
-    p, e = _two_product(x[:, :, None], y[None, :, :])          # (rows, n, columns)
-    bound = n * np.finfo(float).eps * np.abs(p).sum(axis=1) * (1 + 4 * n * np.finfo(float).eps)
-    exact = np.array([[math.fsum(np.concatenate([p[i, :, j], e[i, :, j]])) for j in range(y.shape[1])]
-                      for i in range(x.shape[0])])
-    err = np.abs(np.asarray(z, float).reshape(exact.shape, order="F") - exact)
-    return float(np.max(np.where(bound > 0, err / np.where(bound > 0, bound, 1), np.where(err > 0, np.inf, 0))))
+        w, Y = ca.MX.sym(f"w{r}_{c}", r), ca.MX.sym(f"Y{r}_{c}", c, 6)
+        args += [A, x, X, w, Y]
+        outs += [ca.mtimes(A, x), ca.mtimes(A, X), ca.mtimes(A.T, w), ca.mtimes(ca.mtimes(A.T, A), x),
+                 ca.mtimes(A, Y)]
+        values += [rng.normal(size=(r, c)), rng.normal(size=c), rng.normal(size=(c, 3)), rng.normal(size=r),
+                   rng.normal(size=(c, 6))]
+    return ca.Function("prods", args, outs), values
 
 
 @needs_gcc
-def test_fast_helpers_products_within_the_rounding_error_bound(tmp_path):
-    """The rearranged casadi_mtimes_dense at -O3 (fused multiply-adds where the CPU has FMA), CasADi's
-    own helper at -O1 and the VM: every entry within n eps sum_k |x_ik y_kj| of the exact product."""
-    fn, values, factors = _dense_products(np.random.default_rng(7))
+def test_fast_helpers_give_the_same_products_bit_for_bit(tmp_path):
+    """The rearranged casadi_mtimes_dense at -O3 against CasADi's own helper at -O1 and the VM: identical bits."""
+    fn, values = _dense_products(np.random.default_rng(7))
     code = generate_c([fn], tmp_path / "gen", name="prods")
     source = code.c_path.read_bytes()
     fast = codegen.fast_helpers(source)
@@ -201,19 +160,10 @@ def test_fast_helpers_products_within_the_rounding_error_bound(tmp_path):
     (tmp_path / "fast.c").write_bytes(fast)
     plain = compile_shared(code.c_path, tmp_path / "plain.so", flags=(*LARGE_FUNCTION_FLAGS, "-fPIC", "-shared"))
     quick = compile_shared(tmp_path / "fast.c", tmp_path / "fast.so", flags=(*LARGE_FUNCTION_FLAGS, "-fPIC", "-shared"))
-    runs = {"vm": fn, "plain": load_external("prods", plain.so_path), "fast": load_external("prods", quick.so_path)}
-    outputs = {key: [np.asarray(v) for v in f(*values)] for key, f in runs.items()}
-    worst = {key: max(_product_error_ratio(z, x, y) for z, (x, y) in zip(out, factors))
-             for key, out in outputs.items()}
-    # measured (Xeon, the FMA copy): at most 0.24 of the bound, the VM 0.23
-    assert all(w <= 1.0 for w in worst.values()), worst
-    # The bound catches a wrong product: one entry of B eta (324 x 12) off by 1e-12 of its sum of
-    # |terms| (the bound there is 12 eps = 2.7e-15 of it), or one term of it left out.
-    z, (x, y) = outputs["fast"][0].copy(), factors[0]
-    z[100] += 1e-12 * np.abs(x[100] * y[:, 0]).sum()
-    assert _product_error_ratio(z, x, y) > 1.0
-    z = outputs["fast"][0].copy()
-    z[100] -= x[100, -1] * y[-1, 0]
-    assert _product_error_ratio(z, x, y) > 1.0
+    ref = [np.asarray(v) for v in fn(*values)]
+    for so in (plain.so_path, quick.so_path):
+        got = [np.asarray(v) for v in load_external("prods", so)(*values)]
+        for a, b in zip(got, ref):
+            assert np.array_equal(a, b)
     # a source without CasADi's helpers is left alone
     assert codegen.fast_helpers(SOURCE.encode()) == SOURCE.encode()

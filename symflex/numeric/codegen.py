@@ -529,26 +529,20 @@ def optimisation_flags(source: str | bytes) -> tuple[str, ...]:
 # (the replaced product helper starts with its SIMD_CLONES block)
 _HELPER_START = re.compile(rb"^(?:#ifndef SYMFLEX_SIMD_CLONES$|(?:void|casadi_real|casadi_int|int) casadi_\w+\()", re.M)
 _HELPERS_END = re.compile(rb"^(?:CASADI_SYMBOL_EXPORT|static const casadi_(?:int|real) casadi_)", re.M)
-#: Before the helpers: -O3, and no fused multiply-adds in them (CasADi's other helpers keep their
-#: bits whatever -march the file is compiled with); the dense product helper turns contraction on
-#: for itself (:data:`_FAST_MTIMES_DENSE`).
+#: Before the helpers: -O3, and no fused multiply-adds (so the bits stay the same whatever -march
+#: the file is compiled with).
 _O3_PUSH = b'#pragma GCC push_options\n#pragma GCC optimize ("O3")\n#pragma GCC optimize ("fp-contract=off")\n'
 _O3_POP = b"#pragma GCC pop_options\n"
 
 
 #: CasADi's dense product helper as it writes it (3.8), and its replacement: the same sums in the same
-#: order for every output entry, with the loops arranged so that gcc keeps four
+#: order for every output entry (bit for bit), with the loops arranged so that gcc keeps four
 #: products in flight: for z += x y the inner loop runs along a column of x (contiguous, vectorised
 #: over the rows; two columns of y per pass, so x is read once for both), for x of fewer than four
 #: rows (row vectors times a matrix, the beta^T v of the stiffening contractions) four columns of y
 #: side by side, for z += x^T y four dot products side by side. Each output entry still adds its
-#: terms one by one in the order k = 0, 1, ... On x86-64 Linux gcc compiles it three times, for
-#: x86-64-v3 (AVX2 + FMA), AVX2 and the baseline, and the loader picks the one the CPU runs
-#: (``target_clones``). Contraction is on (``fp-contract=fast``): where the copy's target has FMA
-#: each ``s += x y`` is one fused multiply-add, rounded once instead of twice, so the numbers
-#: differ from CasADi's helper in the last bits (every entry within the bound
-#: :math:`|\hat z - z| \le \gamma_n \sum_k |x_k y_k|` of any order of summation, FMA or not;
-#: ``tests/test_numeric_flags.py``); the baseline copy has no FMA and gives CasADi's bits.
+#: terms one by one in the order k = 0, 1, ... On x86-64 Linux gcc compiles it twice, for AVX2
+#: and for the baseline, and the loader picks the one the CPU runs (``target_clones``).
 _CASADI_MTIMES_DENSE = b'''void casadi_mtimes_dense(const casadi_real* x, casadi_int nrow_x, casadi_int ncol_x,
     const casadi_real* y, casadi_int ncol_y, casadi_real* z, casadi_int tr) {
   casadi_int i, j, k;
@@ -572,17 +566,14 @@ _CASADI_MTIMES_DENSE = b'''void casadi_mtimes_dense(const casadi_real* x, casadi
 }
 '''
 _FAST_MTIMES_DENSE = b'''#ifndef SYMFLEX_SIMD_CLONES
-/* gcc's x86-64-v3 (AVX2 + FMA), AVX2 and baseline copies, one chosen when the library is loaded
-   (glibc's ifunc); elsewhere one copy at the file's target. Multiply-adds are fused where the
-   copy's target has FMA: each entry's sum in the same order, rounded once per term, not twice. */
+/* gcc's AVX2 and baseline copies, one chosen when the library is loaded (glibc's ifunc); elsewhere
+   one copy at the file's target. AVX2 without FMA: four doubles per instruction, the same sums. */
 #if defined(__GNUC__) && !defined(__clang__) && defined(__x86_64__) && defined(__GLIBC__)
-#define SYMFLEX_SIMD_CLONES __attribute__((target_clones("arch=x86-64-v3", "avx2", "default")))
+#define SYMFLEX_SIMD_CLONES __attribute__((target_clones("avx2", "default")))
 #else
 #define SYMFLEX_SIMD_CLONES
 #endif
 #endif
-#pragma GCC push_options
-#pragma GCC optimize ("fp-contract=fast")
 SYMFLEX_SIMD_CLONES void casadi_mtimes_dense(const casadi_real* x, casadi_int nrow_x, casadi_int ncol_x,
     const casadi_real* y, casadi_int ncol_y, casadi_real* z, casadi_int tr) {
   casadi_int i, j, k;
@@ -673,30 +664,26 @@ SYMFLEX_SIMD_CLONES void casadi_mtimes_dense(const casadi_real* x, casadi_int nr
     }
   }
 }
-#pragma GCC pop_options
 '''
 
 
 def fast_helpers(source: bytes) -> bytes:
-    r"""``source`` with CasADi's dense product helper rearranged and the runtime helpers at -O3.
+    """``source`` with CasADi's dense product helper rearranged and the runtime helpers at -O3.
 
     The helpers (``casadi_mtimes_dense``, ``casadi_dot``, ...) are a few short loops before the
     generated functions, and their dense products are the whole cost of the stiffening
     contractions (:mod:`symflex.numeric.contractions`). CasADi's ``casadi_mtimes_dense`` runs
     each output's sum as one dependent chain along a strided row; it is replaced by
-    :data:`_FAST_MTIMES_DENSE` (the same sums in the same order, fused multiply-adds where the
-    CPU has FMA) and the helpers are wrapped in ``#pragma GCC optimize("O3")`` and
-    ``("fp-contract=off")`` (the product helper: ``fp-contract=fast``), whatever the file's level. A 324 x 12 matrix times a vector (gcc 12, sizes known at run time only): 7.3 us
+    :data:`_FAST_MTIMES_DENSE` (the same sums in the same order, bit for bit) and the helpers
+    are wrapped in ``#pragma GCC optimize("O3")`` and ``("fp-contract=off")``, whatever the
+    file's level. A 324 x 12 matrix times a vector (gcc 12, sizes known at run time only): 7.3 us
     at -O1 -ftree-vectorize, 4.4 us at -O2, 1.3 us replaced (load ~10); 0.51 us replaced, 0.29 us
     in its AVX2 copy (load ~2, Xeon 2.6 GHz). A 3 x 12 times 12 x 27 product: 0.52 us in
     CasADi's arrangement, 0.32 us in the few-rows one. gcc's time on the helpers is negligible;
     the long functions keep their flags. A source without the helpers is returned unchanged.
-    The sums are not reassociated (no ``-ffast-math``), but on a CPU with FMA (the
-    x86-64-v3 copy) each multiply-add of a product is rounded once, not twice: the products
-    agree with CasADi's helper and the VM to the rounding-error bound
-    :math:`|\hat z_i - z_i| \le \gamma_n \sum_k |x_{ik} y_k|`, :math:`\gamma_n = n u/(1 - n u)`
-    (``n`` terms, ``u`` half the machine epsilon), not bit for bit; the baseline and AVX2
-    copies give CasADi's bits. The 12-mode stiffened residual: FMA_RESULT.
+    The numbers do not change: without ``-ffast-math`` gcc does not reassociate floating-point
+    sums, and with contraction off it fuses no multiply-adds whatever the target (the AVX2 copy
+    has no FMA anyway).
     """
     source = source.replace(_CASADI_MTIMES_DENSE, _FAST_MTIMES_DENSE)
     start = _HELPER_START.search(source)
