@@ -7,6 +7,7 @@ the compiled DAE run by default, and that both levels give the same numbers.
 
 from __future__ import annotations
 
+import platform
 import shutil
 
 import casadi as ca
@@ -105,7 +106,19 @@ def test_compile_shared_picks_the_level_and_both_levels_agree(tmp_path, monkeypa
     for so in (small.so_path, large.so_path, explicit.so_path):
         val = np.asarray(load_external("big", so)(x))
         # No level reassociates floating-point operations: the same numbers bit for bit.
-        assert np.array_equal(val, ref)
+        _assert_same_numbers(val, ref)
+
+
+def _assert_same_numbers(got, want) -> None:
+    """Bit for bit where gcc does not contract ``a*b + c`` into fused multiply-adds by default (x86-64,
+    whose baseline has no FMA); elsewhere (e.g. aarch64, where gcc's default ``-ffp-contract=fast``
+    fuses them in CasADi's own code and in the VM's build) within the rounding of such a fusion, 1e-13 of
+    the largest entry: a wrong or dropped product is off by O(1) of it and fails either way."""
+    got, want = np.asarray(got), np.asarray(want)
+    if platform.machine().lower() in ("x86_64", "amd64"):
+        assert np.array_equal(got, want)
+    else:
+        assert np.abs(got - want).max(initial=0.0) <= 1e-13 * np.abs(want).max(initial=1.0)
 
 
 @needs_gcc
@@ -164,6 +177,6 @@ def test_fast_helpers_give_the_same_products_bit_for_bit(tmp_path):
     for so in (plain.so_path, quick.so_path):
         got = [np.asarray(v) for v in load_external("prods", so)(*values)]
         for a, b in zip(got, ref):
-            assert np.array_equal(a, b)
+            _assert_same_numbers(a, b)
     # a source without CasADi's helpers is left alone
     assert codegen.fast_helpers(SOURCE.encode()) == SOURCE.encode()
