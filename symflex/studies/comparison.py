@@ -595,7 +595,7 @@ def forked_map(fn, args: list, jobs: int) -> list:
     import multiprocessing
     from concurrent.futures import ProcessPoolExecutor
 
-    from symflex.studies.runner import _ignore_interrupts
+    from symflex.studies.runner import _ignore_interrupts, stop_workers
     if jobs < 2 or len(args) < 2 or "fork" not in multiprocessing.get_all_start_methods():
         return [fn(*a) for a in args]
     pool = ProcessPoolExecutor(max_workers=min(jobs, len(args)), mp_context=multiprocessing.get_context("fork"),
@@ -603,24 +603,10 @@ def forked_map(fn, args: list, jobs: int) -> list:
     try:
         return list(pool.map(fn, *zip(*args)))
     except BaseException:
-        for proc in list(getattr(pool, "_processes", {}).values()):
-            proc.terminate()
+        stop_workers(pool)
         raise
     finally:
         pool.shutdown(wait=True, cancel_futures=True)
-    _TO_EVALUATE[:] = items
-    pool = ProcessPoolExecutor(max_workers=min(jobs, len(items)), mp_context=multiprocessing.get_context("fork"),
-                               initializer=_ignore_interrupts)
-    try:
-        return list(pool.map(_evaluate_one, range(len(items))))
-    except BaseException:
-        # Ctrl-C or a failed evaluation: end the workers now
-        for proc in list(getattr(pool, "_processes", {}).values()):
-            proc.terminate()
-        raise
-    finally:
-        pool.shutdown(wait=True, cancel_futures=True)
-        _TO_EVALUATE.clear()
 
 
 def run_study(study: ComparisonStudy, cache_dir: str | Path, *, jobs: int = 1,

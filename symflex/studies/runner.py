@@ -946,6 +946,13 @@ def _ignore_interrupts() -> None:
     signal.signal(signal.SIGINT, signal.SIG_IGN)
 
 
+def stop_workers(pool: ProcessPoolExecutor) -> None:
+    """End a process pool's running workers now (after Ctrl-C or a failed task), rather than letting
+    its shutdown wait for the work already queued."""
+    for proc in list(getattr(pool, "_processes", {}).values()):
+        proc.terminate()
+
+
 def _run_processes(todo, execute_fn, finish, jobs: int) -> None:
     import multiprocessing
     # fork: workers start at once and need no importable __main__ (scripts without a main guard)
@@ -966,8 +973,7 @@ def _run_processes(todo, execute_fn, finish, jobs: int) -> None:
         # rather than letting shutdown wait for every queued run
         for fut in futures:
             fut.cancel()
-        for proc in list(getattr(pool, "_processes", {}).values()):
-            proc.terminate()
+        stop_workers(pool)
         raise
     finally:
         pool.shutdown(wait=True, cancel_futures=True)
