@@ -381,7 +381,7 @@ def define_calls(conv, calls, inline: bool = False) -> None:
 
 
 def define_residual_calls(conv, calls, a: ca.SX, y, inline: bool = False) -> list[LowRankMass]:
-    """As :func:`define_calls`, for the DAE residual: one call of ``<name>_fs_res`` per body.
+    r"""As :func:`define_calls`, for the DAE residual: one call of ``<name>_fs_res`` per body.
 
     Every placeholder but those of ``F`` gets its value from that call (``beta`` computed once);
     those of ``F`` become plain SX symbols, and the call's ``F a`` is returned for
