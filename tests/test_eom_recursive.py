@@ -74,29 +74,17 @@ def test_fe_body_on_a_ball_joint_agrees_with_the_composite_form():
 
 
 def test_rigid_chain_against_kane():
-    """M and h of the rigid 4-link pendulum against Kane's method (sympy.physics.mechanics)."""
+    """M and h of the rigid 4-link pendulum against Kane's method (sympy.physics.mechanics): the
+    benchmarks' peer model, :func:`derivation.kane_pendulum`."""
     import sympy as sm
-    import sympy.physics.mechanics as me
 
-    N, m, l, g = 4, 2.7, 1.0, 9.81
-    q, u = me.dynamicsymbols(f"q1:{N + 1}"), me.dynamicsymbols(f"u1:{N + 1}")
-    frame, O = me.ReferenceFrame("N"), me.Point("O")
-    O.set_vel(frame, 0)
-    bodies, loads, parent, joint = [], [], frame, O
-    for i in range(N):
-        A = parent.orientnew(f"A{i}", "Axis", (q[i], frame.z))
-        A.set_ang_vel(parent, u[i] * frame.z)
-        G = joint.locatenew(f"G{i}", l / 2 * A.x)
-        G.v2pt_theory(joint, frame, A)
-        tip = joint.locatenew(f"P{i}", l * A.x)
-        tip.v2pt_theory(joint, frame, A)
-        bodies.append(me.RigidBody(f"B{i}", G, A, m, (me.inertia(A, 0, m * l**2 / 12, m * l**2 / 12), G)))
-        loads.append((G, -m * g * frame.y))
-        parent, joint = A, tip
-    kane = me.KanesMethod(frame, q_ind=q, u_ind=u, kd_eqs=[qi.diff() - ui for qi, ui in zip(q, u)])
-    kane.kanes_equations(bodies, loads)
+    from derivation import kane_pendulum
+
+    N = 4
+    kane, q, u, constants = kane_pendulum(N)
     qs, us = sm.symbols(f"q0:{N}"), sm.symbols(f"u0:{N}")
-    subs = dict(zip(q, qs)) | dict(zip(u, us))
+    # the chain's bars: 2.7 kg/m over 1 m, gravity 9.81 m/s^2 (benchmarks/chain.py)
+    subs = dict(zip(q, qs)) | dict(zip(u, us)) | dict(zip(constants, (2.7, 1.0, 9.81)))
     M_k = sm.lambdify([qs], kane.mass_matrix.subs(subs))
     f_k = sm.lambdify([qs, us], kane.forcing.subs(subs))
     with pytest.warns(Warning):   # every link a rigid bar: the rule says so
