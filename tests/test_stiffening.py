@@ -481,6 +481,84 @@ def test_dopri5_runs_the_called_contractions(always_called):
     assert explicit.energy_drift_rel < 1e-8
 
 
+def _ode_pair(cm):
+    """The dopri5 right-hand sides of ``cm``: with ``M``, ``h`` from one ``fs_mh`` call per body, and from the
+    separate ``fs_pos``, ``fs_vel``, ``fs_F`` calls (the model's own ``M``, ``h``)."""
+    from symflex.simulate.explicit import explicit_functions
+    return explicit_functions(cm), explicit_functions(dataclasses.replace(cm, fused_mh=None))
+
+
+def _called(f) -> list:
+    """The names of the functions the SX function ``f`` calls."""
+    return [g.name() for g in f.find_functions()]
+
+
+def _relative_gaps(f, g, states, p, extra=()):
+    """max |f - g| / max |g| of every output of two functions at ``states``."""
+    gaps = []
+    for x in states:
+        for a, b in zip(f(*x, p, *extra), g(*x, p, *extra)):
+            a, b = np.asarray(a), np.asarray(b)
+            if b.size:                                    # lam of a tree is empty
+                gaps.append(np.abs(a - b).max() / max(np.abs(b).max(), 1e-300))
+    return max(gaps)
+
+
+@pytest.mark.parametrize("n", [3, 8])
+def test_fused_ode_right_hand_side_equals_the_separate_calls(n, always_called):
+    """dopri5's xdot from one ``fs_mh`` call per body (beta = [B_r eta] once per state) equals the one from
+    the separate position, speed and F calls at random states (1e-12 relative; ``M`` and ``h`` too), and the
+    generated right-hand side calls nothing but ``fs_mh``."""
+    cm = casadi_model(derive(_dp_stiffened(n)))
+    M, h = cm.fused_mh
+    (fused,), (separate,) = _ode_pair(cm)
+    assert _called(fused) == ["link1_fs_mh"]
+    assert sorted(_called(separate)) == ["link1_fs_F", "link1_fs_node", "link1_fs_pos", "link1_fs_vel"]
+    rng = np.random.default_rng(11)
+    states = [(np.concatenate([0.3 * rng.normal(size=cm.ny), 2.0 * rng.normal(size=cm.ny)]), 0.0, [])
+              for _ in range(6)]
+    assert _relative_gaps(fused, separate, states, cm.p_values, ([0.0, 0.0],)) <= 1e-12
+    mh = casadi.Function("mh", [cm.y, cm.yd, cm.t, cm.u, cm.p], [M, h])
+    own = casadi.Function("own", [cm.y, cm.yd, cm.t, cm.u, cm.p], [cm.M, cm.h])
+    yy = [(x[:cm.ny], x[cm.ny:], 0.0, []) for x, _, _ in states]
+    assert _relative_gaps(mh, own, yy, cm.p_values) <= 1e-12
+
+
+def test_fused_ode_of_a_closed_loop_keeps_the_projections_on_the_position_calls(always_called):
+    """Flexible four-bar with both beams stiffened: the ODE (KKT solve with the fused ``M``) equals the
+    separate one (1e-12 relative, ``xdot`` and ``lam``), and the projections, functions of ``y`` alone,
+    use the position calls (``fs_mh`` depends on the speeds: a projection on it could not be built)."""
+    system = load_model(EXAMPLES / "four_bar_flexible.toml")
+    for beam in ("coupler", "rocker"):
+        system = set_beam(system, beam, stiffening=True)
+    cm = casadi_model(derive(system))
+    fused, separate = _ode_pair(cm)
+    assert [f.name() for f in fused] == ["sfx_ode", "sfx_proj_pos", "sfx_proj_vel"]
+    assert {"coupler_fs_mh", "rocker_fs_mh"} <= set(_called(fused[0]))      # g's derivatives: fs_node's
+    assert not {k for k in _called(fused[0]) if k.endswith(("fs_pos", "fs_vel", "fs_F"))}
+    assert not any(k.endswith("fs_mh") for f in fused[1:] for k in _called(f))
+    rng = np.random.default_rng(12)
+    states = [(np.concatenate([0.2 * rng.normal(size=cm.ny), rng.normal(size=cm.ny)]), 0.1, cm.input_start)
+              for _ in range(4)]
+    assert _relative_gaps(fused[0], separate[0], states, cm.p_values, ([10.0, 10.0],)) <= 1e-12
+
+
+@pytest.mark.parametrize("integrator", ["idas", "dopri5"])
+def test_stiffened_model_with_an_input_balances_the_work_of_its_torque(integrator):
+    r"""Stiffened double pendulum with a constant shoulder torque :math:`\tau = 2` N m (an input held by the
+    integrators: :func:`symflex.simulate.inputs.held_model`): :math:`E(t) - E(0) = \tau(\varphi(t) -
+    \varphi(0))` to 1e-8 of the work (~1 J; measured 3e-10 IDAS, 2e-11 dopri5). Regression: the held
+    model kept the low-rank residual ``res`` (and would keep ``fused_mh``) in the input symbols it
+    replaces, so IDAS failed on every stiffened model with inputs (``u`` free in the DAE)."""
+    system = set_beam(load_model(EXAMPLES / "double_pendulum_torque.toml"), "link1", stiffening=True)
+    cm = casadi_model(derive(system))
+    assert cm.nu == 1 and cm.res is not None and cm.fused_mh is not None
+    tr = simulate(cm, 0.3, n_out=31, integrator=integrator, inputs=[2.0], reltol=1e-10, abstol=1e-12)
+    work = 2.0 * (tr.y[:, 0] - tr.y[0, 0])
+    assert np.abs(work).max() > 0.5
+    assert np.abs(np.asarray(tr.energy) - tr.energy[0] - work).max() < 1e-8 * np.abs(work).max()
+
+
 def test_exported_frames_of_a_called_model_are_self_contained():
     """eom.frames (points, outputs, studies) hold no placeholders of the calls: symbols of y, p only,
     and link2's origin equals link1's end B moved by Phi eta and the foreshortening -eta^T G(L) eta / 2."""

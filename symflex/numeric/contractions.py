@@ -40,10 +40,14 @@ IDAS and the index reduction need) are functions of the same kind.
 inside each function that needs it: ``<name>_fs_pos(eta, q)``,
 ``<name>_fs_vel(eta, etad, q)``, ``<name>_fs_F(eta)`` (the dense :math:`F =
 \beta\beta^T`, only where ``M`` itself is formed: energy, initial values,
-dopri5) and ``<name>_fs_node(eta, q)`` (the joint nodes' :math:`G(x_p)\eta` and
+projections) and ``<name>_fs_node(eta, q)`` (the joint nodes' :math:`G(x_p)\eta` and
 :math:`\eta^TG(x_p)\eta`: a closed loop's constraints read only those, and a
 call computes all its outputs) give ``M``, ``h``, ``g`` and the energy
-(:func:`define_calls`). The DAE residual :math:`M a - h` makes one call,
+(:func:`define_calls`). Where ``M`` and ``h`` are formed at the same state (the dopri5
+right-hand side) one call ``<name>_fs_mh(eta, etad, q)`` gives them all, ``F`` too, from one
+:math:`\beta` and one :math:`\gamma` (:func:`define_fused_calls`; 5 + 2 static modes of the
+stiffened double pendulum: the 1 s dopri5 run 0.105 -> 0.081 s).
+The DAE residual :math:`M a - h` makes one call,
 ``<name>_fs_res(eta, etad, a, q)``: everything ``h`` needs and :math:`F a =
 \beta(\beta^T a)` (:math:`2nR` instead of the :math:`R n^2` of :math:`F`),
 :math:`\beta` computed once (:func:`define_residual_calls`,
@@ -72,7 +76,7 @@ from symflex.eom.stiffening import ContractionCall
 from symflex.errors import ModelError
 
 __all__ = ["POSITION_OUTPUTS", "VELOCITY_OUTPUTS", "LowRankMass", "contraction_functions", "define_calls",
-           "define_residual_calls", "low_rank_mass_product", "output_names"]
+           "define_fused_calls", "define_residual_calls", "low_rank_mass_product", "output_names"]
 
 #: Largest factor product (R n^2 multiply-adds) whose calls are inlined into the SX graph by default.
 #: Measured on the stiffened double pendulum, 1 s, called / inlined (same run, load 12-15; CPU s):
@@ -150,6 +154,7 @@ class ContractionFunctions:
     F: ca.Function          # eta -> upper triangle of beta beta^T
     res: ca.Function        # (eta, etad, a, q) -> (*pos_names, *vel_names, *node_names, F a)
     node: ca.Function       # (eta, q) -> node_names: G(x_p) eta, eta^T G(x_p) eta
+    mh: ca.Function         # (eta, etad, q) -> (*pos_names, *vel_names, *node_names, F)
     pos_names: tuple
     vel_names: tuple
     node_names: tuple
@@ -195,19 +200,20 @@ def _rows_matrix(vectors: dict, rows, n: int) -> ca.MX:
 
 
 def _contraction_values(call: ContractionCall, eta: ca.MX, q: ca.MX, etad: ca.MX | None = None,
-                        acc: ca.MX | None = None) -> dict:
+                        acc: ca.MX | None = None, mass: bool = False) -> dict:
     """Every contraction value of the module docstring that ``eta`` (and ``etad``, ``acc``) give.
 
-    Keys: the names of :func:`output_names` (``F`` excepted) and ``Fa`` with ``acc``; the speed
-    terms only with ``etad`` (:func:`_factor_terms`, :func:`_curvature_terms`,
+    Keys: the names of :func:`output_names` (``F`` only with ``mass``) and ``Fa`` with ``acc``; the
+    speed terms only with ``etad`` (:func:`_factor_terms`, :func:`_curvature_terms`,
     :func:`_parameter_terms`).
     """
     n = call.eta.shape[0]
-    return {**_factor_terms(call.numbers, call.rows, n, eta, etad, acc), **_curvature_terms(call.numbers, n, eta),
-            **_parameter_terms(call, q, eta, etad)}
+    return {**_factor_terms(call.numbers, call.rows, n, eta, etad, acc, mass),
+            **_curvature_terms(call.numbers, n, eta), **_parameter_terms(call, q, eta, etad)}
 
 
-def _factor_terms(num, rows, n: int, eta: ca.MX, etad: ca.MX | None, acc: ca.MX | None) -> dict:
+def _factor_terms(num, rows, n: int, eta: ca.MX, etad: ca.MX | None, acc: ca.MX | None,
+                  mass: bool = False) -> dict:
     r"""The terms of the factors :math:`B_\rho`, :math:`H_\alpha`:
 
     .. math::
@@ -220,7 +226,8 @@ def _factor_terms(num, rows, n: int, eta: ca.MX, etad: ca.MX | None, acc: ca.MX 
 
     Products with the same matrix are one product with the vectors side by side
     (:func:`_times_vectors`, :func:`_transposed_times_vectors`): :math:`\beta` and
-    :math:`H_\alpha` are read once per call, and :math:`\beta^T` is never formed.
+    :math:`H_\alpha` are read once per call, and :math:`\beta^T` is never formed (but for
+    ``mass``: the upper triangle of :math:`F = \beta\beta^T` from the same :math:`\beta`).
     """
     R = num.B.shape[0]
     speeds, accel = etad is not None, acc is not None
@@ -259,7 +266,15 @@ def _factor_terms(num, rows, n: int, eta: ca.MX, etad: ca.MX | None, acc: ca.MX 
                     "wdw": ca.dot(xc[0], s) / 2})
     if accel:
         out["Fa"] = bv[-1]
+    if mass:
+        out["F"] = _gram_upper(beta)
     return out
+
+
+def _gram_upper(beta: ca.MX) -> ca.MX:
+    r"""The upper triangle of :math:`F = \beta\beta^T` (``F`` symmetric: the placeholders name
+    :math:`k \le l` only; as a gather of the triangle the product ran 1.5x slower than the dense one)."""
+    return ca.triu(ca.mtimes(beta, beta.T))
 
 
 def _curvature_terms(num, n: int, eta: ca.MX) -> dict:
@@ -318,10 +333,8 @@ def contraction_functions(call: ContractionCall) -> ContractionFunctions:
     vel = _contraction_values(call, eta, q, etad)
     f_vel = ca.Function(f"{call.name}_fs_vel", [eta, etad, q], [vel[k] for k in vel_names],
                         ["eta", "etad", "q"], vel_names)
-    # F symmetric: its upper triangle (the placeholders name k <= l) is all the call returns
-    # (as a gather of the triangle the product ran 1.5x slower than the dense one)
     beta = ca.reshape(ca.mtimes(_stacked(call.numbers.B), eta), n, call.numbers.B.shape[0])
-    f_F = ca.Function(f"{call.name}_fs_F", [eta], [ca.triu(ca.mtimes(beta, beta.T))], ["eta"], ["F"])
+    f_F = ca.Function(f"{call.name}_fs_F", [eta], [_gram_upper(beta)], ["eta"], ["F"])
     # the DAE residual's one call: everything h needs and F a = beta (beta^T a), beta computed once.
     # beta is no input or output of any call: passed between calls in the SX graph, its n R entries
     # and their derivatives were scalar code in the DAE's Jacobian (12 modes: C 1.05 -> 1.58 MB)
@@ -329,7 +342,11 @@ def contraction_functions(call: ContractionCall) -> ContractionFunctions:
     res_names = [*pos_names, *vel_names, *node_names]
     f_res = ca.Function(f"{call.name}_fs_res", [eta, etad, acc, q], [res[k] for k in (*res_names, "Fa")],
                         ["eta", "etad", "a", "q"], [*res_names, "Fa"])
-    return ContractionFunctions(f_pos, f_vel, f_F, f_res, f_node, tuple(pos_names), tuple(vel_names),
+    # M and h at one state (the dopri5 right-hand side): every output but F a, beta computed once
+    mh = _contraction_values(call, eta, q, etad, mass=True)
+    f_mh = ca.Function(f"{call.name}_fs_mh", [eta, etad, q], [mh[k] for k in (*res_names, "F")],
+                       ["eta", "etad", "q"], [*res_names, "F"])
+    return ContractionFunctions(f_pos, f_vel, f_F, f_res, f_node, f_mh, tuple(pos_names), tuple(vel_names),
                                 tuple(node_names))
 
 
@@ -377,6 +394,25 @@ def define_calls(conv, calls, inline: bool = False) -> None:
         if fns.node_names:
             results.update(zip(fns.node_names, fns.node.call([eta, q], *opts)))
         results["F"] = fns.F.call([eta], *opts)[0]
+        conv.define({sym: results[key][i, j] for sym, (key, i, j) in call.placeholders.items()})
+
+
+def define_fused_calls(conv, calls, inline: bool = False) -> None:
+    r"""As :func:`define_calls`, with one call of ``<name>_fs_mh(eta, etad, q)`` per body.
+
+    Every placeholder, those of ``F`` included, gets its value from that call, so ``M`` and ``h``
+    converted in ``conv`` share one :math:`\beta = [B_1\eta, \dots, B_R\eta]` (and one
+    :math:`\gamma`) instead of one per function. The values are those of :func:`define_calls`
+    (bit for bit: every product is summed in the same order), but ``M`` then holds a call that
+    takes the speeds, so no function of ``y`` alone can be built of it: for where ``M`` and ``h``
+    are formed at the same state (the dopri5 right-hand side,
+    :attr:`symflex.numeric.model.CasadiModel.fused_mh`), never for ``M`` alone.
+    """
+    for call in calls:
+        fns = contraction_functions(call)
+        eta, etad, q = _inputs(conv, call)
+        values = fns.mh.call([eta, etad, q], *_options(call, inline))
+        results = dict(zip([*fns.pos_names, *fns.vel_names, *fns.node_names, "F"], values))
         conv.define({sym: results[key][i, j] for sym, (key, i, j) in call.placeholders.items()})
 
 

@@ -35,7 +35,8 @@ import sympy
 
 from symflex.errors import ModelError
 from symflex.eom.derive import EquationsOfMotion
-from symflex.numeric.contractions import define_calls, define_residual_calls, low_rank_mass_product
+from symflex.numeric.contractions import (define_calls, define_fused_calls, define_residual_calls,
+                                         low_rank_mass_product)
 from symflex.numeric.recursive import recursive_functions
 from symflex.numeric.sympy_to_casadi import SympyToCasadi, make_function
 
@@ -121,6 +122,15 @@ class CasadiModel:
         contractions per body, the low-rank block applied to the vector,
         :func:`symflex.numeric.contractions.low_rank_mass_product`); the DAE uses it.
         ``None``: ``mtimes(M, a) - h``.
+    fused_mh : (casadi.SX, casadi.SX), optional
+        ``(M, h)`` again, with every stiffened body's contractions from one call of
+        ``<body>_fs_mh`` (:func:`symflex.numeric.contractions.define_fused_calls`:
+        :math:`\\beta` computed once for both instead of once per function): the same values
+        to round-off, for where ``M`` and ``h`` are formed at the same state (the dopri5
+        right-hand side, :func:`symflex.simulate.explicit.explicit_functions`). This ``M``
+        holds a call that takes ``yd``: no function of ``y`` alone can be built of it, so
+        nothing that needs ``M`` alone uses it.
+        ``None``: use ``M`` and ``h``.
     """
 
     name: str
@@ -148,6 +158,7 @@ class CasadiModel:
 
     a: casadi.SX | None = None
     res: casadi.SX | None = None
+    fused_mh: tuple[casadi.SX, casadi.SX] | None = None
 
     def __post_init__(self):
         # A model built without inputs has the empty input: every function still takes u after t.
@@ -286,6 +297,12 @@ def validate_model(model: CasadiModel) -> CasadiModel:
         if a.shape != (ny, 1) or not a.is_valid_input() or res.shape != (ny, 1):
             raise fail("res", f"a must be a symbolic ({ny}, 1) column and res of that shape",
                        "build a with casadi.SX.sym")
+    fused_mh = model.fused_mh
+    if fused_mh is not None:
+        fused_mh = (casadi.SX(fused_mh[0]), casadi.SX(fused_mh[1]))
+        if fused_mh[0].shape != M.shape or fused_mh[1].shape != h.shape:
+            raise fail("fused_mh", f"must have the shapes of M and h, got {fused_mh[0].shape}, {fused_mh[1].shape}",
+                       "give (M, h) as the model's own, or None")
 
     return CasadiModel(
         name=model.name, y=y, yd=yd, t=t, p=p, p_values=p_values, M=M, h=h, g=g,
@@ -294,7 +311,7 @@ def validate_model(model: CasadiModel) -> CasadiModel:
         functions=dict(model.functions),
         u=u, input_names=input_names, input_rates=rates, input_start=start,
         input_units=tuple(model.input_units), parameter_names=parameter_names, reactions=reactions,
-        a=a, res=res,
+        a=a, res=res, fused_mh=fused_mh,
     )
 
 
@@ -422,6 +439,7 @@ def casadi_model(eom: EquationsOfMotion, name: str | None = None,
     h = conv.convert(eom.h)
     g = conv.convert(eom.g) if eom.g.shape[0] else casadi.SX(0, 1)
     a, res = _residual(eom, conv, inline_calls) if eom.calls else (None, None)
+    fused_mh = _fused_mass_and_forces(eom, conv, inline_calls) if eom.calls else None
     return CasadiModel(
         name=name or system.name,
         y=conv.sx["y"], yd=yd, t=conv.sx["t"], p=conv.sx["p"],
@@ -436,7 +454,7 @@ def casadi_model(eom: EquationsOfMotion, name: str | None = None,
         input_start=np.array([v for i in system.inputs for v in i.start], dtype=float),
         input_units=system.input_units(), parameter_names=tuple(str(s) for s in eom.p),
         reactions=_reaction_rows(eom),
-        a=a, res=res,
+        a=a, res=res, fused_mh=fused_mh,
     )
 
 
@@ -538,6 +556,20 @@ def _residual(eom: EquationsOfMotion, conv: SympyToCasadi, inline: bool):
     names = list(groups)
     return a, casadi.substitute(res, casadi.vertcat(*[second.sx[k] for k in names]),
                                 casadi.vertcat(*[conv.sx[k] for k in names]))
+
+
+def _fused_mass_and_forces(eom: EquationsOfMotion, conv: SympyToCasadi, inline: bool):
+    r"""``(M, h)`` of a model with stiffened beams, every body's contractions from one call of ``<body>_fs_mh``.
+
+    A further conversion of ``M`` and ``h`` (:func:`~symflex.numeric.contractions.define_fused_calls`)
+    in ``conv``'s symbols: the values of ``conv``'s ``M``, ``h``, with :math:`\beta` computed
+    once per body and state instead of once in each of ``fs_pos``, ``fs_vel`` and ``fs_F``
+    (:attr:`CasadiModel.fused_mh`).
+    """
+    groups = {"y": list(eom.y), "yd": list(eom.yd), "t": [eom.t], "u": list(eom.u), "p": list(eom.p)}
+    fused = SympyToCasadi(groups, sx=conv.sx)        # conv's symbols: no substitution afterwards
+    define_fused_calls(fused, eom.calls, inline=inline)
+    return fused.convert(eom.M), fused.convert(eom.h)
 
 
 def _energy_function(model: CasadiModel, M_fn: casadi.Function) -> casadi.Function:

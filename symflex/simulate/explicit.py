@@ -194,8 +194,11 @@ def explicit_functions(model: CasadiModel, prefix: str = PREFIX) -> list[casadi.
         return [_called_ode(model, prefix)]
     x = casadi.vertcat(y, yd)
     ab = casadi.SX.sym("ab", 2)
-    mass = ldl(model.M)
-    a0 = ldl_solve(mass, model.h)
+    # M and h at the one state of the right-hand side: from one call of the contractions per
+    # stiffened body where the model has them (CasadiModel.fused_mh), same values to round-off
+    M_ode, h_ode = model.fused_mh or (model.M, model.h)
+    mass = ldl(M_ode)
+    a0 = ldl_solve(mass, h_ode)
     if ng == 0:
         ode = casadi.Function(f"{prefix}ode", [x, t, u, p, ab], [dense(casadi.vertcat(yd, a0)), casadi.SX(0, 1)],
                               ["x", "t", "u", "p", "ab"], ["xdot", "lam"])
@@ -208,6 +211,10 @@ def explicit_functions(model: CasadiModel, prefix: str = PREFIX) -> list[casadi.
     ydd = a0 + casadi.mtimes(X, lam)
     ode = casadi.Function(f"{prefix}ode", [x, t, u, p, ab], [dense(casadi.vertcat(yd, ydd)), dense(lam)],
                           ["x", "t", "u", "p", "ab"], ["xdot", "lam"])
+    if model.fused_mh is not None:
+        # the projections read M at y alone: the model's M, free of the speeds
+        X = ldl_solve(ldl(model.M), kin.G.T)
+        schur = ldl(casadi.mtimes(kin.G, X))
     # X S^{-1} r: the minimum-norm correction in the kinetic-energy metric.
     pos = casadi.Function(f"{prefix}proj_pos", [y, t, u, p],
                           [dense(y - casadi.mtimes(X, ldl_solve(schur, kin.g))), dense(casadi.norm_inf(kin.g))],

@@ -65,6 +65,8 @@ def held_model(model: CasadiModel) -> CasadiModel:
 
     return dataclasses.replace(
         model, u=w, M=sub(model.M), h=sub(model.h), g=sub(model.g), energy=sub(model.energy),
+        res=None if model.res is None else sub(model.res),
+        fused_mh=None if model.fused_mh is None else (sub(model.fused_mh[0]), sub(model.fused_mh[1])),
         outputs={k: sub(v) for k, v in model.outputs.items()}, input_names=(*model.input_names, "t_hold"),
         input_rates=np.zeros((nu + 1, nu + 1)), input_start=np.append(model.input_start, 0.0),
         input_units=(*model.input_units, "s") if model.input_units else ())
