@@ -22,11 +22,14 @@ the stacked factors :math:`\mathcal B = [B_1; \dots; B_R]` ((R n) x n),
 .. math::
 
     s = \beta^T\eta,\quad x = \beta^T\dot\eta,\quad d_\rho = \dot\eta^T B_\rho\dot\eta,\quad
-    C(\cdot)_{\alpha\cdot} = H_\alpha (s, x, d),\quad D(a,\eta)_{\alpha\cdot} = \beta H_\alpha^T a,\\
-    P_x = H_x\beta^T,\quad F = \beta\beta^T,\quad F\eta = \beta s,\quad E\eta = \beta d,\quad
-    W_2 = s^Ts/4,\quad \dot\eta^TF\eta/2 = x^Ts/2,
+    P_\alpha = H_\alpha\beta^T = \textstyle\sum_m G_{3,\alpha\cdot\cdot m}\eta_m,\\
+    C(\cdot)_{\alpha\cdot} = (P_\alpha\eta, P_\alpha\dot\eta, H_\alpha d),\quad
+    D(a,\eta)_{\alpha\cdot} = \beta H_\alpha^T a = P_\alpha^T a,\quad P_x = P_0,\\
+    F = \beta\beta^T,\quad F\eta = \beta s,\quad E\eta = \beta d,\quad
+    W_2 = s^Ts/4,\quad \dot\eta^TF\eta/2 = x^Ts/2
 
-and with the curvature factors :math:`\gamma = [C_1\eta, \dots]`, :math:`t = \gamma^T\eta`:
+(:math:`G_3 = \sum_\rho H_\rho\otimes B_\rho`, a constant: every :math:`P_\alpha` from one product
+:math:`G_3\eta`, :func:`_third_order_terms`), and with the curvature factors :math:`\gamma = [C_1\eta, \dots]`, :math:`t = \gamma^T\eta`:
 :math:`V_4 = \tfrac12\sum\sigma_\rho t_\rho^2`, :math:`\partial V_4/\partial\eta = 2\gamma(\sigma\circ t)`.
 
 The functions are built in MX with the factors as constants (:math:`G_1,
@@ -219,56 +222,71 @@ def _factor_terms(num, rows, n: int, eta: ca.MX, etad: ca.MX | None, acc: ca.MX 
     .. math::
 
         \beta = [B_1\eta, \dots, B_R\eta],\quad (s, x, c) = \beta^T(\eta, \dot\eta, a),\quad
-        d_\rho = \dot\eta^T B_\rho\dot\eta,\\
-        C(\cdot)_{\alpha\cdot} = H_\alpha(s, x, d),\quad
-        (D(\eta,\eta)_\alpha, F\eta, D(\dot\eta,\eta)_\alpha, E\eta, F a)
-        = \beta\,(H_\alpha^T\eta, s, H_\alpha^T\dot\eta, d, c),\quad P_x = H_x\beta^T.
+        d_\rho = \dot\eta^T B_\rho\dot\eta,\quad
+        P_\alpha = H_\alpha\beta^T = \textstyle\sum_m G_{3,\alpha\cdot\cdot m}\,\eta_m,\\
+        (C(\eta,\eta), C(\dot\eta,\eta))_{\alpha\cdot} = P_\alpha(\eta, \dot\eta),\quad
+        (D(\eta,\eta), D(\dot\eta,\eta))_{\alpha\cdot} = P_\alpha^T(\eta, \dot\eta),\quad
+        C(\dot\eta,\dot\eta)_{\alpha\cdot} = H_\alpha d,\\
+        (F\eta, E\eta, F a) = \beta\,(s, d, c),\quad P_x = P_0,
 
+    with :math:`G_3 = \sum_\rho H_\rho\otimes B_\rho` ((m n^2) x n for the m rows, a constant):
+    all :math:`P_\alpha` are one product :math:`G_3\eta` of :math:`m n^3` multiply-adds, where
+    :math:`H_x\beta^T` alone was :math:`R n^2` and every :math:`C`, :math:`D` a further
+    product with :math:`H_\alpha` or :math:`\beta` (:math:`R \ge n`; 5 + 2 static modes,
+    :math:`R = 20`: 7.6k -> 6.0k multiply-adds per ``fs_mh`` call).
     Products with the same matrix are one product with the vectors side by side
-    (:func:`_times_vectors`, :func:`_transposed_times_vectors`): :math:`\beta` and
-    :math:`H_\alpha` are read once per call, and :math:`\beta^T` is never formed (but for
-    ``mass``: the upper triangle of :math:`F = \beta\beta^T` from the same :math:`\beta`).
+    (:func:`_times_vectors`, :func:`_transposed_times_vectors`): each matrix is read once per
+    call, and :math:`\beta^T` is never formed (but for ``mass``: the upper triangle of
+    :math:`F = \beta\beta^T` from the same :math:`\beta`).
     """
     R = num.B.shape[0]
     speeds, accel = etad is not None, acc is not None
-    Hs = {a: ca.DM(num.H[a]) for a in rows}              # n x R
     beta = ca.reshape(ca.mtimes(_stacked(num.B), eta), n, R)          # column r: B_r eta
     s, *xc = _transposed_times_vectors(beta, [eta, *([etad] if speeds else []), *([acc] if accel else [])])
-    vectors = [s]
+    right = [s]
     if speeds:
         K, L = upper_triangle(n)
         # d_r = etad^T B_r etad = sum_{k<=l} c_kl B_r[k,l] etad_k etad_l (c = 1 on, 2 off the diagonal):
         # R n(n+1)/2 products instead of the R n^2 of B_r etad
         weight = np.where(np.asarray(K) == np.asarray(L), 1.0, 2.0)
         d = ca.mtimes(ca.DM(num.B[:, K, L] * weight[None, :]), etad[K] * etad[L])
-        vectors += [xc[0], d]
-    C = {a: _times_vectors(Hs[a], vectors) for a in rows}                 # H_a s[, H_a x, H_a d]
-    Ht = {a: _times_vectors(Hs[a].T, [eta, etad] if speeds else [eta]) for a in rows}
-    # beta times (H_a^T eta for every a, s[, H_a^T etad for every a, d][, c]): one pass over beta
-    right = [*(Ht[a][0] for a in rows), s]
-    if speeds:
-        right += [*(Ht[a][1] for a in rows), d]
+        right.append(d)
     if accel:
         right.append(xc[-1])
-    bv = _times_vectors(beta, right)
-    m = len(rows)
+    bv = _times_vectors(beta, right)                   # F eta[, E eta][, F a]: one pass over beta
+    both = [eta, etad] if speeds else [eta]
+    P = _third_order_terms(num, rows, n, eta)
+    C = {a: _times_vectors(P[a], both) for a in rows}               # P_a eta[, P_a etad]
+    D = {a: _transposed_times_vectors(P[a], both) for a in rows}    # P_a^T eta[, P_a^T etad]
 
     def by_rows(vectors):
         return _rows_matrix(vectors, rows, n)
 
-    out = {"C_ee": by_rows({a: C[a][0] for a in rows}), "D_ee": by_rows(dict(zip(rows, bv[:m]))),
-           # P_x = H_x beta^T as the transpose of the n x n beta H_x^T (not of beta's n R entries)
-           "Px": ca.mtimes(beta, Hs[0].T).T if 0 in rows else ca.MX(n, n),
-           "Feta": bv[m], "W2": ca.dot(s, s) / 4}
+    out = {"C_ee": by_rows({a: C[a][0] for a in rows}), "D_ee": by_rows({a: D[a][0] for a in rows}),
+           "Px": P[0] if 0 in rows else ca.MX(n, n), "Feta": bv[0], "W2": ca.dot(s, s) / 4}
     if speeds:
-        out.update({"C_de": by_rows({a: C[a][1] for a in rows}), "C_dd": by_rows({a: C[a][2] for a in rows}),
-                    "D_de": by_rows(dict(zip(rows, bv[m + 1:2 * m + 1]))), "Eeta": bv[2 * m + 1],
+        Cdd = {a: ca.mtimes(ca.DM(num.H[a]), d) for a in rows}        # H_a d
+        out.update({"C_de": by_rows({a: C[a][1] for a in rows}), "C_dd": by_rows(Cdd),
+                    "D_de": by_rows({a: D[a][1] for a in rows}), "Eeta": bv[1],
                     "wdw": ca.dot(xc[0], s) / 2})
     if accel:
         out["Fa"] = bv[-1]
     if mass:
         out["F"] = _gram_upper(beta)
     return out
+
+
+def _third_order_terms(num, rows, n: int, eta: ca.MX) -> dict:
+    r""":math:`P_\alpha = H_\alpha\beta^T`, :math:`P_\alpha[k,l] = \sum_m G_3[\alpha,k,l,m]\,\eta_m`, for every
+    row :math:`\alpha` in ``rows``: one product of the stacked :math:`G_3` ((m n^2) x n) with :math:`\eta`,
+    :math:`G_3[\alpha,k,l,m] = \sum_\rho H[\alpha,k,\rho]\,B_\rho[l,m]`."""
+    if not rows:
+        return {}
+    G3 = np.einsum("akr,rlm->aklm", num.H[list(rows)], num.B)
+    # column-major n x n blocks, one below the other: entry (k, l) of block i at i n^2 + k + n l
+    stacked = np.ascontiguousarray(np.transpose(G3, (0, 2, 1, 3))).reshape(len(rows) * n * n, n)
+    flat = ca.mtimes(ca.DM(stacked), eta)
+    return {a: ca.reshape(flat[i * n * n:(i + 1) * n * n], n, n) for i, a in enumerate(rows)}
 
 
 def _gram_upper(beta: ca.MX) -> ca.MX:
