@@ -559,6 +559,35 @@ def test_stiffened_model_with_an_input_balances_the_work_of_its_torque(integrato
     assert np.abs(np.asarray(tr.energy) - tr.energy[0] - work).max() < 1e-8 * np.abs(work).max()
 
 
+@pytest.mark.parametrize("n, R, Rc", [(4, 10, 10), (4, 2, 2), (7, 20, 21)])
+def test_mass_block_and_curvature_forms_match_their_definitions(n, R, Rc):
+    r"""F = sum_r (B_r eta)(B_r eta)^T, V4 = 1/2 sum_r sigma_r t_r^2 (t_r = eta^T C_r eta), dV4 = its gradient
+    (central differences) and P_a = H_a beta^T from the functions' chosen forms (pair-product quadratic forms
+    for few modes, dense products of beta, gamma otherwise: (4, 2, 2) takes the dense ones, the others the
+    quadratic forms) against numpy at random factors and eta: 1e-13 relative (dV4: 1e-8, the differences)."""
+    from symflex.eom.stiffening import FactorNumbers
+    from symflex.numeric import contractions as c
+    rng = np.random.default_rng(n + R)
+    sym = lambda a: (a + np.transpose(a, (0, 2, 1))) / 2      # noqa: E731
+    num = FactorNumbers(sym(rng.normal(size=(R, n, n))), rng.normal(size=(3, n, R)), sym(rng.normal(size=(Rc, n, n))),
+                        rng.choice([-1.0, 1.0], size=Rc))
+    eta = casadi.MX.sym("eta", n)
+    cv = c._curvature_terms(num, n, eta)
+    P = c._third_order_terms(num, (0, 1), n, eta)
+    f = casadi.Function("f", [eta], [casadi.densify(c._gram_upper(num, n, eta)), cv["V4"], cv["dV4"], P[0], P[1]])
+    V4 = lambda e: 0.5 * np.sum(num.sign * np.einsum("k,rkl,l->r", e, num.C, e) ** 2)      # noqa: E731
+    for _ in range(3):
+        e = rng.normal(size=n)
+        F, v4, dv4, P0, P1 = (np.asarray(v) for v in f(e))
+        beta = np.einsum("rkl,l->kr", num.B, e)
+        assert np.abs(F - np.triu(beta @ beta.T)).max() <= 1e-13 * np.abs(beta @ beta.T).max()
+        assert v4.item() == pytest.approx(V4(e), rel=1e-13)
+        grad = np.array([(V4(e + 1e-6 * u) - V4(e - 1e-6 * u)) / 2e-6 for u in np.eye(n)])
+        assert np.abs(dv4.ravel() - grad).max() <= 1e-8 * np.abs(grad).max()
+        for a, Pa in ((0, P0), (1, P1)):
+            assert np.abs(Pa - num.H[a] @ beta.T).max() <= 1e-13 * np.abs(num.H[a] @ beta.T).max()
+
+
 def test_exported_frames_of_a_called_model_are_self_contained():
     """eom.frames (points, outputs, studies) hold no placeholders of the calls: symbols of y, p only,
     and link2's origin equals link1's end B moved by Phi eta and the foreshortening -eta^T G(L) eta / 2."""

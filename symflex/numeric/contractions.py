@@ -272,7 +272,7 @@ def _factor_terms(num, rows, n: int, eta: ca.MX, etad: ca.MX | None, acc: ca.MX 
     if accel:
         out["Fa"] = bv[-1]
     if mass:
-        out["F"] = _gram_upper(beta)
+        out["F"] = _gram_upper(num, n, eta, beta)
     return out
 
 
@@ -289,18 +289,74 @@ def _third_order_terms(num, rows, n: int, eta: ca.MX) -> dict:
     return {a: ca.reshape(flat[i * n * n:(i + 1) * n * n], n, n) for i, a in enumerate(rows)}
 
 
-def _gram_upper(beta: ca.MX) -> ca.MX:
-    r"""The upper triangle of :math:`F = \beta\beta^T` (``F`` symmetric: the placeholders name
-    :math:`k \le l` only; as a gather of the triangle the product ran 1.5x slower than the dense one)."""
+def _gram_upper(num, n: int, eta: ca.MX, beta: ca.MX | None = None) -> ca.MX:
+    r"""The upper triangle of :math:`F = \beta\beta^T` (``F`` symmetric: the placeholders name :math:`k \le l`
+    only), by the cheaper of two exact forms:
+
+    .. math::
+
+        F = \beta\beta^T \quad (R n^2) \qquad\text{or}\qquad
+        F_{kl} = \sum_{m \le m'} Q^F_{kl,mm'}\,\eta_m\eta_{m'},\quad
+        Q^F_{kl,mm'} = A_{klmm'} + [m \ne m']\,A_{klm'm},\quad A_{klmm'} = \sum_\rho B_\rho[k,m]B_\rho[l,m']
+
+    (:math:`N^2`, :math:`N = n(n+1)/2`: cheaper while :math:`n(n+1)^2 < 4R`, i.e. for few modes;
+    5 + 2 static modes: 784 instead of 980 multiply-adds and no copy of :math:`\beta^T`). As a gather
+    of the triangle of :math:`\beta\beta^T` the product ran 1.5x slower than the dense one.
+    """
+    R = num.B.shape[0]
+    K, L = upper_triangle(n)
+    N = len(K)
+    if N * N < R * n * n:
+        A = np.einsum("rkm,rln->klmn", num.B, num.B)[K, L]                  # (N, n, n): pairs k <= l
+        Q = A[:, K, L] + np.where(np.asarray(K) == np.asarray(L), 0.0, 1.0) * A[:, L, K]
+        return ca.MX(ca.Sparsity.upper(n), ca.mtimes(ca.DM(Q), _pair_products(eta, n)))
+    if beta is None:
+        beta = ca.reshape(ca.mtimes(_stacked(num.B), eta), n, R)
     return ca.triu(ca.mtimes(beta, beta.T))
 
 
+def _pair_products(eta: ca.MX, n: int) -> ca.MX:
+    r""":math:`(\eta_k\eta_l)_{k \le l}` in the order of :func:`upper_triangle` (column-major upper triangle)."""
+    K, L = upper_triangle(n)
+    return eta[K] * eta[L]
+
+
 def _curvature_terms(num, n: int, eta: ca.MX) -> dict:
-    r""":math:`V_4 = \tfrac12\sum_\rho\sigma_\rho t_\rho^2` and :math:`\partial V_4/\partial\eta = 2\gamma(\sigma\circ t)`,
-    :math:`\gamma = [C_1\eta, \dots]`, :math:`t = \gamma^T\eta` (zero without curvature factors)."""
+    r""":math:`V_4 = \tfrac12\sum_\rho\sigma_\rho t_\rho^2`, :math:`t_\rho = \eta^TC_\rho\eta`, and
+    :math:`\partial V_4/\partial\eta` (zero without curvature factors), by the cheaper of two exact forms:
+
+    .. math::
+
+        \gamma = [C_1\eta, \dots],\ t = \gamma^T\eta,\ \partial V_4/\partial\eta = 2\gamma(\sigma\circ t)
+        \quad (R_c n(n+2))
+
+    or, on the pair products :math:`q = (\eta_k\eta_l)_{k \le l}` (:math:`N = n(n+1)/2`) with
+    :math:`t = \hat C q` (:math:`\hat C_{\rho,kl} = C_\rho[k,l]` on, :math:`2C_\rho[k,l]` off the diagonal)
+    and the constant :math:`Q = \hat C^T\operatorname{diag}(\sigma)\hat C`:
+
+    .. math::
+
+        z = Qq,\quad V_4 = \tfrac12 q^Tz,\quad \partial V_4/\partial\eta = S\eta,\quad
+        S_{kl} = z_{\min(k,l)\max(k,l)}\,(1 + [k = l])
+
+    (:math:`N^2 + n^2`; 5 + 2 static modes, :math:`R_c = 21`: 833 instead of 1323 multiply-adds).
+    """
     Rc = num.C.shape[0]
     if not Rc:
         return {"V4": ca.MX(1, 1), "dV4": ca.MX(n, 1)}
+    K, L = upper_triangle(n)
+    N = len(K)
+    if N * N + n * n < Rc * n * (n + 2):
+        diagonal = np.asarray(K) == np.asarray(L)
+        Chat = num.C[:, K, L] * np.where(diagonal, 1.0, 2.0)[None, :]
+        q = _pair_products(eta, n)
+        z = ca.mtimes(ca.DM(Chat.T @ (num.sign[:, None] * Chat)), q)
+        pair = {(k, l): i for i, (k, l) in enumerate(zip(K, L))}
+        # S column-major: entry (k, l) is z of the pair (min, max), doubled on the diagonal
+        index = [pair[min(k, l), max(k, l)] for l in range(n) for k in range(n)]
+        twice = ca.DM(np.where(np.eye(n).ravel(order="F") > 0, 2.0, 1.0))
+        S = ca.reshape(z[index] * twice, n, n)
+        return {"V4": ca.dot(q, z) / 2, "dV4": ca.mtimes(S, eta)}
     gamma = ca.reshape(ca.mtimes(_stacked(num.C), eta), n, Rc)    # column r: C_r eta
     t = _transposed_times_vectors(gamma, [eta])[0]
     st = ca.DM(num.sign) * t
@@ -351,8 +407,7 @@ def contraction_functions(call: ContractionCall) -> ContractionFunctions:
     vel = _contraction_values(call, eta, q, etad)
     f_vel = ca.Function(f"{call.name}_fs_vel", [eta, etad, q], [vel[k] for k in vel_names],
                         ["eta", "etad", "q"], vel_names)
-    beta = ca.reshape(ca.mtimes(_stacked(call.numbers.B), eta), n, call.numbers.B.shape[0])
-    f_F = ca.Function(f"{call.name}_fs_F", [eta], [_gram_upper(beta)], ["eta"], ["F"])
+    f_F = ca.Function(f"{call.name}_fs_F", [eta], [_gram_upper(call.numbers, n, eta)], ["eta"], ["F"])
     # the DAE residual's one call: everything h needs and F a = beta (beta^T a), beta computed once.
     # beta is no input or output of any call: passed between calls in the SX graph, its n R entries
     # and their derivatives were scalar code in the DAE's Jacobian (12 modes: C 1.05 -> 1.58 MB)
