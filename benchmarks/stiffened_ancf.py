@@ -54,14 +54,15 @@ from __future__ import annotations
 
 import contextlib
 import os
+import sys
 import tempfile
 import time
 from pathlib import Path
 
-import numpy as np
-
-from _env import cpu_seconds, median_times
+from _env import cpu_seconds, median_times  # first: it sets the BLAS thread variables before numpy is imported
 from _env import cell as _g  # the reports' table cells
+
+import numpy as np
 
 EXAMPLES = Path(__file__).resolve().parents[1] / "examples"
 TARGETS = (1e-4, 1e-6)
@@ -101,7 +102,14 @@ PLANS = {"full": {"sets": MODE_SETS, "integrators": tuple(INTEGRATORS), "meshes"
                   "reference": REFERENCE},
          "quick": {"sets": (("eigen", 2, None), ("eigen+static", 2, None), ("eigen+static", 2, 0)),
                    "integrators": ("dopri5", "idas"), "tols": (1e-4, 1e-6), "meshes": (4, 8),
-                   "steps": (400, 2000), "reference": (16, 4000)}}
+                   "steps": (400, 2000), "reference": (16, 4000)},
+         # the 1e-6 L target alone, both codes in one run of minutes (the full plan: ~700 s): the
+         # eigen+static 4..6 sets with the static axial mode on the bounded dopri5 ladders (the
+         # fastest runs of the full plan at that target) and the ANCF meshes and steps around its
+         # fastest runs below 1e-6 L; the full plan's reference
+         "1e-6": {"sets": (("eigen+static", 4, 0), ("eigen+static", 5, 0), ("eigen+static", 6, 0)),
+                  "integrators": tuple(f"dopri5 hmax 1/{n}" for n in DOPRI5_HMAX_STEPS), "meshes": (8, 12, 16),
+                  "steps": (4000, 6000, 8000, 16000), "reference": REFERENCE, "targets": (1e-6,)}}
 
 
 def mode_set_system(system, method: str, bending: int, axial: int | None):
@@ -256,7 +264,7 @@ def run(quick: bool, repeat: int, plan: dict | None = None) -> dict:
     ex = exudyn_ladder(system, plan["meshes"], plan["steps"], ref, repeat)
     sf, builds = symflex_ladder(system, plan, ref, repeat)
     rows = []
-    for target in TARGETS:
+    for target in plan.get("targets", TARGETS):
         s, e = _fastest(sf, target * L), _fastest(ex, target * L)
         row = {"target_rel": target, "target_m": target * L, "symflex": s, "exudyn": e}
         if s is not None:
@@ -294,3 +302,47 @@ def markdown(result: dict) -> list[str]:
     out += ["", f"Reference: ANCF {ref['n_el']} elements, {ref['n_steps']} steps ({_g(ref['cpu_s'])} CPU s). "
             f"symflex's smallest error by link-1 mode set [m]: {best}."]
     return out
+
+
+def main(argv=None) -> int:
+    """``python benchmarks/stiffened_ancf.py --plan 1e-6 --out FILE``: one plan of this part on its own, the
+    result (with the environment and the load) as JSON to ``FILE`` (atomically) and its table on stdout."""
+    import argparse
+    import datetime
+    import json
+
+    import _env
+
+    parser = argparse.ArgumentParser(description=main.__doc__.splitlines()[0])
+    parser.add_argument("--plan", choices=sorted(PLANS), default="1e-6")
+    parser.add_argument("--repeat", type=int, default=3, help="runs per timing (median)")
+    parser.add_argument("--out", help="write the JSON result here")
+    args = parser.parse_args(argv)
+    if args.repeat < 1:
+        print(f"stiffened_ancf.py: --repeat: {args.repeat} is not >= 1 (fix: give 1 or more)", file=sys.stderr)
+        return 2
+
+    def load():
+        with open("/proc/loadavg") as fh:
+            return [float(v) for v in fh.read().split()[:3]]
+
+    started, load_start, w0 = datetime.datetime.now(datetime.timezone.utc).isoformat(timespec="seconds"), load(), \
+        time.perf_counter()
+    result = run(args.plan == "quick", args.repeat, PLANS[args.plan])
+    out = {"environment": _env.environment(), "plan": args.plan, "repeat": args.repeat, "started": started,
+           "load_average_at_start": load_start, "load_average_at_end": load(), "wall_s": time.perf_counter() - w0,
+           "command": " ".join(["python benchmarks/stiffened_ancf.py", *(argv if argv is not None else sys.argv[1:])]),
+           "stiffened_ancf": result}
+    if args.out:
+        from symflex.atomic import write_text
+
+        write_text(args.out, json.dumps(out, indent=1, default=float) + "\n")
+    if "skipped" in result:
+        print(f"skipped: {result['skipped']}")
+        return 0
+    print("\n".join(markdown(result)))
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())

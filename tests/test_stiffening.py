@@ -573,8 +573,9 @@ def test_mass_block_and_curvature_forms_match_their_definitions(n, R, Rc):
                         rng.choice([-1.0, 1.0], size=Rc))
     eta = casadi.MX.sym("eta", n)
     cv = c._curvature_terms(num, n, eta)
-    P = c._third_order_terms(num, (0, 1), n, eta)
-    f = casadi.Function("f", [eta], [casadi.densify(c._gram_upper(num, n, eta)), cv["V4"], cv["dV4"], P[0], P[1]])
+    P = c._third_order_terms(num, (0, 1), n, eta)                # [P_0, P_1] side by side
+    f = casadi.Function("f", [eta], [casadi.densify(c._gram_upper(num, n, eta)), cv["V4"], cv["dV4"], P[:, :n],
+                                     P[:, n:]])
     V4 = lambda e: 0.5 * np.sum(num.sign * np.einsum("k,rkl,l->r", e, num.C, e) ** 2)      # noqa: E731
     for _ in range(3):
         e = rng.normal(size=n)

@@ -117,9 +117,13 @@ def _unpack(entries: list, index: dict, q: ca.MX, shape: tuple[int, int]) -> ca.
         else:
             raise ModelError(f"entry {e} is neither a parameter nor a number", item=str(e),
                              fix="G1, G2 entries are parameters, numbers or 0")
-    out = ca.MX(ca.DM(const))
-    if q.numel():
-        out = out + ca.vertcat(q, ca.MX.zeros(1))[picks]
+    if not q.numel():
+        return ca.reshape(ca.MX(ca.DM(const)), *shape)
+    # the appended 0 (a copy of q) and the constant only where some entry is a number
+    numbers = q.numel() in picks
+    out = (ca.vertcat(q, ca.MX.zeros(1)) if numbers else q)[picks]
+    if const.any():
+        out = out + ca.DM(const)
     return ca.reshape(out, *shape)
 
 
@@ -208,26 +212,29 @@ def _contraction_values(call: ContractionCall, eta: ca.MX, q: ca.MX, etad: ca.MX
 
     Keys: the names of :func:`output_names` (``F`` only with ``mass``) and ``Fa`` with ``acc``; the
     speed terms only with ``etad`` (:func:`_factor_terms`, :func:`_curvature_terms`,
-    :func:`_parameter_terms`).
+    :func:`_parameter_terms`; the quadratic forms on the pair products in one product,
+    :func:`_pair_forms`).
     """
     n = call.eta.shape[0]
-    return {**_factor_terms(call.numbers, call.rows, n, eta, etad, acc, mass),
-            **_curvature_terms(call.numbers, n, eta), **_parameter_terms(call, q, eta, etad)}
+    pair = _pair_forms(call.numbers, n, eta, mass)
+    return {**_factor_terms(call.numbers, call.rows, n, eta, etad, acc, mass, pair.get("F")),
+            **_curvature_terms(call.numbers, n, eta, pair), **_parameter_terms(call, q, eta, etad)}
 
 
 def _factor_terms(num, rows, n: int, eta: ca.MX, etad: ca.MX | None, acc: ca.MX | None,
-                  mass: bool = False) -> dict:
+                  mass: bool = False, F: ca.MX | None = None) -> dict:
     r"""The terms of the factors :math:`B_\rho`, :math:`H_\alpha`:
 
     .. math::
 
-        \beta = [B_1\eta, \dots, B_R\eta],\quad (s, x, c) = \beta^T(\eta, \dot\eta, a),\quad
+        \beta = [B_1\eta, \dots, B_R\eta],\quad (s, c) = \beta^T(\eta, a),\quad
         d_\rho = \dot\eta^T B_\rho\dot\eta,\quad
         P_\alpha = H_\alpha\beta^T = \textstyle\sum_m G_{3,\alpha\cdot\cdot m}\,\eta_m,\\
         (C(\eta,\eta), C(\dot\eta,\eta))_{\alpha\cdot} = P_\alpha(\eta, \dot\eta),\quad
         (D(\eta,\eta), D(\dot\eta,\eta))_{\alpha\cdot} = P_\alpha^T(\eta, \dot\eta),\quad
         C(\dot\eta,\dot\eta)_{\alpha\cdot} = H_\alpha d,\\
-        (F\eta, E\eta, F a) = \beta\,(s, d, c),\quad P_x = P_0,
+        (F\eta, E\eta, F a) = \beta\,(s, d, c),\quad P_x = P_0,\quad
+        \dot\eta^TF\eta/2 = \dot\eta^T(F\eta)/2,
 
     with :math:`G_3 = \sum_\rho H_\rho\otimes B_\rho` ((m n^2) x n for the m rows, a constant):
     all :math:`P_\alpha` are one product :math:`G_3\eta` of :math:`m n^3` multiply-adds, where
@@ -235,14 +242,16 @@ def _factor_terms(num, rows, n: int, eta: ca.MX, etad: ca.MX | None, acc: ca.MX 
     product with :math:`H_\alpha` or :math:`\beta` (:math:`R \ge n`; 5 + 2 static modes,
     :math:`R = 20`: 7.6k -> 6.0k multiply-adds per ``fs_mh`` call).
     Products with the same matrix are one product with the vectors side by side
-    (:func:`_times_vectors`, :func:`_transposed_times_vectors`): each matrix is read once per
-    call, and :math:`\beta^T` is never formed (but for ``mass``: the upper triangle of
-    :math:`F = \beta\beta^T` from the same :math:`\beta`).
+    (:func:`_times_vectors`, :func:`_transposed_times_vectors`), products with the same vector one
+    product with the matrices stacked (:math:`[H_x; H_y]\,d`, :math:`[\eta, \dot\eta]^T[P_x, P_y]`):
+    fewer, larger calls of the product helper (5 + 2 static modes: a 7 x 7 product costs ~30 ns,
+    two thirds of it the call). :math:`\beta^T` is never formed; ``mass`` adds the upper triangle
+    of :math:`F` (``F`` given: its pair-product form, :func:`_pair_forms`; else from :math:`\beta`).
     """
     R = num.B.shape[0]
     speeds, accel = etad is not None, acc is not None
     beta = ca.reshape(ca.mtimes(_stacked(num.B), eta), n, R)          # column r: B_r eta
-    s, *xc = _transposed_times_vectors(beta, [eta, *([etad] if speeds else []), *([acc] if accel else [])])
+    s, *c = _transposed_times_vectors(beta, [eta, *([acc] if accel else [])])
     right = [s]
     if speeds:
         K, L = upper_triangle(n)
@@ -252,12 +261,15 @@ def _factor_terms(num, rows, n: int, eta: ca.MX, etad: ca.MX | None, acc: ca.MX 
         d = ca.mtimes(ca.DM(num.B[:, K, L] * weight[None, :]), etad[K] * etad[L])
         right.append(d)
     if accel:
-        right.append(xc[-1])
+        right.append(c[0])
     bv = _times_vectors(beta, right)                   # F eta[, E eta][, F a]: one pass over beta
     both = [eta, etad] if speeds else [eta]
-    P = _third_order_terms(num, rows, n, eta)
+    side = _third_order_terms(num, rows, n, eta)       # [P_0, P_1, ...] side by side (n x m n)
+    P = {a: side[:, i * n:(i + 1) * n] for i, a in enumerate(rows)}
     C = {a: _times_vectors(P[a], both) for a in rows}               # P_a eta[, P_a etad]
-    D = {a: _transposed_times_vectors(P[a], both) for a in rows}    # P_a^T eta[, P_a^T etad]
+    # [eta, etad]^T [P_0, P_1, ...]: row j holds (P_a^T v_j)^T for every a
+    Dt = _transposed_times_vectors(side, both) if rows else []
+    D = {a: [v[i * n:(i + 1) * n] for v in Dt] for i, a in enumerate(rows)}
 
     def by_rows(vectors):
         return _rows_matrix(vectors, rows, n)
@@ -265,54 +277,87 @@ def _factor_terms(num, rows, n: int, eta: ca.MX, etad: ca.MX | None, acc: ca.MX 
     out = {"C_ee": by_rows({a: C[a][0] for a in rows}), "D_ee": by_rows({a: D[a][0] for a in rows}),
            "Px": P[0] if 0 in rows else ca.MX(n, n), "Feta": bv[0], "W2": ca.dot(s, s) / 4}
     if speeds:
-        Cdd = {a: ca.mtimes(ca.DM(num.H[a]), d) for a in rows}        # H_a d
-        out.update({"C_de": by_rows({a: C[a][1] for a in rows}), "C_dd": by_rows(Cdd),
+        Hd = ca.mtimes(ca.DM(np.vstack([num.H[a] for a in rows])), d) if rows else None    # [H_a; ...] d
+        out.update({"C_de": by_rows({a: C[a][1] for a in rows}),
+                    "C_dd": by_rows({a: Hd[i * n:(i + 1) * n] for i, a in enumerate(rows)}),
                     "D_de": by_rows({a: D[a][1] for a in rows}), "Eeta": bv[1],
-                    "wdw": ca.dot(xc[0], s) / 2})
+                    # etad^T F eta / 2 with F eta = beta s at hand: no beta^T etad
+                    "wdw": ca.dot(etad, bv[0]) / 2})
     if accel:
         out["Fa"] = bv[-1]
     if mass:
-        out["F"] = _gram_upper(num, n, eta, beta)
+        out["F"] = F if F is not None else _gram_upper(num, n, eta, beta)
     return out
 
 
-def _third_order_terms(num, rows, n: int, eta: ca.MX) -> dict:
-    r""":math:`P_\alpha = H_\alpha\beta^T`, :math:`P_\alpha[k,l] = \sum_m G_3[\alpha,k,l,m]\,\eta_m`, for every
-    row :math:`\alpha` in ``rows``: one product of the stacked :math:`G_3` ((m n^2) x n) with :math:`\eta`,
-    :math:`G_3[\alpha,k,l,m] = \sum_\rho H[\alpha,k,\rho]\,B_\rho[l,m]`."""
+def _third_order_terms(num, rows, n: int, eta: ca.MX) -> ca.MX:
+    r""":math:`[P_{\alpha_1}, P_{\alpha_2}, \dots]` (n x m n) for the rows :math:`\alpha` in ``rows``,
+    :math:`P_\alpha = H_\alpha\beta^T`, :math:`P_\alpha[k,l] = \sum_m G_3[\alpha,k,l,m]\,\eta_m`: one product of the
+    stacked :math:`G_3` ((m n^2) x n) with :math:`\eta`, :math:`G_3[\alpha,k,l,m] = \sum_\rho H[\alpha,k,\rho]\,B_\rho[l,m]`."""
     if not rows:
-        return {}
+        return ca.MX(n, 0)
     G3 = np.einsum("akr,rlm->aklm", num.H[list(rows)], num.B)
-    # column-major n x n blocks, one below the other: entry (k, l) of block i at i n^2 + k + n l
+    # column-major n x n blocks, one after the other: entry (k, l) of block i at i n^2 + k + n l
     stacked = np.ascontiguousarray(np.transpose(G3, (0, 2, 1, 3))).reshape(len(rows) * n * n, n)
-    flat = ca.mtimes(ca.DM(stacked), eta)
-    return {a: ca.reshape(flat[i * n * n:(i + 1) * n * n], n, n) for i, a in enumerate(rows)}
+    return ca.reshape(ca.mtimes(ca.DM(stacked), eta), n, len(rows) * n)
 
 
 def _gram_upper(num, n: int, eta: ca.MX, beta: ca.MX | None = None) -> ca.MX:
     r"""The upper triangle of :math:`F = \beta\beta^T` (``F`` symmetric: the placeholders name :math:`k \le l`
-    only), by the cheaper of two exact forms:
+    only), by the cheaper of two exact forms: the pair-product form of :func:`_pair_forms` or
+    :math:`\beta\beta^T` (:math:`R n^2`; as a gather of the triangle the product ran 1.5x slower
+    than the dense one)."""
+    pair = _pair_forms(num, n, eta, True)
+    if "F" in pair:
+        return pair["F"]
+    if beta is None:
+        beta = ca.reshape(ca.mtimes(_stacked(num.B), eta), n, num.B.shape[0])
+    return ca.triu(ca.mtimes(beta, beta.T))
+
+
+def _pair_form_matrices(num, n: int, mass: bool) -> dict:
+    r"""The constant matrices of the quadratic forms on :math:`q = (\eta_k\eta_l)_{k \le l}` that are cheaper
+    than the products of :math:`\beta`, :math:`\gamma` (:math:`N = n(n+1)/2`, few modes):
 
     .. math::
 
-        F = \beta\beta^T \quad (R n^2) \qquad\text{or}\qquad
-        F_{kl} = \sum_{m \le m'} Q^F_{kl,mm'}\,\eta_m\eta_{m'},\quad
+        F_{kl} = \sum_{m \le m'} Q^F_{kl,mm'}\,q_{mm'},\quad
         Q^F_{kl,mm'} = A_{klmm'} + [m \ne m']\,A_{klm'm},\quad A_{klmm'} = \sum_\rho B_\rho[k,m]B_\rho[l,m']
 
-    (:math:`N^2`, :math:`N = n(n+1)/2`: cheaper while :math:`n(n+1)^2 < 4R`, i.e. for few modes;
-    5 + 2 static modes: 784 instead of 980 multiply-adds and no copy of :math:`\beta^T`). As a gather
-    of the triangle of :math:`\beta\beta^T` the product ran 1.5x slower than the dense one.
+    (``"F"``, with ``mass``, where :math:`N^2 < R n^2`; 5 + 2 static modes: 784 instead of 980
+    multiply-adds and no copy of :math:`\beta^T`), and :math:`Q = \hat C^T\operatorname{diag}(\sigma)\hat C`
+    of :func:`_curvature_terms` (``"V4"``, where :math:`N^2 + n^2 < R_c n(n+2)`).
     """
-    R = num.B.shape[0]
     K, L = upper_triangle(n)
-    N = len(K)
-    if N * N < R * n * n:
+    N, diagonal = len(K), np.asarray(K) == np.asarray(L)
+    out = {}
+    if mass and N * N < num.B.shape[0] * n * n:
         A = np.einsum("rkm,rln->klmn", num.B, num.B)[K, L]                  # (N, n, n): pairs k <= l
-        Q = A[:, K, L] + np.where(np.asarray(K) == np.asarray(L), 0.0, 1.0) * A[:, L, K]
-        return ca.MX(ca.Sparsity.upper(n), ca.mtimes(ca.DM(Q), _pair_products(eta, n)))
-    if beta is None:
-        beta = ca.reshape(ca.mtimes(_stacked(num.B), eta), n, R)
-    return ca.triu(ca.mtimes(beta, beta.T))
+        out["F"] = A[:, K, L] + np.where(diagonal, 0.0, 1.0) * A[:, L, K]
+    Rc = num.C.shape[0]
+    if Rc and N * N + n * n < Rc * n * (n + 2):
+        Chat = num.C[:, K, L] * np.where(diagonal, 1.0, 2.0)[None, :]
+        out["V4"] = Chat.T @ (num.sign[:, None] * Chat)
+    return out
+
+
+def _pair_forms(num, n: int, eta: ca.MX, mass: bool) -> dict:
+    r"""The quadratic forms of :func:`_pair_form_matrices` at :math:`\eta`, both in one product
+    :math:`[Q^F; Q]\,q`: ``"F"`` (the upper triangle on its sparsity pattern) and ``"q"``, ``"z"``
+    (:math:`z = Qq` for :func:`_curvature_terms`), those chosen only."""
+    Q = _pair_form_matrices(num, n, mass)
+    if not Q:
+        return {}
+    N = n * (n + 1) // 2
+    q = _pair_products(eta, n)
+    z = ca.mtimes(ca.DM(np.vstack(list(Q.values()))), q)
+    parts = {k: z[i * N:(i + 1) * N] for i, k in enumerate(Q)}
+    out = {"q": q}
+    if "F" in parts:
+        out["F"] = ca.MX(ca.Sparsity.upper(n), parts["F"])
+    if "V4" in parts:
+        out["z"] = parts["V4"]
+    return out
 
 
 def _pair_products(eta: ca.MX, n: int) -> ca.MX:
@@ -321,7 +366,7 @@ def _pair_products(eta: ca.MX, n: int) -> ca.MX:
     return eta[K] * eta[L]
 
 
-def _curvature_terms(num, n: int, eta: ca.MX) -> dict:
+def _curvature_terms(num, n: int, eta: ca.MX, pair: dict | None = None) -> dict:
     r""":math:`V_4 = \tfrac12\sum_\rho\sigma_\rho t_\rho^2`, :math:`t_\rho = \eta^TC_\rho\eta`, and
     :math:`\partial V_4/\partial\eta` (zero without curvature factors), by the cheaper of two exact forms:
 
@@ -339,21 +384,19 @@ def _curvature_terms(num, n: int, eta: ca.MX) -> dict:
         z = Qq,\quad V_4 = \tfrac12 q^Tz,\quad \partial V_4/\partial\eta = S\eta,\quad
         S_{kl} = z_{\min(k,l)\max(k,l)}\,(1 + [k = l])
 
-    (:math:`N^2 + n^2`; 5 + 2 static modes, :math:`R_c = 21`: 833 instead of 1323 multiply-adds).
+    (:math:`N^2 + n^2`; 5 + 2 static modes, :math:`R_c = 21`: 833 instead of 1323 multiply-adds;
+    ``pair``: :func:`_pair_forms` at ``eta``, where it holds ``z``).
     """
     Rc = num.C.shape[0]
     if not Rc:
         return {"V4": ca.MX(1, 1), "dV4": ca.MX(n, 1)}
-    K, L = upper_triangle(n)
-    N = len(K)
-    if N * N + n * n < Rc * n * (n + 2):
-        diagonal = np.asarray(K) == np.asarray(L)
-        Chat = num.C[:, K, L] * np.where(diagonal, 1.0, 2.0)[None, :]
-        q = _pair_products(eta, n)
-        z = ca.mtimes(ca.DM(Chat.T @ (num.sign[:, None] * Chat)), q)
-        pair = {(k, l): i for i, (k, l) in enumerate(zip(K, L))}
+    pair = _pair_forms(num, n, eta, False) if pair is None else pair
+    if "z" in pair:
+        q, z = pair["q"], pair["z"]
+        K, L = upper_triangle(n)
+        where = {(k, l): i for i, (k, l) in enumerate(zip(K, L))}
         # S column-major: entry (k, l) is z of the pair (min, max), doubled on the diagonal
-        index = [pair[min(k, l), max(k, l)] for l in range(n) for k in range(n)]
+        index = [where[min(k, l), max(k, l)] for l in range(n) for k in range(n)]
         twice = ca.DM(np.where(np.eye(n).ravel(order="F") > 0, 2.0, 1.0))
         S = ca.reshape(z[index] * twice, n, n)
         return {"V4": ca.dot(q, z) / 2, "dV4": ca.mtimes(S, eta)}
@@ -363,27 +406,36 @@ def _curvature_terms(num, n: int, eta: ca.MX) -> dict:
     return {"V4": ca.dot(st, t) / 2, "dV4": 2 * ca.mtimes(gamma, st)}
 
 
-def _parameter_terms(call: ContractionCall, q: ca.MX, eta: ca.MX, etad: ca.MX | None) -> dict:
+def _parameter_terms(call: ContractionCall, q: ca.MX, eta: ca.MX, etad: ca.MX | None, nodes_only: bool = False) -> dict:
     r"""The terms of the parameters :math:`G_1, G_2` and of the joint nodes' :math:`G(x_p)`:
     :math:`G_1\eta, G_2\eta, W_0 = -\eta^TG_1\eta/2, W_1 = -\eta^TG_2\eta/2`, :math:`G(x_p)\eta,
     \eta^TG(x_p)\eta`, and with ``etad`` :math:`\dot W_0, \dot W_1, \dot\eta^TG_1\dot\eta,
-    \dot\eta^TG(x_p)\dot\eta`."""
+    \dot\eta^TG(x_p)\dot\eta` (``nodes_only``: the nodes' terms alone).
+
+    The matrices are one gather of ``q``, stacked, :math:`[G_1; G_2; G(x_{p_1}); \dots]`, and their
+    products one product with :math:`[\eta, \dot\eta]` (a call of the product helper and a gather
+    instead of one per matrix; :math:`G_2\dot\eta` is computed and not used).
+    """
     n = call.eta.shape[0]
     speeds = etad is not None
     both = [eta, etad] if speeds else [eta]
+    mats = list(call.node_G) if nodes_only else [call.G1, call.G2, *call.node_G]
+    if not mats:
+        return {}
     index = {s: i for i, s in enumerate(call.packed)}
-    G1, G2, *node_G = (_unpack([G[k, l] for l in range(n) for k in range(n)], index, q, (n, n))
-                       for G in (call.G1, call.G2, *call.node_G))
-    G1eta, *G1etad = _times_vectors(G1, both)
-    G2eta = ca.mtimes(G2, eta)
-    out = {"G1eta": G1eta, "G2eta": G2eta, "W0": -ca.dot(eta, G1eta) / 2, "W1": -ca.dot(eta, G2eta) / 2}
-    for i, Gp in enumerate(node_G):           # joint nodes: G(x_p) eta, eta^T G eta[, etad^T G etad]
-        Gpv = _times_vectors(Gp, both)
+    stacked = _unpack([G[k, l] for l in range(n) for G in mats for k in range(n)], index, q, (len(mats) * n, n))
+    products = _times_vectors(stacked, both)            # column j: [G_1; G_2; ...] v_j
+    Gv = [[v[i * n:(i + 1) * n] for v in products] for i in range(len(mats))]
+    out = {}
+    if not nodes_only:
+        (G1eta, *G1etad), (G2eta, *_), *Gv = Gv
+        out.update({"G1eta": G1eta, "G2eta": G2eta, "W0": -ca.dot(eta, G1eta) / 2, "W1": -ca.dot(eta, G2eta) / 2})
+        if speeds:
+            out.update({"W0d": -ca.dot(etad, G1eta), "W1d": -ca.dot(etad, G2eta), "G1dd": ca.dot(etad, G1etad[0])})
+    for i, Gpv in enumerate(Gv):             # joint nodes: G(x_p) eta, eta^T G eta[, etad^T G etad]
         out[f"N{i}_eta"], out[f"N{i}_ee"] = Gpv[0], ca.dot(eta, Gpv[0])
         if speeds:
             out[f"N{i}_dd"] = ca.dot(etad, Gpv[1])
-    if speeds:
-        out.update({"W0d": -ca.dot(etad, G1eta), "W1d": -ca.dot(etad, G2eta), "G1dd": ca.dot(etad, G1etad[0])})
     return out
 
 
@@ -403,7 +455,8 @@ def contraction_functions(call: ContractionCall) -> ContractionFunctions:
     f_pos = ca.Function(f"{call.name}_fs_pos", [eta, q], [pos[k] for k in pos_names], ["eta", "q"], pos_names)
     # the nodes on their own: constraints of closed loops (g, G, the projections) read only them, and a
     # call computes all its outputs (with the position function's, every g would cost B eta and C eta)
-    f_node = ca.Function(f"{call.name}_fs_node", [eta, q], [pos[k] for k in node_names], ["eta", "q"], node_names)
+    node = _parameter_terms(call, q, eta, None, nodes_only=True)
+    f_node = ca.Function(f"{call.name}_fs_node", [eta, q], [node[k] for k in node_names], ["eta", "q"], node_names)
     vel = _contraction_values(call, eta, q, etad)
     f_vel = ca.Function(f"{call.name}_fs_vel", [eta, etad, q], [vel[k] for k in vel_names],
                         ["eta", "etad", "q"], vel_names)
