@@ -507,8 +507,8 @@ def _relative_gaps(f, g, states, p, extra=()):
 @pytest.mark.parametrize("n", [3, 8])
 def test_fused_ode_right_hand_side_equals_the_separate_calls(n, always_called):
     """dopri5's xdot from one ``fs_mh`` call per body (beta = [B_r eta] once per state) equals the one from
-    the separate position, speed and F calls at random states (1e-12 relative; ``M`` and ``h`` too), and the
-    generated right-hand side calls nothing but ``fs_mh``."""
+    the separate position, speed and F calls at random states (1e-12 relative; ``M`` and ``h`` too; measured 0,
+    the same sums), and the generated right-hand side calls nothing but ``fs_mh``."""
     cm = casadi_model(derive(_dp_stiffened(n)))
     M, h = cm.fused_mh
     (fused,), (separate,) = _ode_pair(cm)
