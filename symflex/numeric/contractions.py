@@ -21,16 +21,19 @@ the stacked factors :math:`\mathcal B = [B_1; \dots; B_R]` ((R n) x n),
 
 .. math::
 
-    s = \beta^T\eta,\quad x = \beta^T\dot\eta,\quad d_\rho = \dot\eta^T B_\rho\dot\eta,\quad
+    s = \beta^T\eta,\quad d_\rho = \dot\eta^T B_\rho\dot\eta,\quad
     P_\alpha = H_\alpha\beta^T = \textstyle\sum_m G_{3,\alpha\cdot\cdot m}\eta_m,\\
     C(\cdot)_{\alpha\cdot} = (P_\alpha\eta, P_\alpha\dot\eta, H_\alpha d),\quad
     D(a,\eta)_{\alpha\cdot} = \beta H_\alpha^T a = P_\alpha^T a,\quad P_x = P_0,\\
     F = \beta\beta^T,\quad F\eta = \beta s,\quad E\eta = \beta d,\quad
-    W_2 = s^Ts/4,\quad \dot\eta^TF\eta/2 = x^Ts/2
+    W_2 = s^Ts/4,\quad \dot\eta^TF\eta/2 = \dot\eta^T(\beta s)/2
 
 (:math:`G_3 = \sum_\rho H_\rho\otimes B_\rho`, a constant: every :math:`P_\alpha` from one product
-:math:`G_3\eta`, :func:`_third_order_terms`), and with the curvature factors :math:`\gamma = [C_1\eta, \dots]`, :math:`t = \gamma^T\eta`:
-:math:`V_4 = \tfrac12\sum\sigma_\rho t_\rho^2`, :math:`\partial V_4/\partial\eta = 2\gamma(\sigma\circ t)`.
+:math:`G_3\eta`, :func:`_third_order_terms`), and with the curvature factors
+:math:`\gamma = [C_1\eta, \dots]`, :math:`t = \gamma^T\eta`:
+:math:`V_4 = \tfrac12\sum\sigma_\rho t_\rho^2`, :math:`\partial V_4/\partial\eta = 2\gamma(\sigma\circ t)`
+(for few modes :math:`F`, :math:`V_4` and its gradient as quadratic forms on the pair products
+:math:`\eta_k\eta_l`, :func:`_pair_form_matrices`)
 
 The functions are built in MX with the factors as constants (:math:`G_1,
 G_2` from :math:`q`, a consecutive slice of ``p``), so the
@@ -58,11 +61,12 @@ The DAE residual :math:`M a - h` makes one call,
 in the SX graph its :math:`nR` entries and their derivatives would be scalar
 code of the DAE's Jacobian.
 Within a function, the products with one matrix are one product with the
-vectors side by side (:math:`\beta\,[H^T\eta, s, H^T\dot\eta, d, c]`,
-:math:`[\eta, \dot\eta, a]^T\beta`): each matrix is read once per call and
-:math:`\beta^T` is never copied out; every entry is summed in the order of its
-own matrix-vector product, so the values are those of separate products bit for
-bit (the 12-mode ``fs_res`` alone: 3.6 -> 3.0 us compiled with the AVX2 helper, load ~2).
+vectors side by side (:math:`\beta\,[s, d, c]`, :math:`[\eta, a]^T\beta`), and
+the products with one vector one product with the matrices stacked
+(:math:`[H_x; H_y]\,d`, :math:`[G_1; G_2; G(x_p)]\,[\eta, \dot\eta]`): fewer,
+larger calls of the product helper, :math:`\beta^T` never copied out; every
+entry is summed in the order of its own matrix-vector product, so the values are
+those of separate products bit for bit.
 ``inline=True`` expands the calls into the caller's SX graph instead
 (scalar code, for comparison).
 """
@@ -292,8 +296,9 @@ def _factor_terms(num, rows, n: int, eta: ca.MX, etad: ca.MX | None, acc: ca.MX 
 
 def _third_order_terms(num, rows, n: int, eta: ca.MX) -> ca.MX:
     r""":math:`[P_{\alpha_1}, P_{\alpha_2}, \dots]` (n x m n) for the rows :math:`\alpha` in ``rows``,
-    :math:`P_\alpha = H_\alpha\beta^T`, :math:`P_\alpha[k,l] = \sum_m G_3[\alpha,k,l,m]\,\eta_m`: one product of the
-    stacked :math:`G_3` ((m n^2) x n) with :math:`\eta`, :math:`G_3[\alpha,k,l,m] = \sum_\rho H[\alpha,k,\rho]\,B_\rho[l,m]`."""
+    :math:`P_\alpha = H_\alpha\beta^T`, :math:`P_\alpha[k,l] = \sum_m G_3[\alpha,k,l,m]\,\eta_m`: one product of
+    the stacked :math:`G_3` ((m n^2) x n) with :math:`\eta`,
+    :math:`G_3[\alpha,k,l,m] = \sum_\rho H[\alpha,k,\rho]\,B_\rho[l,m]`."""
     if not rows:
         return ca.MX(n, 0)
     G3 = np.einsum("akr,rlm->aklm", num.H[list(rows)], num.B)
@@ -406,7 +411,8 @@ def _curvature_terms(num, n: int, eta: ca.MX, pair: dict | None = None) -> dict:
     return {"V4": ca.dot(st, t) / 2, "dV4": 2 * ca.mtimes(gamma, st)}
 
 
-def _parameter_terms(call: ContractionCall, q: ca.MX, eta: ca.MX, etad: ca.MX | None, nodes_only: bool = False) -> dict:
+def _parameter_terms(call: ContractionCall, q: ca.MX, eta: ca.MX, etad: ca.MX | None,
+                     nodes_only: bool = False) -> dict:
     r"""The terms of the parameters :math:`G_1, G_2` and of the joint nodes' :math:`G(x_p)`:
     :math:`G_1\eta, G_2\eta, W_0 = -\eta^TG_1\eta/2, W_1 = -\eta^TG_2\eta/2`, :math:`G(x_p)\eta,
     \eta^TG(x_p)\eta`, and with ``etad`` :math:`\dot W_0, \dot W_1, \dot\eta^TG_1\dot\eta,
