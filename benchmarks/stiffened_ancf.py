@@ -29,6 +29,11 @@ Ladders:
   (the model built in Python, assembled, solved, the sensors read: ``cpu_s``),
   and the solve alone is recorded too (``solve_cpu_s``).
 
+Plans (:data:`PLANS`): ``full`` (the part of ``benchmarks/run.py``), ``quick``, and ``1e-6``,
+the 1e-6 target alone in a run of about a minute (the sets and ladders around the full
+plan's fastest runs there, the same reference; ``python benchmarks/stiffened_ancf.py --plan
+1e-6 --out FILE``, :func:`main`).
+
 At each target the fastest run of each code with an error at or below it is
 compared by CPU time (:func:`_env.median_times`): ``ratio_sim = exudyn_s /
 symflex_sim_s`` (> 1: symflex faster; ``ratio_sim_solve_only`` with Exudyn's
