@@ -526,8 +526,9 @@ def test_fused_ode_right_hand_side_equals_the_separate_calls(n, always_called):
 
 def test_fused_ode_of_a_closed_loop_keeps_the_projections_on_the_position_calls(always_called):
     """Flexible four-bar with both beams stiffened: the ODE (KKT solve with the fused ``M``) equals the
-    separate one (1e-12 relative, ``xdot`` and ``lam``), and the projections, functions of ``y`` alone,
-    use the position calls (``fs_mh`` depends on the speeds: a projection on it could not be built)."""
+    separate one (1e-12 relative, ``xdot`` and ``lam``), so do the index-1 systems of the initial values and
+    the sampled multipliers (``M, h, G, gamma``), and the projections, functions of ``y`` alone, use the
+    position calls (``fs_mh`` takes the speeds: a projection on it could not be built)."""
     system = load_model(EXAMPLES / "four_bar_flexible.toml")
     for beam in ("coupler", "rocker"):
         system = set_beam(system, beam, stiffening=True)
@@ -541,6 +542,14 @@ def test_fused_ode_of_a_closed_loop_keeps_the_projections_on_the_position_calls(
     states = [(np.concatenate([0.2 * rng.normal(size=cm.ny), rng.normal(size=cm.ny)]), 0.1, cm.input_start)
               for _ in range(4)]
     assert _relative_gaps(fused[0], separate[0], states, cm.p_values, ([10.0, 10.0],)) <= 1e-12
+    # the index-1 systems of the initial values and of the sampled multipliers: (M, h, G, gamma) the same
+    from symflex.simulate.constraints import dynamics_function
+    from symflex.simulate.sampling import multiplier_function
+    formed = dataclasses.replace(cm, fused_mh=None)
+    yy = [(x[:cm.ny], x[cm.ny:], t, u) for x, t, u in states]
+    for make in (dynamics_function, multiplier_function):
+        assert {"coupler_fs_mh", "rocker_fs_mh"} <= set(_called(make(cm)))
+        assert _relative_gaps(make(cm), make(formed), yy, cm.p_values) <= 1e-12
 
 
 @pytest.mark.parametrize("integrator", ["idas", "dopri5"])

@@ -190,6 +190,11 @@ class CasadiModel:
         """Number of parameters."""
         return int(self.p.numel())
 
+    def mass_and_forces(self) -> tuple[casadi.SX, casadi.SX]:
+        """``(M, h)`` for where both are formed at one state ``(y, yd)``: :attr:`fused_mh` where the model
+        has it (one call of the contractions per stiffened body), else ``(M, h)``."""
+        return self.fused_mh or (self.M, self.h)
+
 
 def _column(expr: casadi.SX) -> casadi.SX:
     """``expr`` as a column; an empty matrix of any shape becomes ``(0, 1)``."""

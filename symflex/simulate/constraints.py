@@ -128,4 +128,4 @@ def dynamics_function(model: CasadiModel) -> casadi.Function:
     r"""``dyn(y, yd, t, u, p) -> (M, h, G, gamma)``: the index-1 system :math:`M\ddot y - G^T\lambda = h`,
     :math:`G\ddot y = -\gamma`."""
     kin = constraint_kinematics(model)
-    return casadi.Function("dyn", _args(model), [model.M, model.h, kin.G, kin.gamma])
+    return casadi.Function("dyn", _args(model), [*model.mass_and_forces(), kin.G, kin.gamma])

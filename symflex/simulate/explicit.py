@@ -195,8 +195,8 @@ def explicit_functions(model: CasadiModel, prefix: str = PREFIX) -> list[casadi.
     x = casadi.vertcat(y, yd)
     ab = casadi.SX.sym("ab", 2)
     # M and h at the one state of the right-hand side: from one call of the contractions per
-    # stiffened body where the model has them (CasadiModel.fused_mh), same values to round-off
-    M_ode, h_ode = model.fused_mh or (model.M, model.h)
+    # stiffened body where the model has them (CasadiModel.fused_mh), the same values
+    M_ode, h_ode = model.mass_and_forces()
     mass = ldl(M_ode)
     a0 = ldl_solve(mass, h_ode)
     if ng == 0:

@@ -132,7 +132,8 @@ def constraint_power(f: casadi.Function, Y: np.ndarray, t: np.ndarray, p: np.nda
 def multiplier_function(model: CasadiModel) -> casadi.Function:
     """``kkt(y, yd, t, u, p) -> (M, h, G, gamma)``: what :func:`multipliers` solves at a sample."""
     kin = constraint_kinematics(model)
-    return casadi.Function("kkt", [model.y, model.yd, model.t, model.u, model.p], [model.M, model.h, kin.G, kin.gamma])
+    return casadi.Function("kkt", [model.y, model.yd, model.t, model.u, model.p],
+                           [*model.mass_and_forces(), kin.G, kin.gamma])
 
 
 def multipliers(f: casadi.Function, Y: np.ndarray, YD: np.ndarray, t: np.ndarray, p: np.ndarray,
