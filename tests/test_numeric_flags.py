@@ -145,36 +145,52 @@ def test_compiled_dae_uses_the_picked_flags(tmp_path, monkeypatch):
     assert float(out[0][1]) == pytest.approx(-2.0 * np.sin(0.3), rel=1e-15)
 
 
-def _dense_products(rng) -> tuple[ca.Function, list]:
-    """An MX function of dense products of every kind CasADi writes with casadi_mtimes_dense."""
-    # (3, 12) and (1, 9) times 6 columns: the few-rows branch (four columns side by side and the rest);
-    # 3 and 6 columns: the two-column passes and an odd one
-    shapes = [(324, 12), (12, 27), (27, 12), (5, 7), (3, 12), (1, 9), (13, 1)]
-    args, outs, values = [], [], []
+def _dense_products(rng) -> tuple[ca.Function, list, list]:
+    """An MX function of dense products of every kind CasADi writes with casadi_mtimes_dense, its input
+    values and numpy's products of them."""
+    # Rows: 324 (blocks of 32 / 16 rows and a last one), 38 (a last block of 6 after 32, or after
+    # 16 + 16), 35 and 19 (one block of nine and five vectors, the last one overlapping), 27, 13 and 5
+    # (row counts that are not multiples of four), 12; 3, 2, 1 rows (vectors across columns: blocks of
+    # 8 and a last one of 4..11 columns, 4 x 4 transposes of y and the k's left over: 12, 7, 9). Columns
+    # of the right factors: 1, 3, 6, 13 and 27; with A^T: z += x^T y.
+    shapes = [(324, 12), (38, 5), (35, 3), (19, 4), (12, 27), (27, 12), (13, 1), (5, 7), (3, 12), (2, 7),
+              (1, 9)]
+    args, outs, values, want = [], [], [], []
     for r, c in shapes:
         A, x, X = ca.MX.sym(f"A{r}_{c}", r, c), ca.MX.sym(f"x{r}_{c}", c), ca.MX.sym(f"X{r}_{c}", c, 3)
         w, Y = ca.MX.sym(f"w{r}_{c}", r), ca.MX.sym(f"Y{r}_{c}", c, 6)
-        args += [A, x, X, w, Y]
+        Z, W = ca.MX.sym(f"Z{r}_{c}", c, 13), ca.MX.sym(f"W{r}_{c}", c, 27)
+        args += [A, x, X, w, Y, Z, W]
         outs += [ca.mtimes(A, x), ca.mtimes(A, X), ca.mtimes(A.T, w), ca.mtimes(ca.mtimes(A.T, A), x),
-                 ca.mtimes(A, Y)]
-        values += [rng.normal(size=(r, c)), rng.normal(size=c), rng.normal(size=(c, 3)), rng.normal(size=r),
-                   rng.normal(size=(c, 6))]
-    return ca.Function("prods", args, outs), values
+                 ca.mtimes(A, Y), ca.mtimes(A, Z), ca.mtimes(A, W)]
+        v = [rng.normal(size=(r, c)), rng.normal(size=c), rng.normal(size=(c, 3)), rng.normal(size=r),
+             rng.normal(size=(c, 6)), rng.normal(size=(c, 13)), rng.normal(size=(c, 27))]
+        values += v
+        a = v[0]
+        want += [a @ v[1], a @ v[2], a.T @ v[3], a.T @ (a @ v[1]), a @ v[4], a @ v[5], a @ v[6]]
+    return ca.Function("prods", args, outs), values, want
 
 
 @needs_gcc
 def test_fast_helpers_give_the_same_products_bit_for_bit(tmp_path):
-    """The rearranged casadi_mtimes_dense at -O3 against CasADi's own helper at -O1 and the VM: identical bits."""
-    fn, values = _dense_products(np.random.default_rng(7))
+    """The rearranged casadi_mtimes_dense at -O3 (its AVX2 kernels where the CPU has AVX2, and with them
+    switched off the plain loops every CPU runs) against CasADi's own helper at -O1 and the VM:
+    identical bits; and all of them against numpy's products."""
+    fn, values, want = _dense_products(np.random.default_rng(7))
     code = generate_c([fn], tmp_path / "gen", name="prods")
     source = code.c_path.read_bytes()
     fast = codegen.fast_helpers(source)
     assert fast != source and codegen._FAST_MTIMES_DENSE in fast and b'optimize ("O3")' in fast
     (tmp_path / "fast.c").write_bytes(fast)
-    plain = compile_shared(code.c_path, tmp_path / "plain.so", flags=(*LARGE_FUNCTION_FLAGS, "-fPIC", "-shared"))
-    quick = compile_shared(tmp_path / "fast.c", tmp_path / "fast.so", flags=(*LARGE_FUNCTION_FLAGS, "-fPIC", "-shared"))
+    flags = (*LARGE_FUNCTION_FLAGS, "-fPIC", "-shared")
+    plain = compile_shared(code.c_path, tmp_path / "plain.so", flags=flags)
+    quick = compile_shared(tmp_path / "fast.c", tmp_path / "fast.so", flags=flags)
+    loops = compile_shared(tmp_path / "fast.c", tmp_path / "loops.so", flags=("-DSYMFLEX_NO_AVX2_KERNELS", *flags))
     ref = [np.asarray(v) for v in fn(*values)]
-    for so in (plain.so_path, quick.so_path):
+    for a, b in zip(ref, want):
+        # the VM against numpy (a different order of summation: round-off only)
+        assert np.abs(a.ravel() - np.ravel(b)).max() <= 1e-12 * np.abs(b).max()
+    for so in (plain.so_path, quick.so_path, loops.so_path):
         got = [np.asarray(v) for v in load_external("prods", so)(*values)]
         for a, b in zip(got, ref):
             _assert_same_numbers(a, b)
