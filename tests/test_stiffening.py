@@ -489,8 +489,9 @@ def _ode_pair(cm):
 
 
 def _called(f) -> list:
-    """The names of the functions the SX function ``f`` calls."""
-    return [g.name() for g in f.find_functions()]
+    """The names of the functions the SX function ``f`` calls (directly: the contraction functions' own
+    calls of small SX helpers are not among them)."""
+    return [g.name() for g in f.find_functions(0)]
 
 
 def _relative_gaps(f, g, states, p, extra=()):

@@ -123,12 +123,44 @@ def _unpack(entries: list, index: dict, q: ca.MX, shape: tuple[int, int]) -> ca.
                              fix="G1, G2 entries are parameters, numbers or 0")
     if not q.numel():
         return ca.reshape(ca.MX(ca.DM(const)), *shape)
-    # the appended 0 (a copy of q) and the constant only where some entry is a number
-    numbers = q.numel() in picks
-    out = (ca.vertcat(q, ca.MX.zeros(1)) if numbers else q)[picks]
-    if const.any():
-        out = out + ca.DM(const)
-    return ca.reshape(out, *shape)
+    # numbers (index -1) as constants of the picking function: no copy of q with an appended 0
+    index = [j if j < q.numel() else -1 for j in picks]
+    return ca.reshape(_picks(q, index, const=const), *shape)
+
+
+def _picks(x: ca.MX, index, weight=None, const=None) -> ca.MX:
+    r"""The vector :math:`v_i = w_i\,x_{j_i} + c_i` (``index`` :math:`j`, ``weight`` :math:`w`, ``const``
+    :math:`c`; :math:`j_i = -1`: :math:`v_i = c_i`) as a call of a small SX function: straight-line loads
+    and stores in the generated C.
+
+    An MX gather (``x[index]``) is a loop over a constant index list (~6 instructions per entry, and
+    a copy of ``x`` with an appended 0 where some entry is a number); the SX function's code is one
+    load and one store per entry (5 + 2 static modes: the glue of ``fs_mh`` 4.3k -> see
+    docs/stiffening.md). The values are the same bit for bit (a weight is 1 or 2 and a constant
+    is added only where no entry of ``x`` is).
+    """
+    xs = ca.SX.sym("x", x.shape[0])
+    entries = []
+    for i, j in enumerate(index):
+        c = 0.0 if const is None else float(const[i])
+        if j < 0:
+            entries.append(ca.SX(c))
+            continue
+        e = xs[j] if weight is None or weight[i] == 1 else weight[i] * xs[j]
+        entries.append(e + c if c else e)
+    f = ca.Function("picks", [xs], [ca.densify(ca.vertcat(*entries))])
+    return f(x)
+
+
+def _pair_picks(vectors: list, n: int) -> list:
+    r""":math:`(v_k v_l)_{k \le l}` of every :math:`v` in ``vectors`` (order of :func:`upper_triangle`) from
+    one call of a small SX function (straight-line code; the MX form was two gathers and a product
+    per vector)."""
+    K, L = upper_triangle(n)
+    xs = [ca.SX.sym(f"v{i}", n) for i in range(len(vectors))]
+    f = ca.Function("pair_products", xs, [ca.vertcat(*[x[k] * x[l] for k, l in zip(K, L)]) for x in xs])
+    out = f.call(vectors)
+    return list(out)
 
 
 def upper_triangle(n: int) -> tuple[list[int], list[int]]:
@@ -197,17 +229,26 @@ def _transposed_times_vectors(matrix: ca.MX, vectors: list) -> list[ca.MX]:
     return [rows[i, :].T for i in range(len(vectors))]
 
 
-def _rows_matrix(vectors: dict, rows, n: int) -> ca.MX:
-    """3 x n matrix with the n-vectors ``vectors[a]`` as its rows ``a`` (``rows`` ascending), structural
-    zeros elsewhere.
+def _select(sources: list, picks: list) -> ca.MX:
+    """The vector of the entries ``picks[i] = (s, j)``: entry ``j`` (column-major) of the dense matrix
+    ``sources[s]``, as a call of a small SX function (straight-line loads and stores in C; as MX ops
+    these were slices, a ``horzcat`` and a transpose per matrix)."""
+    xs = [ca.SX.sym(f"x{i}", *src.shape) for i, src in enumerate(sources)]
+    f = ca.Function("select", xs, [ca.vertcat(*[ca.vec(xs[k])[j] for k, j in picks])])
+    return f.call(list(sources))[0]
 
-    Built on its sparsity pattern from the nonzeros in column-major order, so one row is the vector
-    itself (no copy); a ``vertcat`` of row vectors was a copy and a sparse transpose per matrix.
+
+def _rows_matrix(rows, n: int, sources: list, where) -> ca.MX:
+    """3 x n matrix with the rows ``a`` in ``rows`` (ascending) and structural zeros elsewhere; entry
+    ``(a, k)`` is entry ``where(i, k)`` of :func:`_select`'s ``sources`` (``a = rows[i]``).
+
+    Built on its sparsity pattern from the nonzeros in column-major order, picked in that order
+    out of the products as computed (no slices of them, no transposes).
     """
     if not rows:
         return ca.MX(3, n)
     pattern = ca.Sparsity.triplet(3, n, [a for _ in range(n) for a in rows], [k for k in range(n) for _ in rows])
-    return ca.MX(pattern, ca.vec(ca.horzcat(*[vectors[a] for a in rows]).T))
+    return ca.MX(pattern, _select(sources, [where(i, k) for k in range(n) for i in range(len(rows))]))
 
 
 def _contraction_values(call: ContractionCall, eta: ca.MX, q: ca.MX, etad: ca.MX | None = None,
@@ -262,7 +303,7 @@ def _factor_terms(num, rows, n: int, eta: ca.MX, etad: ca.MX | None, acc: ca.MX 
         # d_r = etad^T B_r etad = sum_{k<=l} c_kl B_r[k,l] etad_k etad_l (c = 1 on, 2 off the diagonal):
         # R n(n+1)/2 products instead of the R n^2 of B_r etad
         weight = np.where(np.asarray(K) == np.asarray(L), 1.0, 2.0)
-        d = ca.mtimes(ca.DM(num.B[:, K, L] * weight[None, :]), etad[K] * etad[L])
+        d = ca.mtimes(ca.DM(num.B[:, K, L] * weight[None, :]), _pair_picks([etad], n)[0])
         right.append(d)
     if accel:
         right.append(c[0])
@@ -270,21 +311,27 @@ def _factor_terms(num, rows, n: int, eta: ca.MX, etad: ca.MX | None, acc: ca.MX 
     both = [eta, etad] if speeds else [eta]
     side = _third_order_terms(num, rows, n, eta)       # [P_0, P_1, ...] side by side (n x m n)
     P = {a: side[:, i * n:(i + 1) * n] for i, a in enumerate(rows)}
-    C = {a: _times_vectors(P[a], both) for a in rows}               # P_a eta[, P_a etad]
-    # [eta, etad]^T [P_0, P_1, ...]: row j holds (P_a^T v_j)^T for every a
-    Dt = _transposed_times_vectors(side, both) if rows else []
-    D = {a: [v[i * n:(i + 1) * n] for v in Dt] for i, a in enumerate(rows)}
+    nb, m = len(both), len(rows)
+    # column j of Cp[i]: P_a v_j (a = rows[i]); Dt = [eta, etad]^T [P_0, P_1, ...] (nb x m n): entry
+    # (j, i n + k) = (P_a^T v_j)_k. [eta, etad]^T picked entry by entry (a horzcat and a transpose in MX)
+    Cp = [ca.mtimes(P[a], ca.horzcat(*both)) for a in rows]
+    if rows:
+        vt = ca.reshape(_select(both, [(j, k) for k in range(n) for j in range(nb)]), nb, n)
+        Dt = ca.mtimes(vt, side)
+    sources = [*Cp, Dt] if rows else []
 
-    def by_rows(vectors):
-        return _rows_matrix(vectors, rows, n)
+    def C(j):                                     # the rows P_a v_j, a in rows
+        return _rows_matrix(rows, n, sources, lambda i, k: (i, k + n * j))
 
-    out = {"C_ee": by_rows({a: C[a][0] for a in rows}), "D_ee": by_rows({a: D[a][0] for a in rows}),
+    def D(j):                                     # the rows P_a^T v_j
+        return _rows_matrix(rows, n, sources, lambda i, k: (m, j + nb * (i * n + k)))
+
+    out = {"C_ee": C(0), "D_ee": D(0),
            "Px": P[0] if 0 in rows else ca.MX(n, n), "Feta": bv[0], "W2": ca.dot(s, s) / 4}
     if speeds:
         Hd = ca.mtimes(ca.DM(np.vstack([num.H[a] for a in rows])), d) if rows else None    # [H_a; ...] d
-        out.update({"C_de": by_rows({a: C[a][1] for a in rows}),
-                    "C_dd": by_rows({a: Hd[i * n:(i + 1) * n] for i, a in enumerate(rows)}),
-                    "D_de": by_rows({a: D[a][1] for a in rows}), "Eeta": bv[1],
+        out.update({"C_de": C(1), "C_dd": _rows_matrix(rows, n, [Hd], lambda i, k: (0, i * n + k)),
+                    "D_de": D(1), "Eeta": bv[1],
                     # etad^T F eta / 2 with F eta = beta s at hand: no beta^T etad
                     "wdw": ca.dot(etad, bv[0]) / 2})
     if accel:
@@ -367,8 +414,7 @@ def _pair_forms(num, n: int, eta: ca.MX, mass: bool) -> dict:
 
 def _pair_products(eta: ca.MX, n: int) -> ca.MX:
     r""":math:`(\eta_k\eta_l)_{k \le l}` in the order of :func:`upper_triangle` (column-major upper triangle)."""
-    K, L = upper_triangle(n)
-    return eta[K] * eta[L]
+    return _pair_picks([eta], n)[0]
 
 
 def _curvature_terms(num, n: int, eta: ca.MX, pair: dict | None = None) -> dict:
@@ -402,8 +448,8 @@ def _curvature_terms(num, n: int, eta: ca.MX, pair: dict | None = None) -> dict:
         where = {(k, l): i for i, (k, l) in enumerate(zip(K, L))}
         # S column-major: entry (k, l) is z of the pair (min, max), doubled on the diagonal
         index = [where[min(k, l), max(k, l)] for l in range(n) for k in range(n)]
-        twice = ca.DM(np.where(np.eye(n).ravel(order="F") > 0, 2.0, 1.0))
-        S = ca.reshape(z[index] * twice, n, n)
+        twice = np.where(np.eye(n).ravel(order="F") > 0, 2.0, 1.0)
+        S = ca.reshape(_picks(z, index, weight=twice), n, n)
         return {"V4": ca.dot(q, z) / 2, "dV4": ca.mtimes(S, eta)}
     gamma = ca.reshape(ca.mtimes(_stacked(num.C), eta), n, Rc)    # column r: C_r eta
     t = _transposed_times_vectors(gamma, [eta])[0]
