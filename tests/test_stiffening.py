@@ -710,3 +710,52 @@ def test_stiffened_swing_with_axial_and_static_modes_conserves_energy():
                       integrator="idas")
     assert np.max(np.asarray(tr.kinetic)) > 1.0             # a swing of joules, the drift is measured on it
     assert tr.energy_drift_rel < 1e-7
+
+
+@pytest.mark.parametrize("mass", [True, False])
+def test_contractions_on_the_nonzero_blocks_match_their_definitions(mass):
+    r"""Factors with whole zero rows and columns (mode 0 in no B_r, C_r, as a static axial mode; H_x zero
+    but in row 0, H_y zero in row 0) take the products on the nonzero blocks of the constants: every output
+    of the factor and curvature terms against numpy at random eta, etad, a (1e-13 relative):
+    beta = [B_r eta], s = beta^T eta, d_r = etad^T B_r etad, P_a = H_a beta^T, C = P_a (eta, etad), H_a d,
+    D = P_a^T (eta, etad), F eta = beta s, E eta = beta d, F a = beta beta^T a, W2 = s^T s / 4,
+    etad^T F eta / 2, F = triu(beta beta^T), V4 = 1/2 sum sigma_r t_r^2 and dV4 = 2 sum sigma_r t_r C_r eta."""
+    from symflex.eom.stiffening import FactorNumbers
+    from symflex.numeric import contractions as c
+    n, R, Rc = 6, 14, 13
+    rng = np.random.default_rng(14)
+    sym = lambda a: (a + np.transpose(a, (0, 2, 1))) / 2      # noqa: E731
+    B, C = sym(rng.normal(size=(R, n, n))), sym(rng.normal(size=(Rc, n, n)))
+    B[:, 0, :] = B[:, :, 0] = C[:, 0, :] = C[:, :, 0] = 0.0
+    H = rng.normal(size=(3, n, R))
+    H[0, 1:, :] = H[1, 0, :] = 0.0
+    num = FactorNumbers(B, H, C, rng.choice([-1.0, 1.0], size=Rc))
+    assert c._support(c._stacked(num.B))[1] == list(range(1, n))          # the zero column is there
+    eta, etad, acc = (casadi.MX.sym(k, n) for k in ("eta", "etad", "a"))
+    pair = c._pair_forms(num, n, eta, mass)
+    assert ("F" in pair) == mass and "V4" in pair                         # the pair forms are taken
+    out = {**c._factor_terms(num, (0, 1), n, eta, etad, acc, mass, pair.get("F")),
+           **c._curvature_terms(num, n, eta, pair)}
+    names = sorted(out)
+    f = casadi.Function("f", [eta, etad, acc], [casadi.densify(out[k]) for k in names])
+    for _ in range(3):
+        e, ed, a = rng.normal(size=(3, n))
+        got = dict(zip(names, (np.asarray(v) for v in f(e, ed, a))))
+        beta = np.einsum("rkl,l->kr", B, e)
+        s, d = beta.T @ e, np.einsum("k,rkl,l->r", ed, B, ed)
+        P = [H[i] @ beta.T for i in range(2)]
+        t = np.einsum("k,rkl,l->r", e, C, e)
+        want = {"C_ee": [Pa @ e for Pa in P], "C_de": [Pa @ ed for Pa in P], "C_dd": [H[i] @ d for i in range(2)],
+                "D_ee": [Pa.T @ e for Pa in P], "D_de": [Pa.T @ ed for Pa in P], "Px": P[0],
+                "Feta": beta @ s, "Eeta": beta @ d, "Fa": beta @ (beta.T @ a), "W2": s @ s / 4,
+                "wdw": ed @ beta @ s / 2, "V4": 0.5 * np.sum(num.sign * t ** 2),
+                "dV4": 2 * np.einsum("r,r,rkl,l->k", num.sign, t, C, e)}
+        if mass:
+            want["F"] = np.triu(beta @ beta.T)
+        assert set(want) == set(names)
+        for k, w in want.items():
+            w = np.asarray(w, float)
+            g = got[k][:2] if k in ("C_ee", "C_de", "C_dd", "D_ee", "D_de") else got[k]
+            assert np.abs(g.reshape(w.shape) - w).max() <= 1e-13 * max(np.abs(w).max(), 1.0), k
+            if k in ("C_ee", "C_de", "C_dd", "D_ee", "D_de"):
+                assert not got[k][2].any(), k                                   # the z row: no terms

@@ -152,15 +152,25 @@ def _picks(x: ca.MX, index, weight=None, const=None) -> ca.MX:
     return f(x)
 
 
-def _pair_picks(vectors: list, n: int) -> list:
-    r""":math:`(v_k v_l)_{k \le l}` of every :math:`v` in ``vectors`` (order of :func:`upper_triangle`) from
-    one call of a small SX function (straight-line code; the MX form was two gathers and a product
-    per vector)."""
-    K, L = upper_triangle(n)
-    xs = [ca.SX.sym(f"v{i}", n) for i in range(len(vectors))]
-    f = ca.Function("pair_products", xs, [ca.vertcat(*[x[k] * x[l] for k, l in zip(K, L)]) for x in xs])
-    out = f.call(vectors)
-    return list(out)
+def _pair_picks(vectors: list, pairs: list) -> list:
+    r"""The products :math:`(v_k v_l)_{(k, l) \in P}` of every :math:`v` in ``vectors`` with its list of pairs
+    :math:`P` in ``pairs``, from one call of a small SX function (straight-line code; the MX form was two
+    gathers and a product per vector)."""
+    xs = [ca.SX.sym(f"v{i}", v.shape[0]) for i, v in enumerate(vectors)]
+    f = ca.Function("pair_products", xs, [ca.vertcat(*[x[k] * x[l] for k, l in P]) for x, P in zip(xs, pairs)])
+    return list(f.call(list(vectors)))
+
+
+def _support(A: np.ndarray) -> tuple[list[int], list[int]]:
+    """The rows and the columns of ``A`` with a nonzero entry.
+
+    The factors' constant matrices hold whole zero rows and columns (a static axial mode enters no
+    :math:`B_\rho`: 5 + 2 static modes, 12 of the 56 rows and 5 of the 28 columns of the pair forms);
+    a product on the nonzero block sums the same nonzero terms in the same order (the dropped ones
+    are exact zeros), so its values are those of the full product.
+    """
+    A = np.asarray(A)
+    return np.flatnonzero(np.any(A != 0, axis=1)).tolist(), np.flatnonzero(np.any(A != 0, axis=0)).tolist()
 
 
 def upper_triangle(n: int) -> tuple[list[int], list[int]]:
@@ -231,10 +241,11 @@ def _transposed_times_vectors(matrix: ca.MX, vectors: list) -> list[ca.MX]:
 
 def _select(sources: list, picks: list) -> ca.MX:
     """The vector of the entries ``picks[i] = (s, j)``: entry ``j`` (column-major) of the dense matrix
-    ``sources[s]``, as a call of a small SX function (straight-line loads and stores in C; as MX ops
+    ``sources[s]`` (``None``: 0), as a call of a small SX function (straight-line loads and stores in C; as MX ops
     these were slices, a ``horzcat`` and a transpose per matrix)."""
     xs = [ca.SX.sym(f"x{i}", *src.shape) for i, src in enumerate(sources)]
-    f = ca.Function("select", xs, [ca.vertcat(*[ca.vec(xs[k])[j] for k, j in picks])])
+    f = ca.Function("select", xs, [ca.densify(ca.vertcat(*[ca.SX(0.0) if p is None else ca.vec(xs[p[0]])[p[1]]
+                                                         for p in picks]))])
     return f.call(list(sources))[0]
 
 
@@ -303,7 +314,9 @@ def _factor_terms(num, rows, n: int, eta: ca.MX, etad: ca.MX | None, acc: ca.MX 
         # d_r = etad^T B_r etad = sum_{k<=l} c_kl B_r[k,l] etad_k etad_l (c = 1 on, 2 off the diagonal):
         # R n(n+1)/2 products instead of the R n^2 of B_r etad
         weight = np.where(np.asarray(K) == np.asarray(L), 1.0, 2.0)
-        d = ca.mtimes(ca.DM(num.B[:, K, L] * weight[None, :]), _pair_picks([etad], n)[0])
+        Bp = num.B[:, K, L] * weight[None, :]
+        used = _support(Bp)[1]                         # pairs that enter some d_r
+        d = ca.mtimes(ca.DM(Bp[:, used]), _pair_picks([etad], [[(K[i], L[i]) for i in used]])[0])
         right.append(d)
     if accel:
         right.append(c[0])
@@ -329,8 +342,13 @@ def _factor_terms(num, rows, n: int, eta: ca.MX, etad: ca.MX | None, acc: ca.MX 
     out = {"C_ee": C(0), "D_ee": D(0),
            "Px": P[0] if 0 in rows else ca.MX(n, n), "Feta": bv[0], "W2": ca.dot(s, s) / 4}
     if speeds:
-        Hd = ca.mtimes(ca.DM(np.vstack([num.H[a] for a in rows])), d) if rows else None    # [H_a; ...] d
-        out.update({"C_de": C(1), "C_dd": _rows_matrix(rows, n, [Hd], lambda i, k: (0, i * n + k)),
+        # [H_a; ...] d on its nonzero rows (a row H_a[k] vanishes where mode k takes no part in a)
+        H = np.vstack([num.H[a] for a in rows]) if rows else np.zeros((0, d.shape[0]))
+        hr, hc = _support(H)
+        Hd = ca.mtimes(ca.DM(H[np.ix_(hr, hc)]), d[hc]) if len(hc) < H.shape[1] else ca.mtimes(ca.DM(H[hr]), d)
+        at = {r: i for i, r in enumerate(hr)}
+        out.update({"C_de": C(1),
+                    "C_dd": _rows_matrix(rows, n, [Hd], lambda i, k: (0, at[i * n + k]) if i * n + k in at else None),
                     "D_de": D(1), "Eeta": bv[1],
                     # etad^T F eta / 2 with F eta = beta s at hand: no beta^T etad
                     "wdw": ca.dot(etad, bv[0]) / 2})
@@ -395,26 +413,37 @@ def _pair_form_matrices(num, n: int, mass: bool) -> dict:
 
 def _pair_forms(num, n: int, eta: ca.MX, mass: bool) -> dict:
     r"""The quadratic forms of :func:`_pair_form_matrices` at :math:`\eta`, both in one product
-    :math:`[Q^F; Q]\,q`: ``"F"`` (the upper triangle on its sparsity pattern) and ``"q"``, ``"z"``
-    (:math:`z = Qq` for :func:`_curvature_terms`), those chosen only."""
+    :math:`[Q^F; Q]\,q` on the nonzero rows and columns of :math:`[Q^F; Q]` (:func:`_support`):
+    ``"F"`` (the upper triangle on the sparsity pattern of its nonzero entries) and ``"V4"``,
+    ``"dV4"`` of :func:`_curvature_terms` (:math:`V_4 = \tfrac12 q^Tz` over the nonzero rows of
+    :math:`z = Qq`, :math:`\partial V_4/\partial\eta = S\eta`), those chosen only."""
     Q = _pair_form_matrices(num, n, mass)
     if not Q:
         return {}
     N = n * (n + 1) // 2
-    q = _pair_products(eta, n)
-    z = ca.mtimes(ca.DM(np.vstack(list(Q.values()))), q)
-    parts = {k: z[i * N:(i + 1) * N] for i, k in enumerate(Q)}
-    out = {"q": q}
-    if "F" in parts:
-        out["F"] = ca.MX(ca.Sparsity.upper(n), parts["F"])
-    if "V4" in parts:
-        out["z"] = parts["V4"]
+    K, L = upper_triangle(n)
+    A = np.vstack(list(Q.values()))
+    rows, cols = _support(A)
+    nF = sum(r < N for r in rows) if "F" in Q else 0          # rows of F among the nonzero ones
+    base = N if "F" in Q else 0                               # first row of Q's block in A
+    vrows = [r - base for r in rows[nF:]]                     # pairs of the nonzero rows of z = Q q
+    q, qv = _pair_picks([eta, eta], [[(K[i], L[i]) for i in cols], [(K[i], L[i]) for i in vrows]])
+    z = ca.mtimes(ca.DM(A[np.ix_(rows, cols)]), q)
+    out = {}
+    if "F" in Q:
+        pattern = ca.Sparsity.triplet(n, n, [K[r] for r in rows[:nF]], [L[r] for r in rows[:nF]])
+        out["F"] = ca.MX(pattern, z[:nF]) if nF else ca.MX(n, n)
+    if "V4" in Q:
+        zv = z[nF:]
+        where = {p: i for i, p in enumerate(vrows)}
+        pair = {(k, l): i for i, (k, l) in enumerate(zip(K, L))}
+        # S column-major: entry (k, l) is z of the pair (min, max), doubled on the diagonal; 0 off the rows
+        index = [where.get(pair[min(k, l), max(k, l)], -1) for l in range(n) for k in range(n)]
+        twice = np.where(np.eye(n).ravel(order="F") > 0, 2.0, 1.0)
+        S = ca.reshape(_picks(zv, index, weight=twice), n, n)
+        out["V4"] = ca.dot(qv, zv) / 2 if vrows else ca.MX.zeros(1, 1)
+        out["dV4"] = ca.mtimes(S, eta)
     return out
-
-
-def _pair_products(eta: ca.MX, n: int) -> ca.MX:
-    r""":math:`(\eta_k\eta_l)_{k \le l}` in the order of :func:`upper_triangle` (column-major upper triangle)."""
-    return _pair_picks([eta], n)[0]
 
 
 def _curvature_terms(num, n: int, eta: ca.MX, pair: dict | None = None) -> dict:
@@ -442,15 +471,8 @@ def _curvature_terms(num, n: int, eta: ca.MX, pair: dict | None = None) -> dict:
     if not Rc:
         return {"V4": ca.MX(1, 1), "dV4": ca.MX(n, 1)}
     pair = _pair_forms(num, n, eta, False) if pair is None else pair
-    if "z" in pair:
-        q, z = pair["q"], pair["z"]
-        K, L = upper_triangle(n)
-        where = {(k, l): i for i, (k, l) in enumerate(zip(K, L))}
-        # S column-major: entry (k, l) is z of the pair (min, max), doubled on the diagonal
-        index = [where[min(k, l), max(k, l)] for l in range(n) for k in range(n)]
-        twice = np.where(np.eye(n).ravel(order="F") > 0, 2.0, 1.0)
-        S = ca.reshape(_picks(z, index, weight=twice), n, n)
-        return {"V4": ca.dot(q, z) / 2, "dV4": ca.mtimes(S, eta)}
+    if "V4" in pair:
+        return {"V4": pair["V4"], "dV4": pair["dV4"]}
     gamma = ca.reshape(ca.mtimes(_stacked(num.C), eta), n, Rc)    # column r: C_r eta
     t = _transposed_times_vectors(gamma, [eta])[0]
     st = ca.DM(num.sign) * t
