@@ -712,14 +712,17 @@ def test_stiffened_swing_with_axial_and_static_modes_conserves_energy():
     assert tr.energy_drift_rel < 1e-7
 
 
+@pytest.mark.parametrize("scalar", [True, False])
 @pytest.mark.parametrize("mass", [True, False])
-def test_contractions_on_the_nonzero_blocks_match_their_definitions(mass):
+def test_contractions_on_the_nonzero_blocks_match_their_definitions(mass, scalar):
     r"""Factors with whole zero rows and columns (mode 0 in no B_r, C_r, as a static axial mode; H_x zero
     but in row 0, H_y zero in row 0) take the products on the nonzero blocks of the constants: every output
     of the factor and curvature terms against numpy at random eta, etad, a (1e-13 relative):
     beta = [B_r eta], s = beta^T eta, d_r = etad^T B_r etad, P_a = H_a beta^T, C = P_a (eta, etad), H_a d,
     D = P_a^T (eta, etad), F eta = beta s, E eta = beta d, F a = beta beta^T a, W2 = s^T s / 4,
-    etad^T F eta / 2, F = triu(beta beta^T), V4 = 1/2 sum sigma_r t_r^2 and dV4 = 2 sum sigma_r t_r C_r eta."""
+    etad^T F eta / 2, F = triu(beta beta^T), V4 = 1/2 sum sigma_r t_r^2 and dV4 = 2 sum sigma_r t_r C_r eta; the
+    gathers both as small SX functions (``scalar``, as in fs_mh) and as MX index ops."""
+    import contextlib
     from symflex.eom.stiffening import FactorNumbers
     from symflex.numeric import contractions as c
     n, R, Rc = 6, 14, 13
@@ -732,12 +735,14 @@ def test_contractions_on_the_nonzero_blocks_match_their_definitions(mass):
     num = FactorNumbers(B, H, C, rng.choice([-1.0, 1.0], size=Rc))
     assert c._support(c._stacked(num.B))[1] == list(range(1, n))          # the zero column is there
     eta, etad, acc = (casadi.MX.sym(k, n) for k in ("eta", "etad", "a"))
-    pair = c._pair_forms(num, n, eta, mass)
-    assert ("F" in pair) == mass and "V4" in pair                         # the pair forms are taken
-    out = {**c._factor_terms(num, (0, 1), n, eta, etad, acc, mass, pair.get("F")),
-           **c._curvature_terms(num, n, eta, pair)}
+    with c._scalar_glue() if scalar else contextlib.nullcontext():
+        pair = c._pair_forms(num, n, eta, mass)
+        assert ("F" in pair) == mass and "V4" in pair                     # the pair forms are taken
+        out = {**c._factor_terms(num, (0, 1), n, eta, etad, acc, mass, pair.get("F")),
+               **c._curvature_terms(num, n, eta, pair)}
     names = sorted(out)
     f = casadi.Function("f", [eta, etad, acc], [casadi.densify(out[k]) for k in names])
+    assert bool(f.find_functions(0)) == scalar                            # the SX helpers are called
     for _ in range(3):
         e, ed, a = rng.normal(size=(3, n))
         got = dict(zip(names, (np.asarray(v) for v in f(e, ed, a))))

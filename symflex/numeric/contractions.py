@@ -73,6 +73,7 @@ those of separate products bit for bit.
 
 from __future__ import annotations
 
+from contextlib import contextmanager
 from dataclasses import dataclass
 
 import casadi as ca
@@ -128,6 +129,34 @@ def _unpack(entries: list, index: dict, q: ca.MX, shape: tuple[int, int]) -> ca.
     return ca.reshape(_picks(q, index, const=const), *shape)
 
 
+#: Whether the gathers are calls of small SX functions (:func:`_scalar_glue`) or MX index ops.
+_GLUE = {"scalar": False}
+
+
+@contextmanager
+def _scalar_glue():
+    """Build the gathers of :func:`_picks`, :func:`_pair_picks`, :func:`_select` as calls of small SX
+    functions within the block (for ``<name>_fs_mh``, the dopri5 right-hand side).
+
+    Only there: the functions IDAS and the index reduction differentiate keep the MX gathers, whose
+    derivatives are gathers too; the SX calls' derivatives are calls of derivative functions, which
+    made the 12-mode stiffened IDAS run 1.86x -> 2.15x the linear one (same process, alternating).
+    """
+    before = _GLUE["scalar"]
+    _GLUE["scalar"] = True
+    try:
+        yield
+    finally:
+        _GLUE["scalar"] = before
+
+
+def _appended_zero(x: ca.MX, index) -> tuple[ca.MX, list]:
+    """``x`` with a 0 appended where some index is -1 (those indices pointing at it), for an MX gather."""
+    if min(index, default=0) >= 0:
+        return x, list(index)
+    return ca.vertcat(x, ca.MX.zeros(1)), [j if j >= 0 else x.shape[0] for j in index]
+
+
 def _picks(x: ca.MX, index, weight=None, const=None) -> ca.MX:
     r"""The vector :math:`v_i = w_i\,x_{j_i} + c_i` (``index`` :math:`j`, ``weight`` :math:`w`, ``const``
     :math:`c`; :math:`j_i = -1`: :math:`v_i = c_i`) as a call of a small SX function: straight-line loads
@@ -139,6 +168,14 @@ def _picks(x: ca.MX, index, weight=None, const=None) -> ca.MX:
     docs/stiffening.md). The values are the same bit for bit (a weight is 1 or 2 and a constant
     is added only where no entry of ``x`` is).
     """
+    if not _GLUE["scalar"]:
+        xz, idx = _appended_zero(x, index)
+        out = xz[idx]
+        if weight is not None and np.any(np.asarray(weight) != 1):
+            out = out * ca.DM(np.asarray(weight, float))
+        if const is not None and np.any(np.asarray(const) != 0):
+            out = out + ca.DM(np.asarray(const, float))
+        return out
     xs = ca.SX.sym("x", x.shape[0])
     entries = []
     for i, j in enumerate(index):
@@ -156,6 +193,8 @@ def _pair_picks(vectors: list, pairs: list) -> list:
     r"""The products :math:`(v_k v_l)_{(k, l) \in P}` of every :math:`v` in ``vectors`` with its list of pairs
     :math:`P` in ``pairs``, from one call of a small SX function (straight-line code; the MX form was two
     gathers and a product per vector)."""
+    if not _GLUE["scalar"]:
+        return [v[[k for k, _ in P]] * v[[l for _, l in P]] for v, P in zip(vectors, pairs)]
     xs = [ca.SX.sym(f"v{i}", v.shape[0]) for i, v in enumerate(vectors)]
     f = ca.Function("pair_products", xs, [ca.vertcat(*[x[k] * x[l] for k, l in P]) for x, P in zip(xs, pairs)])
     return list(f.call(list(vectors)))
@@ -243,6 +282,12 @@ def _select(sources: list, picks: list) -> ca.MX:
     """The vector of the entries ``picks[i] = (s, j)``: entry ``j`` (column-major) of the dense matrix
     ``sources[s]`` (``None``: 0), as a call of a small SX function (straight-line loads and stores in C; as MX ops
     these were slices, a ``horzcat`` and a transpose per matrix)."""
+    if not _GLUE["scalar"]:
+        offsets = np.cumsum([0, *[src.numel() for src in sources]]).tolist()
+        flat = [-1 if p is None else offsets[p[0]] + p[1] for p in picks]
+        whole = sources[0] if len(sources) == 1 else ca.vertcat(*[ca.vec(src) for src in sources])
+        xz, idx = _appended_zero(ca.vec(whole), flat)
+        return xz[idx]
     xs = [ca.SX.sym(f"x{i}", *src.shape) for i, src in enumerate(sources)]
     f = ca.Function("select", xs, [ca.densify(ca.vertcat(*[ca.SX(0.0) if p is None else ca.vec(xs[p[0]])[p[1]]
                                                          for p in picks]))])
@@ -543,7 +588,8 @@ def contraction_functions(call: ContractionCall) -> ContractionFunctions:
     f_res = ca.Function(f"{call.name}_fs_res", [eta, etad, acc, q], [res[k] for k in (*res_names, "Fa")],
                         ["eta", "etad", "a", "q"], [*res_names, "Fa"])
     # M and h at one state (the dopri5 right-hand side): every output but F a, beta computed once
-    mh = _contraction_values(call, eta, q, etad, mass=True)
+    with _scalar_glue():
+        mh = _contraction_values(call, eta, q, etad, mass=True)
     f_mh = ca.Function(f"{call.name}_fs_mh", [eta, etad, q], [mh[k] for k in (*res_names, "F")],
                        ["eta", "etad", "q"], [*res_names, "F"])
     return ContractionFunctions(f_pos, f_vel, f_F, f_res, f_node, f_mh, tuple(pos_names), tuple(vel_names),
