@@ -105,9 +105,9 @@ VELOCITY_OUTPUTS = ("C_de", "C_dd", "D_de", "Eeta", "wdw", "W0d", "W1d", "G1dd")
 def _unpack(entries: list, index: dict, q: ca.MX, shape: tuple[int, int]) -> ca.MX:
     """Dense MX matrix (column-major ``entries``) of the packed parameters ``q`` and numbers.
 
-    A gather of ``q`` (a constant index list, one load per entry in C; a sparse selection
-    matrix times ``q`` cost 8 % of a stiffened 12-mode run) picks each symbol's entry, and
-    numbers (baked parameters) are added as a constant.
+    A gather of ``q`` (:func:`_picks`: an MX index op, or in ``fs_mh`` a small SX function; a sparse
+    selection matrix times ``q`` cost 8 % of a stiffened 12-mode run) picks each symbol's entry, and
+    numbers (baked parameters) are constants of the gather.
     """
     picks, const = [], np.zeros(len(entries))
     for i, e in enumerate(entries):
@@ -164,9 +164,10 @@ def _picks(x: ca.MX, index, weight=None, const=None) -> ca.MX:
 
     An MX gather (``x[index]``) is a loop over a constant index list (~6 instructions per entry, and
     a copy of ``x`` with an appended 0 where some entry is a number); the SX function's code is one
-    load and one store per entry (5 + 2 static modes: the glue of ``fs_mh`` 4.3k -> see
-    docs/stiffening.md). The values are the same bit for bit (a weight is 1 or 2 and a constant
-    is added only where no entry of ``x`` is).
+    load and one store per entry (5 + 2 static modes: the gathers and output assembly of ``fs_mh``
+    4.3k -> ~1.9k instructions per call). Outside :func:`_scalar_glue` the MX gather (an appended 0
+    for the -1 entries). The values are the same bit for bit (a weight is 1 or 2, a constant is
+    added only where no entry of ``x`` is).
     """
     if not _GLUE["scalar"]:
         xz, idx = _appended_zero(x, index)
@@ -531,7 +532,7 @@ def _parameter_terms(call: ContractionCall, q: ca.MX, eta: ca.MX, etad: ca.MX | 
     \eta^TG(x_p)\eta`, and with ``etad`` :math:`\dot W_0, \dot W_1, \dot\eta^TG_1\dot\eta,
     \dot\eta^TG(x_p)\dot\eta` (``nodes_only``: the nodes' terms alone).
 
-    The matrices are one gather of ``q``, stacked, :math:`[G_1; G_2; G(x_{p_1}); \dots]`, and their
+    The matrices are one gather of ``q`` (:func:`_unpack`), stacked, :math:`[G_1; G_2; G(x_{p_1}); \dots]`, and their
     products one product with :math:`[\eta, \dot\eta]` (a call of the product helper and a gather
     instead of one per matrix; :math:`G_2\dot\eta` is computed and not used).
     """
