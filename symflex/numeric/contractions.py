@@ -352,8 +352,24 @@ def _factor_terms(num, rows, n: int, eta: ca.MX, etad: ca.MX | None, acc: ca.MX 
     """
     R = num.B.shape[0]
     speeds, accel = etad is not None, acc is not None
-    beta = ca.reshape(ca.mtimes(_stacked(num.B), eta), n, R)          # column r: B_r eta
-    s, *c = _transposed_times_vectors(beta, [eta, *([acc] if accel else [])])
+    Ir, Ic = _support(np.asarray(num.B).transpose(1, 0, 2).reshape(n, -1))[0], \
+        _support(np.asarray(num.B).reshape(-1, n))[1]
+    # in fs_mh, beta on the modes that enter some B_r (rows Ir, columns Ic): beta's other rows vanish,
+    # and the vectors it makes sit on the pattern of Ir (read entry by entry); elsewhere beta whole
+    # (its own zero rows are a scatter: more than they save, docs/stiffening.md)
+    compact = _GLUE["scalar"] and (len(Ir) < n or len(Ic) < n) and not (mass and F is None)
+    if not compact:
+        Ir = Ic = list(range(n))
+    rows_B = [r * n + k for r in range(R) for k in Ir]
+    stackedB = np.asarray(_stacked(num.B))
+    if compact:
+        beta = ca.reshape(ca.mtimes(ca.DM(stackedB[np.ix_(rows_B, Ic)]), _picks(eta, Ic)), len(Ir), R)
+        eta_r = _picks(eta, Ir)
+        acc_r = _picks(acc, Ir) if accel else None
+    else:
+        beta = ca.reshape(ca.mtimes(ca.DM(stackedB), eta), n, R)       # column r: B_r eta
+        eta_r, acc_r = eta, acc
+    s, *c = _transposed_times_vectors(beta, [eta_r, *([acc_r] if accel else [])])
     right = [s]
     if speeds:
         K, L = upper_triangle(n)
@@ -367,6 +383,9 @@ def _factor_terms(num, rows, n: int, eta: ca.MX, etad: ca.MX | None, acc: ca.MX 
     if accel:
         right.append(c[0])
     bv = _times_vectors(beta, right)                   # F eta[, E eta][, F a]: one pass over beta
+    if compact:                                        # n-vectors on the pattern of the rows Ir
+        on_rows = ca.Sparsity(n, 1, [0, len(Ir)], Ir)
+        bv_r, bv = bv, [ca.MX(on_rows, v) for v in bv]
     both = [eta, etad] if speeds else [eta]
     side = _third_order_terms(num, rows, n, eta)       # [P_0, P_1, ...] side by side (n x m n)
     P = {a: side[:, i * n:(i + 1) * n] for i, a in enumerate(rows)}
@@ -397,7 +416,7 @@ def _factor_terms(num, rows, n: int, eta: ca.MX, etad: ca.MX | None, acc: ca.MX 
                     "C_dd": _rows_matrix(rows, n, [Hd], lambda i, k: (0, at[i * n + k]) if i * n + k in at else None),
                     "D_de": D(1), "Eeta": bv[1],
                     # etad^T F eta / 2 with F eta = beta s at hand: no beta^T etad
-                    "wdw": ca.dot(etad, bv[0]) / 2})
+                    "wdw": (ca.dot(_picks(etad, Ir), bv_r[0]) if compact else ca.dot(etad, bv[0])) / 2})
     if accel:
         out["Fa"] = bv[-1]
     if mass:
