@@ -66,7 +66,8 @@ class Built:
 
 def build(system: System, *, modes: int | None = None, samples: int = 0,
           bodies: Mapping[str, BodyData] | None = None, options: DeriveOptions = DeriveOptions(),
-          name: str | None = None, points: Sequence[str] | None = None, force: bool = False) -> Built:
+          name: str | None = None, points: Sequence[str] | None = None, force: bool = False,
+          fused: bool = True) -> Built:
     r"""Derive and convert ``system``: the equations
 
     .. math:: M(y)\,\ddot y = h(y, \dot y, t) + G(y)^T\lambda, \qquad g(y, t) = 0
@@ -94,6 +95,10 @@ def build(system: System, *, modes: int | None = None, samples: int = 0,
     force : bool
         Derive even when :func:`symflex.eom.cost.check_derivation` estimates
         more than :data:`~symflex.eom.cost.DERIVE_LIMIT_S` (``--force``).
+    fused : bool
+        Build the dopri5 right-hand side's fused contraction calls too
+        (:func:`~symflex.numeric.model.casadi_model`); ``False`` saves that conversion
+        where dopri5 is never run.
 
     Returns
     -------
@@ -138,6 +143,7 @@ def build(system: System, *, modes: int | None = None, samples: int = 0,
             if sample is not None:
                 samples_at[body] = sample
     model = casadi_model(eom, name=name, samples=samples_at or None,
-                         points=system.output_points if points is None else tuple(dict.fromkeys(points)))
+                         points=system.output_points if points is None else tuple(dict.fromkeys(points)),
+                         fused=fused)
     return Built(system, topology, choice, bodies, eom, model,
                  {"bodies": prepared - start, "derive": derived - prepared, "convert": time.perf_counter() - derived})

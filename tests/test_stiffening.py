@@ -525,6 +525,23 @@ def test_fused_ode_right_hand_side_equals_the_separate_calls(n, always_called):
     assert _relative_gaps(mh, own, yy, cm.p_values) <= 1e-12
 
 
+def test_unfused_model_runs_dopri5_on_the_separate_calls(always_called):
+    """``casadi_model(fused=False)`` (the studies on IDAS: no second conversion of M and h) has no
+    ``fused_mh``; its dopri5 right-hand side calls the separate functions and equals the fused model's
+    at random states (1e-12 relative)."""
+    eom = derive(_dp_stiffened(3))
+    cm, plain = casadi_model(eom), casadi_model(eom, fused=False)
+    assert plain.fused_mh is None and cm.fused_mh is not None
+    from symflex.simulate.explicit import explicit_functions
+    (fused,), (separate,) = explicit_functions(cm), explicit_functions(plain)
+    assert _called(fused) == ["link1_fs_mh"]
+    assert "link1_fs_mh" not in _called(separate)
+    rng = np.random.default_rng(13)
+    states = [(np.concatenate([0.3 * rng.normal(size=cm.ny), 2.0 * rng.normal(size=cm.ny)]), 0.0, [])
+              for _ in range(4)]
+    assert _relative_gaps(fused, separate, states, cm.p_values, ([0.0, 0.0],)) <= 1e-12
+
+
 def test_fused_ode_of_a_closed_loop_keeps_the_projections_on_the_position_calls(always_called):
     """Flexible four-bar with both beams stiffened: the ODE (KKT solve with the fused ``M``) equals the
     separate one (1e-12 relative, ``xdot`` and ``lam``), so do the index-1 systems of the initial values and

@@ -387,7 +387,7 @@ def material_points(eom: EquationsOfMotion, samples: Mapping[str, tuple]) -> dic
 
 def casadi_model(eom: EquationsOfMotion, name: str | None = None,
                  samples: Mapping[str, tuple[np.ndarray, np.ndarray]] | None = None,
-                 points: Sequence[str] = (), inline_calls: bool = False) -> CasadiModel:
+                 points: Sequence[str] = (), inline_calls: bool = False, fused: bool = True) -> CasadiModel:
     r"""Convert the equations to a :class:`~symflex.numeric.model.CasadiModel`.
 
     Parameters
@@ -408,6 +408,11 @@ def casadi_model(eom: EquationsOfMotion, name: str | None = None,
         Expand the stiffening contractions of ``eom.calls`` into the scalar
         graph instead of calling their function
         (:func:`symflex.numeric.contractions.define_calls`; for comparison).
+    fused : bool
+        Also convert ``M`` and ``h`` with one contraction call per stiffened body
+        (:attr:`CasadiModel.fused_mh`, the cheaper dopri5 right-hand side). A second
+        conversion of ``M`` and ``h``: callers that never run dopri5 (the studies on
+        IDAS) pass ``False``, and everything falls back to ``M`` and ``h``.
 
     Notes
     -----
@@ -444,7 +449,7 @@ def casadi_model(eom: EquationsOfMotion, name: str | None = None,
     h = conv.convert(eom.h)
     g = conv.convert(eom.g) if eom.g.shape[0] else casadi.SX(0, 1)
     a, res = _residual(eom, conv, inline_calls) if eom.calls else (None, None)
-    fused_mh = _fused_mass_and_forces(eom, conv, inline_calls) if eom.calls else None
+    fused_mh = _fused_mass_and_forces(eom, conv, inline_calls) if eom.calls and fused else None
     return CasadiModel(
         name=name or system.name,
         y=conv.sx["y"], yd=yd, t=conv.sx["t"], p=conv.sx["p"],

@@ -627,6 +627,11 @@ def _same_numbers(a, b) -> bool:
     return all(np.array_equal(getattr(a, f.name), getattr(b, f.name)) for f in dataclasses.fields(a))
 
 
+def _runs_dopri5(system: System) -> bool:
+    """Whether the study's runs of ``system`` use dopri5 (its ``[simulation] integrator``)."""
+    return system.simulation.integrator == "dopri5"
+
+
 def _derivation(system: System, variant: Variant, keep: frozenset) -> tuple:
     """The sympy derivation of ``variant``'s structure keeping ``keep``, and ``variant``'s registration.
 
@@ -641,7 +646,8 @@ def _derivation(system: System, variant: Variant, keep: frozenset) -> tuple:
     own = _registration(system, variant, keep)
     key = (structure_key(system, variant), keep, _signature(own))
     if key not in _SHARED:
-        built = build(sysv, bodies=data, options=options)
+        # the fused dopri5 right-hand side (a second conversion of M and h) only where dopri5 runs
+        built = build(sysv, bodies=data, options=options, fused=_runs_dopri5(sysv))
         DERIVATIONS[key[0]] += 1
         eom = built.eom
         if tuple(map(str, eom.p[:len(own.names)])) != own.names:   # the order variant_model's p relies on
@@ -686,7 +692,7 @@ def variant_model(system: System, variant: Variant, shares: Sequence[Variant] = 
         calls = {c.name: c for c in reg.calls.values()}
         own = dataclasses.replace(eom, p_values=p, calls=tuple(
             dataclasses.replace(call, numbers=calls[call.name].numbers) for call in eom.calls))
-        cm = casadi_model(own, points=sysv.output_points)
+        cm = casadi_model(own, points=sysv.output_points, fused=_runs_dopri5(sysv))
     sl = eom.eta_slices[variant.body]
     _MODELS[key] = (cm, frame, sl, ms, anchor, p)
     return _MODELS[key]
