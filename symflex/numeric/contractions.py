@@ -639,7 +639,12 @@ class LowRankMass:
     Fa: ca.SX
 
 
-def define_calls(conv, calls, inline: bool = False) -> None:
+def _built(calls, functions) -> list:
+    """``functions`` (one :class:`ContractionFunctions` per call, in order), or those of ``calls`` built now."""
+    return [contraction_functions(call) for call in calls] if functions is None else list(functions)
+
+
+def define_calls(conv, calls, inline: bool = False, functions=None) -> None:
     """Give the placeholders of ``calls`` their values in the converter ``conv``: one call per function.
 
     Parameters
@@ -650,9 +655,11 @@ def define_calls(conv, calls, inline: bool = False) -> None:
     inline : bool
         Expand the functions into the SX graph (scalar code) instead of calling them; small
         products (:data:`INLINE_UP_TO`) are always inlined.
+    functions : sequence of ContractionFunctions, optional
+        :func:`contraction_functions` of each call, built once for every conversion of a model
+        (default: built here).
     """
-    for call in calls:
-        fns = contraction_functions(call)
+    for call, fns in zip(calls, _built(calls, functions)):
         opts = _options(call, inline)
         eta, etad, q = _inputs(conv, call)
         results = dict(zip(fns.pos_names, fns.pos.call([eta, q], *opts)))
@@ -663,7 +670,7 @@ def define_calls(conv, calls, inline: bool = False) -> None:
         conv.define({sym: results[key][i, j] for sym, (key, i, j) in call.placeholders.items()})
 
 
-def define_fused_calls(conv, calls, inline: bool = False) -> None:
+def define_fused_calls(conv, calls, inline: bool = False, functions=None) -> None:
     r"""As :func:`define_calls`, with one call of ``<name>_fs_mh(eta, etad, q)`` per body.
 
     Every placeholder, those of ``F`` included, gets its value from that call, so ``M`` and ``h``
@@ -674,15 +681,14 @@ def define_fused_calls(conv, calls, inline: bool = False) -> None:
     are formed at the same state (the dopri5 right-hand side,
     :attr:`symflex.numeric.model.CasadiModel.fused_mh`), never for ``M`` alone.
     """
-    for call in calls:
-        fns = contraction_functions(call)
+    for call, fns in zip(calls, _built(calls, functions)):
         eta, etad, q = _inputs(conv, call)
         values = fns.mh.call([eta, etad, q], *_options(call, inline))
         results = dict(zip([*fns.pos_names, *fns.vel_names, *fns.node_names, "F"], values))
         conv.define({sym: results[key][i, j] for sym, (key, i, j) in call.placeholders.items()})
 
 
-def define_residual_calls(conv, calls, a: ca.SX, y, inline: bool = False) -> list[LowRankMass]:
+def define_residual_calls(conv, calls, a: ca.SX, y, inline: bool = False, functions=None) -> list[LowRankMass]:
     r"""As :func:`define_calls`, for the DAE residual: one call of ``<name>_fs_res`` per body.
 
     Every placeholder but those of ``F`` gets its value from that call (``beta`` computed once);
@@ -692,8 +698,7 @@ def define_residual_calls(conv, calls, a: ca.SX, y, inline: bool = False) -> lis
     """
     where = {s: i for i, s in enumerate(y)}
     out = []
-    for call in calls:
-        fns = contraction_functions(call)
+    for call, fns in zip(calls, _built(calls, functions)):
         opts = _options(call, inline)
         eta, etad, q = _inputs(conv, call)
         idx = [where[e] for e in call.eta]

@@ -35,8 +35,8 @@ import sympy
 
 from symflex.errors import ModelError
 from symflex.eom.derive import EquationsOfMotion
-from symflex.numeric.contractions import (define_calls, define_fused_calls, define_residual_calls,
-                                         low_rank_mass_product)
+from symflex.numeric.contractions import (contraction_functions, define_calls, define_fused_calls,
+                                         define_residual_calls, low_rank_mass_product)
 from symflex.numeric.recursive import recursive_functions
 from symflex.numeric.sympy_to_casadi import SympyToCasadi, make_function
 
@@ -424,7 +424,9 @@ def casadi_model(eom: EquationsOfMotion, name: str | None = None,
         return _recursive_model(eom, name, samples, points)
     conv = SympyToCasadi({"y": list(eom.y), "yd": list(eom.yd), "t": [eom.t], "u": list(eom.u),
                           "p": list(eom.p)})
-    define_calls(conv, eom.calls, inline=inline_calls)
+    # the contraction functions of every call, built once for the three conversions below
+    functions = [contraction_functions(call) for call in eom.calls]
+    define_calls(conv, eom.calls, inline=inline_calls, functions=functions)
     outputs = {}
     for key in points:
         body, point = eom.system.point_of(key, item="--points")
@@ -448,8 +450,8 @@ def casadi_model(eom: EquationsOfMotion, name: str | None = None,
     system = eom.system
     h = conv.convert(eom.h)
     g = conv.convert(eom.g) if eom.g.shape[0] else casadi.SX(0, 1)
-    a, res = _residual(eom, conv, inline_calls) if eom.calls else (None, None)
-    fused_mh = _fused_mass_and_forces(eom, conv, inline_calls) if eom.calls and fused else None
+    a, res = _residual(eom, conv, inline_calls, functions) if eom.calls else (None, None)
+    fused_mh = _fused_mass_and_forces(eom, conv, inline_calls, functions) if eom.calls and fused else None
     return CasadiModel(
         name=name or system.name,
         y=conv.sx["y"], yd=yd, t=conv.sx["t"], p=conv.sx["p"],
@@ -545,7 +547,7 @@ def _reaction_rows(eom: EquationsOfMotion) -> dict[str, tuple[int, ...]]:
     return out
 
 
-def _residual(eom: EquationsOfMotion, conv: SympyToCasadi, inline: bool):
+def _residual(eom: EquationsOfMotion, conv: SympyToCasadi, inline: bool, functions=None):
     r"""The DAE's dynamics residual :math:`M a - h` of a model with stiffened beams, in low-rank form.
 
     A second conversion of ``M`` and ``h`` in which every body's contractions come from one call
@@ -556,7 +558,7 @@ def _residual(eom: EquationsOfMotion, conv: SympyToCasadi, inline: bool):
     groups = {"y": list(eom.y), "yd": list(eom.yd), "t": [eom.t], "u": list(eom.u), "p": list(eom.p)}
     second = SympyToCasadi(groups)
     a = casadi.SX.sym("ydd", len(eom.y))
-    masses = define_residual_calls(second, eom.calls, a, list(eom.y), inline=inline)
+    masses = define_residual_calls(second, eom.calls, a, list(eom.y), inline=inline, functions=functions)
     Ma = low_rank_mass_product(second, eom.M, list(eom.y), a, masses)
     if Ma is None:
         return None, None
@@ -568,7 +570,7 @@ def _residual(eom: EquationsOfMotion, conv: SympyToCasadi, inline: bool):
                                 casadi.vertcat(*[conv.sx[k] for k in names]))
 
 
-def _fused_mass_and_forces(eom: EquationsOfMotion, conv: SympyToCasadi, inline: bool):
+def _fused_mass_and_forces(eom: EquationsOfMotion, conv: SympyToCasadi, inline: bool, functions=None):
     r"""``(M, h)`` of a model with stiffened beams, every body's contractions from one call of ``<body>_fs_mh``.
 
     A further conversion of ``M`` and ``h`` (:func:`~symflex.numeric.contractions.define_fused_calls`)
@@ -578,7 +580,7 @@ def _fused_mass_and_forces(eom: EquationsOfMotion, conv: SympyToCasadi, inline: 
     """
     groups = {"y": list(eom.y), "yd": list(eom.yd), "t": [eom.t], "u": list(eom.u), "p": list(eom.p)}
     fused = SympyToCasadi(groups, sx=conv.sx)        # conv's symbols: no substitution afterwards
-    define_fused_calls(fused, eom.calls, inline=inline)
+    define_fused_calls(fused, eom.calls, inline=inline, functions=functions)
     return fused.convert(eom.M), fused.convert(eom.h)
 
 
